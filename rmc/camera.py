@@ -1,4 +1,4 @@
-"""Pinhole camera and chessboard geometry (OpenCV conventions: z forward, y down, pixels
+"""Pinhole camera geometry (OpenCV conventions: z forward, y down, pixels
 from the centre of the top-left pixel)."""
 
 from __future__ import annotations
@@ -6,6 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .targets import BoardSpec, CharucoSpec, Target  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True)
@@ -49,51 +51,6 @@ class CameraIntrinsics:
         f = (height / 2.0) / np.tan(np.deg2rad(fovy_deg) / 2.0)
         K = np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0, 0, 1.0]])
         return cls(width, height, K, np.zeros(5))
-
-
-@dataclass(frozen=True)
-class BoardSpec:
-    """A chessboard target.
-
-    Attributes
-    ----------
-    cols, rows : int
-        Inner corners along the board's x (columns) and y (rows); the board has
-        ``cols+1`` by ``rows+1`` squares, one count odd and one even.
-    square_m : float
-        Side of a square, m.
-    """
-
-    cols: int
-    rows: int
-    square_m: float
-
-    def __post_init__(self) -> None:
-        if int(self.cols) < 2 or int(self.rows) < 2:
-            raise ValueError("board cols and rows (inner corners) must be >= 2")
-        if (int(self.cols) + int(self.rows)) % 2 == 0:
-            raise ValueError(f"board {self.cols}x{self.rows} inner corners: one square count must "
-                             "be odd and the other even, or the corner order can flip")
-        if not float(self.square_m) > 0:
-            raise ValueError("board square_m must be positive")
-
-    @property
-    def n_corners(self) -> int:
-        return int(self.cols) * int(self.rows)
-
-    def object_points(self) -> np.ndarray:
-        """Inner corners in the board frame, OpenCV's order (row by row).
-
-        Returns
-        -------
-        X_board : array, shape (rows*cols, 3)
-            Corner ``(c, r)`` at index ``r*cols + c`` and position ``(c*s, r*s, 0)``, m.
-        """
-        c, r = np.meshgrid(np.arange(self.cols), np.arange(self.rows))
-        X = np.zeros((self.n_corners, 3))
-        X[:, 0] = c.ravel() * self.square_m
-        X[:, 1] = r.ravel() * self.square_m
-        return X
 
 
 def project(camera: CameraIntrinsics, T_cam_obj: np.ndarray, X_obj: np.ndarray) -> np.ndarray:

@@ -25,10 +25,11 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .camera import BoardSpec, CameraIntrinsics
+from .camera import CameraIntrinsics
 from .dh import N_JOINTS, N_ROWS, PARAMETER_NAMES, DHTable
 from .exceptions import DatasetError
 from .geometry import pose_from_vector, pose_vector
+from .targets import Target, target_from_mapping
 
 POSE_COLUMNS = ("pose_id",) + tuple(f"q{k}" for k in range(1, N_JOINTS + 1))
 MEASUREMENT_COLUMNS = ("pose_id", "tx", "ty", "tz", "rx", "ry", "rz")
@@ -84,7 +85,7 @@ class Dataset:
     joint_limits_rad: np.ndarray
     poses: Poses
     camera: CameraIntrinsics | None = None
-    board: BoardSpec | None = None
+    board: Target | None = None
     measurements: Measurements | None = None
     meta: dict | None = None
 
@@ -335,15 +336,11 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
         camera = CameraIntrinsics(_number(ypath, "camera.width", cam.get("width"), int),
                                   _number(ypath, "camera.height", cam.get("height"), int), K, dist)
     if meta.get("board") is not None:
-        b = meta["board"]
-        if not isinstance(b, dict):
-            raise DatasetError(f"{ypath}: field 'board': expected {{cols, rows, square_m}}")
         try:
-            board = BoardSpec(_number(ypath, "board.cols", b.get("cols"), int),
-                              _number(ypath, "board.rows", b.get("rows"), int),
-                              _number(ypath, "board.square_m", b.get("square_m")))
-        except ValueError as exc:
-            raise DatasetError(f"{ypath}: field 'board': {exc}") from None
+            board = target_from_mapping(meta["board"], "board")
+        except ValueError as exc:  # "board.key: what" or "board: what"
+            key, _, what = str(exc).partition(": ")
+            raise DatasetError(f"{ypath}: field '{key}': {what}") from None
     poses = read_poses(root / "poses.csv")
     mpath = root / "measurements.csv"
     measurements = read_measurements(mpath, poses.pose_id) if mpath.is_file() else None
@@ -414,7 +411,7 @@ def camera_to_yaml(camera: CameraIntrinsics) -> dict:
 
 def write_dataset(folder: Path | str, *, nominal_dh: DHTable, joint_limits_rad: np.ndarray,
                   poses: Poses, camera: CameraIntrinsics | None = None,
-                  board: BoardSpec | None = None, measurements: Measurements | None = None,
+                  board: Target | None = None, measurements: Measurements | None = None,
                   extra: dict | None = None) -> Path:
     """Write dataset.yaml, poses.csv and (when given) measurements.csv.
 
@@ -427,8 +424,7 @@ def write_dataset(folder: Path | str, *, nominal_dh: DHTable, joint_limits_rad: 
     if camera is not None:
         meta["camera"] = camera_to_yaml(camera)
     if board is not None:
-        meta["board"] = {"cols": int(board.cols), "rows": int(board.rows),
-                         "square_m": float(board.square_m)}
+        meta["board"] = board.to_mapping()
     meta.update(extra or {})
     write_yaml(root / "dataset.yaml", meta)
     write_poses(root / "poses.csv", poses)

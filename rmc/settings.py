@@ -13,13 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from .camera import BoardSpec, CameraIntrinsics
+from .camera import CameraIntrinsics
 from .dh import N_JOINTS
 from .exceptions import ConfigError
 from .geometry import invert, look_at
 from .identify import IdentifyOptions
 from .residuals import MODES, PAIRINGS
 from .robot import RobotSpec, robot_from_config
+from .targets import Target, target_from_mapping
 
 _REQUIRED = object()
 
@@ -129,11 +130,12 @@ def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:
                                       c.float("fovy_deg", min=1e-3, max=179.0))
 
 
-def board_spec(cfg: Mapping[str, Any]) -> BoardSpec:
-    """configs/board: inner corners and square size."""
-    c = Section(cfg, "board")
-    return BoardSpec(c.int("cols", min=2), c.int("rows", min=2), c.float("square_m",
-                                                                         positive=True))
+def board_spec(cfg: Mapping[str, Any]) -> Target:
+    """configs/board: the target (`rmc.targets`; a chessboard when ``type`` is absent)."""
+    try:
+        return target_from_mapping(cfg, "board")
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def camera_pose(cfg: Mapping[str, Any]) -> np.ndarray:

@@ -15,8 +15,7 @@ from .camera import BoardSpec, CameraIntrinsics, project
 
 def board_center(board: BoardSpec) -> np.ndarray:
     """Centre of the inner-corner grid in the board frame, m, shape (3,)."""
-    return np.array([(board.cols - 1) * board.square_m / 2.0,
-                     (board.rows - 1) * board.square_m / 2.0, 0.0])
+    return board.object_points().mean(axis=0)
 
 
 def corners_in_image(uv_px: np.ndarray, camera: CameraIntrinsics, margin_px: float
@@ -69,9 +68,7 @@ def pattern_outline(board: BoardSpec) -> np.ndarray:
 
     The squares extend one square beyond the inner corners; a detector needs all of them.
     """
-    s = board.square_m
-    x0, y0, x1, y1 = -s, -s, board.cols * s, board.rows * s
-    return np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
+    return board.pattern_outline()
 
 
 def visible(T_cam_board: np.ndarray, camera: CameraIntrinsics, board: BoardSpec, *,
