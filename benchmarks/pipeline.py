@@ -21,10 +21,10 @@ import numpy as np
 from hydra import compose, initialize_config_dir
 
 from rmc.apps.calibrate import settings_from_config
-from rmc.calibration import validate
 from rmc.dh import forward_kinematics
 from rmc.identify import identify
 from rmc.measure import detect_corners, estimate_pose
+from rmc.metrics import validate
 from rmc.report import ReportInputs, write_report
 from sim.experiment import run_experiment
 from sim.noise import actual_joints

@@ -1,82 +1,25 @@
-"""calibration.yaml (DESIGN.md §4) and the short summary the apps print."""
+"""calibration.yaml (the README's "Outputs") and the short summary the apps print."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from .dataset import write_yaml
-from .dh import PARAMETER_NAMES, DHTable
 from .identify import Identification
-from .residuals import Mode, Pairs, error_rms, pose_errors
-
-
-@dataclass(frozen=True)
-class ErrorFigures:
-    """RMS errors of one model on one pose set: relative and absolute, mm and deg."""
-
-    relative_position_mm: float
-    relative_orientation_deg: float
-    absolute_position_mm: float
-    absolute_orientation_deg: float
-
-    def as_dict(self) -> dict:
-        return {k: float(v) for k, v in self.__dict__.items()}
-
-
-def error_figures(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray,
-                  pairs: Pairs = "consecutive") -> ErrorFigures:
-    """Relative and absolute RMS errors of ``dh`` against board poses (k >= 2 poses)."""
-    rel = error_rms(pose_errors(dh, q_rad, T_cam_board, "relative", pairs))
-    ab = error_rms(pose_errors(dh, q_rad, T_cam_board, "absolute"))
-    return ErrorFigures(*rel, *ab)
-
-
-@dataclass(frozen=True)
-class Validation:
-    """Before/after figures on the identification poses and on held-out poses.
-
-    ``validation_*`` are None when no pose was held out.
-    """
-
-    calibration_before: ErrorFigures
-    calibration_after: ErrorFigures
-    validation_before: ErrorFigures | None = None
-    validation_after: ErrorFigures | None = None
-    n_calibration: int = 0
-    n_validation: int = 0
-
-    def as_dict(self) -> dict:
-        out: dict = {"n_calibration_poses": self.n_calibration,
-                     "n_validation_poses": self.n_validation}
-        for name in ("calibration_before", "calibration_after", "validation_before",
-                     "validation_after"):
-            v = getattr(self, name)
-            out[name] = None if v is None else v.as_dict()
-        return out
-
-
-def validate(nominal: DHTable, calibrated: DHTable, q_cal: np.ndarray, T_cal: np.ndarray,
-             q_val: np.ndarray | None = None, T_val: np.ndarray | None = None,
-             pairs: Pairs = "consecutive") -> Validation:
-    has_val = q_val is not None and len(q_val) >= 2
-    return Validation(
-        error_figures(nominal, q_cal, T_cal, pairs), error_figures(calibrated, q_cal, T_cal, pairs),
-        error_figures(nominal, q_val, T_val, pairs) if has_val else None,
-        error_figures(calibrated, q_val, T_val, pairs) if has_val else None,
-        len(q_cal), len(q_val) if has_val else 0)
+from .metrics import ErrorFigures, Validation, error_figures, validate
 
 
 def calibration_record(ident: Identification, validation: Validation | None = None,
                        extra: dict | None = None) -> dict:
     """The calibration.yaml mapping."""
     params = {}
-    for k, name in enumerate(PARAMETER_NAMES):
+    p = ident.nominal_parameters
+    for k, (name, unit) in enumerate(zip(p.names, p.units)):
         ok = bool(ident.identified[k])
-        params[name] = {"nominal": float(ident.nominal.flat[k]), "error": float(ident.error[k]),
+        params[name] = {"nominal": float(p.values[k]), "error": float(ident.error[k]),
                         "std": float(ident.std[k]) if ok else None, "identified": ok}
+        if k >= len(p.blocks[0]):  # beyond the DH table: say the unit
+            params[name]["unit"] = unit
     rec = {
         "mode": ident.mode,
         "pairs": ident.pairs,
@@ -98,6 +41,10 @@ def calibration_record(ident: Identification, validation: Validation | None = No
         "singular_values": [float(s) for s in ident.singular_values],
         "parameters": params,
         "calibrated_dh": ident.calibrated.to_list(),
+        **({"joint_model": {n: float(v) for n, v in zip(
+            ident.calibrated_parameters.blocks[1].names,
+            ident.calibrated_parameters.block("joint"))}}
+           if ident.calibrated_parameters.has("joint") else {}),
         "validation": None if validation is None else validation.as_dict(),
     }
     rec.update(extra or {})
@@ -109,11 +56,15 @@ def write_calibration(path: Path | str, ident: Identification,
     write_yaml(path, calibration_record(ident, validation, extra))
 
 
+def _mode_label(ident: Identification) -> str:
+    return ident.mode if ident.mode == "absolute" else f"{ident.mode} ({ident.pairs} pairs)"
+
+
 def summary(ident: Identification, validation: Validation | None = None) -> str:
     """A few readable lines: rank, kappa, unidentified parameters, RMS before/after."""
     lines = [
-        f"mode {ident.mode} ({ident.pairs} pairs), {ident.n_rows} equations: rank "
-        f"{ident.rank} of {len(PARAMETER_NAMES)}, kappa {ident.condition_number:.4g} "
+        f"mode {_mode_label(ident)}, {ident.n_rows} equations: rank "
+        f"{ident.rank} of {len(ident.names)}, kappa {ident.condition_number:.4g} "
         f"(scaled {ident.condition_number_scaled:.4g})",
         f"unidentified: {', '.join(ident.unidentified) or 'none'}",
         f"stopped: {ident.stop_reason} after {ident.iterations} iterations",
@@ -129,4 +80,4 @@ def summary(ident: Identification, validation: Validation | None = None) -> str:
 
 
 __all__ = ["ErrorFigures", "Validation", "validate", "error_figures", "calibration_record",
-           "write_calibration", "summary", "Mode"]
+           "write_calibration", "summary"]

@@ -128,6 +128,11 @@ class Truth:
         Joint angles the simulated robot really reached.
     T_cam_board : array, shape (n, 4, 4)
         True board poses.
+    T_cam_board_commanded : array, shape (n, 4, 4), optional
+        The true robot's board pose at the commanded joints without joint noise (per pose
+        ``T_cam_board_commanded``); absent: the true DH table's forward kinematics gives it.
+    injected_extra : dict of str -> float, optional
+        Injected parameters beyond the DH table (``injected_extra``), by name.
     """
 
     true_dh: DHTable
@@ -136,6 +141,8 @@ class Truth:
     pose_id: np.ndarray
     q_actual_rad: np.ndarray
     T_cam_board: np.ndarray
+    T_cam_board_commanded: np.ndarray | None = None
+    injected_extra: dict | None = None
 
 
 # ----------------------------------------------------------------------------- atomic writes
@@ -370,8 +377,20 @@ def read_truth(folder: Path | str) -> Truth:
     except (KeyError, TypeError, ValueError):
         raise DatasetError(f"{path}: field 'poses': expected a list of {{pose_id, q_actual (7), "
                            f"T_cam_board (tx,ty,tz,rx,ry,rz)}}") from None
+    T_cmd = None
+    if poses and all("T_cam_board_commanded" in p for p in poses):
+        try:
+            T_cmd = pose_from_vector(np.array([p["T_cam_board_commanded"] for p in poses],
+                                              dtype=float).reshape(-1, 6))
+        except (TypeError, ValueError):
+            raise DatasetError(f"{path}: field 'poses': T_cam_board_commanded: expected "
+                               "tx,ty,tz,rx,ry,rz") from None
+    extra = t.get("injected_extra")
+    if extra is not None and not isinstance(extra, dict):
+        raise DatasetError(f"{path}: field 'injected_extra': expected a mapping name -> value")
     return Truth(DHTable(true_dh), err, dict(t.get("noise") or {}), pid, qa,
-                 pose_from_vector(x))
+                 pose_from_vector(x), T_cmd,
+                 None if extra is None else {str(k): float(v) for k, v in extra.items()})
 
 
 # ----------------------------------------------------------------------------- writers
@@ -442,5 +461,11 @@ def write_truth(folder: Path | str, truth: Truth, extra: dict | None = None) -> 
         "poses": [{"pose_id": int(p), "q_actual": truth.q_actual_rad[k].tolist(),
                    "T_cam_board": x[k].tolist()} for k, p in enumerate(truth.pose_id)],
     }
+    if truth.T_cam_board_commanded is not None:
+        xc = pose_vector(truth.T_cam_board_commanded)
+        for k, entry in enumerate(data["poses"]):
+            entry["T_cam_board_commanded"] = xc[k].tolist()
+    if truth.injected_extra:
+        data["injected_extra"] = {str(k): float(v) for k, v in truth.injected_extra.items()}
     data.update(extra or {})
     write_yaml(Path(folder) / "truth.yaml", data)

@@ -1,9 +1,11 @@
-"""SVD identification of DH errors (DESIGN.md §3, Lu & Hayes Eqs. 7-15).
+"""SVD identification of the model's errors (docs/method.md; Lu & Hayes Eqs. 7-15).
 
-Gauss-Newton on ``J dz = e``: SVD of the analytic Jacobian, the Eq. 13 threshold
-``sigma_i / sigma_max < n eps`` (with a configurable floor), removal of the parameters that
-span the null space (the latest in the order ``b, 1..7, n`` of each dependent set), the
-pseudo-inverse step on the rest, until the step is below tolerance.
+Gauss-Newton on ``J dx = e``: SVD of the analytic Jacobian of a residual kind
+(`rmc.residuals`), the Eq. 13 threshold ``sigma_i / sigma_max < n eps`` (with a configurable
+floor), removal of the parameters that span the null space (the latest in the order of the
+parameter set — ``b, 1..7, n`` for the DH block, then further blocks — of each dependent set),
+the pseudo-inverse step on the rest, until the step is below tolerance. The parameters are
+named blocks (`rmc.parameters`): the DH table, and optionally a joint model.
 """
 
 from __future__ import annotations
@@ -12,10 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .dh import IS_ANGLE, N_PARAMS, PARAMETER_NAMES, DHTable, forward_kinematics
+from .dh import IS_ANGLE, DHTable
 from .exceptions import RankDeficiencyError, TooFewPosesError
-from .residuals import MODES, PAIRINGS, Mode, Pairs, error_rms, errors_and_jacobian, pose_errors
-from .uncertainty import pose_noise_covariance
+from .kinematics import board_pose
+from .metrics import error_rms
+from .parameters import JOINT_MODELS, Parameters, as_parameters, joint_block
+from .residuals import MODES, Mode, Observations, Pairs, PoseResidual, pose_errors, residual_kind
 
 EPS = np.finfo(float).eps
 #: Converged when the predicted decrease is below this fraction of the cost.
@@ -45,6 +49,9 @@ class IdentifyOptions:
         Generic random poses used to find the model's own (structural) rank.
     seed : int
         Seed of those generic poses.
+    joint_model : {'geometric', 'compliance', 'compliance_ratio'}
+        Parameters of the effective joint angle identified beside the DH table
+        (`rmc.parameters.joint_block`).
     """
 
     mode: Mode = "relative"
@@ -55,14 +62,26 @@ class IdentifyOptions:
     allow_rank_deficient: bool = False
     structural_poses: int = 60
     seed: int = 0
+    joint_model: str = "geometric"
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
-        if self.pairs not in PAIRINGS:
-            raise ValueError(f"pairs must be one of {PAIRINGS}, got {self.pairs!r}")
+        residual_kind(self.mode, self.pairs)  # the strings are checked here, once
+        joint_block(self.joint_model)
         if self.max_iterations < 1 or not self.step_tol > 0 or not 0 <= self.sv_floor < 1:
             raise ValueError("max_iterations >= 1, step_tol > 0 and 0 <= sv_floor < 1 required")
+
+    @property
+    def residual(self) -> PoseResidual:
+        """The residual kind of ``mode`` and ``pairs``."""
+        return residual_kind(self.mode, self.pairs)
+
+    def parameters(self, nominal: DHTable | Parameters) -> Parameters:
+        """The parameter set to identify: the nominal table and the joint model's block."""
+        params = as_parameters(nominal)
+        block = joint_block(self.joint_model)
+        if block is None or params.has("joint"):
+            return params
+        return Parameters.from_dh(params.dh, [(block, np.zeros(len(block)))])
 
 
 @dataclass(frozen=True)
@@ -72,19 +91,21 @@ class Identification:
     Attributes
     ----------
     nominal, calibrated : DHTable
-    error : array, shape (36,)
-        ``calibrated - nominal`` (m, rad); 0 for unidentified parameters.
-    std : array, shape (36,)
+        The DH block of the nominal and the calibrated model.
+    error : array, shape (n_params,)
+        ``calibrated - nominal`` in internal units (m, rad, ...); 0 for unidentified
+        parameters; in the order of ``parameters.names`` (the 36 DH parameters first).
+    std : array, shape (n_params,)
         Standard deviation of each identified error; NaN where unidentified. For absolute
         errors with equal position/orientation noise it is ``sqrt(diag(s^2 (J^T J)^-1))``;
         in general it accounts for the two noise levels and for the noise that relative
         pairs share (`rmc.uncertainty`).
-    identified : array of bool, shape (36,)
+    identified : array of bool, shape (n_params,)
     rank : int
         Rank of J after removing the unidentified columns.
     condition_number, condition_number_scaled : float
         kappa of the reduced J raw (m, rad columns) and with unit-norm columns.
-    singular_values : array, shape (36,)
+    singular_values : array, shape (n_params,)
         Of the full J at the start (raw), descending.
     iterations : int
     converged : bool
@@ -100,6 +121,10 @@ class Identification:
         ``|e|^2`` before each iteration and at the end.
     rms_before, rms_after : tuple of float
         Residual RMS (position mm, orientation deg) of the mode's own errors.
+    covariance : array, shape (n_params, n_params)
+        Of the identified errors (NaN rows/columns where unidentified).
+    nominal_parameters, calibrated_parameters : Parameters
+        The whole parameter sets (every block).
     """
 
     mode: str
@@ -124,10 +149,16 @@ class Identification:
     rms_before: tuple[float, float]
     rms_after: tuple[float, float]
     covariance: np.ndarray = field(repr=False, default=None)
+    nominal_parameters: Parameters | None = field(repr=False, default=None)
+    calibrated_parameters: Parameters | None = field(repr=False, default=None)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.nominal_parameters.names
 
     @property
     def unidentified(self) -> list[str]:
-        return [n for n, ok in zip(PARAMETER_NAMES, self.identified) if not ok]
+        return [n for n, ok in zip(self.names, self.identified) if not ok]
 
 
 def singular_threshold(n_cols: int, sv_floor: float) -> float:
@@ -140,7 +171,7 @@ def identifiable_columns(J: np.ndarray, sv_floor: float = 1e-10) -> tuple[np.nda
 
     Going from the last parameter to the first, a parameter is removed while removing it
     leaves the rank unchanged, so the kept columns are full rank and every dependent set
-    loses its latest member (DESIGN.md §2).
+    loses its latest member (docs/method.md, "Identifiability").
 
     Parameters
     ----------
@@ -185,25 +216,42 @@ def _rank(J: np.ndarray, tol: float) -> int:
 
 
 _STRUCTURAL_CACHE: dict[bytes, tuple[np.ndarray, int]] = {}
+#: Scale of the generic joint torques (N m) of the structural rank of a compliance model.
+_GENERIC_TAU_NM = 20.0
 
 
-def structural_identifiability(dh: DHTable, joint_limits_rad: np.ndarray, mode: Mode,
-                               pairs: Pairs, n_poses: int = 60, seed: int = 0,
-                               sv_floor: float = 1e-10) -> tuple[np.ndarray, int]:
+def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: np.ndarray,
+                               mode: Mode | PoseResidual, pairs: Pairs = "consecutive",
+                               n_poses: int = 60, seed: int = 0, sv_floor: float = 1e-10
+                               ) -> tuple[np.ndarray, int]:
     """What the model can identify at all: `identifiable_columns` at generic random poses.
+
+    Parameters
+    ----------
+    nominal : DHTable or Parameters
+    joint_limits_rad : array, shape (7, 2)
+    mode : str or residual kind
+        ``'relative'``/``'absolute'`` (with ``pairs``), or a residual kind.
 
     Returns
     -------
-    keep : array of bool, shape (36,)
+    keep : array of bool, shape (n_params,)
     rank : int
     """
+    params = as_parameters(nominal)
+    kind = residual_kind(mode, pairs) if isinstance(mode, str) else mode
     lo, hi = np.asarray(joint_limits_rad, dtype=float).T
-    key = b"".join([dh.values.tobytes(), lo.tobytes(), hi.tobytes(), mode.encode(),
-                    pairs.encode(), np.array([n_poses, seed, sv_floor]).tobytes()])
+    key = b"".join([params.values.tobytes(), "|".join(params.names).encode(), lo.tobytes(),
+                    hi.tobytes(), repr(kind).encode(),
+                    np.array([n_poses, seed, sv_floor]).tobytes()])
     if key not in _STRUCTURAL_CACHE:
         rng = np.random.default_rng(seed)
         q = rng.uniform(lo, hi, size=(n_poses, lo.size))
-        _, J = errors_and_jacobian(dh, q, forward_kinematics(dh, q), mode, pairs)
+        tau = None
+        if params.has("joint"):
+            tau = rng.normal(0.0, _GENERIC_TAU_NM, size=q.shape)
+        obs = Observations(q, board_pose(params, q, tau), tau)
+        _, J = kind.errors_and_jacobian(params, obs)
         if len(_STRUCTURAL_CACHE) > 64:
             _STRUCTURAL_CACHE.clear()
         _STRUCTURAL_CACHE[key] = identifiable_columns(J, sv_floor)
@@ -217,21 +265,24 @@ def _scaled_condition(J: np.ndarray) -> float:
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
-def min_poses(n_identifiable: int, mode: Mode, pairs: Pairs) -> int:
+def min_poses(n_identifiable: int, mode: Mode | PoseResidual, pairs: Pairs = "consecutive"
+              ) -> int:
     """Fewest poses whose 6 rows per pose (or pair) reach ``n_identifiable`` equations."""
-    n_blocks = -(-n_identifiable // 6)
-    return n_blocks + (1 if mode == "relative" else 0)
+    kind = residual_kind(mode, pairs) if isinstance(mode, str) else mode
+    return kind.min_poses(n_identifiable)
 
 
-def identify(nominal: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray,
+def identify(nominal: DHTable | Parameters, q_rad: np.ndarray, T_cam_board: np.ndarray,
              options: IdentifyOptions = IdentifyOptions(),
-             joint_limits_rad: np.ndarray | None = None) -> Identification:
-    """Identify the DH errors from joint angles and measured board poses.
+             joint_limits_rad: np.ndarray | None = None,
+             tau_Nm: np.ndarray | None = None) -> Identification:
+    """Identify the model's errors from joint angles and measured board poses.
 
     Parameters
     ----------
-    nominal : DHTable
-        The model in the controller; the iteration starts here.
+    nominal : DHTable or Parameters
+        The model in the controller; the iteration starts here. A DH table gets the joint
+        model's block of ``options`` (starting at zero).
     q_rad : array, shape (n_poses, 7)
         Reported joint angles.
     T_cam_board : array, shape (n_poses, 4, 4)
@@ -240,6 +291,8 @@ def identify(nominal: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray,
     joint_limits_rad : array, shape (7, 2), optional
         When given, the data's rank is compared with the model's structural rank, and a pose
         set that identifies less raises `RankDeficiencyError` naming the parameters.
+    tau_Nm : array, shape (n_poses, 7), optional
+        Joint torques at rest; required by a compliance joint model.
 
     Returns
     -------
@@ -256,34 +309,42 @@ def identify(nominal: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray,
     T_cam_board = np.asarray(T_cam_board, dtype=float)
     if q_rad.shape[0] != T_cam_board.shape[0]:
         raise ValueError("q_rad and T_cam_board must have the same number of poses")
-    mode, pairs = options.mode, options.pairs
+    params0 = options.parameters(nominal)
+    if params0.has("joint") and any(n.endswith(".compliance") for n in params0.names) \
+            and tau_Nm is None:
+        raise ValueError(f"identify.joint_model={options.joint_model} needs the joint torques "
+                         "at rest (poses.csv columns tau1..tau7); the dataset has none")
+    obs = Observations(q_rad, T_cam_board, tau_Nm)
+    kind = options.residual
+    names = params0.names
+    n_params = params0.size
 
     structural_keep = None
     if joint_limits_rad is not None:
         structural_keep, structural_rank = structural_identifiability(
-            nominal, joint_limits_rad, mode, pairs, options.structural_poses, options.seed,
-            options.sv_floor)
-        need = min_poses(structural_rank, mode, pairs)
-        if q_rad.shape[0] < need and not options.allow_rank_deficient:
+            params0, joint_limits_rad, kind, n_poses=options.structural_poses,
+            seed=options.seed, sv_floor=options.sv_floor)
+        need = kind.min_poses(structural_rank)
+        if len(obs) < need and not options.allow_rank_deficient:
             raise TooFewPosesError(
-                f"{q_rad.shape[0]} poses give {6 * max(q_rad.shape[0] - (mode == 'relative'), 0)}"
-                f" equations; the {structural_rank} identifiable parameters of {mode} mode need "
-                f"at least {need} poses")
+                f"{len(obs)} poses give {kind.rows_per_observation * kind.n_observations(len(obs))}"
+                f" equations; the {structural_rank} identifiable parameters of {kind.name} mode "
+                f"need at least {need} poses")
 
-    dh = nominal
-    e, J = errors_and_jacobian(dh, q_rad, T_cam_board, mode, pairs)
+    x = params0
+    e, J = kind.errors_and_jacobian(x, obs)
     m = e.size
     keep, rank = identifiable_columns(J, options.sv_floor)
     singular_values = np.linalg.svd(J, compute_uv=False)
     if structural_keep is not None and rank < structural_rank and not options.allow_rank_deficient:
-        affected = [n for n, s, k in zip(PARAMETER_NAMES, structural_keep, keep) if s and not k]
+        affected = [n for n, s, k in zip(names, structural_keep, keep) if s and not k]
         raise RankDeficiencyError(
-            f"rank deficient pose set: rank {rank} of the {structural_rank} that {mode} mode "
-            f"reaches with generic poses; not identifiable from these poses: "
+            f"rank deficient pose set: rank {rank} of the {structural_rank} that {kind.name} "
+            f"mode reaches with generic poses; not identifiable from these poses: "
             f"{', '.join(affected)}", rank, structural_rank, affected)
     if rank == 0:
         raise RankDeficiencyError("rank deficient pose set: the Jacobian is zero", 0,
-                                  N_PARAMS, list(PARAMETER_NAMES))
+                                  n_params, list(names))
 
     rms_before = error_rms(e)
     cost = float(e @ e)
@@ -295,7 +356,7 @@ def identify(nominal: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray,
         tol = singular_threshold(Jk.shape[1], options.sv_floor) * s[0]
         s_inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)  # Eqs. 11-13
         Ue = U.T @ e
-        step = np.zeros(N_PARAMS)
+        step = np.zeros(n_params)
         step[keep] = Vt.T @ (s_inv * Ue)
         # Gauss-Newton's predicted decrease |U^T e|^2 vanishes at the least-squares minimum;
         # near it, rounding keeps the step from reaching step_tol when J is ill-conditioned.
@@ -306,8 +367,8 @@ def identify(nominal: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray,
         # Backtracking keeps Gauss-Newton monotone from far starts (7.theta ~ 60 deg).
         t = 1.0
         for _ in range(20):
-            trial = dh + t * step
-            e_trial, J_trial = errors_and_jacobian(trial, q_rad, T_cam_board, mode, pairs)
+            trial = x + t * step
+            e_trial, J_trial = kind.errors_and_jacobian(trial, obs)
             cost_trial = float(e_trial @ e_trial)
             if cost_trial <= cost:
                 break
@@ -315,7 +376,7 @@ def identify(nominal: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray,
         if cost_trial > cost:
             stop_reason = "diverging"
             break
-        dh, e, J, cost = trial, e_trial, J_trial, cost_trial
+        x, e, J, cost = trial, e_trial, J_trial, cost_trial
         history.append(cost)
         if t * np.abs(step).max() < options.step_tol:
             stop_reason = "converged"
@@ -325,20 +386,22 @@ def identify(nominal: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray,
     s = np.linalg.svd(Jk, compute_uv=False)
     dof = m - rank
     sigma_hat2 = cost / dof if dof > 0 else float("nan")
-    cov_k, sigma_p, sigma_r = pose_noise_covariance(Jk, e, T_cam_board, mode, pairs)
-    cov = np.full((N_PARAMS, N_PARAMS), np.nan)
+    cov_k, sigma_p, sigma_r = kind.noise_covariance(Jk, e, obs)
+    cov = np.full((n_params, n_params), np.nan)
     cov[np.ix_(keep, keep)] = cov_k
-    std = np.full(N_PARAMS, np.nan)
+    std = np.full(n_params, np.nan)
     std[keep] = np.sqrt(np.diag(cov_k))
     return Identification(
-        mode=mode, pairs=pairs, nominal=nominal, calibrated=dh, error=dh - nominal, std=std,
-        identified=keep, rank=int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0])),
+        mode=kind.name, pairs=options.pairs, nominal=params0.dh, calibrated=x.dh,
+        error=x - params0, std=std, identified=keep,
+        rank=int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0])),
         condition_number=float(s[0] / s[-1]), condition_number_scaled=_scaled_condition(Jk),
         singular_values=singular_values, iterations=iterations,
         converged=stop_reason == "converged", stop_reason=stop_reason, n_rows=m,
         sigma_hat=float(np.sqrt(sigma_hat2)), sigma_position_m=sigma_p,
         sigma_orientation_rad=sigma_r, cost_history=np.array(history),
-        rms_before=rms_before, rms_after=error_rms(e), covariance=cov)
+        rms_before=rms_before, rms_after=error_rms(e), covariance=cov,
+        nominal_parameters=params0, calibrated_parameters=x)
 
 
 def validation_rms(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray, mode: Mode,
@@ -348,4 +411,5 @@ def validation_rms(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray, mode
 
 
 __all__ = ["IdentifyOptions", "Identification", "identify", "identifiable_columns",
-           "structural_identifiability", "validation_rms", "min_poses", "IS_ANGLE"]
+           "structural_identifiability", "validation_rms", "min_poses", "IS_ANGLE",
+           "JOINT_MODELS", "MODES"]

@@ -51,9 +51,9 @@ from .residuals import (
     PAIRINGS,
     Mode,
     Pairs,
+    board_twists,
     identification_jacobian,
     pair_indices,
-    world_twists,
 )
 from .visibility import facing_angle_rad, visible
 
@@ -241,7 +241,7 @@ class CandidatePool:
 
 
 #: Per-pose blocks ``[dp ; dphi]`` (n, 6, 36) of the board per unit parameter, world frame.
-world_blocks = world_twists
+world_blocks = board_twists
 
 
 def candidate_pool(dh: DHTable, q_rad: np.ndarray, mode: Mode = "relative",

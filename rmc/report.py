@@ -10,11 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibration import ErrorFigures, Validation
 from .dataset import atomic_write_text
 from .dh import COLS, IS_ANGLE, PARAMETER_NAMES, ROWS, DHTable, forward_kinematics
 from .identify import Identification, singular_threshold
-from .residuals import pair_indices
+from .metrics import ErrorFigures, Validation
+from .parameters import DISPLAY_UNITS
+from .pose_errors import Pairing
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,9 @@ class ReportInputs:
     T_cal_meas : array, shape (n, 4, 4)
         Identification poses and their measurements (for Figs. 7/8).
     injected : array, shape (36,), optional
-        Injected errors, m and rad.
+        Injected DH errors, m and rad.
+    injected_extra : dict of str -> float, optional
+        Injected values of parameters beyond the DH table (by name, internal units).
     truth : TruthComparison, optional
     measurement_accuracy : MeasurementAccuracy, optional
     rejections : list of (pose_id, reason)
@@ -81,6 +84,7 @@ class ReportInputs:
     rejections: list[tuple[int, str]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
     title: str = "rmc calibration report"
+    injected_extra: dict[str, float] | None = None
 
 
 _PNG = {"compress_level": 1}  # fast to write; the figures are small anyway
@@ -136,6 +140,26 @@ def table_ii(inp: ReportInputs) -> str:
     return "\n".join(lines)
 
 
+def further_parameters(inp: ReportInputs) -> str:
+    """The blocks beyond the DH table (a joint model, ...), as a markdown table; '' if none."""
+    ident = inp.identification
+    p = ident.nominal_parameters
+    if p is None or len(p.blocks) == 1:
+        return ""
+    n_dh = len(p.blocks[0])
+    lines = ["| parameter | unit | " + ("injected | " if inp.injected_extra is not None else "")
+             + "identified ± σ |", "|---|---|" + ("---|" if inp.injected_extra is not None
+                                                  else "") + "---|"]
+    for k in range(n_dh, p.size):
+        scale, unit = DISPLAY_UNITS[p.units[k]]
+        cell = "N.A." if not ident.identified[k] else \
+            f"{scale * ident.error[k]:+.4g} ± {scale * ident.std[k]:.3g}"
+        inj = "" if inp.injected_extra is None else \
+            f"{scale * inp.injected_extra.get(p.names[k], 0.0):+.4g} | "
+        lines.append(f"| {p.names[k]} | {unit} | {inj}{cell} |")
+    return "\n".join(lines)
+
+
 def _figures_row(label: str, f: ErrorFigures | None) -> str:
     if f is None:
         return f"| {label} | – | – | – | – |"
@@ -153,7 +177,7 @@ def figure_relative_positions(path: Path, nominal: DHTable, calibrated: DHTable,
     """
     from matplotlib.figure import Figure
 
-    ij = pair_indices(len(q_rad))
+    ij = Pairing("consecutive").pairs(len(q_rad))
     n = min(n_show, len(ij))
     meas = (T_meas[ij[:, 1], :3, 3] - T_meas[ij[:, 0], :3, 3]) * 1e3
     fig = Figure(figsize=(14, 4.6))
@@ -275,7 +299,8 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
         "## Identification", "",
         f"- mode **{ident.mode}** ({ident.pairs} pairs), {ident.n_rows} equations from "
         f"{val.n_calibration} poses",
-        f"- rank **{ident.rank}** of 36; κ(J) = {ident.condition_number:.2f} (m, rad columns), "
+        f"- rank **{ident.rank}** of {len(ident.names)}; κ(J) = "
+        f"{ident.condition_number:.2f} (m, rad columns), "
         f"{ident.condition_number_scaled:.2f} with unit-norm columns",
         f"- not identifiable: {', '.join(ident.unidentified) or 'none'}",
         f"- {ident.stop_reason} after {ident.iterations} iterations; residual RMS "
@@ -289,6 +314,7 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
         + ("; for a removed duplicate (n.theta, n.d) its injected error is added to its partner"
            " (7.theta, 7.d)." if inp.injected is not None else "."), "",
         table_ii(inp), "",
+        *([further_parameters(inp), ""] if further_parameters(inp) else []),
         "![parameters](fig_parameters.png)", "",
         "![singular values](fig_singular_values.png)", "",
         "## Accuracy before and after", "",

@@ -1,207 +1,250 @@
-"""Pose errors (DESIGN.md §2) and their analytic identification Jacobian.
+"""Residual kinds: one interface between what was measured and the identifier.
 
-Absolute (AMC), 6 rows per pose::
+A residual kind turns a parameter set (`rmc.parameters`) and the observations of the poses
+into stacked errors ``e`` (m,) and the identification Jacobian ``J`` (m, n_params) with
+``e(x + dx) = e(x) - J dx + O(dx^2)``; it also says how many rows one observation gives, how
+few poses it needs, and how its measurement noise propagates into the estimate
+(`rmc.uncertainty`). The solver (`rmc.identify`) knows nothing else about it, so a new kind
+(reprojection errors of the raw corners, say) is one new class here.
 
-    e_i = [ p_meas,i - p_model,i ;  log(R_model,i^T R_meas,i)^v ]
+Kinds:
 
-Relative (RMC, Lu & Hayes Eqs. 3-6), 6 rows per pair (i, j)::
+* `AbsolutePoses`: 6 rows per pose (`rmc.pose_errors.absolute_errors`);
+* `RelativePoses`: 6 rows per pair of a `Pairing` (the paper's Eqs. 3-6).
 
-    dp   = (p_j - p_i)_meas - (p_j - p_i)_model                 (world frame)
-    dphi = log( (R_i^T R_j)_model^T (R_i^T R_j)_meas )^v
-
-Rows are stacked pose (or pair) major, ``[dp (3), dphi (3)]`` each. The identification
-Jacobian ``J`` is the derivative of the *model* side: ``e(zeta + dz) = e(zeta) - J dz + O(dz^2)``,
-so a Gauss-Newton step solves ``J dz = e``. It is exact, including the SO(3) log's
-derivative, so it equals central differences of ``-e`` at any residual size.
+`residual_kind` parses the user's strings (``mode``, ``pairs``) once, at the edge.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from dataclasses import dataclass
+from typing import Literal, Protocol
 
 import numpy as np
 
-from .dh import ALPHA, N_PARAMS, N_ROWS, THETA, A, D, DHTable, chain_frames, forward_kinematics
-from .geometry import so3_left_jacobian_inv, so3_log
+from .dh import DHTable
+from .kinematics import board_motion, board_pose, board_twists
+from .metrics import error_rms
+from .parameters import Parameters, as_parameters
+from .pose_errors import (
+    PAIRINGS,
+    Pairing,
+    absolute_errors,
+    absolute_jacobian,
+    relative_errors,
+    relative_jacobian,
+)
 
 Mode = Literal["relative", "absolute"]
 Pairs = Literal["consecutive", "star"]
 MODES: tuple[str, ...] = ("relative", "absolute")
-PAIRINGS: tuple[str, ...] = ("consecutive", "star")
 
+
+@dataclass(frozen=True)
+class Observations:
+    """What was measured at the poses.
+
+    Attributes
+    ----------
+    q_rad : array, shape (n_poses, 7)
+        Joint angles the controller reported, in the order the robot visited the poses.
+    T_cam_board : array, shape (n_poses, 4, 4)
+        Measured board poses in the camera frame.
+    tau_Nm : array, shape (n_poses, 7), optional
+        Joint torques at rest (for a compliance joint model).
+    """
+
+    q_rad: np.ndarray
+    T_cam_board: np.ndarray
+    tau_Nm: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        q = np.asarray(self.q_rad, dtype=float)
+        T = np.asarray(self.T_cam_board, dtype=float)
+        if q.ndim != 2 or T.shape != (q.shape[0], 4, 4):
+            raise ValueError(f"q_rad (n, 7) and T_cam_board (n, 4, 4) must describe the same "
+                             f"poses, got {q.shape} and {T.shape}")
+        object.__setattr__(self, "q_rad", q)
+        object.__setattr__(self, "T_cam_board", T)
+        if self.tau_Nm is not None:
+            tau = np.asarray(self.tau_Nm, dtype=float)
+            if tau.shape != q.shape:
+                raise ValueError(f"tau_Nm must have the shape of q_rad {q.shape}, got {tau.shape}")
+            object.__setattr__(self, "tau_Nm", tau)
+
+    def __len__(self) -> int:
+        return int(self.q_rad.shape[0])
+
+    def subset(self, rows: np.ndarray) -> Observations:
+        return Observations(self.q_rad[rows], self.T_cam_board[rows],
+                            None if self.tau_Nm is None else self.tau_Nm[rows])
+
+
+class ResidualKind(Protocol):
+    """What the identifier needs of a kind of residual."""
+
+    #: 'relative', 'absolute', ...: written into calibration.yaml as ``mode``.
+    name: str
+    #: Rows one observation (pose or pair) contributes.
+    rows_per_observation: int
+
+    @property
+    def label(self) -> str:
+        """For people: ``'relative (consecutive pairs)'``."""
+
+    def n_observations(self, n_poses: int) -> int:
+        """Poses or pairs that ``n_poses`` poses give."""
+
+    def min_poses(self, n_identifiable: int) -> int:
+        """Fewest poses whose rows reach ``n_identifiable`` equations."""
+
+    def errors(self, params: Parameters, obs: Observations) -> np.ndarray:
+        """Stacked errors, shape (m,)."""
+
+    def errors_and_jacobian(self, params: Parameters, obs: Observations
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked errors (m,) and the identification Jacobian (m, n_params)."""
+
+    def noise_covariance(self, J: np.ndarray, e: np.ndarray, obs: Observations
+                         ) -> tuple[np.ndarray, float, float]:
+        """Covariance of the estimate ``J^+ e`` under the kind's noise model, and the noise
+        levels (position m, orientation rad) estimated from the residual."""
+
+
+@dataclass(frozen=True)
+class AbsolutePoses:
+    """Absolute pose errors, 6 rows per pose."""
+
+    name = "absolute"
+    rows_per_observation = 6
+    pairing = None
+
+    @property
+    def label(self) -> str:
+        return "absolute (one error per pose)"
+
+    @property
+    def pairs(self) -> str:
+        return "consecutive"  # not used; the record keeps the configured key
+
+    def n_observations(self, n_poses: int) -> int:
+        return n_poses
+
+    def min_poses(self, n_identifiable: int) -> int:
+        return -(-n_identifiable // 6)
+
+    def errors(self, params, obs: Observations) -> np.ndarray:
+        T = board_pose(params, obs.q_rad, obs.tau_Nm)
+        return absolute_errors(T, obs.T_cam_board).reshape(-1)
+
+    def errors_and_jacobian(self, params, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
+        m = board_motion(params, obs.q_rad, obs.tau_Nm)
+        e = absolute_errors(m.T_cam_board, obs.T_cam_board)
+        J = absolute_jacobian(m.T_cam_board, m.dp, m.dphi, e)
+        return e.reshape(-1), J.reshape(-1, J.shape[2])
+
+    def noise_covariance(self, J, e, obs):
+        from .uncertainty import pose_noise_covariance
+
+        return pose_noise_covariance(J, e, obs.T_cam_board, None)
+
+
+@dataclass(frozen=True)
+class RelativePoses:
+    """Relative pose errors, 6 rows per pair of ``pairing``."""
+
+    pairing: Pairing = Pairing()
+
+    name = "relative"
+    rows_per_observation = 6
+
+    @property
+    def label(self) -> str:
+        return f"relative ({self.pairing.label})"
+
+    @property
+    def pairs(self) -> str:
+        return self.pairing.kind
+
+    def n_observations(self, n_poses: int) -> int:
+        return len(self.pairing.pairs(n_poses))
+
+    def min_poses(self, n_identifiable: int) -> int:
+        return -(-n_identifiable // 6) + 1
+
+    def errors(self, params, obs: Observations) -> np.ndarray:
+        T = board_pose(params, obs.q_rad, obs.tau_Nm)
+        return relative_errors(T, obs.T_cam_board, self.pairing.pairs(len(obs))).reshape(-1)
+
+    def errors_and_jacobian(self, params, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
+        ij = self.pairing.pairs(len(obs))
+        m = board_motion(params, obs.q_rad, obs.tau_Nm)
+        e = relative_errors(m.T_cam_board, obs.T_cam_board, ij)
+        J = relative_jacobian(m.T_cam_board, m.dp, m.dphi, e, ij)
+        return e.reshape(-1), J.reshape(-1, J.shape[2])
+
+    def noise_covariance(self, J, e, obs):
+        from .uncertainty import pose_noise_covariance
+
+        return pose_noise_covariance(J, e, obs.T_cam_board, self.pairing.pairs(len(obs)))
+
+
+PoseResidual = AbsolutePoses | RelativePoses
+
+
+def residual_kind(mode: str, pairs: str = "consecutive") -> PoseResidual:
+    """The residual kind of the user's ``mode`` and ``pairs`` strings (parsed here only)."""
+    if mode == "absolute":
+        Pairing(pairs)  # the key is still checked
+        return AbsolutePoses()
+    if mode == "relative":
+        return RelativePoses(Pairing(pairs))
+    raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+
+
+# ------------------------------------------------------------------ convenience (string API)
+# For scripts and tests: the same computations with the user's strings.
 
 def pair_indices(n_poses: int, pairs: Pairs = "consecutive", reference: int = 0) -> np.ndarray:
-    """Index pairs (i, j) of the relative measurements.
-
-    ``consecutive``: (0,1), (1,2), ... as in the paper; ``star``: (reference, j) for every
-    other j.
-
-    Returns
-    -------
-    ij : array of int, shape (n_pairs, 2)
-    """
-    if pairs == "consecutive":
-        i = np.arange(n_poses - 1)
-        return np.stack([i, i + 1], axis=1)
-    if pairs == "star":
-        j = np.delete(np.arange(n_poses), reference)
-        return np.stack([np.full_like(j, reference), j], axis=1)
-    raise ValueError(f"pairs must be one of {PAIRINGS}, got {pairs!r}")
+    """Index pairs (i, j) of the relative measurements, shape (n_pairs, 2)."""
+    return Pairing(pairs, reference).pairs(n_poses)
 
 
-def _errors_from_poses(T_model: np.ndarray, T_meas: np.ndarray, mode: Mode,
-                       ij: np.ndarray | None) -> np.ndarray:
-    if mode == "absolute":
-        dp = T_meas[:, :3, 3] - T_model[:, :3, 3]
-        R_err = np.swapaxes(T_model[:, :3, :3], 1, 2) @ T_meas[:, :3, :3]
-        return np.concatenate([dp, so3_log(R_err)], axis=1)
-    if mode != "relative":
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    i, j = ij[:, 0], ij[:, 1]
-    dp = (T_meas[j, :3, 3] - T_meas[i, :3, 3]) - (T_model[j, :3, 3] - T_model[i, :3, 3])
-    Q_model = np.swapaxes(T_model[i, :3, :3], 1, 2) @ T_model[j, :3, :3]
-    Q_meas = np.swapaxes(T_meas[i, :3, :3], 1, 2) @ T_meas[j, :3, :3]
-    return np.concatenate([dp, so3_log(np.swapaxes(Q_model, 1, 2) @ Q_meas)], axis=1)
-
-
-def pose_errors(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray, mode: Mode = "relative",
-                pairs: Pairs = "consecutive") -> np.ndarray:
+def pose_errors(dh: DHTable | Parameters, q_rad: np.ndarray, T_cam_board: np.ndarray,
+                mode: Mode = "relative", pairs: Pairs = "consecutive") -> np.ndarray:
     """Absolute or relative pose errors of a model against measured board poses.
-
-    Parameters
-    ----------
-    dh : DHTable
-    q_rad : array, shape (n_poses, 7)
-        Joint angles the controller reports.
-    T_cam_board : array, shape (n_poses, 4, 4)
-        Measured board poses in the camera (world) frame.
-    mode : {'relative', 'absolute'}
-    pairs : {'consecutive', 'star'}
-        Pairing of the relative mode.
 
     Returns
     -------
     e : array, shape (n_poses or n_pairs, 6)
         ``[dp (m), dphi (rad)]`` per pose or pair.
     """
-    ij = pair_indices(len(q_rad), pairs) if mode == "relative" else None
-    return _errors_from_poses(forward_kinematics(dh, q_rad), T_cam_board, mode, ij)
+    kind = residual_kind(mode, pairs)
+    return kind.errors(as_parameters(dh), Observations(q_rad, T_cam_board)).reshape(-1, 6)
 
 
-def _parameter_twists(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World-frame motion of the board per unit change of each parameter.
-
-    Parameters
-    ----------
-    F : array, shape (n_poses, 10, 4, 4)
-        `chain_frames` output.
-
-    Returns
-    -------
-    dp : array, shape (n_poses, 36, 3)
-        Velocity of the board origin, m per unit parameter.
-    dphi : array, shape (n_poses, 36, 3)
-        Angular velocity, rad per unit parameter.
-    """
-    n = F.shape[0]
-    p_end = F[:, N_ROWS, :3, 3][:, None, :]
-    z, o = F[:, :N_ROWS, :3, 2], F[:, :N_ROWS, :3, 3]       # before each row (theta, d act)
-    x, o1 = F[:, 1:, :3, 0], F[:, 1:, :3, 3]                # after each row (a, alpha act)
-    dp = np.zeros((n, N_ROWS, 4, 3))
-    dphi = np.zeros((n, N_ROWS, 4, 3))
-    dphi[:, :, THETA] = z
-    dp[:, :, THETA] = np.cross(z, p_end - o)
-    dp[:, :, D] = z
-    dp[:, :, A] = x
-    dphi[:, :, ALPHA] = x
-    dp[:, :, ALPHA] = np.cross(x, p_end - o1)
-    return dp.reshape(n, N_PARAMS, 3), dphi.reshape(n, N_PARAMS, 3)
-
-
-def world_twists(dh: DHTable, q_rad: np.ndarray) -> np.ndarray:
-    """``[dp ; dphi]`` of the board per unit of each parameter, in the world frame.
-
-    Parameters
-    ----------
-    dh : DHTable
-    q_rad : array, shape (n_poses, 7)
-
-    Returns
-    -------
-    A : array, shape (n_poses, 6, 36)
-        Board-origin velocity (m) and angular velocity (rad) per unit parameter (m or rad).
-    """
-    dp, dphi = _parameter_twists(chain_frames(dh, q_rad))
-    return np.swapaxes(np.concatenate([dp, dphi], axis=2), 1, 2)
-
-
-def errors_and_jacobian(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray,
+def errors_and_jacobian(dh: DHTable | Parameters, q_rad: np.ndarray, T_cam_board: np.ndarray,
                         mode: Mode = "relative", pairs: Pairs = "consecutive"
                         ) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked pose errors and the analytic identification Jacobian, in one pass.
-
-    Parameters
-    ----------
-    dh, q_rad, T_cam_board, mode, pairs
-        As in `pose_errors`.
-
-    Returns
-    -------
-    e : array, shape (m,)
-        Stacked errors, ``m = 6 n_poses`` (absolute) or ``6 n_pairs`` (relative).
-    J : array, shape (m, 36)
-        ``e(zeta + dz) = e - J dz + O(dz^2)``; columns in `PARAMETER_NAMES` order.
-    """
-    F = chain_frames(dh, q_rad)
-    T_model = F[:, N_ROWS]
-    R_model = T_model[:, :3, :3]
-    dp, dphi = _parameter_twists(F)
-    if mode == "absolute":
-        e = _errors_from_poses(T_model, T_cam_board, mode, None)
-        Jp = dp
-        # dphi_e = -Jl^-1(e) R^T dphi_w
-        Jr = np.einsum("nij,nkj,npk->npi", so3_left_jacobian_inv(e[:, 3:]), R_model, dphi)
-    elif mode == "relative":
-        ij = pair_indices(len(q_rad), pairs)
-        i, j = ij[:, 0], ij[:, 1]
-        e = _errors_from_poses(T_model, T_cam_board, mode, ij)
-        Jp = dp[j] - dp[i]
-        # dphi_e = -Jl^-1(e) R_j^T (dphi_j - dphi_i)
-        Jr = np.einsum("nij,nkj,npk->npi", so3_left_jacobian_inv(e[:, 3:]), R_model[j],
-                       dphi[j] - dphi[i])
-    else:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    J = np.concatenate([Jp, Jr], axis=2)  # (n, 36, 6)
-    return e.reshape(-1), np.swapaxes(J, 1, 2).reshape(-1, N_PARAMS)
+    """Stacked pose errors (m,) and the analytic identification Jacobian (m, n_params)."""
+    return residual_kind(mode, pairs).errors_and_jacobian(as_parameters(dh),
+                                                          Observations(q_rad, T_cam_board))
 
 
-def identification_jacobian(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray | None = None,
-                            mode: Mode = "relative", pairs: Pairs = "consecutive") -> np.ndarray:
-    """The identification Jacobian alone, shape (m, 36).
+def identification_jacobian(dh: DHTable | Parameters, q_rad: np.ndarray,
+                            T_cam_board: np.ndarray | None = None, mode: Mode = "relative",
+                            pairs: Pairs = "consecutive") -> np.ndarray:
+    """The identification Jacobian alone, shape (m, n_params).
 
     Without measurements it is taken at zero residual (the measurements equal the model),
     which is what pose planning needs.
     """
     if T_cam_board is None:
-        T_cam_board = forward_kinematics(dh, q_rad)
+        T_cam_board = board_pose(dh, q_rad)
     return errors_and_jacobian(dh, q_rad, T_cam_board, mode, pairs)[1]
 
 
-def error_rms(e: np.ndarray) -> tuple[float, float]:
-    """RMS of the position error norm [mm] and of the orientation error angle [deg].
-
-    Parameters
-    ----------
-    e : array, shape (k, 6) or (6k,)
-
-    Returns
-    -------
-    position_mm, orientation_deg : float
-        ``sqrt(mean |dp|^2)`` and ``sqrt(mean |dphi|^2)``.
-    """
-    e = np.asarray(e).reshape(-1, 6)
-    if e.shape[0] == 0:
-        return float("nan"), float("nan")
-    pos = np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1))) * 1e3
-    ang = np.rad2deg(np.sqrt(np.mean(np.sum(e[:, 3:] ** 2, axis=1))))
-    return float(pos), float(ang)
+__all__ = ["Observations", "ResidualKind", "AbsolutePoses", "RelativePoses", "PoseResidual",
+           "residual_kind", "Pairing", "PAIRINGS", "MODES", "Mode", "Pairs", "pair_indices",
+           "pose_errors", "errors_and_jacobian", "identification_jacobian", "board_twists",
+           "error_rms"]

@@ -18,7 +18,7 @@ from .dh import N_JOINTS
 from .exceptions import ConfigError
 from .geometry import invert, look_at
 from .identify import IdentifyOptions
-from .residuals import MODES, PAIRINGS
+from .residuals import MODES, PAIRINGS  # noqa: F401  (choices of the keys)
 from .robot import RobotSpec, robot_from_config
 from .targets import Target, target_from_mapping
 

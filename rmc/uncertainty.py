@@ -1,11 +1,11 @@
 """Standard deviations of identified errors that account for how the errors are formed.
 
-The textbook ``s^2 (J^T J)^-1`` (DESIGN.md §3) assumes independent, equal-variance rows. Pose
-errors are neither: position rows are in m and orientation rows in rad with different noise,
-and a relative error ``x_j - x_i`` shares the noise of pose i with its neighbours (consecutive
-pairs) or with every pair (star). We model the measurement noise as independent per pose,
-``n_i = [n_p (3), n_r (3)]`` with ``Cov = diag(s_p^2 I, s_r^2 I)``, so that ``e = D n`` with a
-sparse ``D``:
+The textbook ``s^2 (J^T J)^-1`` (docs/method.md, "Uncertainty") assumes independent,
+equal-variance rows. Pose errors are neither: position rows are in m and orientation rows in
+rad with different noise, and a relative error ``x_j - x_i`` shares the noise of pose i with
+its neighbours (consecutive pairs) or with every pair (star). We model the measurement noise
+as independent per pose, ``n_i = [n_p (3), n_r (3)]`` with ``Cov = diag(s_p^2 I, s_r^2 I)``,
+so that ``e = D n`` with a sparse ``D``:
 
 * absolute: ``D = I``;
 * relative pair (i, j): position ``n_p,j - n_p,i``, orientation ``n_r,j - Q^T n_r,i`` with
@@ -20,8 +20,6 @@ For absolute mode this reduces to the usual formula, per row type.
 from __future__ import annotations
 
 import numpy as np
-
-from .residuals import pair_indices
 
 
 def _apply_Dt(M: np.ndarray, n_poses: int, ij: np.ndarray | None, Q: np.ndarray | None
@@ -42,8 +40,8 @@ def _apply_Dt(M: np.ndarray, n_poses: int, ij: np.ndarray | None, Q: np.ndarray 
     return out_p, out_r
 
 
-def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray, mode: str,
-                          pairs: str) -> tuple[np.ndarray, float, float]:
+def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
+                          ij: np.ndarray | None) -> tuple[np.ndarray, float, float]:
     """Covariance of the least-squares estimate ``J^+ e`` under per-pose measurement noise.
 
     Parameters
@@ -54,7 +52,8 @@ def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
         Errors at the solution.
     T_cam_board : array, shape (n_poses, 4, 4)
         Measured board poses (for the pair rotations Q).
-    mode, pairs : str
+    ij : array of int, shape (n_pairs, 2), or None
+        The pairs of relative errors; None for absolute errors (one per pose).
 
     Returns
     -------
@@ -67,12 +66,10 @@ def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
     m, r = J.shape
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     pinv = (Vt.T / s) @ U.T                                   # (r, m)
-    if mode == "relative":
-        ij = pair_indices(n_poses, pairs)
+    Q = None
+    if ij is not None:
         R = T_cam_board[:, :3, :3]
         Q = np.swapaxes(R[ij[:, 0]], 1, 2) @ R[ij[:, 1]]
-    else:
-        ij, Q = None, None
     pos_rows = np.zeros(m, dtype=bool)
     pos_rows.reshape(-1, 6)[:, :3] = True
     # |P_y D_x|_F^2: D's own blocks (each I or a rotation contributes 3 per block)

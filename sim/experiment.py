@@ -1,10 +1,11 @@
-"""The main job: simulate -> measure -> identify -> validate -> report, in one run folder.
+"""The main job's acquisition: simulate -> render -> measure (or restore from the cache), then
+the one pipeline of `rmc.pipeline` (identify -> validate -> report -> export), in one run folder.
 
 `run_experiment` takes typed settings (the Hydra app unpacks its config into them) and
 writes::
 
     dataset/            as rmc-simulate writes it, plus measurements.csv
-    calibration.yaml    DESIGN.md §4
+    calibration.yaml    the README's "Outputs"
     metrics.json        the figures a sweep aggregates
     report.md/.html     with fig_*.png
     calibrated/         dh.yaml, robot.urdf, wam.xml (+ board.png): the calibrated robot
@@ -22,7 +23,6 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from rmc.calibration import error_figures, validate, write_calibration
 from rmc.camera import BoardSpec, CameraIntrinsics
 from rmc.dataset import (
     Measurements,
@@ -33,13 +33,12 @@ from rmc.dataset import (
     write_measurements,
     write_yaml,
 )
-from rmc.dh import PARAMETER_NAMES, DHTable, forward_kinematics
+from rmc.dh import DHTable, forward_kinematics
 from rmc.exceptions import TooFewPosesError
-from rmc.export import write_dh_yaml, write_urdf
-from rmc.geometry import invert, so3_log
-from rmc.identify import IdentifyOptions, identify, min_poses, structural_identifiability
+from rmc.geometry import invert
+from rmc.identify import IdentifyOptions, min_poses, structural_identifiability
 from rmc.measure_dataset import measure_dataset
-from rmc.report import MeasurementAccuracy, ReportInputs, TruthComparison, write_report
+from rmc.pipeline import PipelineInputs, TruthInputs, run_pipeline
 from rmc.robot import RobotSpec, nominal_table
 
 from .cache import ViewCache, fingerprint
@@ -236,6 +235,12 @@ def poses_needed(s: ExperimentSettings) -> tuple[int, int]:
     return rank, min_poses(rank, s.identify.mode, s.identify.pairs)
 
 
+def truth_inputs(acq: Acquired) -> TruthInputs:
+    """The simulation's truth for the pipeline: the true robot at the commanded joints."""
+    return TruthInputs(acq.true_dh, acq.injected_errors, acq.pose_id, acq.T_cam_board_true,
+                       forward_kinematics(acq.true_dh, acq.q_commanded_rad))
+
+
 def run_experiment(s: ExperimentSettings, out_dir: Path | str,
                    cache: ViewCache | None = None) -> ExperimentResult:
     """Run the whole pipeline into ``out_dir`` (see the module docstring)."""
@@ -258,87 +263,14 @@ def run_experiment(s: ExperimentSettings, out_dir: Path | str,
         atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
         return ExperimentResult(out, metrics, True)
     acq, hit = acquire(s, out / "dataset", timings, cache)
-    meas, rejections, ids, is_val = acq.measurements, acq.rejections, acq.pose_id, \
-        acq.is_validation
-    measured = {int(p): k for k, p in enumerate(meas.pose_id)}
-    sel_cal = [int(i) for i in ids[~is_val] if int(i) in measured]
-    sel_val = [int(i) for i in ids[is_val] if int(i) in measured]
-    row = {int(p): k for k, p in enumerate(ids)}
-    q_cal = acq.q_commanded_rad[[row[i] for i in sel_cal]]
-    q_val = acq.q_commanded_rad[[row[i] for i in sel_val]]
-    T_cal = meas.T_cam_board[[measured[i] for i in sel_cal]]
-    T_val = meas.T_cam_board[[measured[i] for i in sel_val]]
-    if len(sel_cal) < need:
-        raise TooFewPosesError(
-            f"{len(sel_cal)} of {s.n_calibration} calibration views remain after measurement "
-            f"({len(rejections)} rejected); {s.identify.mode} identification needs at "
-            f"least {need}")
-
-    t = time.perf_counter()
-    ident = identify(acq.nominal_dh, q_cal, T_cal, s.identify, s.robot.joint_limits_rad)
-    val = validate(acq.nominal_dh, ident.calibrated, q_cal, T_cal, q_val, T_val,
-                   s.identify.pairs)
-    timings["identify + validate"] = time.perf_counter() - t
-
-    # Only a simulation can tell: each model against the true robot at the commanded joints,
-    # and the true model's own error against the measurements (the noise floor).
-    truth_cmp = None
-    if len(sel_val) >= 2:
-        T_true_cmd = forward_kinematics(acq.true_dh, q_val)
-        truth_cmp = TruthComparison(
-            error_figures(acq.nominal_dh, q_val, T_true_cmd, s.identify.pairs),
-            error_figures(ident.calibrated, q_val, T_true_cmd, s.identify.pairs),
-            error_figures(acq.true_dh, q_val, T_val, s.identify.pairs))
-    T_true = acq.T_cam_board_true[[row[int(p)] for p in meas.pose_id]]
-    acc = MeasurementAccuracy(
-        np.linalg.norm(meas.T_cam_board[:, :3, 3] - T_true[:, :3, 3], axis=1) * 1e3,
-        np.rad2deg(np.linalg.norm(so3_log(np.swapaxes(T_true[:, :3, :3], 1, 2)
-                                          @ meas.T_cam_board[:, :3, :3]), axis=1)))
-
-    t = time.perf_counter()
-    extra = {"dataset": "dataset", "rejected_views": [{"pose_id": p, "reason": r}
-                                                      for p, r in rejections],
-             "calibration_pose_ids": sel_cal, "validation_pose_ids": sel_val,
-             "injected_errors": {n: float(v) for n, v in zip(PARAMETER_NAMES,
-                                                              acq.injected_errors)}}
-    if truth_cmp is not None:
-        extra["validation_against_truth"] = truth_cmp.as_dict()
-    extra["measurement_accuracy"] = acc.as_dict()
-    write_calibration(out / "calibration.yaml", ident, val, extra)
-    timings["write calibration.yaml"] = time.perf_counter() - t
-    t = time.perf_counter()
-    write_report(out, ReportInputs(ident, val, q_cal, T_cal, injected=acq.injected_errors,
-                                   truth=truth_cmp, measurement_accuracy=acc,
-                                   rejections=rejections, timings_s=timings, title=s.title),
-                 s.identify.sv_floor)
-    timings["report (markdown, html, figures)"] = time.perf_counter() - t
-    t = time.perf_counter()
-    cal_dir = out / "calibrated"
-    write_dh_yaml(cal_dir / "dh.yaml", ident.calibrated, s.robot.joint_limits_rad,
-                  {"mode": ident.mode, "source": "rmc-calibrate"})
-    write_urdf(cal_dir / "robot.urdf", ident.calibrated, s.robot.joint_limits_rad,
-               f"{s.robot.name}_calibrated")
-    for name, content in asset_files(ident.calibrated, s.robot, s.camera, s.board,
-                                     s.plate).items():
-        (cal_dir / name).write_bytes(content)
-    timings["export calibrated robot"] = time.perf_counter() - t
-    timings["total"] = time.perf_counter() - t0
-
-    metrics = {
-        "mode": ident.mode, "pairs": ident.pairs, "seed": s.seed, "rank": ident.rank,
-        "condition_number": ident.condition_number,
-        "condition_number_scaled": ident.condition_number_scaled,
-        "converged": ident.converged, "iterations": ident.iterations,
-        "n_calibration": len(sel_cal), "n_validation": len(sel_val),
-        "n_rejected": len(rejections),
-        "validation": val.as_dict(),
-        "validation_against_truth": None if truth_cmp is None else truth_cmp.as_dict(),
-        "measurement_accuracy": acc.as_dict(),
-        "timings_s": timings,
-        "views_from_cache": hit,
-        "results_from_cache": False,
-    }
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    ds = read_dataset(out / "dataset", require_measurements=True)
+    timings["before identification"] = time.perf_counter() - t0 - sum(timings.values())
+    res = run_pipeline(PipelineInputs(
+        ds, s.identify, 0, acq.rejections, truth_inputs(acq), title=s.title,
+        source="rmc-calibrate", dataset_label="dataset", timings_s=timings,
+        exporter=lambda dh: asset_files(dh, s.robot, s.camera, s.board, s.plate),
+        robot_name=s.robot.name,
+        metrics_extra={"views_from_cache": hit, "results_from_cache": False}), out)
     if cache is not None:
         cache.store("results", job_key, out, ignore=("dataset", "*.log", ".hydra"))
-    return ExperimentResult(out, metrics, hit)
+    return ExperimentResult(out, res.metrics, hit)

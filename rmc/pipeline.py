@@ -1,0 +1,296 @@
+"""One pipeline from measured poses to a calibrated robot: hold-out, identification,
+validation, the calibration record, the report, the exports and the metrics.
+
+`rmc-identify` (any dataset folder) and `rmc-calibrate` (a simulated run) both end here, so a
+dataset gives the same calibration whichever command read it. Acquisition (rendering,
+measuring, caching) happens before and elsewhere (`rmc.measure`, `sim.experiment`).
+
+Hold-out rule (the same for every command): a pose is held out for validation when its
+``pose_id`` is listed in dataset.yaml's ``validation_pose_ids`` (`rmc-calibrate` writes the
+list) or when it is every ``holdout_every``-th pose of poses.csv (1-based: with k = 3 the
+3rd, 6th, ...; 0 holds none out by this rule). Poses without a measurement (rejected views)
+take part in neither set and are listed.
+
+Outputs in ``out_dir``::
+
+    calibration.yaml    the identification, validation, rejected views, ... (README, "Outputs")
+    report.md/.html     with fig_*.png
+    calibrated/         dh.yaml, robot.urdf (+ whatever the caller's exporter adds)
+    metrics.json        the figures a sweep aggregates, written last
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .calibration import write_calibration
+from .dataset import Dataset, atomic_write_bytes, atomic_write_text, read_truth
+from .dh import PARAMETER_NAMES, DHTable, forward_kinematics
+from .exceptions import DatasetError, TooFewPosesError
+from .export import write_dh_yaml, write_urdf
+from .geometry import so3_log
+from .identify import Identification, IdentifyOptions, identify
+from .metrics import Validation, error_figures, validate
+from .pose_errors import Pairing
+from .report import MeasurementAccuracy, ReportInputs, TruthComparison, write_report
+
+
+@dataclass(frozen=True)
+class TruthInputs:
+    """What only a simulation knows (truth.yaml).
+
+    Attributes
+    ----------
+    true_dh : DHTable
+    injected_errors : array, shape (36,)
+        ``true - nominal``, m and rad.
+    pose_id : array of int, shape (n,)
+    T_cam_board_true : array, shape (n, 4, 4)
+        The true board pose of each view (where the robot really stood).
+    T_cam_board_commanded : array, shape (n, 4, 4)
+        The true robot at the *commanded* joints, without joint noise: what a calibrated
+        model should predict.
+    injected_extra : dict of str -> float
+        Injected values of parameters beyond the DH table (a joint model), by name.
+    """
+
+    true_dh: DHTable
+    injected_errors: np.ndarray
+    pose_id: np.ndarray
+    T_cam_board_true: np.ndarray
+    T_cam_board_commanded: np.ndarray
+    injected_extra: dict[str, float] = field(default_factory=dict)
+
+    def rows(self, pose_id: np.ndarray) -> np.ndarray:
+        """Rows of the given pose ids."""
+        row = {int(p): k for k, p in enumerate(self.pose_id)}
+        return np.array([row[int(p)] for p in pose_id], dtype=np.int64)
+
+
+def truth_from_dataset(ds: Dataset) -> TruthInputs | None:
+    """The truth of a simulated dataset folder (None without truth.yaml)."""
+    if not (ds.root / "truth.yaml").is_file():
+        return None
+    t = read_truth(ds.root)
+    row = {int(p): k for k, p in enumerate(ds.poses.pose_id)}
+    if any(int(p) not in row for p in t.pose_id):
+        raise DatasetError(f"{ds.root / 'truth.yaml'}: field 'poses': a pose_id that poses.csv "
+                           "does not have")
+    q_cmd = ds.poses.q_rad[[row[int(p)] for p in t.pose_id]]
+    T_cmd = t.T_cam_board_commanded if t.T_cam_board_commanded is not None else \
+        forward_kinematics(t.true_dh, q_cmd)
+    return TruthInputs(t.true_dh, t.errors, t.pose_id, t.T_cam_board, T_cmd,
+                       dict(t.injected_extra or {}))
+
+
+@dataclass(frozen=True)
+class PipelineInputs:
+    """A measured dataset and what to do with it.
+
+    Attributes
+    ----------
+    dataset : Dataset
+        With measurements (`rmc.measure` makes them from the images).
+    options : IdentifyOptions
+    holdout_every : int
+        See the module docstring.
+    rejections : list of (pose_id, reason)
+        Views the measurement rejected.
+    truth : TruthInputs, optional
+    title : str
+    source : str
+        The command (``rmc-identify``, ``rmc-calibrate``), for the exports.
+    dataset_label : str
+        How calibration.yaml names the dataset (a path, or ``dataset`` inside the run folder).
+    record : dict
+        Further entries of calibration.yaml and metrics.json from the acquisition (estimated
+        intrinsics, the board phase vote, ...), plain values.
+    timings_s : dict of str -> float
+        Stages before the pipeline; the pipeline adds its own.
+    exporter : callable, optional
+        ``exporter(calibrated: DHTable) -> {file name: bytes}`` for further files in
+        ``calibrated/`` (the simulator's MJCF).
+    robot_name : str
+    metrics_extra : dict
+        Entries of metrics.json alone (about the run, not the calibration).
+    """
+
+    dataset: Dataset
+    options: IdentifyOptions
+    holdout_every: int = 0
+    rejections: list[tuple[int, str]] = field(default_factory=list)
+    truth: TruthInputs | None = None
+    title: str = "rmc calibration report"
+    source: str = "rmc"
+    dataset_label: str = ""
+    record: dict = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
+    exporter: Callable[[DHTable], dict[str, bytes]] | None = None
+    robot_name: str = "robot"
+    metrics_extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PipelineResult:
+    """What the pipeline computed (and wrote).
+
+    Attributes
+    ----------
+    identification : Identification
+    validation : Validation
+        Against the measurements.
+    truth : TruthComparison or None
+    measurement_accuracy : MeasurementAccuracy or None
+    calibration_ids, validation_ids : array of int
+    unmeasured : list of int
+    metrics : dict
+        What metrics.json holds.
+    """
+
+    identification: Identification
+    validation: Validation
+    truth: TruthComparison | None
+    measurement_accuracy: MeasurementAccuracy | None
+    calibration_ids: np.ndarray
+    validation_ids: np.ndarray
+    unmeasured: list[int]
+    metrics: dict
+
+
+def holdout_mask(pose_id: np.ndarray, every: int, listed: list | None = None) -> np.ndarray:
+    """Boolean mask of held-out poses: those listed in dataset.yaml's ``validation_pose_ids``
+    and every k-th pose (k = ``every``; none when k <= 0)."""
+    mask = np.zeros(len(pose_id), dtype=bool)
+    if every > 0:
+        mask[every - 1::every] = True
+    if listed:
+        mask |= np.isin(pose_id, np.asarray(listed, dtype=np.int64))
+    return mask
+
+
+def _listed_validation(ds: Dataset) -> list | None:
+    listed = (ds.meta or {}).get("validation_pose_ids")
+    if listed is not None and not isinstance(listed, list):
+        raise DatasetError(f"{ds.root / 'dataset.yaml'}: field 'validation_pose_ids': expected "
+                           "a list of pose ids")
+    return listed
+
+
+def measurement_accuracy(T_meas: np.ndarray, T_true: np.ndarray) -> MeasurementAccuracy:
+    """Measured against true board poses, per view (mm, deg)."""
+    return MeasurementAccuracy(
+        np.linalg.norm(T_meas[:, :3, 3] - T_true[:, :3, 3], axis=1) * 1e3,
+        np.rad2deg(np.linalg.norm(so3_log(np.swapaxes(T_true[:, :3, :3], 1, 2)
+                                          @ T_meas[:, :3, :3]), axis=1)))
+
+
+def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
+    """Hold out, identify, validate, record, report and export into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ds, options = inp.dataset, inp.options
+    timings = dict(inp.timings_s)
+    t0 = time.perf_counter()
+    pose_id, q, T = ds.paired()
+    held = holdout_mask(pose_id, inp.holdout_every, _listed_validation(ds))
+    n_unmeasured = len(ds.poses) - len(pose_id)
+    cal, val = ~held, held
+    try:
+        ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad)
+    except TooFewPosesError as exc:
+        raise TooFewPosesError(
+            f"{ds.root}: {int(cal.sum())} valid calibration poses remain ({n_unmeasured} of "
+            f"{len(ds.poses)} views without a measurement, {int(held.sum())} held out): "
+            f"{exc}") from None
+    pairing = Pairing(options.pairs)  # relative figures use the run's pairing in any mode
+    validation = validate(ds.nominal_dh, ident.calibrated, q[cal], T[cal], q[val], T[val],
+                          pairing)
+    timings["identify + validate"] = time.perf_counter() - t0
+
+    truth_cmp = accuracy = None
+    if inp.truth is not None:
+        tr = inp.truth
+        if int(val.sum()) >= 2:
+            # Only a simulation can tell: each model against the true robot at the commanded
+            # joints, and the true model's own error against the measurements (noise floor).
+            T_cmd = tr.T_cam_board_commanded[tr.rows(pose_id[val])]
+            truth_cmp = TruthComparison(
+                error_figures(ds.nominal_dh, q[val], T_cmd, pairing),
+                error_figures(ident.calibrated, q[val], T_cmd, pairing),
+                error_figures(tr.true_dh, q[val], T[val], pairing))
+        m = ds.measurements
+        accuracy = measurement_accuracy(m.T_cam_board, tr.T_cam_board_true[tr.rows(m.pose_id)])
+
+    t = time.perf_counter()
+    unmeasured = ds.unmeasured()
+    rejected = [{"pose_id": int(p), "reason": r} for p, r in inp.rejections]
+    extra = {"dataset": inp.dataset_label or str(ds.root), "unmeasured_poses": unmeasured,
+             "rejected_views": rejected,
+             "calibration_pose_ids": [int(p) for p in pose_id[cal]],
+             "validation_pose_ids": [int(p) for p in pose_id[val]]}
+    extra.update(inp.record)
+    if inp.truth is not None:
+        extra["injected_errors"] = {n: float(v) for n, v in zip(PARAMETER_NAMES,
+                                                                 inp.truth.injected_errors)}
+        if inp.truth.injected_extra:
+            extra["injected_extra"] = dict(inp.truth.injected_extra)
+    if truth_cmp is not None:
+        extra["validation_against_truth"] = truth_cmp.as_dict()
+    if accuracy is not None:
+        extra["measurement_accuracy"] = accuracy.as_dict()
+    write_calibration(out / "calibration.yaml", ident, validation, extra)
+    timings["write calibration.yaml"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    write_report(out, ReportInputs(
+        ident, validation, q[cal], T[cal],
+        injected=None if inp.truth is None else inp.truth.injected_errors,
+        truth=truth_cmp, measurement_accuracy=accuracy, rejections=list(inp.rejections),
+        timings_s=timings, title=inp.title,
+        injected_extra=None if inp.truth is None else (inp.truth.injected_extra or None)),
+        options.sv_floor)
+    timings["report (markdown, html, figures)"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    cal_dir = out / "calibrated"
+    dh_extra = {"mode": ident.mode, "source": inp.source}
+    if ident.calibrated_parameters.has("joint"):
+        p = ident.calibrated_parameters
+        dh_extra["joint_model"] = {n: float(v) for n, v in
+                                   zip(p.blocks[1].names, p.block("joint"))}
+    write_dh_yaml(cal_dir / "dh.yaml", ident.calibrated, ds.joint_limits_rad, dh_extra)
+    write_urdf(cal_dir / "robot.urdf", ident.calibrated, ds.joint_limits_rad,
+               f"{inp.robot_name}_calibrated")
+    if inp.exporter is not None:
+        for name, content in inp.exporter(ident.calibrated).items():
+            atomic_write_bytes(cal_dir / name, content)
+    timings["export calibrated robot"] = time.perf_counter() - t
+    timings["total"] = sum(v for k, v in timings.items() if k != "total")
+
+    metrics = {
+        "mode": ident.mode, "pairs": ident.pairs, "seed": options.seed, "rank": ident.rank,
+        "condition_number": ident.condition_number,
+        "condition_number_scaled": ident.condition_number_scaled,
+        "converged": ident.converged, "iterations": ident.iterations,
+        "n_calibration": int(cal.sum()), "n_validation": int(val.sum()),
+        "n_rejected": len(inp.rejections),
+        "validation": validation.as_dict(),
+        "validation_against_truth": None if truth_cmp is None else truth_cmp.as_dict(),
+        "measurement_accuracy": None if accuracy is None else accuracy.as_dict(),
+        "timings_s": timings,
+    }
+    metrics.update({k: v for k, v in inp.record.items() if k not in metrics})
+    metrics.update(inp.metrics_extra)
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    return PipelineResult(ident, validation, truth_cmp, accuracy, pose_id[cal], pose_id[val],
+                          unmeasured, metrics)
+
+
+__all__ = ["TruthInputs", "PipelineInputs", "PipelineResult", "holdout_mask", "run_pipeline",
+           "truth_from_dataset", "measurement_accuracy"]
