@@ -40,9 +40,65 @@ def _apply_Dt(M: np.ndarray, n_poses: int, ij: np.ndarray | None, Q: np.ndarray 
     return out_p, out_r
 
 
+def _pair_rotations(T_cam_board: np.ndarray, ij: np.ndarray | None) -> np.ndarray | None:
+    if ij is None:
+        return None
+    R = T_cam_board[:, :3, :3]
+    return np.swapaxes(R[ij[:, 0]], 1, 2) @ R[ij[:, 1]]
+
+
+def noise_moment_equations(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
+                           ij: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The moment equations ``A [s_p^2, s_r^2] = b`` of the per-pose noise levels.
+
+    ``A[y, x] = |P_y (I - H) D_x|_F^2`` and ``b[y] = |P_y (I - H) e|^2`` with the hat matrix
+    ``H = J J^+`` and y, x in (position, orientation) rows.
+
+    Returns
+    -------
+    A : array, shape (2, 2)
+    b : array, shape (2,)
+    """
+    n_poses = T_cam_board.shape[0]
+    m, r = J.shape
+    U = np.linalg.svd(J, full_matrices=False)[0]
+    Q = _pair_rotations(T_cam_board, ij)
+    pos_rows = np.zeros(m, dtype=bool)
+    pos_rows.reshape(-1, 6)[:, :3] = True
+    # |P_y D_x|_F^2: D's own blocks (each I or a rotation contributes 3 per block)
+    blocks_per_row_group = 1 if ij is None else 2
+    own = 3.0 * blocks_per_row_group * (m // 6)
+    Ut = U.T                                                  # (r, m)
+    B = [b.reshape(r, -1) for b in _apply_Dt(Ut, n_poses, ij, Q)]   # U^T D_x
+    A = np.zeros((2, 2))
+    for y, rows in enumerate((pos_rows, ~pos_rows)):
+        Uy = np.where(rows[None, :], Ut, 0.0)                 # U_y^T = (P_y U)^T
+        C = [c.reshape(r, -1) for c in _apply_Dt(Uy, n_poses, ij, Q)]  # U_y^T D_x
+        G = Uy @ Uy.T
+        for x in range(2):
+            A[y, x] = (own if x == y else 0.0) - 2.0 * np.sum(B[x] * C[x]) \
+                + np.sum(B[x] * (G @ B[x]))
+    res = e - U @ (U.T @ e)
+    b = np.array([res[pos_rows] @ res[pos_rows], res[~pos_rows] @ res[~pos_rows]])
+    return A, b
+
+
+def pose_covariance(J: np.ndarray, var_position_m2: float, var_orientation_rad2: float,
+                    T_cam_board: np.ndarray, ij: np.ndarray | None) -> np.ndarray:
+    """``J^+ D Cov(n) D^T J^+T`` for given per-pose noise variances, shape (r, r)."""
+    n_poses = T_cam_board.shape[0]
+    r = J.shape[1]
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    pinv = (Vt.T / s) @ U.T                                   # (r, m)
+    Gp, Gr = _apply_Dt(pinv, n_poses, ij, _pair_rotations(T_cam_board, ij))
+    Gp, Gr = Gp.reshape(r, -1), Gr.reshape(r, -1)
+    return var_position_m2 * Gp @ Gp.T + var_orientation_rad2 * Gr @ Gr.T
+
+
 def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
                           ij: np.ndarray | None) -> tuple[np.ndarray, float, float]:
-    """Covariance of the least-squares estimate ``J^+ e`` under per-pose measurement noise.
+    """Covariance of the least-squares estimate ``J^+ e`` under per-pose measurement noise
+    whose two levels are estimated from the residual (`noise_moment_equations`).
 
     Parameters
     ----------
@@ -62,37 +118,11 @@ def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
     sigma_position_m, sigma_orientation_rad : float
         Estimated per-pose noise of the measurements.
     """
-    n_poses = T_cam_board.shape[0]
-    m, r = J.shape
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    pinv = (Vt.T / s) @ U.T                                   # (r, m)
-    Q = None
-    if ij is not None:
-        R = T_cam_board[:, :3, :3]
-        Q = np.swapaxes(R[ij[:, 0]], 1, 2) @ R[ij[:, 1]]
-    pos_rows = np.zeros(m, dtype=bool)
-    pos_rows.reshape(-1, 6)[:, :3] = True
-    # |P_y D_x|_F^2: D's own blocks (each I or a rotation contributes 3 per block)
-    blocks_per_row_group = 1 if ij is None else 2
-    own = 3.0 * blocks_per_row_group * (m // 6)
-    Ut = U.T                                                  # (r, m)
-    B = [b.reshape(r, -1) for b in _apply_Dt(Ut, n_poses, ij, Q)]   # U^T D_x
-    A = np.zeros((2, 2))
-    for y, rows in enumerate((pos_rows, ~pos_rows)):
-        Uy = np.where(rows[None, :], Ut, 0.0)                 # U_y^T = (P_y U)^T
-        C = [c.reshape(r, -1) for c in _apply_Dt(Uy, n_poses, ij, Q)]  # U_y^T D_x
-        G = Uy @ Uy.T
-        for x in range(2):
-            A[y, x] = (own if x == y else 0.0) - 2.0 * np.sum(B[x] * C[x]) \
-                + np.sum(B[x] * (G @ B[x]))
-    res = e - U @ (U.T @ e)
-    b = np.array([res[pos_rows] @ res[pos_rows], res[~pos_rows] @ res[~pos_rows]])
+    A, b = noise_moment_equations(J, e, T_cam_board, ij)
     try:
         var = np.linalg.solve(A, b)
     except np.linalg.LinAlgError:
         var = b / np.maximum(np.diag(A), 1e-300)
     var = np.maximum(var, 0.0)
-    Gp, Gr = _apply_Dt(pinv, n_poses, ij, Q)
-    Gp, Gr = Gp.reshape(r, -1), Gr.reshape(r, -1)
-    cov = var[0] * Gp @ Gp.T + var[1] * Gr @ Gr.T
+    cov = pose_covariance(J, var[0], var[1], T_cam_board, ij)
     return cov, float(np.sqrt(var[0])), float(np.sqrt(var[1]))
