@@ -20,6 +20,8 @@ mode: relative             # relative | absolute
 pairs: consecutive         # consecutive | star
 seed: 0
 progress: true
+allow_warnings: false     # a doubtful result (fit not converged, held-out error up, little
+                          # redundancy) exits 4 unless this is true
 title: rmc calibration report
 # Renders and measurements are reused across runs and sweep points that share everything
 # that determines them; a job whose run folder already holds metrics.json is skipped.

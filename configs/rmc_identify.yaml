@@ -11,6 +11,8 @@ intrinsics: dataset        # measuring images: dataset (dataset.yaml's camera) |
                            # (cv2.calibrateCamera on the views themselves)
 seed: 0
 progress: true
+allow_warnings: false     # a doubtful result (fit not converged, held-out error up, little
+                          # redundancy) exits 4 unless this is true
 
 hydra:
   run:

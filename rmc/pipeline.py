@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .calibration import write_calibration
-from .dataset import Dataset, atomic_write_bytes, atomic_write_text, read_truth
+from .dataset import Dataset, atomic_write_bytes, atomic_write_text, camera_to_yaml, read_truth
 from .dh import PARAMETER_NAMES, DHTable, forward_kinematics
 from .exceptions import DatasetError, TooFewPosesError
 from .export import write_dh_yaml, write_urdf
@@ -119,6 +119,9 @@ class PipelineInputs:
     robot_name : str
     metrics_extra : dict
         Entries of metrics.json alone (about the run, not the calibration).
+    settings : dict of str -> value
+        The run's settings as people read them (seed, errors, noise, camera, board, pose
+        source, ...), shown at the top of the report and kept in calibration.yaml.
     """
 
     dataset: Dataset
@@ -134,6 +137,7 @@ class PipelineInputs:
     exporter: Callable[[DHTable], dict[str, bytes]] | None = None
     robot_name: str = "robot"
     metrics_extra: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -151,6 +155,8 @@ class PipelineResult:
     unmeasured : list of int
     metrics : dict
         What metrics.json holds.
+    warnings : list of str
+        Verdicts that make the result doubtful (`verdicts`).
     """
 
     identification: Identification
@@ -161,6 +167,31 @@ class PipelineResult:
     validation_ids: np.ndarray
     unmeasured: list[int]
     metrics: dict
+    warnings: list[str] = field(default_factory=list)
+
+
+def verdicts(ident: Identification, validation: Validation) -> list[str]:
+    """What makes a finished fit doubtful, one sentence each (empty when nothing does).
+
+    * the fit stopped without converging (``max_iterations``, ``diverging``);
+    * the held-out relative error is larger after calibration than before;
+    * fewer than twice as many equations as identified parameters: the residual then says
+      little about the noise, so σ and the validation are weak.
+    """
+    out = []
+    if ident.stop_reason != "converged":
+        out.append(f"the fit stopped on {ident.stop_reason} after {ident.iterations} "
+                   "iterations: the result is not a least-squares minimum")
+    vb, va = validation.validation_before, validation.validation_after
+    if vb is not None and va.relative_position_mm > vb.relative_position_mm:
+        out.append(f"the held-out relative error rose from {vb.relative_position_mm:.3f} mm to "
+                   f"{va.relative_position_mm:.3f} mm: the calibrated model predicts poses it "
+                   "did not see worse than the nominal one")
+    if ident.n_rows < 2 * ident.rank:
+        out.append(f"{ident.n_rows} equations for {ident.rank} identified parameters (fewer "
+                   "than twice as many): little redundancy, so the noise estimate, σ and the "
+                   "fit itself are weak; use more poses")
+    return out
 
 
 def holdout_mask(pose_id: np.ndarray, every: int, listed: list | None = None) -> np.ndarray:
@@ -227,13 +258,17 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         m = ds.measurements
         accuracy = measurement_accuracy(m.T_cam_board, tr.T_cam_board_true[tr.rows(m.pose_id)])
 
+    warnings = verdicts(ident, validation)
     t = time.perf_counter()
     unmeasured = ds.unmeasured()
     rejected = [{"pose_id": int(p), "reason": r} for p, r in inp.rejections]
     extra = {"dataset": inp.dataset_label or str(ds.root), "unmeasured_poses": unmeasured,
              "rejected_views": rejected,
              "calibration_pose_ids": [int(p) for p in pose_id[cal]],
-             "validation_pose_ids": [int(p) for p in pose_id[val]]}
+             "validation_pose_ids": [int(p) for p in pose_id[val]],
+             "warnings": warnings}
+    if inp.settings:
+        extra["settings"] = dict(inp.settings)
     extra.update(inp.record)
     if inp.truth is not None:
         extra["injected_errors"] = {n: float(v) for n, v in zip(PARAMETER_NAMES,
@@ -253,7 +288,10 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         injected=None if inp.truth is None else inp.truth.injected_errors,
         truth=truth_cmp, measurement_accuracy=accuracy, rejections=list(inp.rejections),
         timings_s=timings, title=inp.title,
-        injected_extra=None if inp.truth is None else (inp.truth.injected_extra or None)),
+        injected_extra=None if inp.truth is None else (inp.truth.injected_extra or None),
+        settings=dict(inp.settings), warnings=warnings,
+        estimated_camera=inp.record.get("estimated_camera"),
+        dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera)),
         options.sv_floor)
     timings["report (markdown, html, figures)"] = time.perf_counter() - t
 
@@ -284,13 +322,14 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         "validation_against_truth": None if truth_cmp is None else truth_cmp.as_dict(),
         "measurement_accuracy": None if accuracy is None else accuracy.as_dict(),
         "timings_s": timings,
+        "warnings": warnings,
     }
     metrics.update({k: v for k, v in inp.record.items() if k not in metrics})
     metrics.update(inp.metrics_extra)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     return PipelineResult(ident, validation, truth_cmp, accuracy, pose_id[cal], pose_id[val],
-                          unmeasured, metrics)
+                          unmeasured, metrics, warnings)
 
 
 __all__ = ["TruthInputs", "PipelineInputs", "PipelineResult", "holdout_mask", "run_pipeline",
-           "truth_from_dataset", "measurement_accuracy"]
+           "truth_from_dataset", "measurement_accuracy", "verdicts"]

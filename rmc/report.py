@@ -67,6 +67,13 @@ class ReportInputs:
         Injected DH errors, m and rad.
     injected_extra : dict of str -> float, optional
         Injected values of parameters beyond the DH table (by name, internal units).
+    settings : dict of str -> value
+        The run's settings, shown at the top (seed, errors, noise, camera, board, poses, ...).
+    warnings : list of str
+        Verdicts that make the result doubtful, shown first.
+    estimated_camera, dataset_camera : dict, optional
+        Intrinsics estimated from the views and the dataset's own (``width, height, K,
+        dist``), when the measurement estimated them.
     truth : TruthComparison, optional
     measurement_accuracy : MeasurementAccuracy, optional
     rejections : list of (pose_id, reason)
@@ -85,6 +92,10 @@ class ReportInputs:
     timings_s: dict[str, float] = field(default_factory=dict)
     title: str = "rmc calibration report"
     injected_extra: dict[str, float] | None = None
+    settings: dict[str, object] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    estimated_camera: dict | None = None
+    dataset_camera: dict | None = None
 
 
 _PNG = {"compress_level": 1}  # fast to write; the figures are small anyway
@@ -140,6 +151,42 @@ def table_ii(inp: ReportInputs) -> str:
     return "\n".join(lines)
 
 
+def _intrinsics_section(est: dict, known: dict | None) -> list[str]:
+    """The intrinsics estimated from the views, beside the dataset's, and what an error in
+    them does to the measured poses."""
+    Ke = np.asarray(est["K"], float)
+    lines = ["## Intrinsics estimated from the views", "",
+             "The poses were measured with a camera calibrated from the views themselves "
+             "(`intrinsics=estimate`).", "",
+             "| | fx [px] | fy [px] | cx [px] | cy [px] | dist |", "|---|---|---|---|---|---|",
+             f"| estimated | {Ke[0, 0]:.2f} | {Ke[1, 1]:.2f} | {Ke[0, 2]:.2f} | {Ke[1, 2]:.2f} | "
+             f"{np.round(est['dist'], 5).tolist()} |"]
+    if known is not None:
+        Kk = np.asarray(known["K"], float)
+        lines.append(f"| dataset.yaml | {Kk[0, 0]:.2f} | {Kk[1, 1]:.2f} | {Kk[0, 2]:.2f} | "
+                     f"{Kk[1, 2]:.2f} | {np.round(known['dist'], 5).tolist()} |")
+        df = (Ke[0, 0] - Kk[0, 0]) / Kk[0, 0]
+        lines += ["", f"The focal lengths differ by {100 * df:+.3f}%."]
+    lines += ["", "A focal length off by a fraction δ scales every measured distance along the "
+              "optical axis by about the same fraction (at 2 m, 0.1% is 2 mm in depth), and a "
+              "principal point off by Δ px turns the measured poses by about Δ/f rad: absolute "
+              "poses carry both, relative motions mostly the scale; the identification absorbs "
+              "part of it into the base row and the link lengths.", ""]
+    return lines
+
+
+def _pairing_label(ident: Identification) -> str:
+    return "star pairs (every pose against the first)" if ident.pairs == "star" \
+        else "consecutive pairs"
+
+
+def _is_table_ii(inp: ReportInputs) -> bool:
+    """Whether the injected errors are the paper's Table II (7.theta about 62 deg)."""
+    if inp.injected is None:
+        return False
+    return abs(np.rad2deg(inp.injected[PARAMETER_NAMES.index("7.theta")]) - 61.9) < 1.0
+
+
 def further_parameters(inp: ReportInputs) -> str:
     """The blocks beyond the DH table (a joint model, ...), as a markdown table; '' if none."""
     ident = inp.identification
@@ -168,17 +215,17 @@ def _figures_row(label: str, f: ErrorFigures | None) -> str:
 
 
 def figure_relative_positions(path: Path, nominal: DHTable, calibrated: DHTable,
-                              q_rad: np.ndarray, T_meas: np.ndarray, n_show: int = 15) -> None:
+                              q_rad: np.ndarray, T_meas: np.ndarray) -> None:
     """The paper's Figs. 7 and 8: measured and model relative positions, before and after.
 
-    The board's motion between consecutive poses as measured (dots, seen along the camera's
-    z-axis: x right, y down as in the image) with the model's error as arrows, magnified by
-    the same factor before and after, and the error per pair on a log scale.
+    The board's motion between consecutive identification poses as measured (dots, seen along
+    the camera's z-axis: x right, y down as in the image) with the model's error as arrows, each
+    panel at the magnification that makes its largest error 15% of the motion span (stated in
+    the legend), and the error per pair on a log scale. Every pair is drawn.
     """
     from matplotlib.figure import Figure
 
     ij = Pairing("consecutive").pairs(len(q_rad))
-    n = min(n_show, len(ij))
     meas = (T_meas[ij[:, 1], :3, 3] - T_meas[ij[:, 0], :3, 3]) * 1e3
     fig = Figure(figsize=(14, 4.6))
     axes = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1, 1, 1.3]})
@@ -187,19 +234,19 @@ def figure_relative_positions(path: Path, nominal: DHTable, calibrated: DHTable,
         T = forward_kinematics(dh, q_rad)
         models.append((T[ij[:, 1], :3, 3] - T[ij[:, 0], :3, 3]) * 1e3)
     errs = [np.linalg.norm(meas - m, axis=1) for m in models]
-    # One magnification for both panels: the largest error before is 15% of the motion span.
-    span = float(np.ptp(meas[:n, :2], axis=0).max()) or 1.0
-    gain = 10.0 ** np.floor(np.log10(0.15 * span / max(errs[0][:n].max(), 1e-12)))
+    span = float(np.ptp(meas[:, :2], axis=0).max()) or 1.0
     for ax, model, err, title, colour in (
             (axes[0], models[0], errs[0], "before calibration (nominal model)", "tab:red"),
             (axes[1], models[1], errs[1], "after calibration", "tab:blue")):
-        ax.scatter(meas[:n, 0], meas[:n, 1], c="k", s=14, label="measured", zorder=3)
-        d = (model[:n, :2] - meas[:n, :2]) * gain
-        ax.quiver(meas[:n, 0], meas[:n, 1], d[:, 0], d[:, 1], color=colour, angles="xy",
-                  scale_units="xy", scale=1.0, width=0.006,
-                  label=f"model − measured, ×{gain:g}")
-        ax.set_title(f"{title}\nRMS {np.sqrt(np.mean(err**2)):.3f} mm over all pairs",
-                     fontsize=10)
+        # a power of ten that makes the largest arrow about 15% of the span
+        gain = 10.0 ** np.floor(np.log10(0.15 * span / max(err.max(), 1e-12)))
+        ax.scatter(meas[:, 0], meas[:, 1], c="k", s=10, label="measured", zorder=3)
+        d = (model[:, :2] - meas[:, :2]) * gain
+        ax.quiver(meas[:, 0], meas[:, 1], d[:, 0], d[:, 1], color=colour, angles="xy",
+                  scale_units="xy", scale=1.0, width=0.005,
+                  label=f"model − measured, magnified ×{gain:g}")
+        ax.set_title(f"{title}\nRMS {np.sqrt(np.mean(err**2)):.3f} mm over all {len(ij)} "
+                     "consecutive pairs", fontsize=10)
         ax.set_xlabel("Δx [mm] (camera frame)")
         ax.set_ylabel("Δy [mm]")
         ax.invert_yaxis()
@@ -214,8 +261,8 @@ def figure_relative_positions(path: Path, nominal: DHTable, calibrated: DHTable,
     ax.set_ylim(min(errs[1].min(), errs[0].min()) / 2, max(errs[0].max(), errs[1].max()) * 2)
     ax.set_yscale("log")
     _plain_log_axis(ax.yaxis)
-    ax.set_xlabel("pair (i, i+1)")
-    ax.set_ylabel("relative position error [mm]")
+    ax.set_xlabel("pair (i, i+1) of the identification poses")
+    ax.set_ylabel("relative position error vs measurements [mm]")
     ax.set_title("error per consecutive pair", fontsize=10)
     ax.legend(fontsize=8)
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.12, top=0.88, wspace=0.28)
@@ -288,17 +335,31 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     figure_parameters(folder / "fig_parameters.png", ident, inp.injected)
     figure_singular_values(folder / "fig_singular_values.png", ident, sv_floor)
     md = [f"# {inp.title}", ""]
+    if inp.warnings:
+        md += ["## Warnings", ""] + [f"- **warning:** {w}" for w in inp.warnings] + [""]
+    if inp.settings:
+        md += ["| setting | value |", "|---|---|"]
+        md += [f"| {k} | {v} |" for k, v in inp.settings.items()] + [""]
     vb, va = val.validation_before, val.validation_after
     if vb is not None:
-        md += [f"**Held-out relative error: {vb.relative_position_mm:.3f} mm, "
-               f"{vb.relative_orientation_deg:.4f}° → {va.relative_position_mm:.3f} mm, "
-               f"{va.relative_orientation_deg:.4f}°** "
-               f"(RMS over {val.n_validation} poses not used to identify; the paper, on the "
-               f"real WAM: ±3.150 mm, ±0.329° → ±1.055 mm, ±0.200°).", ""]
+        md += [f"**Held-out relative error against the measurements: "
+               f"{vb.relative_position_mm:.3f} mm, {vb.relative_orientation_deg:.4f}° → "
+               f"{va.relative_position_mm:.3f} mm, {va.relative_orientation_deg:.4f}°** "
+               f"(RMS over the {_pairing_label(ident)} of {val.n_validation} poses not used to "
+               "identify; nominal → calibrated model).", "",
+               "For orientation only: Lu & Hayes report ±3.150 mm, ±0.329° → ±1.055 mm, "
+               "±0.200° on the real WAM (40 poses, their nominal model and camera). A "
+               "simulation's before-figure depends on the injected errors alone and its "
+               "after-figure on the simulated noise, so neither is the paper's."
+               + (" Here the injected errors are the paper's *identified* Table II values "
+                  "applied to this project's nominal table; their 62° in 7.theta and −83 mm in "
+                  "n.a mostly restate the board mount, so the nominal error is far larger than "
+                  "the paper's before-figure." if _is_table_ii(inp) else ""), ""]
     md += [
         "## Identification", "",
-        f"- mode **{ident.mode}** ({ident.pairs} pairs), {ident.n_rows} equations from "
-        f"{val.n_calibration} poses",
+        f"- mode **{ident.mode}**"
+        + ("" if ident.mode == "absolute" else f" ({_pairing_label(ident)})")
+        + f", {ident.n_rows} equations from {val.n_calibration} poses",
         f"- rank **{ident.rank}** of {len(ident.names)}; κ(J) = "
         f"{ident.condition_number:.2f} (m, rad columns), "
         f"{ident.condition_number_scaled:.2f} with unit-norm columns",
@@ -318,7 +379,8 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
         "![parameters](fig_parameters.png)", "",
         "![singular values](fig_singular_values.png)", "",
         "## Accuracy before and after", "",
-        "RMS of the error norm; relative: consecutive pairs.", "",
+        "RMS of the error norm, against the measurements; relative: "
+        f"{_pairing_label(ident)}.", "",
         "| model, poses | rel. position [mm] | rel. orientation [deg] | abs. position [mm] | "
         "abs. orientation [deg] |",
         "|---|---|---|---|---|",
@@ -348,6 +410,8 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
                f"{a['median_position_mm']:.3f} mm (max {a['max_position_mm']:.3f}), orientation "
                f"median {a['median_orientation_deg']:.4f}° (max {a['max_orientation_deg']:.4f}).",
                ""]
+    if inp.estimated_camera is not None:
+        md += _intrinsics_section(inp.estimated_camera, inp.dataset_camera)
     md += ["## Rejected views", ""]
     if inp.rejections:
         md += ["| pose_id | reason |", "|---|---|"]
@@ -363,54 +427,18 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     return folder / "report.md"
 
 
+_CSS = ("body{font-family:sans-serif;max-width:1100px;margin:auto}"
+        "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:2px 6px;"
+        "font-size:13px}img{max-width:100%}.warning{background:#fff3cd;padding:4px 8px}")
+
+
 def markdown_to_html(md: str, title: str) -> str:
-    """A small converter for the report's own markdown (headings, lists, tables, images)."""
-    out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-           "</title><style>body{font-family:sans-serif;max-width:1100px;margin:auto}"
-           "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:2px 6px;"
-           "font-size:13px}img{max-width:100%}</style></head><body>"]
-    in_table = in_list = False
-    for line in md.splitlines():
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip("|").split("|")]
-            if set("".join(cells)) <= set("-"):
-                continue
-            if not in_table:
-                out.append("<table>")
-                in_table = True
-                out.append("<tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in cells)
-                           + "</tr>")
-            else:
-                out.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells)
-                           + "</tr>")
-            continue
-        if in_table:
-            out.append("</table>")
-            in_table = False
-        if line.startswith("- "):
-            if not in_list:
-                out.append("<ul>")
-                in_list = True
-            out.append(f"<li>{html.escape(line[2:])}</li>")
-            continue
-        if in_list:
-            out.append("</ul>")
-            in_list = False
-        if line.startswith("!["):
-            alt, src = line[2:].split("](")
-            out.append(f"<img alt='{html.escape(alt)}' src='{html.escape(src.rstrip(')'))}'>")
-        elif line.startswith("#"):
-            level = len(line) - len(line.lstrip("#"))
-            out.append(f"<h{level}>{html.escape(line[level:].strip())}</h{level}>")
-        elif line.strip():
-            text = html.escape(line).replace("**", "")
-            out.append(f"<p>{text}</p>")
-    if in_table:
-        out.append("</table>")
-    if in_list:
-        out.append("</ul>")
-    out.append("</body></html>")
-    return "\n".join(out)
+    """The report's markdown as a standalone HTML page (Python-Markdown, with tables)."""
+    import markdown
+
+    body = markdown.markdown(md, extensions=["tables"], output_format="html")
+    return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+            f"</title><style>{_CSS}</style></head><body>\n{body}\n</body></html>\n")
 
 
 __all__ = ["ReportInputs", "MeasurementAccuracy", "TruthComparison", "write_report",

@@ -18,6 +18,7 @@ from .dh import N_JOINTS
 from .exceptions import ConfigError
 from .geometry import invert, look_at
 from .identify import IdentifyOptions
+from .parameters import JOINT_MODELS
 from .residuals import MODES, PAIRINGS  # noqa: F401  (choices of the keys)
 from .robot import RobotSpec, robot_from_config
 from .targets import Target, target_from_mapping
@@ -160,4 +161,5 @@ def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:
                            sv_floor=i.float("sv_floor", min=0.0, max=0.5),
                            allow_rank_deficient=i.bool("allow_rank_deficient"),
                            structural_poses=i.int("structural_poses", min=2),
-                           seed=top.int("seed"))
+                           seed=top.int("seed"),
+                           joint_model=i.str("joint_model", "geometric", choices=JOINT_MODELS))

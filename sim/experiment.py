@@ -74,6 +74,8 @@ class ExperimentSettings:
         the rest validate.
     progress : bool
     title : str
+    report_settings : dict of str -> str
+        The run's settings as the report shows them (seed, errors, noise, ...).
     """
 
     robot: RobotSpec
@@ -94,6 +96,7 @@ class ExperimentSettings:
     q_commanded_rad: np.ndarray | None = None
     progress: bool = True
     title: str = "rmc calibration report"
+    report_settings: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -120,6 +123,8 @@ class Acquired:
     measurements : Measurements
         Of the views that were measured.
     rejections : list of (pose_id, reason)
+    estimated_camera : dict or None
+        Intrinsics estimated from the views (``measure.intrinsics=estimate``).
     """
 
     nominal_dh: DHTable
@@ -132,6 +137,7 @@ class Acquired:
     T_cam_board_true: np.ndarray
     measurements: Measurements
     rejections: list[tuple[int, str]]
+    estimated_camera: dict | None = None
 
 
 def views_key(s: ExperimentSettings) -> str:
@@ -189,9 +195,10 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
                                intrinsics=s.intrinsics)
     measurements = measured.dataset.measurements
     write_measurements(dataset_dir / "measurements.csv", measurements)
+    estimated = None
     if measured.estimated_camera is not None:
-        write_yaml(dataset_dir / "estimated_camera.yaml",
-                   camera_to_yaml(measured.estimated_camera))
+        estimated = camera_to_yaml(measured.estimated_camera)
+        write_yaml(dataset_dir / "estimated_camera.yaml", estimated)
     timings["measure (corners + PnP)"] = time.perf_counter() - t
     rejections = measured.rejections
     if cache is not None:
@@ -199,7 +206,7 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
             [{"pose_id": p, "reason": r} for p, r in rejections])})
     return Acquired(sim.nominal_dh, sim.true_dh, np.asarray(sim.injected_errors), ids, is_val,
                     np.asarray(sim.q_commanded_rad), np.asarray(sim.q_actual_rad),
-                    np.asarray(sim.T_cam_board), measurements, rejections), False
+                    np.asarray(sim.T_cam_board), measurements, rejections, estimated), False
 
 
 def _import_matplotlib() -> None:
@@ -221,9 +228,11 @@ def _import_matplotlib() -> None:
 def _read_back(folder: Path, rejections: list[tuple[int, str]]) -> Acquired:
     ds, truth = read_dataset(folder), read_truth(folder)
     listed = np.asarray((ds.meta or {}).get("validation_pose_ids") or [], dtype=np.int64)
+    est = folder / "estimated_camera.yaml"
     return Acquired(ds.nominal_dh, truth.true_dh, truth.errors, ds.poses.pose_id,
                     np.isin(ds.poses.pose_id, listed), ds.poses.q_rad, truth.q_actual_rad,
-                    truth.T_cam_board, ds.measurements, rejections)
+                    truth.T_cam_board, ds.measurements, rejections,
+                    yaml.safe_load(est.read_text()) if est.is_file() else None)
 
 
 def poses_needed(s: ExperimentSettings) -> tuple[int, int]:
@@ -252,7 +261,8 @@ def run_experiment(s: ExperimentSettings, out_dir: Path | str,
         raise TooFewPosesError(f"poses.count={s.n_calibration}: {s.identify.mode} "
                                f"identification of {rank} parameters needs at least {need} "
                                "poses")
-    job_key = fingerprint(views=views_key(s), identify=s.identify, title=s.title)
+    job_key = fingerprint(views=views_key(s), identify=s.identify, title=s.title,
+                          report=s.report_settings)
     if cache is not None and cache.has("results", job_key) and cache.has("views", views_key(s)):
         # the very same job ran before: its results are what this run would write
         cache.restore("views", views_key(s), out / "dataset")
@@ -268,6 +278,8 @@ def run_experiment(s: ExperimentSettings, out_dir: Path | str,
     res = run_pipeline(PipelineInputs(
         ds, s.identify, 0, acq.rejections, truth_inputs(acq), title=s.title,
         source="rmc-calibrate", dataset_label="dataset", timings_s=timings,
+        record={} if acq.estimated_camera is None else
+        {"estimated_camera": acq.estimated_camera}, settings=s.report_settings,
         exporter=lambda dh: asset_files(dh, s.robot, s.camera, s.board, s.plate),
         robot_name=s.robot.name,
         metrics_extra={"views_from_cache": hit, "results_from_cache": False}), out)

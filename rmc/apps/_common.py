@@ -64,3 +64,16 @@ def poses_file(poses: dict):
     from rmc.dataset import read_poses
 
     return read_poses(original_path(poses["file"])).q_rad
+
+
+def exit_for_warnings(prog: str, warnings: list[str], allow: bool) -> None:
+    """Print the run's warnings; exit with status 4 unless ``allow_warnings=true``.
+
+    Exit statuses: 2 a user's mistake (the input), 3 a failed gate, 4 a result with warnings.
+    """
+    for w in warnings:
+        print(f"{prog}: warning: {w}", file=sys.stderr)
+    if warnings and not allow:
+        print(f"{prog}: {len(warnings)} warning(s): the outputs are written, but the result is "
+              "doubtful (exit 4; allow_warnings=true accepts it)", file=sys.stderr)
+        sys.exit(4)

@@ -12,7 +12,15 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..measure_dataset import INTRINSICS
 from ..settings import Section, identify_options
-from ._common import CONFIG_PATH, original_path, poses_file, run_dir, user_errors, view_limits
+from ._common import (
+    CONFIG_PATH,
+    exit_for_warnings,
+    original_path,
+    poses_file,
+    run_dir,
+    user_errors,
+    view_limits,
+)
 
 
 def settings_from_config(cfg: DictConfig):
@@ -33,6 +41,22 @@ def settings_from_config(cfg: DictConfig):
         q_given = planned_poses(cfg, count, options.mode, options.pairs, options.seed)
     n_cal = count if q_given is None else len(q_given)
     workers = measure.mapping.get("workers")
+    errors, noise, cam = Section(c["errors"], "errors"), Section(c["noise"], "noise"), \
+        Section(c["camera"], "camera")
+    source = (f"poses.file={poses.str('file')}" if poses.mapping.get("file") else
+              f"{poses.str('kind', 'random')} ({n_cal} identification + "
+              f"{poses.int('validation_count', min=0)} held-out random visible poses)")
+    report_settings = {
+        "seed": options.seed, "mode": options.mode, "pairs": options.pairs,
+        "errors": ", ".join(f"{k}={v}" for k, v in errors.mapping.items()
+                            if not isinstance(v, dict)) or "-",
+        "noise": ", ".join(f"{k}={v}" for k, v in noise.mapping.items()),
+        "camera": f"{cam.int('width')}x{cam.int('height')} px, fovy {cam.float('fovy_deg')} deg,"
+                  f" at {cam.mapping.get('position_base_m')} m (base frame)",
+        "board": ", ".join(f"{k}={v}" for k, v in c["board"].items()),
+        "poses": source, "intrinsics": measure.str("intrinsics", choices=INTRINSICS),
+        "joint model": options.joint_model,
+    }
     return ExperimentSettings(
         robot=sc.robot_spec(c["robot"]), placement=sc.camera_placement(c["camera"]),
         camera=sc.camera_intrinsics(c["camera"]), board=sc.board_spec(c["board"]),
@@ -43,7 +67,7 @@ def settings_from_config(cfg: DictConfig):
         intrinsics=measure.str("intrinsics", choices=INTRINSICS),
         workers=None if workers is None else measure.int("workers", min=1),
         q_commanded_rad=None if q_given is None else np.asarray(q_given),
-        progress=top.bool("progress"), title=top.str("title"))
+        progress=top.bool("progress"), title=top.str("title"), report_settings=report_settings)
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_calibrate")
@@ -58,6 +82,7 @@ def main(cfg: DictConfig) -> None:
             return
         cache = ViewCache(original_path(str(cfg.cache.dir))) if bool(cfg.cache.enabled) \
             else None
+        top = Section(OmegaConf.to_container(cfg, resolve=True))
         res = run_experiment(settings_from_config(cfg), out, cache)
         m = res.metrics
         v, t = m["validation"], m["validation_against_truth"]
@@ -74,6 +99,11 @@ def main(cfg: DictConfig) -> None:
             print(f"held-out relative RMS vs truth: {c['relative_position_mm']:.3f} mm, "
                   f"{c['relative_orientation_deg']:.4f} deg (noise floor "
                   f"{f['relative_position_mm']:.3f} mm)")
+        if m.get("estimated_camera"):
+            K = np.asarray(m["estimated_camera"]["K"])
+            print(f"estimated intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} "
+                  f"cy {K[1, 2]:.2f} px, dist "
+                  f"{np.round(m['estimated_camera']['dist'], 4).tolist()}")
         acc = m["measurement_accuracy"]
         print(f"measured board poses vs truth: median {acc['median_position_mm']:.3f} mm, "
               f"{acc['median_orientation_deg']:.4f} deg")
@@ -83,6 +113,7 @@ def main(cfg: DictConfig) -> None:
         else:
             print(f"wrote {res.out_dir / 'report.md'} in {m['timings_s']['total']:.1f} s"
                   + (" (views from the cache)" if res.cache_hit else ""))
+        exit_for_warnings("rmc-calibrate", m.get("warnings") or [], top.bool("allow_warnings"))
 
 
 if __name__ == "__main__":

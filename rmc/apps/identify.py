@@ -16,12 +16,13 @@ from ..identify import IdentifyOptions
 from ..measure_dataset import INTRINSICS, measure_dataset
 from ..pipeline import PipelineInputs, PipelineResult, run_pipeline, truth_from_dataset
 from ..settings import Section, identify_options
-from ._common import CONFIG_PATH, original_path, run_dir, user_errors
+from ._common import CONFIG_PATH, exit_for_warnings, original_path, run_dir, user_errors
 
 
 def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: int = 0,
                     measure_workers: int | None = None, progress: bool = True,
-                    intrinsics: str = "dataset") -> tuple[PipelineResult, list, object]:
+                    intrinsics: str = "dataset", settings: dict | None = None
+                    ) -> tuple[PipelineResult, list, object]:
     """`rmc-identify` without Hydra: measure the images when measurements.csv is absent
     (writing measurements.csv into ``out_dir``, leaving the dataset untouched), then run the
     pipeline (`rmc.pipeline`) into ``out_dir``.
@@ -47,7 +48,7 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
     res = run_pipeline(PipelineInputs(
         ds, options, holdout_every, rejections, truth_from_dataset(ds),
         title=f"rmc-identify: {ds.root.name}", source="rmc-identify",
-        dataset_label=str(ds.root), record=record,
+        dataset_label=str(ds.root), record=record, settings=settings or {},
         robot_name=str((ds.meta or {}).get("robot", "robot"))), out_dir)
     return res, rejections, estimated
 
@@ -59,9 +60,17 @@ def main(cfg: DictConfig) -> None:
         out = run_dir()
         c = OmegaConf.to_container(cfg, resolve=True)
         top = Section(c)
+        options = identify_options(c)
+        intrinsics = top.str("intrinsics", choices=INTRINSICS)
+        holdout = top.int("holdout_every", min=0)
+        settings = {"dataset": str(folder), "mode": options.mode, "pairs": options.pairs,
+                    "joint model": options.joint_model, "hold-out": (
+                        f"validation_pose_ids of dataset.yaml and every {holdout}. pose"
+                        if holdout else "validation_pose_ids of dataset.yaml"),
+                    "intrinsics": intrinsics}
         res, rejections, estimated = identify_folder(
-            folder, identify_options(c), out, top.int("holdout_every", min=0),
-            progress=top.bool("progress"), intrinsics=top.str("intrinsics", choices=INTRINSICS))
+            folder, options, out, holdout, progress=top.bool("progress"),
+            intrinsics=intrinsics, settings=settings)
         print(summary(res.identification, res.validation))
         if estimated is not None:
             K = estimated.K
@@ -72,6 +81,7 @@ def main(cfg: DictConfig) -> None:
         if res.unmeasured and not rejections:
             print(f"poses without a measurement (not used): {res.unmeasured}")
         print(f"wrote {out / 'calibration.yaml'} and {out / 'report.md'}")
+        exit_for_warnings("rmc-identify", res.warnings, top.bool("allow_warnings"))
 
 
 if __name__ == "__main__":
