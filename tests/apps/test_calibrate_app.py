@@ -134,7 +134,10 @@ def test_bad_images_are_rejected_with_reasons(smoke, tmp_path):
     (ds / "measurements.csv").unlink()
     expected = _break_images(ds)
     out = tmp_path / "id"
+    # 4 views lost of 15: the 11 left are few for 31 unknowns, which is a warning (exit 4)
     p = run("rmc-identify", f"dataset={ds}", f"hydra.run.dir={out}")
+    assert p.returncode == 4 and "fewer than twice as many" in p.stderr, p.stderr
+    p = run("rmc-identify", f"dataset={ds}", f"hydra.run.dir={out}", "allow_warnings=true")
     assert p.returncode == 0, p.stderr
     cal = yaml.safe_load((out / "calibration.yaml").read_text())
     got = {r["pose_id"]: r["reason"] for r in cal["rejected_views"]}

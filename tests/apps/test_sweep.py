@@ -19,7 +19,8 @@ def run(prog: str, *args: str, cache: Path) -> subprocess.CompletedProcess:
 
 
 SWEEP = ("-m", "experiment=smoke", "noise.pixel_sigma=0.5,2.0", "poses.count=8,10",
-         "poses.validation_count=4", "seed=0,1", "progress=false")
+         "poses.validation_count=4", "seed=0,1", "progress=false",
+         "allow_warnings=true")  # 8 and 10 poses: little redundancy, on purpose (fast)
 
 
 def test_joblib_sweep_aggregate_cache_and_resume(tmp_path):
@@ -57,7 +58,8 @@ def test_submitit_local_sweep_takes_the_cluster_code_path(tmp_path):
     sweep = tmp_path / "submitit"
     p = run("rmc-calibrate", "-m", "hydra/launcher=submitit_local", "experiment=smoke",
             "poses.count=8", "poses.validation_count=4", "seed=0,1", "progress=false",
-            "hydra.launcher.timeout_min=10", f"hydra.sweep.dir={sweep}", cache=tmp_path / "c")
+            "allow_warnings=true", "hydra.launcher.timeout_min=10", f"hydra.sweep.dir={sweep}",
+            cache=tmp_path / "c")
     assert p.returncode == 0, p.stderr[-2000:]
     assert (sweep / ".submitit").is_dir()
     p = run("rmc-aggregate", str(sweep), cache=tmp_path / "c")
