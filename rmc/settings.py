@@ -124,10 +124,13 @@ def robot_spec(cfg: Mapping[str, Any]) -> RobotSpec:
 
 
 def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:
-    """configs/camera: the MuJoCo camera's intrinsics (DESIGN.md §5)."""
+    """configs/camera: the MuJoCo camera's intrinsics (DESIGN.md §5), with the lens's
+    ``dist`` (OpenCV k1, k2, p1, p2, k3; zeros when absent)."""
     c = Section(cfg, "camera")
-    return CameraIntrinsics.from_fovy(c.int("width", min=1), c.int("height", min=1),
-                                      c.float("fovy_deg", min=1e-3, max=179.0))
+    cam = CameraIntrinsics.from_fovy(c.int("width", min=1), c.int("height", min=1),
+                                     c.float("fovy_deg", min=1e-3, max=179.0))
+    dist = c.array("dist", (5,), (0.0,) * 5)
+    return cam if not np.any(dist) else CameraIntrinsics(cam.width, cam.height, cam.K, dist)
 
 
 def board_spec(cfg: Mapping[str, Any]) -> Target:

@@ -16,7 +16,7 @@ from rmc.exceptions import ConfigError
 from rmc.settings import Section, board_spec, camera_intrinsics, robot_spec  # noqa: F401
 
 from .noise import NoiseSpec
-from .scene import PlateSpec
+from .scene import PlateSpec, RenderSpec
 from .truth import CameraPlacement, ErrorModel, RandomErrors, TableErrors
 
 #: The repository's configs/ folder (an editable install keeps it beside the package).
@@ -47,9 +47,24 @@ def camera_placement(cfg: Mapping[str, Any]) -> CameraPlacement:
 
 
 def plate_spec(cfg: Mapping[str, Any]) -> PlateSpec:
-    """configs/board: the plate's margin and thickness."""
+    """configs/board: the plate's margin, thickness and texture resolution."""
     c = Section(cfg, "board")
-    return PlateSpec(c.float("margin_m", min=0.0), c.float("thickness_m", positive=True))
+    texels = c.int("texels_per_square", 64, min=8)
+    if texels % 8:
+        raise ConfigError(f"board.texels_per_square: expected a multiple of 8, got {texels}")
+    return PlateSpec(c.float("margin_m", min=0.0), c.float("thickness_m", positive=True),
+                     texels)
+
+
+def render_spec(cfg: Mapping[str, Any]) -> RenderSpec:
+    """configs/camera: how its views are rendered (``msaa``, ``supersample``, ``light_*``)."""
+    c = Section(cfg, "camera")
+    light_dir = c.mapping.get("light_dir_base")
+    return RenderSpec(msaa_samples=8 if c.bool("msaa", True) else 0,
+                      supersample=c.int("supersample", 2, min=1),
+                      light_dir_base=None if light_dir is None else
+                      tuple(c.array("light_dir_base", (3,))),
+                      light_scale=c.float("light_scale", 1.0, positive=True))
 
 
 def noise_spec(cfg: Mapping[str, Any]) -> NoiseSpec:

@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 
 from rmc.calibration import error_figures, validate, write_calibration
-from rmc.camera import BoardSpec, CameraIntrinsics
+from rmc.camera import CameraIntrinsics
 from rmc.dataset import (
     Measurements,
     atomic_write_text,
@@ -41,11 +41,12 @@ from rmc.identify import IdentifyOptions, identify, min_poses, structural_identi
 from rmc.measure_dataset import measure_dataset
 from rmc.report import MeasurementAccuracy, ReportInputs, TruthComparison, write_report
 from rmc.robot import RobotSpec, nominal_table
+from rmc.targets import Target
 
 from .cache import ViewCache, fingerprint
 from .noise import NoiseSpec
 from .poses import ViewLimits
-from .scene import PlateSpec, asset_files
+from .scene import PlateSpec, RenderSpec, asset_files
 from .simulate import simulate_dataset
 from .truth import CameraPlacement, ErrorModel
 from .writer import write_simulated_dataset
@@ -75,12 +76,17 @@ class ExperimentSettings:
         the rest validate.
     progress : bool
     title : str
+    render : RenderSpec
+        How the views are rendered (configs/camera: msaa, supersample, lights).
+    occlusion : {'reject', 'keep'}
+        ``poses.occlusion``: random views where the arm hides part of the board are redrawn
+        or kept.
     """
 
     robot: RobotSpec
     placement: CameraPlacement
     camera: CameraIntrinsics
-    board: BoardSpec
+    board: Target
     plate: PlateSpec
     noise: NoiseSpec
     errors: ErrorModel
@@ -95,6 +101,8 @@ class ExperimentSettings:
     q_commanded_rad: np.ndarray | None = None
     progress: bool = True
     title: str = "rmc calibration report"
+    render: RenderSpec = field(default_factory=RenderSpec)
+    occlusion: str = "reject"
 
 
 @dataclass(frozen=True)
@@ -141,7 +149,8 @@ def views_key(s: ExperimentSettings) -> str:
                        plate=s.plate, noise=s.noise, errors=s.errors, seed=s.seed,
                        n_calibration=s.n_calibration, n_validation=s.n_validation,
                        view_limits=s.view_limits, q=s.q_commanded_rad,
-                       max_reproj_px=s.max_reproj_px, intrinsics=s.intrinsics)
+                       max_reproj_px=s.max_reproj_px, intrinsics=s.intrinsics,
+                       render=s.render, occlusion=s.occlusion)
 
 
 def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
@@ -171,7 +180,8 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     n_total = s.n_calibration + s.n_validation
     sim = simulate_dataset(s.robot, s.placement, s.camera, s.board, s.plate, s.noise, s.errors,
                            s.seed, n_total, view_limits=s.view_limits, progress=s.progress,
-                           q_commanded_rad=s.q_commanded_rad)
+                           q_commanded_rad=s.q_commanded_rad, occlusion=s.occlusion,
+                           render_spec=s.render)
     timings["simulate (poses + render)"] = time.perf_counter() - t
     ids = np.arange(sim.n_poses)
     is_val = ids >= s.n_calibration
@@ -319,7 +329,7 @@ def run_experiment(s: ExperimentSettings, out_dir: Path | str,
     write_urdf(cal_dir / "robot.urdf", ident.calibrated, s.robot.joint_limits_rad,
                f"{s.robot.name}_calibrated")
     for name, content in asset_files(ident.calibrated, s.robot, s.camera, s.board,
-                                     s.plate).items():
+                                     s.plate, s.render).items():
         (cal_dir / name).write_bytes(content)
     timings["export calibrated robot"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0

@@ -20,7 +20,7 @@ from rmc.dh import chain_frames, forward_kinematics
 from rmc.visibility import visible
 
 from . import _mujoco as mj
-from .scene import RAY_GEOM_GROUPS, Scene, set_joints
+from .scene import RAY_GEOM_GROUPS, Scene, pattern_square_corners, set_joints
 
 
 @dataclass(frozen=True)
@@ -69,9 +69,7 @@ def random_configurations(joint_limits_rad: np.ndarray, n: int, rng: np.random.G
 
 def _pattern_points(scene: Scene) -> np.ndarray:
     """Every square corner of the pattern (its outline included), board frame, (n, 3)."""
-    b = scene.board
-    c, r = np.meshgrid(np.arange(-1, b.cols + 1), np.arange(-1, b.rows + 1))
-    return np.stack([c.ravel() * b.square_m, r.ravel() * b.square_m, np.zeros(c.size)], axis=1)
+    return pattern_square_corners(scene.board)
 
 
 def above_floor(scene: Scene, q_rad: np.ndarray, link_radius_m: np.ndarray,
@@ -137,7 +135,8 @@ def occluded(scene: Scene, data, q_rad: np.ndarray, points_board: np.ndarray | N
 def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
                                   link_radius_m: np.ndarray, n: int,
                                   rng: np.random.Generator, limits: ViewLimits = ViewLimits(),
-                                  max_candidates: int = 200_000) -> np.ndarray:
+                                  max_candidates: int = 200_000, occlusion: str = "reject"
+                                  ) -> np.ndarray:
     """Draw ``n`` joint configurations whose view of the board is usable in ``scene``.
 
     Parameters
@@ -151,6 +150,8 @@ def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
     limits : ViewLimits
     max_candidates : int
         Give up (RuntimeError) after drawing this many candidates.
+    occlusion : {'reject', 'keep'}
+        ``keep`` skips the occlusion test (views where the arm hides part of the board stay).
 
     Returns
     -------
@@ -171,7 +172,7 @@ def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
                      max_angle_rad=limits.max_angle_rad)
         ok &= above_floor(scene, q, link_radius_m, limits.floor_clearance_m)
         for qi in q[ok]:
-            if not occluded(scene, data, qi):
+            if occlusion == "keep" or not occluded(scene, data, qi):
                 accepted.append(qi)
                 if len(accepted) == n:
                     break

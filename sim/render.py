@@ -1,4 +1,9 @@
-"""Off-screen views of a scene from its metrology camera, one `mujoco.Renderer` reused."""
+"""Off-screen views of a scene from its metrology camera, one `mujoco.Renderer` reused.
+
+A camera with lens distortion is rendered as its ideal, wider and supersampled view and
+resampled through OpenCV's distortion model (`sim.lens`); one without is rendered directly at
+its own size.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,7 @@ import cv2
 import numpy as np
 
 from . import _mujoco as mj
+from .lens import has_distortion, lens_resampler
 from .noise import NoiseSpec, corrupt_image, light_scales
 from .scene import Scene, set_joints
 
@@ -26,7 +32,13 @@ class BoardRenderer:
         self.scene = scene
         self.grayscale = grayscale
         self.data = mj.mujoco.MjData(scene.model)
-        cam = scene.camera
+        cam = scene.render_camera or scene.camera
+        self._lens = lens_resampler(scene.camera, scene.render.supersample) \
+            if has_distortion(scene.camera) else None
+        if self._lens is not None and (self._lens.render_camera.width, self._lens.render_camera
+                                       .height) != (cam.width, cam.height):
+            raise ValueError("the scene's render camera is not its lens's (build_scene with "
+                             "the same RenderSpec)")
         self._renderer = mj.mujoco.Renderer(scene.model, height=cam.height, width=cam.width)
         model = scene.model
         self._light_diffuse = model.light_diffuse.copy()
@@ -46,20 +58,25 @@ class BoardRenderer:
         q_rad : array, shape (7,)
             Joint angles of the arm.
         light_scale : float
-            Relative intensity of every light.
+            Relative intensity of every light (times the scene's ``render.light_scale``).
 
         Returns
         -------
         image : array of uint8, shape (H, W) or (H, W, 3)
         """
         set_joints(self.scene, self.data, q_rad)
-        self._set_light(light_scale)
+        self._set_light(light_scale * self.scene.render.light_scale)
         try:
             self._renderer.update_scene(self.data, camera=self.scene.camera_id)
             rgb = self._renderer.render()
         finally:
             self._set_light(1.0)
-        return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY) if self.grayscale else rgb.copy()
+        if self._lens is None:
+            return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY) if self.grayscale else rgb.copy()
+        # the grey conversion's weights are linear, so grey first then resample is exact
+        ideal = cv2.cvtColor(rgb.astype(np.float32), cv2.COLOR_RGB2GRAY) if self.grayscale \
+            else rgb
+        return self._lens.apply(ideal)
 
     def render_batch(self, q_rad: np.ndarray, noise: NoiseSpec | None = None,
                      rng: np.random.Generator | None = None, progress: bool = False

@@ -7,8 +7,11 @@ carries joint ``j{k}``, a hinge about its own z-axis, and sits at
 
 (``F_{k-1}`` the frame before row k), so its pose relative to ``link{k-1}`` at zero joint angle
 is ``Tz(d_{k-1}) Tx(a_{k-1}) Rx(alpha_{k-1}) Rz(theta_k)``. Body ``board`` is the row-n frame,
-i.e. the board's object-point frame: origin at the first inner corner, x along the columns,
-y along the rows; the printed face lies in its z = 0 plane and faces -z (towards the camera).
+i.e. the target's object-point frame (`rmc.targets`): for a chessboard the origin is at the
+first inner corner, for a ChArUco board at the outer corner of its squares (OpenCV's frame);
+x along the columns, y along the rows; the printed face lies in its z = 0 plane and faces -z
+(towards the camera). The plate is laid out in that frame, so it follows the target, and the
+mount post runs from the flange to wherever the flange axis meets the plate's back.
 
 MuJoCo's world frame is the robot's base plate implied by the table (z up, floor at z = 0); the
 camera frame of the table (the rmc world frame) is body ``camera``, whose MuJoCo camera
@@ -28,10 +31,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from rmc.camera import BoardSpec, CameraIntrinsics
+from rmc.camera import CameraIntrinsics
 from rmc.dh import ALPHA, N_JOINTS, N_ROWS, THETA, A, D, DHTable, dh_link
 from rmc.geometry import invert
 from rmc.robot import RobotSpec
+from rmc.targets import CharucoSpec, Target
 
 from . import _mujoco as mj
 
@@ -95,6 +99,41 @@ class PlateSpec:
 
 
 @dataclass(frozen=True)
+class RenderSpec:
+    """How views are rendered (configs/camera: ``msaa``, ``supersample``, ``light_*``).
+
+    Attributes
+    ----------
+    msaa_samples : int
+        Multisampling of the offscreen buffer (anti-aliased edges); 0 for none.
+    supersample : int
+        A camera with distortion is rendered this many times finer, then resampled
+        (`sim.lens`); a camera without is rendered at its own size.
+    light_dir_base : tuple of 3 floats, optional
+        Direction the key light shines in, base frame; None: from above the camera towards
+        the base.
+    light_scale : float
+        Intensity of every light relative to the scene's (the per-view jitter multiplies it).
+    """
+
+    msaa_samples: int = 8
+    supersample: int = 2
+    light_dir_base: tuple[float, float, float] | None = None
+    light_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if int(self.msaa_samples) < 0 or int(self.supersample) < 1:
+            raise ValueError("render msaa_samples >= 0 and supersample >= 1 are required")
+        if not self.light_scale > 0:
+            raise ValueError("render light_scale must be positive")
+        if self.light_dir_base is not None:
+            d = np.asarray(self.light_dir_base, dtype=float)
+            if d.shape != (3,) or not np.linalg.norm(d) > 0:
+                raise ValueError("render light_dir_base must be a non-zero 3-vector or None")
+            object.__setattr__(self, "light_dir_base", tuple(float(x) for x in d))
+
+
+@dataclass(frozen=True)
 class BoardTexture:
     """The printed chessboard as an image, and the plate it covers exactly.
 
@@ -122,28 +161,60 @@ class BoardTexture:
         return self.origin_m + self.size_m / 2.0
 
 
-def board_texture(board: BoardSpec, plate: PlateSpec) -> BoardTexture:
-    """Render the chessboard pattern, square edges on texel boundaries.
+def _pattern_image(board: Target, n: int) -> np.ndarray:
+    """The target's squares (no margin), ``n`` texels per square, board x along the columns
+    and board y along the rows (row 0 at the pattern's smallest y)."""
+    if isinstance(board, CharucoSpec):
+        # OpenCV draws its board as its own frame sees it: x along the columns, y along the
+        # rows, the board's (0, 0) at the image's first texel; marginSize=0 puts the square
+        # edges on multiples of n texels.
+        X, Y = board.squares
+        image = board.cv_board().generateImage((X * n, Y * n), marginSize=0, borderBits=1)
+        return np.ascontiguousarray(image, dtype=np.uint8).reshape(Y * n, X * n)
+    sq_x, sq_y = board.cols + 1, board.rows + 1
+    j, i = np.divmod(np.arange(sq_y * sq_x), sq_x)
+    black = (i + j) % 2 == (0 if board.origin_square == "black" else 1)
+    squares = np.where(black, 0, 255).astype(np.uint8).reshape(sq_y, sq_x)
+    return np.kron(squares, np.ones((n, n), dtype=np.uint8))
 
-    Squares are ``(cols + 1) x (rows + 1)``; square (i, j) spans board x in
-    ``[(i - 1) s, i s]`` and y in ``[(j - 1) s, j s]``, black when ``i + j`` is even (so the
-    square that touches the first inner corner from the -x, -y side is black).
+
+def board_texture(board: Target, plate: PlateSpec) -> BoardTexture:
+    """Render the target's pattern, square edges on texel boundaries.
+
+    A chessboard has ``(cols + 1) x (rows + 1)`` squares; square (i, j) spans board x in
+    ``[(i - 1) s, i s]`` and y in ``[(j - 1) s, j s]``. Square (0, 0), diagonally outside the
+    first inner corner, has the colour ``origin_square`` names (``auto`` renders white): with
+    white, square (i, j) is black when ``i + j`` is odd. A ChArUco board is OpenCV's own image
+    of it (`cv2.aruco.CharucoBoard.generateImage`), its squares spanning ``[0, X s] x
+    [0, Y s]`` of OpenCV's board frame.
     """
     n = int(plate.texels_per_square)
     # Whole multiples of n/8 texels keep the square edges on texel boundaries in the first
     # three mipmap levels (and their sizes exact halves), so minified views stay unbiased.
     quantum = max(n // 8, 1)
     margin_tex = quantum * int(round(plate.margin_m / board.square_m * n / quantum))
-    sq_x, sq_y = board.cols + 1, board.rows + 1
-    j, i = np.divmod(np.arange(sq_y * sq_x), sq_x)
-    squares = np.where((i + j) % 2 == 1, 0, 255).astype(np.uint8).reshape(sq_y, sq_x)
-    pattern = np.kron(squares, np.ones((n, n), dtype=np.uint8))
-    image = np.pad(pattern, margin_tex, constant_values=255)
+    image = np.pad(_pattern_image(board, n), margin_tex, constant_values=255)
     texel_m = board.square_m / n
     margin_m = margin_tex * texel_m
     size_m = np.array([image.shape[1], image.shape[0]]) * texel_m
-    origin_m = np.array([-board.square_m - margin_m, -board.square_m - margin_m])
+    lo = board.pattern_outline()[0, :2]  # the squares' corner at the smallest x and y
+    origin_m = np.array([lo[0] - margin_m, lo[1] - margin_m])
     return BoardTexture(image, size_m, origin_m, margin_m)
+
+
+def pattern_square_corners(board: Target) -> np.ndarray:
+    """Every square corner of the target's pattern (its outline included), board frame.
+
+    Returns
+    -------
+    X_board : array, shape (n_points, 3)
+        Row by row over the grid of square corners, m.
+    """
+    s = board.square_m
+    outline = board.pattern_outline()
+    (i0, j0), (i1, j1) = (np.rint(outline[[0, 2], :2] / s).astype(int))
+    c, r = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1))
+    return np.stack([c.ravel() * s, r.ravel() * s, np.zeros(c.size)], axis=1)
 
 
 def texture_png(texture: BoardTexture) -> bytes:
@@ -216,7 +287,7 @@ def _link_geoms(k: int, dh: DHTable, robot: RobotSpec) -> list[str]:
     return geoms
 
 
-def _board_geoms(board: BoardSpec, plate: PlateSpec, texture: BoardTexture,
+def _board_geoms(board: Target, plate: PlateSpec, texture: BoardTexture,
                  T_board_flange: np.ndarray, r7: float) -> list[str]:
     """Geoms of the board body (frame = board frame): the plate and its mount to the flange."""
     t = plate.thickness_m
@@ -229,6 +300,12 @@ def _board_geoms(board: BoardSpec, plate: PlateSpec, texture: BoardTexture,
     z_flange = T_board_flange[:3, 2]
     back = p_flange + z_flange * ((t - p_flange[2]) / z_flange[2]) if abs(z_flange[2]) > 0.1 \
         else None
+    if back is not None:
+        lo, hi = texture.origin_m, texture.origin_m + texture.size_m
+        if np.any(back[:2] < lo) or np.any(back[:2] > hi):
+            raise ValueError(f"the board mount (row n) meets the plate's plane at board "
+                             f"({back[0]:.3f}, {back[1]:.3f}) m, outside the plate "
+                             f"[{lo[0]:.3f}, {hi[0]:.3f}] x [{lo[1]:.3f}, {hi[1]:.3f}] m")
     if back is not None and np.linalg.norm(back - p_flange) > _TINY_M:
         geoms.append(f'<geom name="mount" class="visual" type="cylinder" '
                      f'size="{_f(_STYLE.mount_radius * r7)}" fromto="{_vec(p_flange)} '
@@ -236,7 +313,7 @@ def _board_geoms(board: BoardSpec, plate: PlateSpec, texture: BoardTexture,
     return geoms
 
 
-def wam_mjcf(dh: DHTable, robot: RobotSpec, board: BoardSpec, plate: PlateSpec,
+def wam_mjcf(dh: DHTable, robot: RobotSpec, board: Target, plate: PlateSpec,
              texture_file: str = BOARD_TEXTURE_FILE) -> str:
     """The arm with its chessboard as an MJCF document (MuJoCo world = base plate).
 
@@ -246,7 +323,7 @@ def wam_mjcf(dh: DHTable, robot: RobotSpec, board: BoardSpec, plate: PlateSpec,
         Camera-frame table (nominal or true); it alone fixes the kinematic chain.
     robot : RobotSpec
         Joint limits, link radii and the manual's d1 (where the base plate is).
-    board, plate : BoardSpec, PlateSpec
+    board, plate : Target, PlateSpec
     texture_file : str
         File name of the board texture (see `texture_png`).
 
@@ -330,8 +407,21 @@ def mujoco_fovy_deg(camera: CameraIntrinsics) -> float:
     return float(np.rad2deg(2.0 * np.arctan((camera.height / 2.0) / K[1, 1])))
 
 
+def render_camera(camera: CameraIntrinsics, render: RenderSpec = RenderSpec()
+                  ) -> CameraIntrinsics:
+    """The ideal camera MuJoCo renders for ``camera``: itself, or for a lens with
+    distortion the wider, supersampled view `sim.lens` resamples."""
+    from .lens import has_distortion
+    from .lens import render_camera as lens_camera
+
+    if not has_distortion(camera):
+        return camera
+    mujoco_fovy_deg(CameraIntrinsics(camera.width, camera.height, camera.K))  # K is MuJoCo's
+    return lens_camera(camera, render.supersample)
+
+
 def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
-               wam_file: str = "wam.xml", msaa_samples: int = 8) -> str:
+               wam_file: str = "wam.xml", render: RenderSpec = RenderSpec()) -> str:
     """The scene around the arm: camera at the table's camera frame, light, floor.
 
     Parameters
@@ -340,22 +430,27 @@ def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
         The same table as the included arm's (it places the camera relative to the base).
     robot : RobotSpec
     camera : CameraIntrinsics
-        Must come from `CameraIntrinsics.from_fovy` (see `mujoco_fovy_deg`).
+        Must come from `CameraIntrinsics.from_fovy` (see `mujoco_fovy_deg`), with or without
+        ``dist``; MuJoCo's camera is `render_camera` of it.
     wam_file : str
         The arm's MJCF, included.
-    msaa_samples : int
-        Multisampling of the offscreen buffer (anti-aliased square edges).
+    render : RenderSpec
+        Multisampling, supersampling of a distorted lens, the key light's direction.
 
     Returns
     -------
     xml : str
     """
     T_base_cam = invert(base_pose_in_camera(dh, robot))
+    camera = render_camera(camera, render)
     fovy = mujoco_fovy_deg(camera)
     p_cam = T_base_cam[:3, 3]
     reach = float(np.sum(np.abs(robot.joint_rows[:, D:A + 1])))
     s = _STYLE
     hx, hy, hz = s.camera_half_size_m
+    light_dir = -(p_cam + (0, 0, reach)) / np.linalg.norm(p_cam + (0, 0, reach)) \
+        if render.light_dir_base is None else \
+        np.asarray(render.light_dir_base) / np.linalg.norm(render.light_dir_base)
     lines = [
         f'<mujoco model="{robot.name} scene">',
         f'  <include file="{wam_file}"/>',
@@ -363,7 +458,7 @@ def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
         '  <visual>',
         f'    <global offwidth="{max(camera.width, 640)}" '
         f'offheight="{max(camera.height, 480)}"/>',
-        f'    <quality offsamples="{int(msaa_samples)}"/>',
+        f'    <quality offsamples="{int(render.msaa_samples)}"/>',
         '    <headlight ambient="0.35 0.35 0.35" diffuse="0.35 0.35 0.35" specular="0 0 0"/>',
         '    <rgba haze="0.15 0.25 0.35 1"/>',
         '  </visual>',
@@ -378,7 +473,7 @@ def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
         '  </asset>',
         '  <worldbody>',
         f'    <light name="key" directional="true" pos="{_vec(p_cam + (0, 0, reach))}" '
-        f'dir="{_vec(-(p_cam + (0, 0, reach)) / np.linalg.norm(p_cam + (0, 0, reach)))}" '
+        f'dir="{_vec(light_dir)}" '
         'diffuse="0.45 0.45 0.45" specular="0 0 0" castshadow="false"/>',
         f'    <geom name="floor" type="plane" size="{_f(s.floor_half_size_m)} '
         f'{_f(s.floor_half_size_m)} 0.05" material="floor" group="0"/>',
@@ -397,18 +492,18 @@ def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
     return "\n".join(lines)
 
 
-def asset_files(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: BoardSpec,
-                plate: PlateSpec) -> dict[str, bytes]:
+def asset_files(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: Target,
+                plate: PlateSpec, render: RenderSpec = RenderSpec()) -> dict[str, bytes]:
     """The model folder's files by name: ``wam.xml``, ``scene.xml``, ``board.png``."""
     return {
         "wam.xml": wam_mjcf(dh, robot, board, plate).encode(),
-        "scene.xml": scene_mjcf(dh, robot, camera).encode(),
+        "scene.xml": scene_mjcf(dh, robot, camera, render=render).encode(),
         BOARD_TEXTURE_FILE: texture_png(board_texture(board, plate)),
     }
 
 
 def write_asset_folder(folder: str | Path, dh: DHTable, robot: RobotSpec,
-                       camera: CameraIntrinsics, board: BoardSpec, plate: PlateSpec
+                       camera: CameraIntrinsics, board: Target, plate: PlateSpec
                        ) -> list[Path]:
     """Write `asset_files` (for the nominal table, ``assets/wam/``) into ``folder``.
 
@@ -439,24 +534,30 @@ class Scene:
     T_world_cam : array, shape (4, 4)
         The camera (rmc world) frame in MuJoCo's world frame (the base plate).
     camera : CameraIntrinsics
-    board : BoardSpec
+        The camera whose images the views are (with its distortion).
+    board : Target
     camera_id, board_body_id : int
     qpos_adr : array of int, shape (7,)
         Address of joint k's angle in ``data.qpos``.
+    render : RenderSpec
+    render_camera : CameraIntrinsics
+        MuJoCo's ideal camera (`render_camera`; ``camera`` itself without distortion).
     """
 
     model: object
     dh: DHTable
     T_world_cam: np.ndarray
     camera: CameraIntrinsics
-    board: BoardSpec
+    board: Target
     camera_id: int
     board_body_id: int
     qpos_adr: np.ndarray
+    render: RenderSpec = RenderSpec()
+    render_camera: CameraIntrinsics | None = None
 
 
-def build_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: BoardSpec,
-                plate: PlateSpec, msaa_samples: int = 8) -> Scene:
+def build_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: Target,
+                plate: PlateSpec, render: RenderSpec = RenderSpec()) -> Scene:
     """Compile the scene of a table (nominal or true) from the same MJCF as the model folder.
 
     Parameters
@@ -464,16 +565,15 @@ def build_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: 
     dh : DHTable
     robot : RobotSpec
     camera : CameraIntrinsics
-    board : BoardSpec
+    board : Target
     plate : PlateSpec
-    msaa_samples : int
+    render : RenderSpec
 
     Returns
     -------
     scene : Scene
     """
-    files = asset_files(dh, robot, camera, board, plate)
-    files["scene.xml"] = scene_mjcf(dh, robot, camera, msaa_samples=msaa_samples).encode()
+    files = asset_files(dh, robot, camera, board, plate, render)
     model = mj.model_from_files(files, "scene.xml")
     return Scene(
         model=model, dh=dh, T_world_cam=invert(base_pose_in_camera(dh, robot)),
@@ -482,6 +582,7 @@ def build_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: 
         board_body_id=mj.object_id(model, "body", BOARD_BODY),
         qpos_adr=np.array([model.jnt_qposadr[mj.object_id(model, "joint", f"j{k}")]
                            for k in range(1, N_JOINTS + 1)]),
+        render=render, render_camera=render_camera(camera, render),
     )
 
 

@@ -13,14 +13,16 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from rmc.camera import BoardSpec, CameraIntrinsics
+from rmc.camera import CameraIntrinsics
 from rmc.dh import N_JOINTS, DHTable, forward_kinematics
 from rmc.robot import RobotSpec
+from rmc.targets import Target
 
 from .noise import NoiseSpec, actual_joints
+from .occlusion import OCCLUSION_MODES, hidden_corners
 from .poses import ViewLimits, sample_visible_configurations
 from .render import BoardRenderer
-from .scene import PlateSpec, build_scene
+from .scene import PlateSpec, RenderSpec, build_scene
 from .truth import CameraPlacement, ErrorModel, TrueRobot, true_robot
 
 
@@ -37,7 +39,7 @@ class SimulatedDataset:
     truth : TrueRobot
         The same, with the camera poses and the parameter-error share.
     camera : CameraIntrinsics
-    board : BoardSpec
+    board : Target
     noise : NoiseSpec
     seed : int
     q_commanded_rad : array, shape (n_poses, 7)
@@ -48,6 +50,12 @@ class SimulatedDataset:
         True board poses in the camera frame, ``forward_kinematics(true_dh, q_actual_rad)``.
     images : tuple of uint8 arrays, or None
         One view per pose (H, W) grey or (H, W, 3) RGB; None when not rendered.
+    hidden_corners : array of bool, shape (n_poses, n_corners), or None
+        Corners (by id) that the scene hides from the camera in each view (`sim.occlusion`),
+        at the actual joint angles; None when not rendered.
+    occlusion : {'reject', 'keep'}
+        Whether random candidates with hidden corners were redrawn or kept.
+    render : RenderSpec
     """
 
     nominal_dh: DHTable
@@ -55,13 +63,16 @@ class SimulatedDataset:
     injected_errors: np.ndarray
     truth: TrueRobot
     camera: CameraIntrinsics
-    board: BoardSpec
+    board: Target
     noise: NoiseSpec
     seed: int
     q_commanded_rad: np.ndarray
     q_actual_rad: np.ndarray
     T_cam_board: np.ndarray
     images: tuple[np.ndarray, ...] | None
+    hidden_corners: np.ndarray | None = None
+    occlusion: str = "reject"
+    render: RenderSpec = RenderSpec()
 
     @property
     def n_poses(self) -> int:
@@ -69,10 +80,11 @@ class SimulatedDataset:
 
 
 def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: CameraIntrinsics,
-                     board: BoardSpec, plate: PlateSpec, noise: NoiseSpec, errors: ErrorModel,
+                     board: Target, plate: PlateSpec, noise: NoiseSpec, errors: ErrorModel,
                      seed: int, n_poses: int, *, view_limits: ViewLimits | None = None,
                      render: bool = True, grayscale: bool = True, progress: bool = False,
-                     q_commanded_rad: np.ndarray | None = None) -> SimulatedDataset:
+                     q_commanded_rad: np.ndarray | None = None, occlusion: str = "reject",
+                     render_spec: RenderSpec | None = None) -> SimulatedDataset:
     """Draw a true robot, usable poses and their views.
 
     Parameters
@@ -81,7 +93,7 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
     placement : CameraPlacement
     camera : CameraIntrinsics
         Of the MuJoCo camera (`CameraIntrinsics.from_fovy`).
-    board : BoardSpec
+    board : Target
     plate : PlateSpec
     noise : NoiseSpec
     errors : RandomErrors or TableErrors
@@ -99,6 +111,12 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         Given poses (e.g. planned) to use first; random visible poses fill up to
         ``n_poses`` (all k are used when k > n_poses). Given views that turn out unusable are
         rejected by the measurement, not here.
+    occlusion : {'reject', 'keep'}
+        ``poses.occlusion``: redraw random candidates where anything hides a square corner
+        of the pattern (``reject``), or keep them (``keep``: their views are rendered and
+        measured, and ``hidden_corners`` says which corners are hidden).
+    render_spec : RenderSpec, optional
+        Multisampling, supersampling of a distorted lens, lights; default ``RenderSpec()``.
 
     Returns
     -------
@@ -106,21 +124,28 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
     """
     rng_truth, rng_poses, rng_joints, rng_images = (
         np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
+    if occlusion not in OCCLUSION_MODES:
+        raise ValueError(f"poses.occlusion must be one of {', '.join(OCCLUSION_MODES)}, "
+                         f"got {occlusion!r}")
+    render_spec = render_spec or RenderSpec()
     truth = true_robot(robot, placement, errors, rng_truth)
-    scene = build_scene(truth.true, robot, camera, board, plate)
+    scene = build_scene(truth.true, robot, camera, board, plate, render_spec)
     given = np.zeros((0, N_JOINTS)) if q_commanded_rad is None else \
         np.array(q_commanded_rad, dtype=float).reshape(-1, N_JOINTS)
     q_cmd = given
     if n_poses > len(given):
         q_rand = sample_visible_configurations(scene, robot.joint_limits_rad,
                                                robot.link_radius_m, n_poses - len(given),
-                                               rng_poses, view_limits or ViewLimits())
+                                               rng_poses, view_limits or ViewLimits(),
+                                               occlusion=occlusion)
         q_cmd = np.concatenate([given, q_rand])
     q_act = actual_joints(q_cmd, noise, rng_joints)
-    images = None
+    images = hidden = None
     if render:
         with BoardRenderer(scene, grayscale=grayscale) as renderer:
             images = tuple(renderer.render_batch(q_act, noise, rng_images, progress=progress))
+        hidden = hidden_corners(scene, q_act)
+        hidden.setflags(write=False)
     for a in (q_cmd, q_act):
         a.setflags(write=False)
     T_cam_board = forward_kinematics(truth.true, q_act)
@@ -128,7 +153,8 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
     return SimulatedDataset(
         nominal_dh=truth.nominal, true_dh=truth.true, injected_errors=truth.injected_errors,
         truth=truth, camera=camera, board=board, noise=noise, seed=int(seed),
-        q_commanded_rad=q_cmd, q_actual_rad=q_act, T_cam_board=T_cam_board, images=images)
+        q_commanded_rad=q_cmd, q_actual_rad=q_act, T_cam_board=T_cam_board, images=images,
+        hidden_corners=hidden, occlusion=occlusion, render=render_spec)
 
 
 def contact_sheet(images: list[np.ndarray] | tuple[np.ndarray, ...], columns: int = 4,

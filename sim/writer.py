@@ -24,6 +24,21 @@ def encode_png(image: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
+def _rendering_truth(sim: SimulatedDataset, ids: np.ndarray) -> dict:
+    """truth.yaml keys of what was rendered: the printed phase, the occlusion per pose."""
+    out: dict = {"occlusion": sim.occlusion,
+                 "render": {k: (list(v) if isinstance(v, tuple) else v)
+                            for k, v in dataclasses.asdict(sim.render).items()}}
+    if sim.board.kind == "chessboard":  # the colour the texture has (auto renders white)
+        out["board_origin_square"] = "black" if sim.board.origin_square == "black" else "white"
+    if sim.hidden_corners is not None:
+        out["hidden_corners"] = [
+            {"pose_id": int(p), "count": int(h.sum()),
+             "corner_ids": [int(c) for c in np.flatnonzero(h)]}
+            for p, h in zip(ids, sim.hidden_corners)]
+    return out
+
+
 def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpec,
                             placement: CameraPlacement, pose_ids: np.ndarray | None = None,
                             validation_pose_ids: list[int] | None = None,
@@ -61,11 +76,32 @@ def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot:
                   poses=Poses(ids, np.array(sim.q_commanded_rad), images), camera=sim.camera,
                   board=sim.board, extra=extra)
     noise = dataclasses.asdict(sim.noise)
+    truth_extra = {"seed": int(sim.seed),
+                   "T_cam_base_true": np.asarray(sim.truth.T_cam_base_true).tolist()}
+    truth_extra.update(_rendering_truth(sim, ids))
     write_truth(root, Truth(sim.true_dh, sim.injected_errors, noise, ids,
                             np.array(sim.q_actual_rad), np.array(sim.T_cam_board)),
-                extra={"seed": int(sim.seed),
-                       "T_cam_base_true": np.asarray(sim.truth.T_cam_base_true).tolist()})
+                extra=truth_extra)
     if preview and sim.images:
         atomic_write_bytes(root / "preview.png", encode_png(contact_sheet(sim.images)))
     return root
 
+
+def read_hidden_corners(folder: Path | str, n_corners: int) -> tuple[np.ndarray, np.ndarray]:
+    """The hidden corners truth.yaml records (written by `write_simulated_dataset`).
+
+    Returns
+    -------
+    pose_id : array of int, shape (n,)
+    hidden : array of bool, shape (n, n_corners)
+        ``hidden[i, id]``: corner ``id`` was hidden in pose ``pose_id[i]``.
+    """
+    import yaml
+
+    entries = yaml.safe_load((Path(folder) / "truth.yaml").read_text()).get(
+        "hidden_corners") or []
+    pid = np.array([int(e["pose_id"]) for e in entries], dtype=np.int64)
+    hidden = np.zeros((len(entries), int(n_corners)), dtype=bool)
+    for i, e in enumerate(entries):
+        hidden[i, [int(c) for c in e["corner_ids"]]] = True
+    return pid, hidden

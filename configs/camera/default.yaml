@@ -3,6 +3,7 @@
 width: 1280                 # px
 height: 960                 # px
 fovy_deg: 30.0              # vertical field of view of the (MuJoCo) camera
+dist: [0.0, 0.0, 0.0, 0.0, 0.0]  # lens distortion, OpenCV k1, k2, p1, p2, k3 (rendered exactly)
 position_base_m: [-1.5, 0.5, 0.3]
 target_base_m: [0.2, -0.1, 0.7]
 up_base: [0.0, 0.0, 1.0]
@@ -10,3 +11,9 @@ up_base: [0.0, 0.0, 1.0]
 placement_error:
   position_sigma_m: 0.0
   angle_sigma_rad: 0.0
+# How the simulator renders (not part of a dataset).
+msaa: true                  # multisample anti-aliasing (8 samples)
+supersample: 2              # a lens with distortion: render this much finer, then resample
+light_dir_base: null        # key light direction [x, y, z] in the base frame; null: from above
+                            # the camera towards the base
+light_scale: 1.0            # intensity of every light (noise.light_jitter varies it per view)

@@ -10,3 +10,6 @@ margin_px: 20.0             # the checkered area stays this far inside the image
 max_angle_deg: 60.0         # board normal vs view ray
 joint_margin_rad: 0.1       # stay this far inside the joint limits
 floor_clearance_m: 0.05
+occlusion: reject           # reject | keep: views where the arm hides part of the board are
+                            # redrawn, or kept (rendered, measured; truth.yaml lists the hidden
+                            # corners)

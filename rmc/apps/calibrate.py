@@ -43,7 +43,9 @@ def settings_from_config(cfg: DictConfig):
         intrinsics=measure.str("intrinsics", choices=INTRINSICS),
         workers=None if workers is None else measure.int("workers", min=1),
         q_commanded_rad=None if q_given is None else np.asarray(q_given),
-        progress=top.bool("progress"), title=top.str("title"))
+        progress=top.bool("progress"), title=top.str("title"),
+        render=sc.render_spec(c["camera"]),
+        occlusion=poses.str("occlusion", "reject", choices=("reject", "keep")))
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_calibrate")

@@ -26,7 +26,10 @@ def main(cfg: DictConfig) -> None:
                                Section(c).int("seed"),
                                Section(c["poses"], "poses").int("count", min=1),
                                view_limits=view_limits(c["poses"]),
-                               progress=bool(c["progress"]), q_commanded_rad=q_given)
+                               progress=bool(c["progress"]), q_commanded_rad=q_given,
+                               occlusion=Section(c["poses"], "poses").str(
+                                   "occlusion", "reject", choices=("reject", "keep")),
+                               render_spec=sc.render_spec(c["camera"]))
         out = write_simulated_dataset(run_dir() / "dataset", sim, robot=robot,
                                       placement=placement)
         print(f"wrote {sim.n_poses} views to {out}")
