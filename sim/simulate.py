@@ -52,7 +52,7 @@ class SimulatedDataset:
         One view per pose (H, W) grey or (H, W, 3) RGB; None when not rendered.
     hidden_corners : array of bool, shape (n_poses, n_corners), or None
         Corners (by id) that the scene hides from the camera in each view (`sim.occlusion`),
-        at the actual joint angles; None when not rendered.
+        at the actual joint angles.
     occlusion : {'reject', 'keep'}
         Whether random candidates with hidden corners were redrawn or kept.
     render : RenderSpec
@@ -140,12 +140,12 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
                                                occlusion=occlusion)
         q_cmd = np.concatenate([given, q_rand])
     q_act = actual_joints(q_cmd, noise, rng_joints)
-    images = hidden = None
+    images = None
     if render:
         with BoardRenderer(scene, grayscale=grayscale) as renderer:
             images = tuple(renderer.render_batch(q_act, noise, rng_images, progress=progress))
-        hidden = hidden_corners(scene, q_act)
-        hidden.setflags(write=False)
+    hidden = hidden_corners(scene, q_act)
+    hidden.setflags(write=False)
     for a in (q_cmd, q_act):
         a.setflags(write=False)
     T_cam_board = forward_kinematics(truth.true, q_act)
