@@ -16,6 +16,7 @@ from rmc.exceptions import ConfigError
 from rmc.settings import Section, board_spec, camera_intrinsics, robot_spec  # noqa: F401
 
 from .noise import NoiseSpec
+from .occlusion import OCCLUSION_MODES, OcclusionSpec
 from .scene import PlateSpec, RenderSpec
 from .truth import CameraPlacement, ErrorModel, RandomErrors, TableErrors
 
@@ -65,6 +66,19 @@ def render_spec(cfg: Mapping[str, Any]) -> RenderSpec:
                       light_dir_base=None if light_dir is None else
                       tuple(c.array("light_dir_base", (3,))),
                       light_scale=c.float("light_scale", 1.0, positive=True))
+
+
+def occlusion_spec(cfg: Mapping[str, Any]) -> OcclusionSpec:
+    """configs/poses: ``occlusion`` (reject | keep), ``max_hidden_corners``,
+    ``occluded_share`` (both null when absent)."""
+    c = Section(cfg, "poses")
+    mode = c.str("occlusion", "reject", choices=OCCLUSION_MODES)
+    m = c.mapping
+    return OcclusionSpec(mode,
+                         None if m.get("max_hidden_corners") is None else
+                         c.int("max_hidden_corners", min=1),
+                         None if m.get("occluded_share") is None else
+                         c.float("occluded_share", min=0.0, max=1.0))
 
 
 def noise_spec(cfg: Mapping[str, Any]) -> NoiseSpec:

@@ -45,6 +45,7 @@ from rmc.targets import Target
 
 from .cache import ViewCache, fingerprint
 from .noise import NoiseSpec
+from .occlusion import OcclusionSpec
 from .poses import ViewLimits
 from .scene import PlateSpec, RenderSpec, asset_files
 from .simulate import simulate_dataset
@@ -78,9 +79,9 @@ class ExperimentSettings:
     title : str
     render : RenderSpec
         How the views are rendered (configs/camera: msaa, supersample, lights).
-    occlusion : {'reject', 'keep'}
-        ``poses.occlusion``: random views where the arm hides part of the board are redrawn
-        or kept.
+    occlusion : OcclusionSpec
+        ``poses.occlusion`` (and how kept views are chosen): random views where the arm
+        hides part of the board are redrawn or kept.
     """
 
     robot: RobotSpec
@@ -102,7 +103,7 @@ class ExperimentSettings:
     progress: bool = True
     title: str = "rmc calibration report"
     render: RenderSpec = field(default_factory=RenderSpec)
-    occlusion: str = "reject"
+    occlusion: OcclusionSpec = field(default_factory=OcclusionSpec)
 
 
 @dataclass(frozen=True)

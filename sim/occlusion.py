@@ -9,12 +9,52 @@ pick the views where the arm covers part of the board.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from . import _mujoco as mj
 from .scene import RAY_GEOM_GROUPS, Scene, set_joints
 
 OCCLUSION_MODES = ("reject", "keep")
+
+
+@dataclass(frozen=True)
+class OcclusionSpec:
+    """What the simulator does with random views where the scene hides part of the board
+    (configs/poses: ``occlusion``, ``max_hidden_corners``, ``occluded_share``).
+
+    Attributes
+    ----------
+    mode : {'reject', 'keep'}
+        ``reject`` redraws a candidate when anything hides a square corner of the pattern;
+        ``keep`` renders and measures it.
+    max_hidden_corners : int, optional
+        With ``keep``: candidates hiding more of the target's corners are redrawn.
+    occluded_share : float, optional
+        With ``keep``: this share of the random views (rounded) hides 1 to
+        ``max_hidden_corners`` corners and the rest none; None keeps the share the random
+        draws give (about a quarter to a third of facing views on the WAM).
+    """
+
+    mode: str = "reject"
+    max_hidden_corners: int | None = None
+    occluded_share: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in OCCLUSION_MODES:
+            raise ValueError(f"poses.occlusion must be one of {', '.join(OCCLUSION_MODES)}, "
+                             f"got {self.mode!r}")
+        if self.max_hidden_corners is not None and int(self.max_hidden_corners) < 1:
+            raise ValueError("poses.max_hidden_corners must be >= 1 or null")
+        if self.occluded_share is not None and not 0 <= self.occluded_share <= 1:
+            raise ValueError("poses.occluded_share must be in [0, 1] or null")
+
+    @property
+    def shaped(self) -> bool:
+        """Whether kept views are selected by their hidden corners."""
+        return self.mode == "keep" and (self.max_hidden_corners is not None
+                                        or self.occluded_share is not None)
 
 
 def hidden_points(scene: Scene, data, q_rad: np.ndarray, points_board: np.ndarray,
@@ -76,4 +116,4 @@ def hidden_corners(scene: Scene, q_rad: np.ndarray, tolerance_m: float = 1e-4) -
     return out
 
 
-__all__ = ["OCCLUSION_MODES", "hidden_corners", "hidden_points"]
+__all__ = ["OCCLUSION_MODES", "OcclusionSpec", "hidden_corners", "hidden_points"]

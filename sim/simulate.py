@@ -19,7 +19,7 @@ from rmc.robot import RobotSpec
 from rmc.targets import Target
 
 from .noise import NoiseSpec, actual_joints
-from .occlusion import OCCLUSION_MODES, hidden_corners
+from .occlusion import OcclusionSpec, hidden_corners
 from .poses import ViewLimits, sample_visible_configurations
 from .render import BoardRenderer
 from .scene import PlateSpec, RenderSpec, build_scene
@@ -53,7 +53,7 @@ class SimulatedDataset:
     hidden_corners : array of bool, shape (n_poses, n_corners), or None
         Corners (by id) that the scene hides from the camera in each view (`sim.occlusion`),
         at the actual joint angles.
-    occlusion : {'reject', 'keep'}
+    occlusion : OcclusionSpec
         Whether random candidates with hidden corners were redrawn or kept.
     render : RenderSpec
     """
@@ -71,7 +71,7 @@ class SimulatedDataset:
     T_cam_board: np.ndarray
     images: tuple[np.ndarray, ...] | None
     hidden_corners: np.ndarray | None = None
-    occlusion: str = "reject"
+    occlusion: OcclusionSpec = OcclusionSpec()
     render: RenderSpec = RenderSpec()
 
     @property
@@ -83,7 +83,8 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
                      board: Target, plate: PlateSpec, noise: NoiseSpec, errors: ErrorModel,
                      seed: int, n_poses: int, *, view_limits: ViewLimits | None = None,
                      render: bool = True, grayscale: bool = True, progress: bool = False,
-                     q_commanded_rad: np.ndarray | None = None, occlusion: str = "reject",
+                     q_commanded_rad: np.ndarray | None = None,
+                     occlusion: str | OcclusionSpec = "reject",
                      render_spec: RenderSpec | None = None) -> SimulatedDataset:
     """Draw a true robot, usable poses and their views.
 
@@ -111,10 +112,11 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         Given poses (e.g. planned) to use first; random visible poses fill up to
         ``n_poses`` (all k are used when k > n_poses). Given views that turn out unusable are
         rejected by the measurement, not here.
-    occlusion : {'reject', 'keep'}
+    occlusion : {'reject', 'keep'} or OcclusionSpec
         ``poses.occlusion``: redraw random candidates where anything hides a square corner
         of the pattern (``reject``), or keep them (``keep``: their views are rendered and
-        measured, and ``hidden_corners`` says which corners are hidden).
+        measured, and ``hidden_corners`` says which corners are hidden), optionally shaped
+        (`OcclusionSpec`: at most so many hidden corners, in a given share of the views).
     render_spec : RenderSpec, optional
         Multisampling, supersampling of a distorted lens, lights; default ``RenderSpec()``.
 
@@ -124,9 +126,7 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
     """
     rng_truth, rng_poses, rng_joints, rng_images = (
         np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
-    if occlusion not in OCCLUSION_MODES:
-        raise ValueError(f"poses.occlusion must be one of {', '.join(OCCLUSION_MODES)}, "
-                         f"got {occlusion!r}")
+    occ = occlusion if isinstance(occlusion, OcclusionSpec) else OcclusionSpec(occlusion)
     render_spec = render_spec or RenderSpec()
     truth = true_robot(robot, placement, errors, rng_truth)
     scene = build_scene(truth.true, robot, camera, board, plate, render_spec)
@@ -134,10 +134,14 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         np.array(q_commanded_rad, dtype=float).reshape(-1, N_JOINTS)
     q_cmd = given
     if n_poses > len(given):
-        q_rand = sample_visible_configurations(scene, robot.joint_limits_rad,
-                                               robot.link_radius_m, n_poses - len(given),
-                                               rng_poses, view_limits or ViewLimits(),
-                                               occlusion=occlusion)
+        limits = view_limits or ViewLimits()
+        if occ.shaped:
+            q_rand = _shaped_occlusion(scene, robot, n_poses - len(given), rng_poses, limits,
+                                       occ)
+        else:
+            q_rand = sample_visible_configurations(scene, robot.joint_limits_rad,
+                                                   robot.link_radius_m, n_poses - len(given),
+                                                   rng_poses, limits, occlusion=occ.mode)
         q_cmd = np.concatenate([given, q_rand])
     q_act = actual_joints(q_cmd, noise, rng_joints)
     images = None
@@ -154,7 +158,36 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         nominal_dh=truth.nominal, true_dh=truth.true, injected_errors=truth.injected_errors,
         truth=truth, camera=camera, board=board, noise=noise, seed=int(seed),
         q_commanded_rad=q_cmd, q_actual_rad=q_act, T_cam_board=T_cam_board, images=images,
-        hidden_corners=hidden, occlusion=occlusion, render=render_spec)
+        hidden_corners=hidden, occlusion=occ, render=render_spec)
+
+
+def _shaped_occlusion(scene, robot: RobotSpec, n: int, rng: np.random.Generator,
+                      limits: ViewLimits, occ: OcclusionSpec, max_rounds: int = 200
+                      ) -> np.ndarray:
+    """``n`` random usable views, ``round(occluded_share * n)`` of them hiding 1 to
+    ``max_hidden_corners`` corners (at the commanded angles) and the rest none; in draw order.
+    """
+    limit = occ.max_hidden_corners if occ.max_hidden_corners is not None else np.inf
+    n_occ = n if occ.occluded_share is None else int(round(occ.occluded_share * n))
+    want = {"occluded": n_occ, "clear": n - n_occ}
+    kept: list[np.ndarray] = []
+    got = {"occluded": 0, "clear": 0}
+    for _ in range(max_rounds):
+        q = sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m,
+                                          n, rng, limits, occlusion="keep")
+        for qi, k in zip(q, hidden_corners(scene, q).sum(axis=1)):
+            kind = "clear" if k == 0 else "occluded"
+            # without a share any view within the limit will do
+            if k > limit or (occ.occluded_share is not None and got[kind] >= want[kind]):
+                continue
+            got[kind] += 1
+            kept.append(qi)
+            if len(kept) == n:
+                return np.array(kept)
+    raise RuntimeError(f"only {got['occluded']} of {want['occluded']} views hiding 1 to "
+                       f"{limit} corners and {got['clear']} of {want['clear']} clear ones in "
+                       f"{max_rounds} rounds: relax poses.max_hidden_corners or "
+                       "poses.occluded_share")
 
 
 def contact_sheet(images: list[np.ndarray] | tuple[np.ndarray, ...], columns: int = 4,

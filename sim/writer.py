@@ -26,7 +26,7 @@ def encode_png(image: np.ndarray) -> bytes:
 
 def _rendering_truth(sim: SimulatedDataset, ids: np.ndarray) -> dict:
     """truth.yaml keys of what was rendered: the printed phase, the occlusion per pose."""
-    out: dict = {"occlusion": sim.occlusion,
+    out: dict = {"occlusion": dataclasses.asdict(sim.occlusion),
                  "render": {k: (list(v) if isinstance(v, tuple) else v)
                             for k, v in dataclasses.asdict(sim.render).items()}}
     if sim.board.kind == "chessboard":  # the colour the texture has (auto renders white)

@@ -11,3 +11,6 @@ floor_clearance_m: 0.05
 occlusion: reject           # reject | keep: views where the arm hides part of the board are
                             # redrawn, or kept (rendered, measured; truth.yaml lists the hidden
                             # corners)
+max_hidden_corners: null    # with keep: views hiding more corners are redrawn (null: any)
+occluded_share: null        # with keep: this share of the random views hides 1 to
+                            # max_hidden_corners corners, the rest none (null: as drawn)

@@ -45,7 +45,7 @@ def settings_from_config(cfg: DictConfig):
         q_commanded_rad=None if q_given is None else np.asarray(q_given),
         progress=top.bool("progress"), title=top.str("title"),
         render=sc.render_spec(c["camera"]),
-        occlusion=poses.str("occlusion", "reject", choices=("reject", "keep")))
+        occlusion=sc.occlusion_spec(c["poses"]))
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_calibrate")

@@ -27,8 +27,7 @@ def main(cfg: DictConfig) -> None:
                                Section(c["poses"], "poses").int("count", min=1),
                                view_limits=view_limits(c["poses"]),
                                progress=bool(c["progress"]), q_commanded_rad=q_given,
-                               occlusion=Section(c["poses"], "poses").str(
-                                   "occlusion", "reject", choices=("reject", "keep")),
+                               occlusion=sc.occlusion_spec(c["poses"]),
                                render_spec=sc.render_spec(c["camera"]))
         out = write_simulated_dataset(run_dir() / "dataset", sim, robot=robot,
                                       placement=placement)
