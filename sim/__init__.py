@@ -5,7 +5,9 @@ Uses `rmc`; `rmc` never imports `sim`. Importing `sim` selects MuJoCo's EGL back
 ``MUJOCO_GL`` is already set.
 """
 
+from .lens import LensResampler, lens_resampler
 from .noise import NoiseSpec, actual_joints, corrupt_image, light_scales
+from .occlusion import OcclusionSpec, hidden_corners, hidden_points
 from .poses import (
     ViewLimits,
     above_floor,
@@ -17,6 +19,7 @@ from .render import BoardRenderer
 from .scene import (
     BoardTexture,
     PlateSpec,
+    RenderSpec,
     Scene,
     asset_files,
     base_pose_in_camera,
@@ -35,7 +38,8 @@ __all__ = [
     "NoiseSpec", "actual_joints", "corrupt_image", "light_scales",
     "ViewLimits", "above_floor", "occluded", "random_configurations",
     "sample_visible_configurations", "BoardRenderer",
-    "BoardTexture", "PlateSpec", "Scene", "asset_files", "base_pose_in_camera",
+    "LensResampler", "lens_resampler", "OcclusionSpec", "hidden_corners", "hidden_points",
+    "BoardTexture", "PlateSpec", "RenderSpec", "Scene", "asset_files", "base_pose_in_camera",
     "board_pose_in_camera", "board_texture", "build_scene", "scene_mjcf", "set_joints",
     "wam_mjcf", "write_asset_folder",
     "SimulatedDataset", "contact_sheet", "simulate_dataset",
