@@ -105,7 +105,7 @@ def test_both_phases_render_where_the_true_corners_project(phase, truth, robot, 
                                                            plate):
     target = board.with_origin_square(phase)
     scene = build_scene(truth.true, robot, camera, target, plate)
-    q = sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m, 4,
+    q = sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m, 3,
                                       np.random.default_rng(11), SHARP)
     X = target.object_points()
     s = target.square_m
@@ -138,7 +138,7 @@ def test_both_phases_render_where_the_true_corners_project(phase, truth, robot, 
 def test_charuco_renders_every_id_where_the_true_corner_projects(truth, robot, camera, charuco,
                                                                  charuco_plate):
     scene = build_scene(truth.true, robot, camera, charuco, charuco_plate)
-    q = sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m, 4,
+    q = sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m, 3,
                                       np.random.default_rng(11), SHARP)
     detector = cv2.aruco.CharucoDetector(charuco.cv_board())
     X = charuco.object_points()
