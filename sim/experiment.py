@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from rmc.camera import BoardSpec, CameraIntrinsics
+from rmc.camera import CameraIntrinsics
 from rmc.dataset import (
     Measurements,
     atomic_write_text,
@@ -40,11 +40,13 @@ from rmc.identify import IdentifyOptions, min_poses, structural_identifiability
 from rmc.measure_dataset import measure_dataset
 from rmc.pipeline import PipelineInputs, TruthInputs, run_pipeline
 from rmc.robot import RobotSpec, nominal_table
+from rmc.targets import Target
 
 from .cache import ViewCache, fingerprint
 from .noise import NoiseSpec
+from .occlusion import OcclusionSpec
 from .poses import ViewLimits
-from .scene import PlateSpec, asset_files
+from .scene import PlateSpec, RenderSpec, asset_files
 from .simulate import simulate_dataset
 from .truth import CameraPlacement, ErrorModel
 from .writer import write_simulated_dataset
@@ -76,12 +78,17 @@ class ExperimentSettings:
     title : str
     report_settings : dict of str -> str
         The run's settings as the report shows them (seed, errors, noise, ...).
+    render : RenderSpec
+        How the views are rendered (configs/camera: msaa, supersample, lights).
+    occlusion : OcclusionSpec
+        ``poses.occlusion`` (and how kept views are chosen): random views where the arm
+        hides part of the board are redrawn or kept.
     """
 
     robot: RobotSpec
     placement: CameraPlacement
     camera: CameraIntrinsics
-    board: BoardSpec
+    board: Target
     plate: PlateSpec
     noise: NoiseSpec
     errors: ErrorModel
@@ -97,6 +104,8 @@ class ExperimentSettings:
     progress: bool = True
     title: str = "rmc calibration report"
     report_settings: dict = field(default_factory=dict)
+    render: RenderSpec = field(default_factory=RenderSpec)
+    occlusion: OcclusionSpec = field(default_factory=OcclusionSpec)
 
 
 @dataclass(frozen=True)
@@ -146,7 +155,8 @@ def views_key(s: ExperimentSettings) -> str:
                        plate=s.plate, noise=s.noise, errors=s.errors, seed=s.seed,
                        n_calibration=s.n_calibration, n_validation=s.n_validation,
                        view_limits=s.view_limits, q=s.q_commanded_rad,
-                       max_reproj_px=s.max_reproj_px, intrinsics=s.intrinsics)
+                       max_reproj_px=s.max_reproj_px, intrinsics=s.intrinsics,
+                       render=s.render, occlusion=s.occlusion)
 
 
 def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
@@ -176,7 +186,8 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     n_total = s.n_calibration + s.n_validation
     sim = simulate_dataset(s.robot, s.placement, s.camera, s.board, s.plate, s.noise, s.errors,
                            s.seed, n_total, view_limits=s.view_limits, progress=s.progress,
-                           q_commanded_rad=s.q_commanded_rad)
+                           q_commanded_rad=s.q_commanded_rad, occlusion=s.occlusion,
+                           render_spec=s.render)
     timings["simulate (poses + render)"] = time.perf_counter() - t
     ids = np.arange(sim.n_poses)
     is_val = ids >= s.n_calibration
@@ -280,7 +291,7 @@ def run_experiment(s: ExperimentSettings, out_dir: Path | str,
         source="rmc-calibrate", dataset_label="dataset", timings_s=timings,
         record={} if acq.estimated_camera is None else
         {"estimated_camera": acq.estimated_camera}, settings=s.report_settings,
-        exporter=lambda dh: asset_files(dh, s.robot, s.camera, s.board, s.plate),
+        exporter=lambda dh: asset_files(dh, s.robot, s.camera, s.board, s.plate, s.render),
         robot_name=s.robot.name,
         metrics_extra={"views_from_cache": hit, "results_from_cache": False}), out)
     if cache is not None:

@@ -67,7 +67,8 @@ def settings_from_config(cfg: DictConfig):
         intrinsics=measure.str("intrinsics", choices=INTRINSICS),
         workers=None if workers is None else measure.int("workers", min=1),
         q_commanded_rad=None if q_given is None else np.asarray(q_given),
-        progress=top.bool("progress"), title=top.str("title"), report_settings=report_settings)
+        progress=top.bool("progress"), title=top.str("title"), report_settings=report_settings,
+        render=sc.render_spec(c["camera"]), occlusion=sc.occlusion_spec(c["poses"]))
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_calibrate")
