@@ -3,7 +3,7 @@
 ::
 
     dataset.yaml       nominal_dh (9x4), joint_limits (7x2), camera, board
-    poses.csv          pose_id,q1..q7[,image]                 (rad)
+    poses.csv          pose_id,q1..q7[,image][,tau1..tau7]    (rad; N m)
     images/            one PNG per pose                        (optional)
     measurements.csv   pose_id,tx,ty,tz,rx,ry,rz[,reproj_rms_px]   (m, rotation vector)
     truth.yaml         simulated datasets only
@@ -32,6 +32,8 @@ from .geometry import pose_from_vector, pose_vector
 from .targets import Target, target_from_mapping
 
 POSE_COLUMNS = ("pose_id",) + tuple(f"q{k}" for k in range(1, N_JOINTS + 1))
+#: Optional joint torques at rest (N m): all seven or none.
+TAU_COLUMNS = tuple(f"tau{k}" for k in range(1, N_JOINTS + 1))
 MEASUREMENT_COLUMNS = ("pose_id", "tx", "ty", "tz", "rx", "ry", "rz")
 FILES = ("dataset.yaml", "poses.csv", "measurements.csv", "truth.yaml")
 
@@ -47,11 +49,16 @@ class Poses:
     q_rad : array, shape (n, 7)
     image : tuple of str or None
         Path of each view under the dataset folder (``images/...``), or None.
+    tau_Nm : array, shape (n, 7), or None
+        Joint torques at rest (``tau1..tau7``): what the controller reports or its gravity
+        model computes, the torque each joint applies to hold the arm (N m); None when
+        poses.csv has no torque columns.
     """
 
     pose_id: np.ndarray
     q_rad: np.ndarray
     image: tuple[str, ...] | None = None
+    tau_Nm: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.pose_id.size)
@@ -128,6 +135,9 @@ class Truth:
         Joint angles the simulated robot really reached.
     T_cam_board : array, shape (n, 4, 4)
         True board poses.
+    tau_g_Nm : array, shape (n, 7), or None
+        Joint torques holding the true robot at ``q_actual_rad`` (per pose ``tau_g``; the
+        link angles are also written as ``q_link``), N m.
     """
 
     true_dh: DHTable
@@ -136,6 +146,7 @@ class Truth:
     pose_id: np.ndarray
     q_actual_rad: np.ndarray
     T_cam_board: np.ndarray
+    tau_g_Nm: np.ndarray | None = None
 
 
 # ----------------------------------------------------------------------------- atomic writes
@@ -278,14 +289,21 @@ def _numeric_block(path: Path, header: list[str], rows: list[tuple[int, list[str
 
 # ----------------------------------------------------------------------------- readers
 def read_poses(path: Path) -> Poses:
-    header, rows = _read_csv(path, POSE_COLUMNS, ("image",))
+    header, rows = _read_csv(path, POSE_COLUMNS, ("image",) + TAU_COLUMNS)
     pose_id = _pose_ids(path, rows, header.index("pose_id"))
     q = _numeric_block(path, header, rows, POSE_COLUMNS[1:])
     image = None
     if "image" in header:
         k = header.index("image")
         image = tuple(fields[k] for _, fields in rows)
-    return Poses(pose_id, q, image)
+    tau = None
+    if any(c in header for c in TAU_COLUMNS):
+        missing = [c for c in TAU_COLUMNS if c not in header]
+        if missing:
+            raise DatasetError(f"{path}: line 1: missing column '{missing[0]}' (torques are "
+                               f"all of {','.join(TAU_COLUMNS)} or none)")
+        tau = _numeric_block(path, header, rows, TAU_COLUMNS)
+    return Poses(pose_id, q, image, tau)
 
 
 def read_measurements(path: Path, known_ids: np.ndarray | None = None) -> Measurements:
@@ -370,8 +388,15 @@ def read_truth(folder: Path | str) -> Truth:
     except (KeyError, TypeError, ValueError):
         raise DatasetError(f"{path}: field 'poses': expected a list of {{pose_id, q_actual (7), "
                            f"T_cam_board (tx,ty,tz,rx,ry,rz)}}") from None
+    tau_g = None
+    if poses and all("tau_g" in p for p in poses):
+        try:
+            tau_g = np.array([p["tau_g"] for p in poses], dtype=float).reshape(-1, N_JOINTS)
+        except (TypeError, ValueError):
+            raise DatasetError(f"{path}: field 'poses': tau_g must be 7 numbers (N m) per "
+                               "pose") from None
     return Truth(DHTable(true_dh), err, dict(t.get("noise") or {}), pid, qa,
-                 pose_from_vector(x))
+                 pose_from_vector(x), tau_g)
 
 
 # ----------------------------------------------------------------------------- writers
@@ -382,11 +407,14 @@ def _fmt(x: float) -> str:
 def write_poses(path: Path, poses: Poses) -> None:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(POSE_COLUMNS + (("image",) if poses.image is not None else ()))
+    w.writerow(POSE_COLUMNS + (("image",) if poses.image is not None else ())
+               + (TAU_COLUMNS if poses.tau_Nm is not None else ()))
     for k, pid in enumerate(poses.pose_id):
         row = [int(pid)] + [_fmt(v) for v in poses.q_rad[k]]
         if poses.image is not None:
             row.append(poses.image[k])
+        if poses.tau_Nm is not None:
+            row += [_fmt(v) for v in poses.tau_Nm[k]]
         w.writerow(row)
     atomic_write_text(path, buf.getvalue())
 
@@ -442,5 +470,9 @@ def write_truth(folder: Path | str, truth: Truth, extra: dict | None = None) -> 
         "poses": [{"pose_id": int(p), "q_actual": truth.q_actual_rad[k].tolist(),
                    "T_cam_board": x[k].tolist()} for k, p in enumerate(truth.pose_id)],
     }
+    if truth.tau_g_Nm is not None:  # the gravity equilibrium: link angles and their torques
+        for k, pose in enumerate(data["poses"]):
+            pose["q_link"] = truth.q_actual_rad[k].tolist()
+            pose["tau_g"] = truth.tau_g_Nm[k].tolist()
     data.update(extra or {})
     write_yaml(Path(folder) / "truth.yaml", data)

@@ -26,6 +26,15 @@ class RobotSpec:
         Row ``n``: flange (frame 7) to board, theta [rad], d [m], a [m], alpha [rad].
     joint_limits_rad : array, shape (7, 2)
         Lower and upper limit of every joint.
+    link_radius_m : array, shape (7,)
+        Visual radius of each link, m.
+    link_mass_kg : array, shape (7,), optional
+        Mass of link k (the body joint k turns), kg.
+    link_com_m : array, shape (7, 3), optional
+        Its centre of mass in DH frame k (the frame after row k), m.
+    link_inertia_kgm2 : array, shape (7, 3, 3), optional
+        Its inertia about the centre of mass, axes of DH frame k, kg m^2.
+        The three are given together or not at all (then only the kinematics is known).
     """
 
     name: str
@@ -33,8 +42,17 @@ class RobotSpec:
     mount_row: np.ndarray
     joint_limits_rad: np.ndarray
     link_radius_m: np.ndarray = field(default_factory=lambda: np.full(N_JOINTS, 0.05))
+    link_mass_kg: np.ndarray | None = None
+    link_com_m: np.ndarray | None = None
+    link_inertia_kgm2: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        inertial = ("link_mass_kg", "link_com_m", "link_inertia_kgm2")
+        given = [getattr(self, a) is not None for a in inertial]
+        if any(given) and not all(given):
+            raise ValueError(f"robot {self.name}: give {', '.join(inertial)} together")
+        if all(given):
+            self._check_inertials()
         for attr, shape in (("joint_rows", (N_JOINTS, 4)), ("mount_row", (4,)),
                             ("joint_limits_rad", (N_JOINTS, 2)), ("link_radius_m", (N_JOINTS,))):
             v = np.array(getattr(self, attr), dtype=float)
@@ -49,6 +67,30 @@ class RobotSpec:
         if np.any(lo >= hi):
             j = int(np.argmax(lo >= hi)) + 1
             raise ValueError(f"robot {self.name}: joint {j} limits must have lower < upper")
+
+    def _check_inertials(self) -> None:
+        for attr, shape in (("link_mass_kg", (N_JOINTS,)), ("link_com_m", (N_JOINTS, 3)),
+                            ("link_inertia_kgm2", (N_JOINTS, 3, 3))):
+            v = np.array(getattr(self, attr), dtype=float)
+            if v.shape != shape or not np.all(np.isfinite(v)):
+                raise ValueError(f"robot {self.name}: {attr} must be finite with shape {shape}, "
+                                 f"got {v.shape}")
+            v.setflags(write=False)
+            object.__setattr__(self, attr, v)
+        if np.any(self.link_mass_kg <= 0):
+            raise ValueError(f"robot {self.name}: link_mass_kg must be positive")
+        I = self.link_inertia_kgm2
+        if not np.allclose(I, np.swapaxes(I, 1, 2), rtol=0, atol=1e-12) or \
+                np.any(np.linalg.eigvalsh(I) <= 0):
+            k = int(np.argmax([not np.allclose(x, x.T, atol=1e-12) or
+                               np.any(np.linalg.eigvalsh(x) <= 0) for x in I])) + 1
+            raise ValueError(f"robot {self.name}: link_inertia_kgm2 of link {k} must be "
+                             "symmetric positive definite")
+
+    @property
+    def has_inertials(self) -> bool:
+        """True when the link masses, centres of mass and inertias are known."""
+        return self.link_mass_kg is not None
 
     def base_fk(self, q_rad: np.ndarray) -> np.ndarray:
         """Board pose in the base-plate frame, ``L_1 ... L_7 L_n``, shape (n_poses, 4, 4)."""
@@ -125,7 +167,8 @@ def nominal_table(robot: RobotSpec, T_cam_base: np.ndarray) -> DHTable:
 
 
 def robot_from_config(name: str, joint_rows_deg_m, mount_row_deg_m, joint_limits_rad,
-                      link_radius_m=None) -> RobotSpec:
+                      link_radius_m=None, link_mass_kg=None, link_com_m=None,
+                      link_inertia_kgm2=None) -> RobotSpec:
     """A `RobotSpec` from the units of configs/robot/*.yaml (theta and alpha in degrees).
 
     Parameters
@@ -135,6 +178,8 @@ def robot_from_config(name: str, joint_rows_deg_m, mount_row_deg_m, joint_limits
     mount_row_deg_m : array-like, shape (4,)
     joint_limits_rad : array-like, shape (7, 2)
     link_radius_m : array-like, shape (7,), optional
+    link_mass_kg, link_com_m, link_inertia_kgm2 : array-like, optional
+        Shapes (7,), (7, 3), (7, 3, 3); see `RobotSpec`.
     """
     rows = np.array(joint_rows_deg_m, dtype=float)
     mount = np.array(mount_row_deg_m, dtype=float)
@@ -143,4 +188,7 @@ def robot_from_config(name: str, joint_rows_deg_m, mount_row_deg_m, joint_limits
     rows[:, [0, 3]] = np.deg2rad(rows[:, [0, 3]])
     mount[[0, 3]] = np.deg2rad(mount[[0, 3]])
     extra = {} if link_radius_m is None else {"link_radius_m": np.array(link_radius_m, float)}
+    if link_mass_kg is not None or link_com_m is not None or link_inertia_kgm2 is not None:
+        extra.update(link_mass_kg=link_mass_kg, link_com_m=link_com_m,
+                     link_inertia_kgm2=link_inertia_kgm2)
     return RobotSpec(name, rows, mount, np.array(joint_limits_rad, dtype=float), **extra)

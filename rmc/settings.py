@@ -118,9 +118,17 @@ def robot_spec(cfg: Mapping[str, Any]) -> RobotSpec:
     """configs/robot: DH rows in degrees and metres -> `RobotSpec` (radians)."""
     c = Section(cfg, "robot")
     radius = c.array("link_radius_m", (N_JOINTS,)) if "link_radius_m" in c.mapping else None
-    return robot_from_config(c.str("name"), c.array("joint_rows_deg_m", (N_JOINTS, 4)),
-                             c.array("mount_row_deg_m", (4,)),
-                             c.array("joint_limits_rad", (N_JOINTS, 2)), radius)
+    inertial = {}
+    if "link_mass_kg" in c.mapping:  # the dynamics: all three keys, or none
+        inertial = dict(link_mass_kg=c.array("link_mass_kg", (N_JOINTS,)),
+                        link_com_m=c.array("link_com_m", (N_JOINTS, 3)),
+                        link_inertia_kgm2=c.array("link_inertia_kgm2", (N_JOINTS, 3, 3)))
+    try:
+        return robot_from_config(c.str("name"), c.array("joint_rows_deg_m", (N_JOINTS, 4)),
+                                 c.array("mount_row_deg_m", (4,)),
+                                 c.array("joint_limits_rad", (N_JOINTS, 2)), radius, **inertial)
+    except ValueError as exc:  # "robot NAME: key ..." -> "robot: key ..."
+        raise ConfigError(f"robot: {str(exc).partition(': ')[2]}") from None
 
 
 def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:

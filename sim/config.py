@@ -17,7 +17,14 @@ from rmc.settings import Section, board_spec, camera_intrinsics, robot_spec  # n
 
 from .noise import NoiseSpec
 from .scene import PlateSpec
-from .truth import CameraPlacement, ErrorModel, RandomErrors, TableErrors
+from .truth import (
+    CameraPlacement,
+    ErrorModel,
+    JointErrors,
+    RandomErrors,
+    TableErrors,
+    WithJointErrors,
+)
 
 #: The repository's configs/ folder (an editable install keeps it beside the package).
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
@@ -60,7 +67,27 @@ def noise_spec(cfg: Mapping[str, Any]) -> NoiseSpec:
 
 
 def error_model(cfg: Mapping[str, Any]) -> ErrorModel:
-    """configs/errors: ``kind: random`` or ``kind: table``."""
+    """configs/errors: ``kind: random`` or ``kind: table``, optionally with joint errors
+    (``joint_compliance_rad_per_Nm``, ``transmission_ratio``: a magnitude or 7 values)."""
+    geometric = _geometric_errors(cfg)
+    c = Section(cfg, "errors")
+    keys = ("joint_compliance_rad_per_Nm", "transmission_ratio")
+    if not any(k in c.mapping for k in keys):
+        return geometric
+    given = {}
+    for key in keys:
+        v = c.mapping.get(key, 0.0)
+        given[key] = c.float(key, min=0.0) if not isinstance(v, (list, tuple)) else \
+            c.array(key, (7,))
+    try:
+        joint = JointErrors(given[keys[0]], given[keys[1]])
+    except ValueError as exc:  # "NAME must ..." -> "errors.NAME: must ..."
+        name, _, what = str(exc).partition(" ")
+        raise ConfigError(f"errors.{name}: {what}") from None
+    return WithJointErrors(geometric, joint)
+
+
+def _geometric_errors(cfg: Mapping[str, Any]) -> RandomErrors | TableErrors:
     c = Section(cfg, "errors")
     kind = c.str("kind", choices=("random", "table"))
     if kind == "random":

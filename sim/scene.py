@@ -216,6 +216,24 @@ def _link_geoms(k: int, dh: DHTable, robot: RobotSpec) -> list[str]:
     return geoms
 
 
+def _link_inertial(k: int, dh: DHTable, robot: RobotSpec) -> str | None:
+    """The ``<inertial>`` of body link{k}: the robot's link-k values moved from DH frame k.
+
+    DH frame k is ``Tz(d_k) Tx(a_k) Rx(alpha_k)`` in the body's frame, so the centre of mass
+    is ``D_k c`` and the inertia ``R_k I R_k^T`` (about the centre of mass, body axes). None
+    when the robot has no inertials (then the geoms' density gives the mass).
+    """
+    if not robot.has_inertials:
+        return None
+    D_k = dh_link(0.0, dh.values[k, D], dh.values[k, A], dh.values[k, ALPHA])
+    com = D_k[:3, :3] @ robot.link_com_m[k - 1] + D_k[:3, 3]
+    I = D_k[:3, :3] @ robot.link_inertia_kgm2[k - 1] @ D_k[:3, :3].T
+    full = (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])
+    # rounded far below the published digits (1e-8 m, 1e-8 kg m^2), so no round-off dust
+    return (f'<inertial pos="{_vec(np.round(com, 12))}" '
+            f'mass="{_f(robot.link_mass_kg[k - 1])}" fullinertia="{_vec(np.round(full, 14))}"/>')
+
+
 def _board_geoms(board: BoardSpec, plate: PlateSpec, texture: BoardTexture,
                  T_board_flange: np.ndarray, r7: float) -> list[str]:
     """Geoms of the board body (frame = board frame): the plate and its mount to the flange."""
@@ -290,6 +308,9 @@ def wam_mjcf(dh: DHTable, robot: RobotSpec, board: BoardSpec, plate: PlateSpec,
         indent += "  "
         lines.append(f'{indent}<joint name="j{k}" type="hinge" axis="0 0 1" '
                      f'range="{_f(lo)} {_f(hi)}"/>')
+        inertial = _link_inertial(k, dh, robot)
+        if inertial is not None:
+            lines.append(indent + inertial)
         lines += [indent + g for g in _link_geoms(k, dh, robot)]
         # The rest of row k: Tz(d) Tx(a) Rx(alpha), up to the next body's theta.
         T_parent = dh_link(0.0, v[k, D], v[k, A], v[k, ALPHA])

@@ -17,6 +17,7 @@ from rmc.camera import BoardSpec, CameraIntrinsics
 from rmc.dh import N_JOINTS, DHTable, forward_kinematics
 from rmc.robot import RobotSpec
 
+from .gravity import joint_torques_at_rest
 from .noise import NoiseSpec, actual_joints
 from .poses import ViewLimits, sample_visible_configurations
 from .render import BoardRenderer
@@ -43,11 +44,16 @@ class SimulatedDataset:
     q_commanded_rad : array, shape (n_poses, 7)
         What the controller was asked for and reports (poses.csv).
     q_actual_rad : array, shape (n_poses, 7)
-        Where the joints really were (commanded + repeatability noise).
+        Where the links really were: commanded + repeatability noise, then the joint errors'
+        static equilibrium under gravity (`sim.gravity`; equal when the truth has none).
     T_cam_board : array, shape (n_poses, 4, 4)
         True board poses in the camera frame, ``forward_kinematics(true_dh, q_actual_rad)``.
     images : tuple of uint8 arrays, or None
         One view per pose (H, W) grey or (H, W, 3) RGB; None when not rendered.
+    tau_true_Nm : array, shape (n_poses, 7), or None
+        Joint torques holding the true robot at ``q_actual_rad`` (truth.yaml ``tau_g``).
+    tau_nominal_Nm : array, shape (n_poses, 7), or None
+        What the nominal dynamic model computes at the commanded pose (poses.csv tau1..tau7).
     """
 
     nominal_dh: DHTable
@@ -62,6 +68,8 @@ class SimulatedDataset:
     q_actual_rad: np.ndarray
     T_cam_board: np.ndarray
     images: tuple[np.ndarray, ...] | None
+    tau_true_Nm: np.ndarray | None = None
+    tau_nominal_Nm: np.ndarray | None = None
 
     @property
     def n_poses(self) -> int:
@@ -116,19 +124,22 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
                                                robot.link_radius_m, n_poses - len(given),
                                                rng_poses, view_limits or ViewLimits())
         q_cmd = np.concatenate([given, q_rand])
-    q_act = actual_joints(q_cmd, noise, rng_joints)
+    q_act, tau_true, tau_nominal = joint_torques_at_rest(
+        scene, build_scene(truth.nominal, robot, camera, board, plate), truth,
+        q_cmd, actual_joints(q_cmd, noise, rng_joints))
     images = None
     if render:
         with BoardRenderer(scene, grayscale=grayscale) as renderer:
             images = tuple(renderer.render_batch(q_act, noise, rng_images, progress=progress))
-    for a in (q_cmd, q_act):
+    for a in (q_cmd, q_act, tau_true, tau_nominal):
         a.setflags(write=False)
     T_cam_board = forward_kinematics(truth.true, q_act)
     T_cam_board.setflags(write=False)
     return SimulatedDataset(
         nominal_dh=truth.nominal, true_dh=truth.true, injected_errors=truth.injected_errors,
         truth=truth, camera=camera, board=board, noise=noise, seed=int(seed),
-        q_commanded_rad=q_cmd, q_actual_rad=q_act, T_cam_board=T_cam_board, images=images)
+        q_commanded_rad=q_cmd, q_actual_rad=q_act, T_cam_board=T_cam_board, images=images,
+        tau_true_Nm=tau_true, tau_nominal_Nm=tau_nominal)
 
 
 def contact_sheet(images: list[np.ndarray] | tuple[np.ndarray, ...], columns: int = 4,

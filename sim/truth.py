@@ -10,12 +10,18 @@ Two sources of error add up:
 
 The injected error vector is ``true - nominal`` (36,), both sources together, angles wrapped to
 (-pi, pi].
+
+Non-geometric errors of the joints (`JointErrors`, configs/errors keys
+``joint_compliance_rad_per_Nm`` and ``transmission_ratio``; `WithJointErrors` adds them to a
+geometric model) are drawn after the parameters: a joint's true link angle at rest is
+``(1 + rho_k) q_k - c_k g_k(q_link)`` (`sim.gravity`). A magnitude ``m`` instead of seven values
+draws ``c_k = m |N(0, 1)|`` (a compliance is never negative) and ``rho_k = N(0, m)``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -120,7 +126,73 @@ class TableErrors:
         return np.array(self.errors)
 
 
-ErrorModel = RandomErrors | TableErrors
+def _seven_or_magnitude(value, name: str) -> float | np.ndarray:
+    a = np.array(value, dtype=float)
+    if a.shape not in ((), (7,)) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be one magnitude or 7 finite values, got {value!r}")
+    if a.shape == ():
+        return float(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class JointErrors:
+    """Joint compliance and transmission-ratio errors of the true robot.
+
+    Attributes
+    ----------
+    compliance_rad_per_Nm : float or array, shape (7,)
+        Seven compliances ``c`` (>= 0, rad/(N m)), or a magnitude ``m``: ``c_k = m |N(0, 1)|``.
+    transmission_ratio : float or array, shape (7,)
+        Seven relative ratio errors ``rho`` (1), or a magnitude ``m``: ``rho_k = N(0, m)``.
+    """
+
+    compliance_rad_per_Nm: float | np.ndarray = 0.0
+    transmission_ratio: float | np.ndarray = 0.0
+
+    def __post_init__(self) -> None:
+        c = _seven_or_magnitude(self.compliance_rad_per_Nm, "joint_compliance_rad_per_Nm")
+        rho = _seven_or_magnitude(self.transmission_ratio, "transmission_ratio")
+        if np.any(np.asarray(c) < 0):
+            raise ValueError("joint_compliance_rad_per_Nm must be >= 0")
+        if np.ndim(rho) == 0 and rho < 0:
+            raise ValueError("transmission_ratio as a magnitude must be >= 0")
+        if np.any(np.asarray(rho) <= -1):
+            raise ValueError("transmission_ratio errors must be > -1")
+        object.__setattr__(self, "compliance_rad_per_Nm", c)
+        object.__setattr__(self, "transmission_ratio", rho)
+
+    def draw(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Compliances (rad/(N m)) and ratio errors (1), each shape (7,); a magnitude draws
+        seven values from ``rng`` (compliance first), explicit values draw nothing."""
+        c, rho = self.compliance_rad_per_Nm, self.transmission_ratio
+        if np.ndim(c) == 0:
+            c = np.abs(rng.normal(0.0, 1.0, 7)) * c if c > 0 else np.zeros(7)
+        if np.ndim(rho) == 0:
+            rho = rng.normal(0.0, 1.0, 7) * rho if rho > 0 else np.zeros(7)
+        return np.array(c, dtype=float), np.array(rho, dtype=float)
+
+
+@dataclass(frozen=True)
+class WithJointErrors:
+    """A geometric error model plus `JointErrors` (configs/errors/nongeometric.yaml).
+
+    Attributes
+    ----------
+    geometric : RandomErrors or TableErrors
+    joint : JointErrors
+    """
+
+    geometric: RandomErrors | TableErrors
+    joint: JointErrors
+
+    def draw(self, rng: np.random.Generator) -> np.ndarray:
+        """The geometric part's error vector, shape (36,)."""
+        return self.geometric.draw(rng)
+
+
+ErrorModel = RandomErrors | TableErrors | WithJointErrors
 
 
 @dataclass(frozen=True)
@@ -139,6 +211,10 @@ class TrueRobot:
         The part that the error model added to the table (without the camera's share).
     T_cam_base_nominal, T_cam_base_true : array, shape (4, 4)
         The base plate in the planned and in the true camera frame.
+    joint_compliance_rad_per_Nm : array, shape (7,)
+        ``c`` of the joints, rad/(N m) (zero: rigid).
+    transmission_ratio : array, shape (7,)
+        ``rho``: relative errors of the joints' ratios (zero: exact).
     """
 
     nominal: DHTable
@@ -147,6 +223,14 @@ class TrueRobot:
     parameter_errors: np.ndarray
     T_cam_base_nominal: np.ndarray
     T_cam_base_true: np.ndarray
+    joint_compliance_rad_per_Nm: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    transmission_ratio: np.ndarray = field(default_factory=lambda: np.zeros(7))
+
+    @property
+    def has_joint_errors(self) -> bool:
+        """True when a compliance or a ratio error is not zero."""
+        return bool(np.any(self.joint_compliance_rad_per_Nm != 0)
+                    or np.any(self.transmission_ratio != 0))
 
     def errors_by_name(self) -> dict[str, float]:
         """The injected errors keyed by parameter name (for truth.yaml)."""
@@ -181,10 +265,11 @@ def true_robot(robot: RobotSpec, placement: CameraPlacement, errors: ErrorModel,
     ----------
     robot : RobotSpec
     placement : CameraPlacement
-    errors : RandomErrors or TableErrors
+    errors : RandomErrors, TableErrors or WithJointErrors
     rng : numpy.random.Generator
-        Drawn from in a fixed order (camera, then parameters): the same seed gives the same
-        truth whatever else the simulation does.
+        Drawn from in a fixed order (camera, then parameters, then joint errors): the same
+        seed gives the same truth whatever else the simulation does, and the same DH errors
+        with or without joint errors.
 
     Returns
     -------
@@ -194,6 +279,8 @@ def true_robot(robot: RobotSpec, placement: CameraPlacement, errors: ErrorModel,
     T_base_cam_true = perturbed_camera_pose(T_base_cam, placement.position_sigma_m,
                                             placement.angle_sigma_rad, rng)
     parameter_errors = errors.draw(rng)
+    compliance, ratio = (errors.joint.draw(rng) if isinstance(errors, WithJointErrors)
+                         else (np.zeros(7), np.zeros(7)))
     nominal = nominal_table(robot, invert(T_base_cam))
     placed = nominal_table(robot, invert(T_base_cam_true))
     true_flat = placed.flat + parameter_errors
@@ -206,4 +293,5 @@ def true_robot(robot: RobotSpec, placement: CameraPlacement, errors: ErrorModel,
     return TrueRobot(nominal=nominal, true=true, injected_errors=delta,
                      parameter_errors=parameter_errors,
                      T_cam_base_nominal=invert(T_base_cam),
-                     T_cam_base_true=invert(T_base_cam_true))
+                     T_cam_base_true=invert(T_base_cam_true),
+                     joint_compliance_rad_per_Nm=compliance, transmission_ratio=ratio)

@@ -58,13 +58,21 @@ def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot:
     if validation_pose_ids:
         extra["validation_pose_ids"] = [int(i) for i in validation_pose_ids]
     write_dataset(root, nominal_dh=sim.nominal_dh, joint_limits_rad=robot.joint_limits_rad,
-                  poses=Poses(ids, np.array(sim.q_commanded_rad), images), camera=sim.camera,
+                  poses=Poses(ids, np.array(sim.q_commanded_rad), images,
+                              None if sim.tau_nominal_Nm is None else np.array(sim.tau_nominal_Nm)),
+                  camera=sim.camera,
                   board=sim.board, extra=extra)
     noise = dataclasses.asdict(sim.noise)
+    joint = {}
+    if sim.truth.has_joint_errors:
+        joint = {"joint_compliance_rad_per_Nm": sim.truth.joint_compliance_rad_per_Nm.tolist(),
+                 "transmission_ratio": sim.truth.transmission_ratio.tolist()}
     write_truth(root, Truth(sim.true_dh, sim.injected_errors, noise, ids,
-                            np.array(sim.q_actual_rad), np.array(sim.T_cam_board)),
+                            np.array(sim.q_actual_rad), np.array(sim.T_cam_board),
+                            None if sim.tau_true_Nm is None else np.array(sim.tau_true_Nm)),
                 extra={"seed": int(sim.seed),
-                       "T_cam_base_true": np.asarray(sim.truth.T_cam_base_true).tolist()})
+                       "T_cam_base_true": np.asarray(sim.truth.T_cam_base_true).tolist(),
+                       **joint})
     if preview and sim.images:
         atomic_write_bytes(root / "preview.png", encode_png(contact_sheet(sim.images)))
     return root
