@@ -77,7 +77,7 @@ def error_model(cfg: Mapping[str, Any]) -> ErrorModel:
     given = {}
     for key in keys:
         v = c.mapping.get(key, 0.0)
-        given[key] = c.float(key, min=0.0) if not isinstance(v, (list, tuple)) else \
+        given[key] = c.float(key, 0.0, min=0.0) if not isinstance(v, (list, tuple)) else \
             c.array(key, (7,))
     try:
         joint = JointErrors(given[keys[0]], given[keys[1]])

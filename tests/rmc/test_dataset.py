@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+import yaml
 
 from conftest import random_q
 from rmc.camera import BoardSpec, CameraIntrinsics
@@ -86,3 +87,37 @@ def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
         atomic_write_text(target, "new")
     assert target.read_text() == "old"
     assert [f.name for f in tmp_path.iterdir()] == ["x.txt"]
+
+
+def test_joint_torques_roundtrip_and_are_checked(tmp_path, nominal, wam):
+    rng = np.random.default_rng(1)
+    q = random_q(wam, 3, rng)
+    ids = np.array([0, 1, 2])
+    tau = rng.normal(0.0, 10.0, (3, 7))
+    write_dataset(tmp_path, nominal_dh=nominal, joint_limits_rad=wam.joint_limits_rad,
+                  poses=Poses(ids, q, None, tau))
+    p = tmp_path / "poses.csv"
+    assert p.read_text().splitlines()[0].endswith(",q7,tau1,tau2,tau3,tau4,tau5,tau6,tau7")
+    np.testing.assert_array_equal(read_dataset(tmp_path).poses.tau_Nm, tau)  # bit-exact
+    text = p.read_text()
+    p.write_text(text.replace(repr(float(tau[1, 4])), "heavy"))
+    with pytest.raises(DatasetError, match="poses.csv: line 3: field 'tau5': expected a number"):
+        read_dataset(tmp_path)
+    lines = [",".join(row.split(",")[:-1]) for row in text.splitlines()]  # drop tau7
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DatasetError, match="poses.csv: line 1: missing column 'tau7'"):
+        read_dataset(tmp_path)
+    write_dataset(tmp_path, nominal_dh=nominal, joint_limits_rad=wam.joint_limits_rad,
+                  poses=Poses(ids, q))
+    assert read_dataset(tmp_path).poses.tau_Nm is None
+
+
+def test_truth_records_link_angles_and_gravity_torques(tmp_path, nominal, wam):
+    q = random_q(wam, 2, np.random.default_rng(2))
+    T = forward_kinematics(nominal, q)
+    tau = np.arange(14.0).reshape(2, 7)
+    write_truth(tmp_path, Truth(nominal, np.zeros(36), {}, np.array([4, 5]), q, T, tau))
+    truth = read_truth(tmp_path)
+    np.testing.assert_array_equal(truth.tau_g_Nm, tau)
+    poses = yaml.safe_load((tmp_path / "truth.yaml").read_text())["poses"]
+    assert poses[1]["q_link"] == q[1].tolist() and poses[1]["tau_g"] == tau[1].tolist()
