@@ -21,11 +21,11 @@ from sim.scene import build_scene
 from sim.truth import true_robot
 
 
-def _best(f, repeats: int) -> float:
+def _best(repeats: int, f, *args) -> float:
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        f()
+        f(*args)
         times.append(time.perf_counter() - t)
     return min(times)
 
@@ -42,17 +42,17 @@ def main() -> None:
                        np.random.default_rng(0))
     parts = (robot, config.camera_intrinsics(cam), config.board_spec(board),
              config.plate_spec(board))
-    t = _best(lambda: build_scene(truth.true, *parts), args.repeats)
+    t = _best(args.repeats, build_scene, truth.true, *parts)
     print(json.dumps({"case": "build_scene", "seconds": round(t, 5)}))
     gravity = GravityModel(build_scene(truth.true, *parts).model)
     lo, hi = robot.joint_limits_rad.T
     for n in args.poses:
         q = np.random.default_rng(1).uniform(lo, hi, (n, 7))
-        t = _best(lambda: gravity.torques(q), args.repeats)
+        t = _best(args.repeats, gravity.torques, q)
         print(json.dumps({"case": "gravity_torques", "poses": n, "seconds": round(t, 5),
                           "us_per_pose": round(t / n * 1e6, 2)}))
         c, rho = truth.joint_compliance_rad_per_Nm, truth.transmission_ratio
-        t = _best(lambda: joint_equilibrium(gravity, q, c, rho), args.repeats)
+        t = _best(args.repeats, joint_equilibrium, gravity, q, c, rho)
         eq = joint_equilibrium(gravity, q, c, rho)
         print(json.dumps({"case": "joint_equilibrium", "poses": n, "seconds": round(t, 5),
                           "iterations": eq.iterations, "residual_rad": eq.residual_rad}))
