@@ -4,7 +4,7 @@ For a parameter set ``x`` (`rmc.parameters`) and the reported joint angles ``q``
 joint models that need them, the joint torques ``tau``), the board pose in the camera frame is
 
     T_cam_board(q; x) = L_b . L_1(q_eff,1) ... L_7(q_eff,7) . L_n,
-    q_eff = q + rho * q + c * tau                (the ``joint`` block; q_eff = q without it)
+    q_eff = q + rho * q - c * tau                (the ``joint`` block; q_eff = q without it)
 
 and its first-order motion per unit of each parameter is a *twist* in the camera frame:
 ``dp`` (velocity of the board origin, m per unit) and ``dphi`` (angular velocity, rad per
@@ -18,8 +18,9 @@ and ``F_{k+1}`` after it (x-axis ``x_k``, origin ``o_{k+1}``), and the board ori
     alpha_k:  dphi = x_k,  dp = x_k x (p - o_{k+1})
 
 A joint term moves joint k like its ``theta`` does, scaled by ``d q_eff,k / d x``: ``q_k`` for
-``K.ratio`` and ``tau_k`` for ``K.compliance``. Residual kinds (`rmc.residuals`) map these
-twists to their rows; nothing else in the package differentiates the chain.
+``K.ratio`` and ``-tau_k`` for ``K.compliance`` (tau the torque holding the arm, so that a
+compliance c > 0 lets the link sag the way gravity pulls). Residual kinds (`rmc.residuals`)
+map these twists to their rows; nothing else in the package differentiates the chain.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dh import ALPHA, N_JOINTS, N_PARAMS, N_ROWS, THETA, A, D, chain_frames
+from .joint_model import effective_angles, ratio_and_compliance
 from .parameters import Parameters, as_parameters
 
 #: Rows of the DH table that are joints (1..7), as indices into rows b,1..7,n.
@@ -54,27 +56,22 @@ class JointInputs:
 def _joint_terms(params: Parameters, joints: JointInputs) -> tuple[np.ndarray, list]:
     """Effective joint angles and, per joint-block parameter, (joint index, per-pose scale).
 
-    ``q_eff = q + rho * q + c * tau``: ``d q_eff,k / d rho_k = q_k``, ``d q_eff,k / d c_k =
-    tau_k``.
+    ``q_eff = q + rho * q - c * tau`` (`rmc.joint_model`): ``d q_eff,k / d rho_k = q_k``,
+    ``d q_eff,k / d c_k = -tau_k``.
     """
     q = np.asarray(joints.q_rad, dtype=float)
     if not params.has("joint"):
         return q, []
-    q_eff = q.copy()
-    cols = []
-    for name, value in zip(params.blocks[[b.name for b in params.blocks].index("joint")].names,
-                           params.block("joint")):
-        joint, kind = name.split(".")
-        k = int(joint) - 1
-        if kind == "ratio":
-            scale = q[:, k]
-        else:  # compliance
-            if joints.tau_Nm is None:
-                raise ValueError("a joint compliance model needs the joint torques (poses.csv "
-                                 "columns tau1..tau7)")
-            scale = np.asarray(joints.tau_Nm, dtype=float)[:, k]
-        q_eff[:, k] += value * scale
-        cols.append((k, scale))
+    names = params.blocks[[b.name for b in params.blocks].index("joint")].names
+    model = "compliance_ratio" if any(n.endswith(".ratio") for n in names) else "compliance"
+    ratio, compliance = ratio_and_compliance(model, params.block("joint"))
+    if joints.tau_Nm is None:
+        raise ValueError("a joint compliance model needs the joint torques (poses.csv "
+                         "columns tau1..tau7)")
+    tau = np.asarray(joints.tau_Nm, dtype=float)
+    q_eff = effective_angles(q, tau, ratio, compliance)
+    cols = [(int(n.split(".")[0]) - 1, q[:, int(n.split(".")[0]) - 1] if n.endswith(".ratio")
+             else -tau[:, int(n.split(".")[0]) - 1]) for n in names]
     return q_eff, cols
 
 

@@ -6,8 +6,8 @@ of robot_calibration's named free parameters. A model's parameters are a sequenc
 
 * ``dh``: the 9x4 DH table, 36 parameters ``FRAME.NAME`` (`rmc.dh`), m and rad;
 * ``joint``: per-joint non-geometric terms of the effective joint angle
-  ``q_eff = q + rho * q + c * tau`` (`rmc.joint_model`): ``K.ratio`` (relative, 1) and
-  ``K.compliance`` (rad/(N m));
+  ``q_eff = q + rho * q - c * tau`` (`rmc.joint_model`; tau the torque holding the arm):
+  ``K.ratio`` (relative, 1) and ``K.compliance`` (rad/(N m));
 * ``intrinsics``: the camera of a pixel residual (fx, fy, cx, cy in px, distortion, 1).
 
 A block has names, units and an update rule (every block here is additive: ``x + dx``); its
@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dh import IS_ANGLE, PARAMETER_NAMES, DHTable
+from .joint_model import JOINT_MODELS, parameter_names
 
 #: Display scale and unit of each internal unit (tables and plots).
 DISPLAY_UNITS: dict[str, tuple[float, str]] = {
@@ -72,23 +73,14 @@ DH_BLOCK = ParameterBlock("dh", PARAMETER_NAMES,
                           tuple("rad" if a else "m" for a in IS_ANGLE))
 
 
-JOINT_MODELS = ("geometric", "compliance", "compliance_ratio")
-
-
-def joint_block(joint_model: str, n_joints: int = 7) -> ParameterBlock | None:
-    """The ``joint`` block of a joint model: None for ``geometric``; ``K.compliance``
-    (rad/(N m)) and, for ``compliance_ratio``, ``K.ratio`` (1) for K = 1..7."""
-    if joint_model not in JOINT_MODELS:
-        raise ValueError(f"identify.joint_model must be one of {', '.join(JOINT_MODELS)}, "
-                         f"got {joint_model!r}")
-    if joint_model == "geometric":
+def joint_block(joint_model: str) -> ParameterBlock | None:
+    """The ``joint`` block of a joint model (`rmc.joint_model`): None for ``geometric``;
+    ``K.compliance`` (rad/(N m)) and, for ``compliance_ratio``, ``K.ratio`` (1) first."""
+    names = parameter_names(joint_model)
+    if not names:
         return None
-    names = [f"{k}.compliance" for k in range(1, n_joints + 1)]
-    units = ["rad/Nm"] * n_joints
-    if joint_model == "compliance_ratio":
-        names += [f"{k}.ratio" for k in range(1, n_joints + 1)]
-        units += ["1"] * n_joints
-    return ParameterBlock("joint", tuple(names), tuple(units))
+    return ParameterBlock("joint", names,
+                          tuple("1" if n.endswith(".ratio") else "rad/Nm" for n in names))
 
 
 @dataclass(frozen=True)

@@ -134,6 +134,10 @@ class Acquired:
     rejections : list of (pose_id, reason)
     estimated_camera : dict or None
         Intrinsics estimated from the views (``measure.intrinsics=estimate``).
+    T_cam_board_commanded : array, shape (n, 4, 4)
+        The true robot at the commanded joints without joint noise.
+    injected_extra : dict of str -> float
+        Injected joint errors by parameter name (empty without).
     """
 
     nominal_dh: DHTable
@@ -147,6 +151,8 @@ class Acquired:
     measurements: Measurements
     rejections: list[tuple[int, str]]
     estimated_camera: dict | None = None
+    T_cam_board_commanded: np.ndarray | None = None
+    injected_extra: dict = field(default_factory=dict)
 
 
 def views_key(s: ExperimentSettings) -> str:
@@ -217,7 +223,8 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
             [{"pose_id": p, "reason": r} for p, r in rejections])})
     return Acquired(sim.nominal_dh, sim.true_dh, np.asarray(sim.injected_errors), ids, is_val,
                     np.asarray(sim.q_commanded_rad), np.asarray(sim.q_actual_rad),
-                    np.asarray(sim.T_cam_board), measurements, rejections, estimated), False
+                    np.asarray(sim.T_cam_board), measurements, rejections, estimated,
+                    np.asarray(sim.T_cam_board_commanded), sim.truth.joint_parameters()), False
 
 
 def _import_matplotlib() -> None:
@@ -243,7 +250,8 @@ def _read_back(folder: Path, rejections: list[tuple[int, str]]) -> Acquired:
     return Acquired(ds.nominal_dh, truth.true_dh, truth.errors, ds.poses.pose_id,
                     np.isin(ds.poses.pose_id, listed), ds.poses.q_rad, truth.q_actual_rad,
                     truth.T_cam_board, ds.measurements, rejections,
-                    yaml.safe_load(est.read_text()) if est.is_file() else None)
+                    yaml.safe_load(est.read_text()) if est.is_file() else None,
+                    truth.T_cam_board_commanded, dict(truth.injected_extra or {}))
 
 
 def poses_needed(s: ExperimentSettings) -> tuple[int, int]:
@@ -257,8 +265,11 @@ def poses_needed(s: ExperimentSettings) -> tuple[int, int]:
 
 def truth_inputs(acq: Acquired) -> TruthInputs:
     """The simulation's truth for the pipeline: the true robot at the commanded joints."""
+    T_cmd = acq.T_cam_board_commanded
+    if T_cmd is None:  # a dataset written before truth.yaml recorded it: geometric truth
+        T_cmd = forward_kinematics(acq.true_dh, acq.q_commanded_rad)
     return TruthInputs(acq.true_dh, acq.injected_errors, acq.pose_id, acq.T_cam_board_true,
-                       forward_kinematics(acq.true_dh, acq.q_commanded_rad))
+                       T_cmd, dict(acq.injected_extra))
 
 
 def run_experiment(s: ExperimentSettings, out_dir: Path | str,

@@ -18,6 +18,7 @@ from rmc.dh import N_JOINTS, DHTable, forward_kinematics
 from rmc.robot import RobotSpec
 from rmc.targets import Target
 
+from .gravity import GravityModel, joint_equilibrium, joint_torques_at_rest
 from .noise import NoiseSpec, actual_joints
 from .occlusion import OcclusionSpec, hidden_corners
 from .poses import ViewLimits, sample_visible_configurations
@@ -45,7 +46,8 @@ class SimulatedDataset:
     q_commanded_rad : array, shape (n_poses, 7)
         What the controller was asked for and reports (poses.csv).
     q_actual_rad : array, shape (n_poses, 7)
-        Where the joints really were (commanded + repeatability noise).
+        Where the links really were: commanded + repeatability noise, then the joint errors'
+        static equilibrium under gravity (`sim.gravity`; equal when the truth has none).
     T_cam_board : array, shape (n_poses, 4, 4)
         True board poses in the camera frame, ``forward_kinematics(true_dh, q_actual_rad)``.
     images : tuple of uint8 arrays, or None
@@ -56,6 +58,13 @@ class SimulatedDataset:
     occlusion : OcclusionSpec
         Whether random candidates with hidden corners were redrawn or kept.
     render : RenderSpec
+    tau_true_Nm : array, shape (n_poses, 7), or None
+        Joint torques holding the true robot at ``q_actual_rad`` (truth.yaml ``tau_g``).
+    tau_nominal_Nm : array, shape (n_poses, 7), or None
+        What the nominal dynamic model computes at the commanded pose (poses.csv tau1..tau7).
+    T_cam_board_commanded : array, shape (n_poses, 4, 4)
+        The true robot's board pose at the commanded joints without joint noise (at its
+        gravity equilibrium when it has joint errors): what a calibrated model should predict.
     """
 
     nominal_dh: DHTable
@@ -73,6 +82,9 @@ class SimulatedDataset:
     hidden_corners: np.ndarray | None = None
     occlusion: OcclusionSpec = OcclusionSpec()
     render: RenderSpec = RenderSpec()
+    tau_true_Nm: np.ndarray | None = None
+    tau_nominal_Nm: np.ndarray | None = None
+    T_cam_board_commanded: np.ndarray | None = None
 
     @property
     def n_poses(self) -> int:
@@ -143,14 +155,16 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
                                                    robot.link_radius_m, n_poses - len(given),
                                                    rng_poses, limits, occlusion=occ.mode)
         q_cmd = np.concatenate([given, q_rand])
-    q_act = actual_joints(q_cmd, noise, rng_joints)
+    q_act, tau_true, tau_nominal = joint_torques_at_rest(
+        scene, build_scene(truth.nominal, robot, camera, board, plate), truth,
+        q_cmd, actual_joints(q_cmd, noise, rng_joints))
     images = None
     if render:
         with BoardRenderer(scene, grayscale=grayscale) as renderer:
             images = tuple(renderer.render_batch(q_act, noise, rng_images, progress=progress))
     hidden = hidden_corners(scene, q_act)
     hidden.setflags(write=False)
-    for a in (q_cmd, q_act):
+    for a in (q_cmd, q_act, tau_true, tau_nominal):
         a.setflags(write=False)
     T_cam_board = forward_kinematics(truth.true, q_act)
     T_cam_board.setflags(write=False)
@@ -158,7 +172,22 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         nominal_dh=truth.nominal, true_dh=truth.true, injected_errors=truth.injected_errors,
         truth=truth, camera=camera, board=board, noise=noise, seed=int(seed),
         q_commanded_rad=q_cmd, q_actual_rad=q_act, T_cam_board=T_cam_board, images=images,
-        hidden_corners=hidden, occlusion=occ, render=render_spec)
+        hidden_corners=hidden, occlusion=occ, render=render_spec,
+        tau_true_Nm=tau_true, tau_nominal_Nm=tau_nominal,
+        T_cam_board_commanded=_commanded_truth(truth, scene, q_cmd))
+
+
+def _commanded_truth(truth, scene, q_cmd_rad: np.ndarray) -> np.ndarray:
+    """The true board pose at the commanded joints without joint noise, shape (n, 4, 4): at
+    the true robot's gravity equilibrium when it has joint errors (`sim.gravity`)."""
+    q = q_cmd_rad
+    if truth.has_joint_errors:
+        q = joint_equilibrium(GravityModel(scene.model), q_cmd_rad,
+                              truth.joint_compliance_rad_per_Nm,
+                              truth.transmission_ratio).q_link_rad
+    T = forward_kinematics(truth.true, q)
+    T.setflags(write=False)
+    return T
 
 
 def _shaped_occlusion(scene, robot: RobotSpec, n: int, rng: np.random.Generator,
