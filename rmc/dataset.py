@@ -409,6 +409,20 @@ def camera_to_yaml(camera: CameraIntrinsics) -> dict:
             "K": camera.K.tolist(), "dist": camera.dist.tolist()}
 
 
+def dataset_meta(nominal_dh: DHTable, joint_limits_rad: np.ndarray,
+                 camera: CameraIntrinsics | None = None, board: Target | None = None,
+                 extra: dict | None = None) -> dict[str, Any]:
+    """The dataset.yaml mapping (what `write_dataset` writes; `rmc-nominal` writes it alone)."""
+    meta: dict[str, Any] = {"nominal_dh": nominal_dh.to_list(),
+                            "joint_limits": np.asarray(joint_limits_rad, float).tolist()}
+    if camera is not None:
+        meta["camera"] = camera_to_yaml(camera)
+    if board is not None:
+        meta["board"] = board.to_mapping()
+    meta.update(extra or {})
+    return meta
+
+
 def write_dataset(folder: Path | str, *, nominal_dh: DHTable, joint_limits_rad: np.ndarray,
                   poses: Poses, camera: CameraIntrinsics | None = None,
                   board: Target | None = None, measurements: Measurements | None = None,
@@ -419,14 +433,8 @@ def write_dataset(folder: Path | str, *, nominal_dh: DHTable, joint_limits_rad: 
     """
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)
-    meta: dict[str, Any] = {"nominal_dh": nominal_dh.to_list(),
-                            "joint_limits": np.asarray(joint_limits_rad, float).tolist()}
-    if camera is not None:
-        meta["camera"] = camera_to_yaml(camera)
-    if board is not None:
-        meta["board"] = board.to_mapping()
-    meta.update(extra or {})
-    write_yaml(root / "dataset.yaml", meta)
+    write_yaml(root / "dataset.yaml", dataset_meta(nominal_dh, joint_limits_rad, camera, board,
+                                                   extra))
     write_poses(root / "poses.csv", poses)
     if measurements is not None:
         write_measurements(root / "measurements.csv", measurements)

@@ -37,3 +37,10 @@ class RankDeficiencyError(RmcError):
 
 class TooFewPosesError(RmcError):
     """Fewer valid poses remain than the identification needs."""
+
+
+class BagError(RmcError):
+    """A ROS bag cannot make a dataset (a missing topic, no still period, a wrong image size).
+
+    The message names the bag and the problem.
+    """

@@ -13,11 +13,13 @@ from typing import Any
 
 import numpy as np
 
+from .bag import STILL_METHODS, BagTopics, StillOptions
 from .camera import CameraIntrinsics
 from .dh import N_JOINTS
 from .exceptions import ConfigError
 from .geometry import invert, look_at
 from .identify import IdentifyOptions
+from .nominal import RigPlacement
 from .residuals import MODES, PAIRINGS
 from .robot import RobotSpec, robot_from_config
 from .targets import Target, target_from_mapping
@@ -161,3 +163,64 @@ def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:
                            allow_rank_deficient=i.bool("allow_rank_deficient"),
                            structural_poses=i.int("structural_poses", min=2),
                            seed=top.int("seed"))
+
+
+# ----------------------------------------------------------------------------- a real rig
+def rig_placement(cfg: Mapping[str, Any]) -> RigPlacement:
+    """``camera.position``, ``camera.look_at`` [, ``camera.up``] (base frame, m) of rmc-nominal
+    and rmc-import."""
+    c = Section(cfg, "camera")
+    try:
+        return RigPlacement(c.array("position", (3,)), c.array("look_at", (3,)),
+                            c.array("up", (3,), (0.0, 0.0, 1.0)))
+    except ValueError as exc:
+        raise ConfigError(f"camera: {exc}") from None
+
+
+def board_mount_row(cfg: Mapping[str, Any]) -> np.ndarray | None:
+    """``board.mount``: row ``n`` as ``[theta deg, d m, a m, alpha deg]`` (the units of
+    ``robot.mount_row_deg_m``) -> radians and metres, shape (4,); None when not given."""
+    c = Section(cfg, "board")
+    if c.mapping.get("mount") is None:
+        return None
+    row = c.array("mount", (4,))
+    row[[0, 3]] = np.deg2rad(row[[0, 3]])
+    return row
+
+
+def optional_camera(cfg: Mapping[str, Any]) -> CameraIntrinsics | None:
+    """``camera.width, height, K[, dist]`` of rmc-nominal; None when ``camera.K`` is not given."""
+    c = Section(cfg, "camera")
+    if c.mapping.get("K") is None:
+        return None
+    try:
+        return CameraIntrinsics(c.int("width", min=1), c.int("height", min=1),
+                                c.array("K", (3, 3)),
+                                np.array(c.mapping.get("dist") or [], dtype=float))
+    except ValueError as exc:
+        raise ConfigError(f"camera: {exc}") from None
+
+
+def bag_topics(cfg: Mapping[str, Any]) -> BagTopics:
+    """``topics.joints``, ``topics.image``, ``topics.camera_info`` of rmc-import."""
+    c = Section(cfg, "topics")
+    return BagTopics(c.str("joints"), c.str("image"), c.str("camera_info"))
+
+
+def still_options(cfg: Mapping[str, Any]) -> StillOptions:
+    """``still.*`` of rmc-import."""
+    c = Section(cfg, "still")
+    return StillOptions(c.float("settle_s", positive=True),
+                        c.float("velocity_tol_rad_s", positive=True),
+                        c.float("position_tol_rad", positive=True),
+                        c.str("method", choices=STILL_METHODS))
+
+
+def joint_names(cfg: Mapping[str, Any]) -> tuple[str, ...]:
+    """``joints``: the joint-state names of joints 1..7, in the robot's order."""
+    names = cfg.get("joints")
+    if not isinstance(names, (list, tuple)) or len(names) != N_JOINTS or \
+            len({str(n) for n in names}) != N_JOINTS:
+        raise ConfigError(f"joints: expected {N_JOINTS} distinct joint names (joints 1..7 in "
+                          f"the robot's order), got {names!r}")
+    return tuple(str(n) for n in names)

@@ -1,0 +1,43 @@
+"""``rmc-import bag=PATH out=DIR camera.position=[x,y,z] camera.look_at=[x,y,z]``.
+
+A dataset folder from a ROS bag: one pose per still period (mean joint angles, the image
+nearest the middle), the camera from camera_info, the nominal model from the placement.
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from .. import settings
+from ..bag import import_bag
+from ..nominal import nominal_model
+from ._common import CONFIG_PATH, original_path, user_errors
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_import")
+def main(cfg: DictConfig) -> None:
+    with user_errors("rmc-import"):
+        c = OmegaConf.to_container(cfg, resolve=True)
+        top = settings.Section(c)
+        robot = settings.robot_spec(c["robot"])
+        placement = settings.rig_placement(c["camera"])
+        res = import_bag(original_path(top.str("bag")), original_path(top.str("out")),
+                         joint_names=settings.joint_names(c),
+                         nominal_dh=nominal_model(robot, placement,
+                                                  settings.board_mount_row(c["board"])),
+                         joint_limits_rad=robot.joint_limits_rad,
+                         board=settings.board_spec(c["board"]),
+                         topics=settings.bag_topics(c["topics"]),
+                         still=settings.still_options(c["still"]),
+                         extra={"robot": robot.name,
+                                "camera_placement": placement.to_mapping()})
+        for period, reason in res.skipped:
+            print(f"skipped still period {period.start_s:.3f}..{period.end_s:.3f} s: {reason}")
+        print(f"{len(res.poses)} still periods ({res.method}) -> {len(res.poses)} poses, "
+              f"camera {res.camera.width}x{res.camera.height}")
+        print(f"wrote {res.root}")
+
+
+if __name__ == "__main__":
+    main()

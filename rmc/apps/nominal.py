@@ -1,0 +1,38 @@
+"""``rmc-nominal robot=wam camera.position=[x,y,z] camera.look_at=[x,y,z] out=DIR``.
+
+Writes the dataset.yaml of a real rig (nominal_dh in the camera frame, joint_limits, board,
+camera when its intrinsics are given) from a rough camera placement in the base frame.
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from .. import settings
+from ..dataset import dataset_meta, write_yaml
+from ..nominal import nominal_model
+from ._common import CONFIG_PATH, original_path, user_errors
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_nominal")
+def main(cfg: DictConfig) -> None:
+    with user_errors("rmc-nominal"):
+        c = OmegaConf.to_container(cfg, resolve=True)
+        robot = settings.robot_spec(c["robot"])
+        placement = settings.rig_placement(c["camera"])
+        nominal = nominal_model(robot, placement, settings.board_mount_row(c["board"]))
+        out = original_path(settings.Section(c).str("out")) / "dataset.yaml"
+        write_yaml(out, dataset_meta(nominal, robot.joint_limits_rad,
+                                     settings.optional_camera(c["camera"]),
+                                     settings.board_spec(c["board"]),
+                                     {"robot": robot.name, "source": "rmc-nominal",
+                                      "camera_placement": placement.to_mapping()}))
+        b = nominal.values[0]
+        print(f"row b: theta {b[0]:.4f} rad, d {b[1]:.4f} m, a {b[2]:.4f} m, "
+              f"alpha {b[3]:.4f} rad")
+        print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,510 @@
+"""A dataset from a ROS bag: joint states, an image topic and its camera_info (`rmc-import`).
+
+Reads a ROS 1 ``.bag`` or a ROS 2 bag folder (``.db3`` or ``.mcap``) with the pure-Python
+``rosbags`` library (``rosbags.highlevel.AnyReader``; no ROS install).
+
+Still periods. The joint states give samples ``(t_i, q_i[, qd_i])``, ``q`` in the robot's
+joint order (looked up by name in every message). A sample is still when
+
+* ``velocity``: every ``|qd_ik| < velocity_tol_rad_s`` (used when every message carries
+  velocities, ``method=auto``); a still period is a run of still samples lasting at least
+  ``settle_s`` (``t_last - t_first``);
+* ``position``: it lies in a window ``[t_i, t_j]`` with ``t_j`` the first sample at or after
+  ``t_i + settle_s`` over which every joint stays within ``position_tol_rad``
+  (``max - min``, computed for all windows at once with a sparse table of running maxima and
+  minima); a still period is a run of such samples. It also takes the end of the approach
+  that lies within the tolerance, so its mean can be off by a fraction of the tolerance:
+  prefer velocities when the driver publishes them.
+
+Each still period gives one pose: the joint angles averaged over its samples (the mean of n
+samples of encoder noise sigma has sigma/sqrt(n)) and the image whose stamp is nearest the
+middle of the period. A period without an image inside it is skipped with that reason.
+
+Times are the messages' header stamps, or the bag's receive time where a stamp is zero.
+Images: ``sensor_msgs/Image`` in ``mono8``, ``bgr8``, ``rgb8`` (rows of ``step`` bytes) and
+``sensor_msgs/CompressedImage`` (whatever OpenCV decodes), written as PNG. The camera is the
+first ``camera_info``: ``K``, ``D`` (``dist``), width and height.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from collections.abc import Container, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .camera import CameraIntrinsics
+from .dataset import Poses, atomic_write_bytes, write_dataset
+from .dh import N_JOINTS, DHTable
+from .exceptions import BagError
+from .targets import Target
+
+STILL_METHODS = ("auto", "velocity", "position")
+IMAGE_ENCODINGS = ("mono8", "bgr8", "rgb8")
+_JOINT_STATE = "sensor_msgs/msg/JointState"
+_IMAGE = "sensor_msgs/msg/Image"
+_COMPRESSED = "sensor_msgs/msg/CompressedImage"
+_CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
+
+
+# ----------------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class BagTopics:
+    """The topics to read."""
+
+    joints: str = "/joint_states"
+    image: str = "/camera/image_raw"
+    camera_info: str = "/camera/camera_info"
+
+
+@dataclass(frozen=True)
+class StillOptions:
+    """What counts as standing still.
+
+    Attributes
+    ----------
+    settle_s : float
+        Shortest still period, s.
+    velocity_tol_rad_s : float
+        Every joint's reported velocity below this, rad/s (``method`` velocity).
+    position_tol_rad : float
+        Every joint within this range over ``settle_s``, rad (``method`` position).
+    method : {'auto', 'velocity', 'position'}
+        ``auto``: velocity when every joint-state message carries velocities.
+    """
+
+    settle_s: float = 0.5
+    velocity_tol_rad_s: float = 0.01
+    position_tol_rad: float = 0.002
+    method: str = "auto"
+
+    def __post_init__(self) -> None:
+        if not (self.settle_s > 0 and self.velocity_tol_rad_s > 0 and self.position_tol_rad > 0):
+            raise ValueError("still: settle_s, velocity_tol_rad_s and position_tol_rad must be "
+                             "positive")
+        if self.method not in STILL_METHODS:
+            raise ValueError(f"still.method: expected one of {', '.join(STILL_METHODS)}, "
+                             f"got {self.method!r}")
+
+
+# ----------------------------------------------------------------------------- data
+@dataclass(frozen=True)
+class JointTrack:
+    """Joint states in the robot's order, sorted by time.
+
+    Attributes
+    ----------
+    t_s : array, shape (n,)
+        Stamps, s (as in the bag: header stamps, or receive times).
+    q_rad : array, shape (n, 7)
+    qd_rad_s : array, shape (n, 7) or None
+        Reported velocities, when every message has them.
+    """
+
+    t_s: np.ndarray
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class StillPeriod:
+    """A stretch of time in which the robot stood still.
+
+    Attributes
+    ----------
+    start_s, end_s : float
+        First and last still sample, s.
+    q_rad : array, shape (7,)
+        Mean joint angles over the period.
+    n_samples : int
+    """
+
+    start_s: float
+    end_s: float
+    q_rad: np.ndarray
+    n_samples: int
+
+    @property
+    def middle_s(self) -> float:
+        return 0.5 * (self.start_s + self.end_s)
+
+
+@dataclass(frozen=True)
+class ImportResult:
+    """What `import_bag` wrote.
+
+    Attributes
+    ----------
+    root : Path
+        The dataset folder.
+    poses : Poses
+        One pose per used still period, in time order.
+    camera : CameraIntrinsics
+    periods : tuple of StillPeriod
+        The periods used, one per pose.
+    image_t_s : array, shape (n_poses,)
+        Stamp of each pose's image, s.
+    skipped : tuple of (StillPeriod, str)
+        Periods not used, with the reason.
+    method : str
+        The still criterion used (velocity or position).
+    """
+
+    root: Path
+    poses: Poses
+    camera: CameraIntrinsics
+    periods: tuple[StillPeriod, ...]
+    image_t_s: np.ndarray
+    skipped: tuple[tuple[StillPeriod, str], ...] = field(default_factory=tuple)
+    method: str = "velocity"
+
+
+# ----------------------------------------------------------------------------- still periods
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First and last index of every run of True in a boolean array."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+
+
+def _window_range(q: np.ndarray, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
+    """``max - min`` of ``q[start_i : stop_i + 1]`` per window and column, shape (m, k).
+
+    A sparse table: level ``l`` holds the extremes of the ``2^l`` samples from each index, and
+    a window is covered by two overlapping blocks of the largest level that fits.
+    """
+    length = stop - start + 1
+    top = int(np.floor(np.log2(max(int(length.max()), 1))))
+    hi, lo = [q], [q]
+    for lvl in range(1, top + 1):
+        h = 1 << (lvl - 1)
+        hi.append(np.maximum(hi[-1][:-h], hi[-1][h:]))
+        lo.append(np.minimum(lo[-1][:-h], lo[-1][h:]))
+    lvl = np.floor(np.log2(length)).astype(int)
+    out = np.empty((start.size, q.shape[1]))
+    for level in np.unique(lvl):
+        sel = lvl == level
+        a, b = start[sel], stop[sel] - (1 << level) + 1
+        out[sel] = (np.maximum(hi[level][a], hi[level][b])
+                    - np.minimum(lo[level][a], lo[level][b]))
+    return out
+
+
+def still_mask(track: JointTrack, options: StillOptions) -> tuple[np.ndarray, str]:
+    """Which samples are still, and the criterion used (``velocity`` or ``position``).
+
+    Returns
+    -------
+    still : array of bool, shape (n,)
+    method : str
+    """
+    method = options.method
+    if method == "auto":
+        method = "velocity" if track.qd_rad_s is not None else "position"
+    if method == "velocity":
+        if track.qd_rad_s is None:
+            raise ValueError("still.method=velocity: the joint states carry no velocities")
+        return np.all(np.abs(track.qd_rad_s) < options.velocity_tol_rad_s, axis=1), method
+    t = track.t_s
+    start = np.arange(t.size)
+    stop = np.searchsorted(t, t + options.settle_s, side="left")
+    ok = stop < t.size                      # windows that end inside the recording
+    start, stop = start[ok], stop[ok]
+    steady = np.all(_window_range(track.q_rad, start, stop) <= options.position_tol_rad, axis=1)
+    cover = np.zeros(t.size + 1, dtype=np.int64)  # samples inside any steady window
+    np.add.at(cover, start[steady], 1)
+    np.add.at(cover, stop[steady] + 1, -1)
+    return np.cumsum(cover[:-1]) > 0, method
+
+
+def still_periods(track: JointTrack, options: StillOptions) -> tuple[list[StillPeriod], str]:
+    """The still periods of a joint track (the module docstring's criteria).
+
+    Returns
+    -------
+    periods : list of StillPeriod
+        In time order, each at least ``settle_s`` long.
+    method : str
+        ``velocity`` or ``position``.
+    """
+    mask, method = still_mask(track, options)
+    first, last = _runs(mask)
+    t = track.t_s
+    keep = t[last] - t[first] >= options.settle_s - 1e-9
+    periods = [StillPeriod(float(t[a]), float(t[b]), track.q_rad[a:b + 1].mean(axis=0),
+                           int(b - a + 1)) for a, b in zip(first[keep], last[keep])]
+    return periods, method
+
+
+# ----------------------------------------------------------------------------- bag reading
+def _bag_paths(path: Path) -> list[Path]:
+    """What AnyReader opens: a .bag file, or a ROS 2 bag folder (also given by its .db3/.mcap)."""
+    if not path.exists():
+        raise BagError(f"{path}: bag not found")
+    if path.is_file() and path.suffix in (".db3", ".mcap") and \
+            (path.parent / "metadata.yaml").is_file():
+        return [path.parent]
+    if path.is_file() and path.suffix != ".bag":
+        raise BagError(f"{path}: expected a ROS 1 .bag file or a ROS 2 bag folder "
+                       "(with metadata.yaml and a .db3 or .mcap file)")
+    return [path]
+
+
+def _stamp_s(msg, receive_ns: int) -> float:
+    stamp = msg.header.stamp
+    ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return (ns if ns > 0 else receive_ns) * 1e-9
+
+
+class _Bag:
+    """An open bag with the three connections of `BagTopics` checked."""
+
+    def __init__(self, path: Path, topics: BagTopics):
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        self.path = path
+        try:
+            self.reader = AnyReader(_bag_paths(path),
+                                    default_typestore=get_typestore(Stores.LATEST))
+            self.reader.open()
+        except BagError:
+            raise
+        except Exception as exc:  # rosbags' reader errors: a corrupt or foreign file
+            raise BagError(f"{path}: cannot read the bag ({exc})") from None
+        have = {c.topic: c.msgtype for c in self.reader.connections}
+        self.conn = {}
+        for key, topic, types in (("joints", topics.joints, (_JOINT_STATE,)),
+                                  ("image", topics.image, (_IMAGE, _COMPRESSED)),
+                                  ("camera_info", topics.camera_info, (_CAMERA_INFO,))):
+            if topic not in have:
+                raise BagError(f"{path}: topic {topic} (topics.{key}) is not in the bag "
+                               f"(it has {', '.join(sorted(have)) or 'no topics'})")
+            if have[topic] not in types:
+                raise BagError(f"{path}: topic {topic} (topics.{key}) is {have[topic]}, "
+                               f"expected {' or '.join(types)}")
+            self.conn[key] = [c for c in self.reader.connections if c.topic == topic]
+
+    def close(self) -> None:
+        self.reader.close()
+
+    def messages(self, key: str, only: Container[int] | None = None
+                 ) -> Iterator[tuple[int, object]]:
+        """(receive time ns, message) of one of the checked topics, in bag order.
+
+        With ``only``, messages whose index is not in it are yielded as None, undecoded.
+        """
+        for k, (conn, t_ns, raw) in enumerate(self.reader.messages(connections=self.conn[key])):
+            keep = only is None or k in only
+            yield t_ns, self.reader.deserialize(raw, conn.msgtype) if keep else None
+
+
+def read_joint_track(bag: _Bag, joint_names: Sequence[str]) -> JointTrack:
+    """The joint states of ``joint_names`` (in that order), sorted by stamp."""
+    if len(joint_names) != N_JOINTS or len(set(joint_names)) != N_JOINTS:
+        raise ValueError(f"joints: expected {N_JOINTS} distinct joint names, got "
+                         f"{list(joint_names)}")
+    t, q, qd, seen = [], [], [], set()
+    order_of: dict[tuple[str, ...], np.ndarray | None] = {}
+    all_velocity = True
+    for t_ns, msg in bag.messages("joints"):
+        names = tuple(msg.name)
+        if names not in order_of:
+            seen.update(names)
+            idx = {n: k for k, n in enumerate(names)}
+            order_of[names] = (np.array([idx[n] for n in joint_names])
+                               if all(n in idx for n in joint_names) else None)
+        order = order_of[names]
+        if order is None:  # another joint group on the same topic (a gripper, say)
+            continue
+        t.append(_stamp_s(msg, t_ns))
+        q.append(np.asarray(msg.position, dtype=float)[order])
+        v = np.asarray(msg.velocity, dtype=float)
+        if v.size == len(names):
+            qd.append(v[order])
+        else:
+            all_velocity = False
+    if not t:
+        raise BagError(f"{bag.path}: no message on {bag.conn['joints'][0].topic} names every "
+                       f"joint of 'joints' ({', '.join(joint_names)}); the bag names "
+                       f"{', '.join(sorted(seen)) or 'none'}")
+    order = np.argsort(np.array(t), kind="stable")
+    q_arr = np.array(q)[order]
+    if not np.all(np.isfinite(q_arr)):
+        raise BagError(f"{bag.path}: a joint position on {bag.conn['joints'][0].topic} is not "
+                       "a finite number")
+    return JointTrack(np.array(t)[order], q_arr,
+                      np.array(qd)[order] if all_velocity and qd else None)
+
+
+def read_camera(bag: _Bag) -> CameraIntrinsics:
+    """The first camera_info message as `CameraIntrinsics` (ROS 1 ``K, D`` or ROS 2 ``k, d``)."""
+    topic = bag.conn["camera_info"][0].topic
+    for _, msg in bag.messages("camera_info"):
+        K = np.asarray(getattr(msg, "k", getattr(msg, "K", None)), dtype=float).reshape(-1)
+        D = np.asarray(getattr(msg, "d", getattr(msg, "D", None)), dtype=float).reshape(-1)
+        if K.size != 9 or not np.any(K):
+            raise BagError(f"{bag.path}: {topic}: K is {'all zero' if K.size == 9 else 'not 3x3'}"
+                           " (the camera is not calibrated)")
+        if D.size not in (0, 4, 5, 8):
+            raise BagError(f"{bag.path}: {topic}: distortion model {msg.distortion_model!r} with "
+                           f"{D.size} coefficients (expected 0, 4, 5 or 8: plumb_bob or "
+                           "rational_polynomial)")
+        if int(msg.width) <= 0 or int(msg.height) <= 0:
+            raise BagError(f"{bag.path}: {topic}: width and height must be positive, got "
+                           f"{msg.width}x{msg.height}")
+        return CameraIntrinsics(int(msg.width), int(msg.height), K.reshape(3, 3), D)
+    raise BagError(f"{bag.path}: topic {topic} (topics.camera_info) has no message")
+
+
+def image_stamps(bag: _Bag) -> np.ndarray:
+    """Stamp of every image message, in bag order, s, shape (n_images,)."""
+    t = [_stamp_s(msg, t_ns) for t_ns, msg in bag.messages("image")]
+    if not t:
+        raise BagError(f"{bag.path}: topic {bag.conn['image'][0].topic} (topics.image) has no "
+                       "message")
+    return np.array(t)
+
+
+def decode_image(msg, msgtype: str) -> np.ndarray:
+    """An image message as a grey (H, W) or BGR (H, W, 3) uint8 array.
+
+    Raises
+    ------
+    ValueError
+        An encoding other than mono8, bgr8, rgb8, or data that does not decode.
+    """
+    import cv2
+
+    if msgtype == _COMPRESSED:
+        img = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise ValueError(f"compressed image ({msg.format!r}) does not decode")
+        if img.dtype != np.uint8:
+            raise ValueError(f"compressed image ({msg.format!r}) is not 8-bit")
+        return img
+    enc = str(msg.encoding).lower()
+    if enc not in IMAGE_ENCODINGS:
+        raise ValueError(f"image encoding {msg.encoding!r} is not supported (expected "
+                         f"{', '.join(IMAGE_ENCODINGS)})")
+    ch = 1 if enc == "mono8" else 3
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    data = np.frombuffer(bytes(msg.data), np.uint8)
+    if step < w * ch or data.size < h * step:
+        raise ValueError(f"image data of {data.size} bytes is short for {w}x{h} {enc} "
+                         f"(step {step})")
+    img = data[:h * step].reshape(h, step)[:, :w * ch].reshape((h, w) if ch == 1 else (h, w, 3))
+    return cv2.cvtColor(img, cv2.COLOR_RGB2BGR) if enc == "rgb8" else img.copy()
+
+
+def _encode_png(img: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+# ----------------------------------------------------------------------------- the import
+def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[str],
+               nominal_dh: DHTable, joint_limits_rad: np.ndarray, board: Target | None,
+               topics: BagTopics = BagTopics(), still: StillOptions = StillOptions(),
+               extra: dict | None = None) -> ImportResult:
+    """Read a bag and write a dataset folder (DESIGN.md §4) with one pose per still period.
+
+    Parameters
+    ----------
+    bag_path : path
+        A ROS 1 ``.bag`` file or a ROS 2 bag folder.
+    out : path
+        The dataset folder to write; it must not exist or be empty.
+    joint_names : sequence of str, length 7
+        The joint-state names of joints 1..7, in the robot's order.
+    nominal_dh : DHTable
+        The nominal camera-frame model (`rmc.nominal.nominal_model`).
+    joint_limits_rad : array, shape (7, 2)
+    board : Target or None
+    topics : BagTopics
+    still : StillOptions
+    extra : dict, optional
+        Further keys for dataset.yaml (robot name, camera placement).
+
+    Raises
+    ------
+    BagError
+        A missing or empty topic, no joint named as configured, no still period, an image
+        that does not decode or has another size than camera_info. The message names the bag.
+    """
+    bag_path, root = Path(bag_path), Path(out)
+    if root.exists() and (not root.is_dir() or any(root.iterdir())):
+        raise BagError(f"{root}: out exists and is not empty (choose a new folder)")
+    bag = _Bag(bag_path, topics)
+    try:
+        track = read_joint_track(bag, joint_names)
+        camera = read_camera(bag)
+        t_img = image_stamps(bag)
+        periods, method = still_periods(track, still)
+        if not periods:
+            tol = (f"every joint velocity below {still.velocity_tol_rad_s:g} rad/s"
+                   if method == "velocity" else
+                   f"every joint within {still.position_tol_rad:g} rad")
+            raise BagError(f"{bag_path}: no still period of at least {still.settle_s:g} s with "
+                           f"{tol} in {track.t_s.size} joint states over "
+                           f"{track.t_s[-1] - track.t_s[0]:.3g} s")
+        # the image nearest the middle of each period, if it lies inside the period
+        middle_s = np.array([p.middle_s for p in periods])
+        nearest = np.argmin(np.abs(t_img[None, :] - middle_s[:, None]), axis=1)
+        used, chosen, skipped = [], [], []
+        for p, k in zip(periods, nearest):
+            if p.start_s <= t_img[k] <= p.end_s:
+                used.append(p)
+                chosen.append(int(k))
+            else:
+                skipped.append((p, f"no image during the still period (nearest at "
+                                   f"{t_img[k]:.3f} s)"))
+        if not used:
+            raise BagError(f"{bag_path}: none of the {len(periods)} still periods has an image "
+                           f"on {topics.image} inside it")
+        images = tuple(f"images/{i:04d}.png" for i in range(len(used)))
+        pose_of = {msg_index: pose for pose, msg_index in enumerate(chosen)}
+        tmp = root / ".images.partial"
+        try:
+            for msg_index, (_, msg) in enumerate(bag.messages("image", only=pose_of)):
+                if msg is None:
+                    continue
+                where = f"{bag_path}: {topics.image} at {t_img[msg_index]:.3f} s"
+                try:
+                    img = decode_image(msg, bag.conn["image"][0].msgtype)
+                except ValueError as exc:
+                    raise BagError(f"{where}: {exc}") from None
+                h, w = img.shape[:2]
+                if (w, h) != (camera.width, camera.height):
+                    raise BagError(f"{where}: image is {w}x{h}, camera_info says "
+                                   f"{camera.width}x{camera.height}")
+                atomic_write_bytes(tmp / Path(images[pose_of[msg_index]]).name, _encode_png(img))
+            tmp.rename(root / "images")
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    finally:
+        bag.close()
+    poses = Poses(np.arange(len(used)), np.array([p.q_rad for p in used]), images)
+    info = {"source": "rmc-import", "bag": str(bag_path), "topics": dataclasses.asdict(topics),
+            "joint_names": list(joint_names), "still_method": method,
+            "still_periods": [{"pose_id": i, "start_s": p.start_s, "end_s": p.end_s,
+                               "samples": p.n_samples, "image_stamp_s": float(t_img[c])}
+                              for i, (p, c) in enumerate(zip(used, chosen))],
+            "skipped_still_periods": [{"start_s": p.start_s, "end_s": p.end_s, "reason": r}
+                                      for p, r in skipped]}
+    info.update(extra or {})
+    write_dataset(root, nominal_dh=nominal_dh, joint_limits_rad=joint_limits_rad, poses=poses,
+                  camera=camera, board=board, extra=info)
+    return ImportResult(root, poses, camera, tuple(used), t_img[chosen], tuple(skipped), method)
+
+
+__all__ = ["BagTopics", "StillOptions", "JointTrack", "StillPeriod", "ImportResult",
+           "STILL_METHODS", "IMAGE_ENCODINGS", "still_mask", "still_periods", "decode_image",
+           "read_joint_track", "read_camera", "image_stamps", "import_bag"]

@@ -1,0 +1,200 @@
+"""rmc.bag: still periods, image decoding and the import of bags written with rosbags."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from rmc.bag import (
+    BagTopics,
+    JointTrack,
+    StillOptions,
+    _window_range,
+    decode_image,
+    import_bag,
+    still_periods,
+)
+from rmc.dataset import read_dataset
+from rmc.dh import DHTable
+from rmc.exceptions import BagError
+from rmc.targets import BoardSpec
+
+pytest.importorskip("rosbags")
+from bagfiles import WAM_JOINTS, stop_and_go, write_bag  # noqa: E402
+
+K = np.array([[20.0, 0, 7.5], [0, 20, 5.5], [0, 0, 1]])
+DIST = np.array([0.01, -0.002, 0.0005, 0.0001, 0.0])
+LIMITS = np.tile([-2.0, 2.0], (7, 1))
+
+
+def still_image(k: int) -> np.ndarray:
+    """A 16x12 BGR view that says which stop it belongs to."""
+    img = np.zeros((12, 16, 3), np.uint8)
+    img[..., 0], img[..., 1], img[..., 2] = 40 * (k + 1), 7, 3 * k
+    img[k, k] = (1, 2, 3)
+    return img
+
+
+MOVING = np.full((12, 16, 3), 255, np.uint8)
+
+
+@pytest.fixture(scope="module")
+def q_stops() -> np.ndarray:
+    return np.random.default_rng(4).uniform(-1.0, 1.0, (4, 7))
+
+
+def _import(path, out, **kw):
+    return import_bag(path, out, joint_names=WAM_JOINTS, nominal_dh=DHTable(np.eye(9, 4)),
+                      joint_limits_rad=LIMITS, board=BoardSpec(9, 6, 0.03), **kw)
+
+
+# ----------------------------------------------------------------------------- still periods
+def test_window_range_equals_brute_force():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(300, 3))
+    start = rng.integers(0, 250, 200)
+    stop = start + rng.integers(0, 50, 200)
+    expect = np.array([q[a:b + 1].max(0) - q[a:b + 1].min(0) for a, b in zip(start, stop)])
+    np.testing.assert_allclose(_window_range(q, start, stop), expect, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("method", ["velocity", "position"])
+def test_still_periods_find_every_stop(q_stops, method):
+    rec = stop_and_go(q_stops, noise_rad=2e-5, rng=np.random.default_rng(1))
+    track = JointTrack(rec.t_s, rec.q_rad, rec.qd_rad_s)
+    periods, used = still_periods(track, StillOptions(settle_s=0.5, method=method))
+    assert used == method and len(periods) == len(q_stops)
+    # velocity: the mean of ~100 samples of 2e-5 rad noise, within 5 sigma of the stop;
+    # position: the period also takes the last 2 mrad (position_tol) of the approach
+    edge_s, atol = (0.03, 5 * 2e-5 / np.sqrt(90)) if method == "velocity" else (0.06, 1e-4)
+    for p, (a, b), q in zip(periods, rec.stops, q_stops):
+        assert abs(p.start_s - a) <= edge_s and abs(p.end_s - b) <= edge_s
+        np.testing.assert_allclose(p.q_rad, q, atol=atol)
+
+
+def test_short_stops_are_not_still_periods(q_stops):
+    rec = stop_and_go(q_stops, still_s=0.3)
+    track = JointTrack(rec.t_s, rec.q_rad, rec.qd_rad_s)
+    assert still_periods(track, StillOptions(settle_s=0.5))[0] == []
+    assert len(still_periods(track, StillOptions(settle_s=0.25))[0]) == len(q_stops)
+
+
+# ----------------------------------------------------------------------------- images
+def _msg(**kw):
+    return type("Msg", (), kw)()
+
+
+@pytest.mark.parametrize("encoding", ["mono8", "bgr8", "rgb8"])
+def test_raw_images_decode_to_opencv_order(encoding):
+    bgr = still_image(2)
+    img = {"mono8": bgr[..., 0], "bgr8": bgr, "rgb8": bgr[..., ::-1]}[encoding]
+    ch = 1 if img.ndim == 2 else 3
+    rows = np.zeros((12, 16 * ch + 3), np.uint8)  # padded rows
+    rows[:, :16 * ch] = img.reshape(12, -1)
+    msg = _msg(encoding=encoding, height=12, width=16, step=16 * ch + 3, data=rows.ravel())
+    expect = bgr[..., 0] if encoding == "mono8" else bgr
+    np.testing.assert_array_equal(decode_image(msg, "sensor_msgs/msg/Image"), expect)
+
+
+def test_unsupported_encoding_and_bad_compressed_data():
+    with pytest.raises(ValueError, match="encoding '16UC1' is not supported"):
+        decode_image(_msg(encoding="16UC1", height=1, width=1, step=2, data=np.zeros(2, np.uint8)),
+                     "sensor_msgs/msg/Image")
+    with pytest.raises(ValueError, match="does not decode"):
+        decode_image(_msg(format="jpeg", data=np.arange(10, dtype=np.uint8)),
+                     "sensor_msgs/msg/CompressedImage")
+
+
+# ----------------------------------------------------------------------------- bags
+@pytest.mark.parametrize("kind,encoding", [("db3", "mono8"), ("mcap", "rgb8"), ("ros1", "bgr8"),
+                                           ("db3", "png")])
+def test_import_writes_one_pose_per_still_period(tmp_path, q_stops, kind, encoding):
+    rec = stop_and_go(q_stops)
+    grey = encoding == "mono8"
+    path = tmp_path / ("in.bag" if kind == "ros1" else "in")
+    write_bag(path, kind, rec, still_image=(lambda k: still_image(k)[..., 0]) if grey
+              else still_image, moving_image=MOVING[..., 0] if grey else MOVING, K=K, dist=DIST,
+              encoding=encoding)
+    res = _import(path, tmp_path / "ds")
+    assert res.method == "velocity" and res.skipped == ()
+    ds = read_dataset(tmp_path / "ds")
+    np.testing.assert_allclose(ds.poses.q_rad, q_stops, atol=1e-12)
+    np.testing.assert_array_equal(ds.poses.pose_id, np.arange(4))
+    for k, name in enumerate(ds.poses.image):
+        img = cv2.imread(str(tmp_path / "ds" / name), cv2.IMREAD_UNCHANGED)
+        np.testing.assert_array_equal(img, still_image(k)[..., 0] if grey else still_image(k))
+    # each image is the one nearest the middle of its stop (images at 10 Hz, stamps .03 + k/10)
+    middle = rec.stops.mean(axis=1)
+    assert np.all(np.abs(res.image_t_s - middle) <= 0.05 + 1e-9)
+    assert (ds.camera.width, ds.camera.height) == (16, 12)
+    np.testing.assert_array_equal(ds.camera.K, K)
+    np.testing.assert_array_equal(ds.camera.dist, DIST)
+    assert ds.board == BoardSpec(9, 6, 0.03)
+    np.testing.assert_array_equal(ds.nominal_dh.values, np.eye(9, 4))
+    meta = yaml.safe_load((tmp_path / "ds/dataset.yaml").read_text())
+    assert meta["source"] == "rmc-import" and len(meta["still_periods"]) == 4
+
+
+def test_position_criterion_when_the_bag_has_no_velocities(tmp_path, q_stops):
+    rec = stop_and_go(q_stops, noise_rad=1e-5, rng=np.random.default_rng(2))
+    write_bag(tmp_path / "b", "mcap", rec, still_image=still_image, moving_image=MOVING, K=K,
+              encoding="bgr8", velocities=False)
+    res = _import(tmp_path / "b", tmp_path / "ds")
+    assert res.method == "position" and len(res.poses) == 4
+    np.testing.assert_allclose(res.poses.q_rad, q_stops, atol=1e-4)
+
+
+def test_custom_topics_and_a_stop_without_an_image_is_reported(tmp_path, q_stops):
+    rec = stop_and_go(q_stops, still_s=0.6)
+    topics = {"joints": "/wam/joint_states", "image": "/cam/image", "camera_info": "/cam/info"}
+    # 1 Hz images: a 0.6 s stop have no frame inside them
+    write_bag(tmp_path / "b", "db3", rec, still_image=still_image, moving_image=MOVING, K=K,
+              encoding="bgr8", topics=topics, image_rate_hz=1.0)
+    res = _import(tmp_path / "b", tmp_path / "ds", topics=BagTopics(**topics),
+                  still=StillOptions(settle_s=0.5))
+    assert len(res.poses) + len(res.skipped) == 4 and res.skipped
+    assert all(r.startswith("no image during the still period") for _, r in res.skipped)
+    meta = yaml.safe_load((tmp_path / "ds/dataset.yaml").read_text())
+    assert len(meta["skipped_still_periods"]) == len(res.skipped)
+
+
+def _bag(tmp_path, q_stops, **kw):
+    rec = stop_and_go(q_stops, **{k: kw.pop(k) for k in ("still_s",) if k in kw})
+    return write_bag(tmp_path / "b", "db3", rec, still_image=still_image, moving_image=MOVING,
+                     K=K, encoding="bgr8", **kw)
+
+
+BAD = {
+    "missing image topic": ({"omit": ("image",)},
+                            "topic /camera/image_raw (topics.image) is not in the bag"),
+    "missing camera_info": ({"omit": ("camera_info",)},
+                            "topic /camera/camera_info (topics.camera_info) is not in the bag"),
+    "no still period": ({"still_s": 0.2}, "no still period of at least 0.5 s with every joint "
+                                          "velocity below 0.01 rad/s"),
+    "image size": ({"camera_size": (20, 12)}, "image is 16x12, camera_info says 20x12"),
+    "joint names": ({"joint_names": tuple(f"j{k}" for k in range(1, 8))},
+                    "names every joint of 'joints' (wam_j1"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_a_bag_that_cannot_make_a_dataset_says_why_in_one_line(tmp_path, q_stops, case):
+    kw, message = BAD[case]
+    bag = _bag(tmp_path, q_stops, **kw)
+    with pytest.raises(BagError) as exc:
+        _import(bag, tmp_path / "ds")
+    text = str(exc.value)
+    assert text.startswith(str(bag)) and message in text and "\n" not in text
+    assert not (tmp_path / "ds").exists() or not any((tmp_path / "ds").iterdir())
+
+
+def test_out_must_be_new_and_the_bag_must_exist(tmp_path, q_stops):
+    bag = _bag(tmp_path, q_stops)
+    (tmp_path / "ds").mkdir()
+    (tmp_path / "ds/poses.csv").write_text("x")
+    with pytest.raises(BagError, match="out exists and is not empty"):
+        _import(bag, tmp_path / "ds")
+    with pytest.raises(BagError, match="nowhere: bag not found"):
+        _import(tmp_path / "nowhere", tmp_path / "ds2")
