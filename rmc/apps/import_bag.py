@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from .. import settings
 from ..bag import import_bag
+from ..exceptions import ConfigError
 from ..nominal import nominal_model
 from ._common import CONFIG_PATH, original_path, user_errors
 
@@ -18,6 +19,9 @@ from ._common import CONFIG_PATH, original_path, user_errors
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_import")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-import"):
+        missing = sorted(OmegaConf.missing_keys(cfg))
+        if missing:
+            raise ConfigError(f"{missing[0]}: missing (give {missing[0]}=...)")
         c = OmegaConf.to_container(cfg, resolve=True)
         top = settings.Section(c)
         robot = settings.robot_spec(c["robot"])

@@ -1,0 +1,86 @@
+"""rmc-nominal and rmc-import as a user runs them: console scripts, one-line errors."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import REPO
+from rmc.dataset import read_dataset
+from rmc.nominal import RigPlacement, nominal_model
+
+BIN = Path(sys.executable).parent
+
+
+def run(prog: str, *args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
+    return subprocess.run([str(BIN / prog), *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_nominal_writes_dataset_yaml_from_a_placement(tmp_path, wam):
+    p = run("rmc-nominal", "robot=wam", "camera.position=[2.0,0.5,1.2]",
+            "camera.look_at=[0.0,0.5,1.2]", "board.mount=[90,0.05,-0.12,180]",
+            "camera.width=640", "camera.height=480",
+            "camera.K=[[500,0,319.5],[0,500,239.5],[0,0,1]]", f"out={tmp_path / 'rig'}",
+            f"hydra.run.dir={tmp_path / 'run'}")
+    assert p.returncode == 0, p.stderr
+    meta = yaml.safe_load((tmp_path / "rig/dataset.yaml").read_text())
+    mount = np.array([np.pi / 2, 0.05, -0.12, np.pi])
+    expect = nominal_model(wam, RigPlacement((2.0, 0.5, 1.2), (0.0, 0.5, 1.2)), mount)
+    np.testing.assert_allclose(meta["nominal_dh"], expect.values, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(meta["joint_limits"], wam.joint_limits_rad)
+    assert meta["board"]["cols"] == 9 and meta["camera"]["width"] == 640
+    assert meta["camera_placement"]["position_base_m"] == [2.0, 0.5, 1.2]
+    # the user adds poses.csv and has a dataset
+    (tmp_path / "rig/poses.csv").write_text("pose_id,q1,q2,q3,q4,q5,q6,q7\n0,0,0,0,0,0,0,0\n")
+    assert read_dataset(tmp_path / "rig").camera.K[0, 0] == 500
+
+
+@pytest.mark.parametrize("args,message", [
+    ((), "camera.look_at: missing (give camera.look_at=...)"),
+    (("camera.position=[0,0,2]", "camera.look_at=[0,0,0]", "camera.up=[1,0,0]"),
+     "the camera z-axis and the joint-1 axis are parallel"),
+    (("camera.position=[2,0,1]", "camera.look_at=[0,0,1]", "board.mount=[1,2]"),
+     "board.mount: expected a list of 4 numbers"),
+])
+def test_nominal_mistakes_are_one_line(tmp_path, args, message):
+    p = run("rmc-nominal", *args, f"out={tmp_path / 'rig'}", f"hydra.run.dir={tmp_path / 'r'}")
+    assert p.returncode != 0 and message in p.stderr
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
+
+
+def _bag(tmp_path: Path, **kw) -> Path:
+    pytest.importorskip("rosbags")
+    from bagfiles import stop_and_go, write_bag
+
+    q = np.random.default_rng(3).uniform(-1, 1, (3, 7))
+    img = np.zeros((12, 16), np.uint8)
+    K = np.array([[20.0, 0, 7.5], [0, 20, 5.5], [0, 0, 1]])
+    return write_bag(tmp_path / "bag", "db3", stop_and_go(q), still_image=lambda k: img + k,
+                     moving_image=img + 200, K=K, **kw)
+
+
+def test_import_writes_a_dataset(tmp_path, wam):
+    bag = _bag(tmp_path)
+    p = run("rmc-import", f"bag={bag}", f"out={tmp_path / 'ds'}", "camera.position=[2,0.5,1.2]",
+            "camera.look_at=[0,0.5,1.2]", f"hydra.run.dir={tmp_path / 'run'}")
+    assert p.returncode == 0, p.stderr
+    assert "3 still periods (velocity) -> 3 poses, camera 16x12" in p.stdout
+    ds = read_dataset(tmp_path / "ds")
+    assert len(ds.poses) == 3 and ds.poses.image[2] == "images/0002.png"
+    # the same nominal model as rmc-nominal for the same placement (one function)
+    expect = nominal_model(wam, RigPlacement((2.0, 0.5, 1.2), (0.0, 0.5, 1.2)))
+    np.testing.assert_array_equal(ds.nominal_dh.values, expect.values)
+
+
+def test_import_of_a_bag_without_the_image_topic_is_one_line(tmp_path):
+    bag = _bag(tmp_path, omit=("image",))
+    p = run("rmc-import", f"bag={bag}", f"out={tmp_path / 'ds'}", "camera.position=[2,0.5,1.2]",
+            "camera.look_at=[0,0.5,1.2]", "topics.image=/wrist/image",
+            f"hydra.run.dir={tmp_path / 'run'}")
+    assert p.returncode == 2
+    assert p.stderr == (f"rmc-import: error: {bag}: topic /wrist/image (topics.image) is not in "
+                        "the bag (it has /camera/camera_info, /joint_states)\n")
