@@ -1,0 +1,118 @@
+"""A real rig's path on simulated ground truth (slow): a simulated run recorded as a ROS 2 bag
+and imported, and a nominal model from a tape-measure-rough placement. Both must calibrate as
+well as the simulated dataset they came from."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+
+from conftest import CONFIGS, REPO, load_config
+from rmc.apps.identify import identify_dataset, options_from_config
+from rmc.dataset import read_dataset
+
+pytestmark = pytest.mark.slow
+BIN = Path(sys.executable).parent
+N_POSES = 24
+HOLDOUT_EVERY = 3  # 16 calibration poses, 8 held out
+CAMERA = load_config("camera/default.yaml")
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("sim")
+    p = subprocess.run([str(BIN / "rmc-simulate"), f"poses.count={N_POSES}", "seed=5",
+                        "progress=false", f"hydra.run.dir={run}"], cwd=REPO,
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    return run / "dataset"
+
+
+def held_out_error(folder: Path) -> tuple[float, float]:
+    """Held-out relative RMS after identification: position mm, orientation deg."""
+    with initialize_config_dir(str(CONFIGS), version_base="1.3"):
+        options = options_from_config(compose("rmc_identify", ["dataset=x"]))
+    res = identify_dataset(folder, options, holdout_every=HOLDOUT_EVERY, progress=False)
+    assert res.rejections == [] and res.identification.rank == 31
+    v = res.validation.validation_after
+    return v.relative_position_mm, v.relative_orientation_deg
+
+
+@pytest.fixture(scope="module")
+def simulated_error(simulated) -> tuple[float, float]:
+    return held_out_error(simulated)
+
+
+def test_a_ros2_bag_of_a_simulated_run_calibrates_as_well_as_the_run(simulated, simulated_error,
+                                                                     tmp_path):
+    pytest.importorskip("rosbags")
+    from bagfiles import stop_and_go, write_bag
+
+    ds = read_dataset(simulated)
+    images = [cv2.imread(str(simulated / p), cv2.IMREAD_UNCHANGED) for p in ds.poses.image]
+    # 100 Hz joint states with encoder noise, moving 0.4 s between 0.6 s stops; 10 Hz images
+    # (while moving: a view shifted by 40 px, which would spoil any pose it was taken for)
+    rec = stop_and_go(ds.poses.q_rad, still_s=0.6, move_s=0.4, noise_rad=5e-5,
+                      rng=np.random.default_rng(0))
+    bag = write_bag(tmp_path / "bag", "db3", rec, still_image=lambda k: images[k],
+                    moving_image=np.roll(images[-1], 40, axis=1), K=ds.camera.K,
+                    dist=ds.camera.dist, encoding="mono8")
+    p = subprocess.run([str(BIN / "rmc-import"), f"bag={bag}", f"out={tmp_path / 'imported'}",
+                        "still.settle_s=0.4",
+                        f"camera.position={CAMERA['position_base_m']}",
+                        f"camera.look_at={CAMERA['target_base_m']}",
+                        f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,
+                       text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    imported = read_dataset(tmp_path / "imported")
+    assert len(imported.poses) == N_POSES
+    np.testing.assert_allclose(imported.poses.q_rad, ds.poses.q_rad, atol=3e-5)
+    np.testing.assert_allclose(imported.nominal_dh.values, ds.nominal_dh.values, atol=1e-12)
+    pos, ang = held_out_error(tmp_path / "imported")
+    print(f"held-out relative RMS: simulated {simulated_error[0]:.4f} mm "
+          f"{simulated_error[1]:.4f} deg, imported from the bag {pos:.4f} mm {ang:.4f} deg")
+    assert pos <= 1.1 * simulated_error[0] and ang <= 1.1 * simulated_error[1]
+
+
+def _rough(position: np.ndarray, look_at: np.ndarray, offset_m: float, angle_deg: float):
+    """A placement off by ``offset_m`` in position and ``angle_deg`` in viewing direction."""
+    view = look_at - position
+    side = np.cross(view, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    shift = np.array([1.0, -1.0, 1.0]) / np.sqrt(3) * offset_m
+    turn = side * np.linalg.norm(view) * np.tan(np.deg2rad(angle_deg))
+    return position + shift, look_at + shift + turn
+
+
+def test_a_tape_measure_placement_calibrates_to_the_same_held_out_error(simulated,
+                                                                       simulated_error, tmp_path):
+    ds = read_dataset(simulated)
+    folder = tmp_path / "rough"
+    shutil.copytree(simulated, folder)
+    (folder / "truth.yaml").unlink()
+    position, look_at = _rough(np.array(CAMERA["position_base_m"]),
+                               np.array(CAMERA["target_base_m"]), 0.03, 2.0)
+    K = ds.camera.K.tolist()
+    p = subprocess.run([str(BIN / "rmc-nominal"), "robot=wam",
+                        f"camera.position={position.tolist()}",
+                        f"camera.look_at={look_at.tolist()}", f"camera.K={K}",
+                        f"camera.width={ds.camera.width}", f"camera.height={ds.camera.height}",
+                        f"camera.dist={ds.camera.dist.tolist()}", f"out={folder}",
+                        f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    rough = read_dataset(folder)
+    moved = rough.nominal_dh.values[:2] - ds.nominal_dh.values[:2]
+    assert np.abs(moved).max() > 0.01  # rows b and 1 really differ
+    meta = yaml.safe_load((folder / "dataset.yaml").read_text())
+    assert meta["source"] == "rmc-nominal"
+    pos, ang = held_out_error(folder)
+    print(f"held-out relative RMS: exact placement {simulated_error[0]:.4f} mm "
+          f"{simulated_error[1]:.4f} deg, 3 cm / 2 deg off {pos:.4f} mm {ang:.4f} deg")
+    assert abs(pos / simulated_error[0] - 1) <= 0.1 and abs(ang / simulated_error[1] - 1) <= 0.1
