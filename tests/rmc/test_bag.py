@@ -141,7 +141,9 @@ def test_position_criterion_when_the_bag_has_no_velocities(tmp_path, q_stops):
     rec = stop_and_go(q_stops, noise_rad=1e-5, rng=np.random.default_rng(2))
     write_bag(tmp_path / "b", "mcap", rec, still_image=still_image, moving_image=MOVING, K=K,
               encoding="bgr8", velocities=False)
-    res = _import(tmp_path / "b", tmp_path / "ds")
+    # the bag given by its .mcap file inside the bag folder
+    (mcap,) = (tmp_path / "b").glob("*.mcap")
+    res = _import(mcap, tmp_path / "ds")
     assert res.method == "position" and len(res.poses) == 4
     np.testing.assert_allclose(res.poses.q_rad, q_stops, atol=1e-4)
 
