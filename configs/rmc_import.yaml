@@ -14,8 +14,8 @@ topics:
 # Joint-state names of joints 1..7 in the robot's order; these are the names Barrett's
 # ROS driver (wam_node) publishes.
 joints: [wam_j1, wam_j2, wam_j3, wam_j4, wam_j5, wam_j6, wam_j7]
+settle_s: 0.5              # a still period lasts at least this long, s
 still:
-  settle_s: 0.5            # shortest still period, s
   method: auto             # auto (velocity when the joint states carry it) | velocity | position
   velocity_tol_rad_s: 0.01 # every joint slower than this
   position_tol_rad: 0.002  # every joint within this range over settle_s

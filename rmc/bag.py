@@ -212,6 +212,8 @@ def still_mask(track: JointTrack, options: StillOptions) -> tuple[np.ndarray, st
     stop = np.searchsorted(t, t + options.settle_s, side="left")
     ok = stop < t.size                      # windows that end inside the recording
     start, stop = start[ok], stop[ok]
+    if start.size == 0:
+        return np.zeros(t.size, dtype=bool), method
     steady = np.all(_window_range(track.q_rad, start, stop) <= options.position_tol_rad, axis=1)
     cover = np.zeros(t.size + 1, dtype=np.int64)  # samples inside any steady window
     np.add.at(cover, start[steady], 1)
@@ -446,7 +448,10 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         track = read_joint_track(bag, joint_names)
         camera = read_camera(bag)
         t_img = image_stamps(bag)
-        periods, method = still_periods(track, still)
+        try:
+            periods, method = still_periods(track, still)
+        except ValueError as exc:  # still.method=velocity without velocities
+            raise BagError(f"{bag_path}: {exc}") from None
         if not periods:
             tol = (f"every joint velocity below {still.velocity_tol_rad_s:g} rad/s"
                    if method == "velocity" else

@@ -208,9 +208,9 @@ def bag_topics(cfg: Mapping[str, Any]) -> BagTopics:
 
 
 def still_options(cfg: Mapping[str, Any]) -> StillOptions:
-    """``still.*`` of rmc-import."""
-    c = Section(cfg, "still")
-    return StillOptions(c.float("settle_s", positive=True),
+    """``settle_s`` and ``still.*`` of rmc-import (the top level)."""
+    c = Section(cfg.get("still"), "still")
+    return StillOptions(Section(cfg).float("settle_s", positive=True),
                         c.float("velocity_tol_rad_s", positive=True),
                         c.float("position_tol_rad", positive=True),
                         c.str("method", choices=STILL_METHODS))

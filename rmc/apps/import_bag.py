@@ -33,7 +33,7 @@ def main(cfg: DictConfig) -> None:
                          joint_limits_rad=robot.joint_limits_rad,
                          board=settings.board_spec(c["board"]),
                          topics=settings.bag_topics(c["topics"]),
-                         still=settings.still_options(c["still"]),
+                         still=settings.still_options(c),
                          extra={"robot": robot.name,
                                 "camera_placement": placement.to_mapping()})
         for period, reason in res.skipped:

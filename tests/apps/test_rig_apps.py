@@ -95,14 +95,14 @@ def test_the_interface_names_of_issue_10_compose():
     with initialize_config_dir(str(REPO / "configs"), version_base="1.3"):
         imp = compose("rmc_import", ["bag=b", "out=o", "camera.position=[2,0,1]",
                                      "camera.look_at=[0,0,1]", "topics.joints=/wam/joint_states",
-                                     "still.settle_s=0.8", "board.mount=[90,0.03,-0.1,180]"])
+                                     "settle_s=0.8", "board.mount=[90,0.03,-0.1,180]"])
         nom = compose("rmc_nominal", ["robot=wam", "camera.position=[2,0,1]",
                                       "camera.look_at=[0,0,1]", "out=o"])
     c = OmegaConf.to_container(imp, resolve=True)
     assert settings.bag_topics(c["topics"]).joints == "/wam/joint_states"
     assert settings.bag_topics(c["topics"]).camera_info == "/camera/camera_info"
     assert settings.joint_names(c) == tuple(f"wam_j{k}" for k in range(1, 8))
-    assert settings.still_options(c["still"]).settle_s == 0.8
+    assert settings.still_options(c).settle_s == 0.8
     np.testing.assert_allclose(settings.board_mount_row(c["board"]),
                                [np.pi / 2, 0.03, -0.1, np.pi])
     n = OmegaConf.to_container(nom, resolve=True)

@@ -64,7 +64,7 @@ def test_a_ros2_bag_of_a_simulated_run_calibrates_as_well_as_the_run(simulated, 
                     moving_image=np.roll(images[-1], 40, axis=1), K=ds.camera.K,
                     dist=ds.camera.dist, encoding="mono8")
     p = subprocess.run([str(BIN / "rmc-import"), f"bag={bag}", f"out={tmp_path / 'imported'}",
-                        "still.settle_s=0.4",
+                        "settle_s=0.4",
                         f"camera.position={CAMERA['position_base_m']}",
                         f"camera.look_at={CAMERA['target_base_m']}",
                         f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,

@@ -74,11 +74,15 @@ def test_still_periods_find_every_stop(q_stops, method):
         np.testing.assert_allclose(p.q_rad, q, atol=atol)
 
 
-def test_short_stops_are_not_still_periods(q_stops):
+@pytest.mark.parametrize("method", ["velocity", "position"])
+def test_short_stops_are_not_still_periods(q_stops, method):
     rec = stop_and_go(q_stops, still_s=0.3)
     track = JointTrack(rec.t_s, rec.q_rad, rec.qd_rad_s)
-    assert still_periods(track, StillOptions(settle_s=0.5))[0] == []
-    assert len(still_periods(track, StillOptions(settle_s=0.25))[0]) == len(q_stops)
+    assert still_periods(track, StillOptions(settle_s=0.5, method=method))[0] == []
+    assert len(still_periods(track, StillOptions(settle_s=0.25, method=method))[0]) == \
+        len(q_stops)
+    # a recording shorter than settle_s
+    assert still_periods(track, StillOptions(settle_s=1e3, method=method))[0] == []
 
 
 # ----------------------------------------------------------------------------- images
