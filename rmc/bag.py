@@ -3,22 +3,9 @@
 Reads a ROS 1 ``.bag`` or a ROS 2 bag folder (``.db3`` or ``.mcap``) with the pure-Python
 ``rosbags`` library (``rosbags.highlevel.AnyReader``; no ROS install).
 
-Still periods. The joint states give samples ``(t_i, q_i[, qd_i])``, ``q`` in the robot's
-joint order (looked up by name in every message). A sample is still when
-
-* ``velocity``: every ``|qd_ik| < velocity_tol_rad_s`` (used when every message carries
-  velocities, ``method=auto``); a still period is a run of still samples lasting at least
-  ``settle_s`` (``t_last - t_first``);
-* ``position``: it lies in a window ``[t_i, t_j]`` with ``t_j`` the first sample at or after
-  ``t_i + settle_s`` over which every joint stays within ``position_tol_rad``
-  (``max - min``, computed for all windows at once with a sparse table of running maxima and
-  minima); a still period is a run of such samples. It also takes the end of the approach
-  that lies within the tolerance, so its mean can be off by a fraction of the tolerance:
-  prefer velocities when the driver publishes them.
-
-Each still period gives one pose: the joint angles averaged over its samples (the mean of n
-samples of encoder noise sigma has sigma/sqrt(n)) and the image whose stamp is nearest the
-middle of the period. A period without an image inside it is skipped with that reason.
+Each still period (`rmc.still`) gives one pose: the joint angles averaged over it and the
+image whose stamp is nearest its middle; a period without an image inside it is skipped with
+that reason.
 
 Times are the messages' header stamps, or the bag's receive time where a stamp is zero.
 Images: ``sensor_msgs/Image`` in ``mono8``, ``bgr8``, ``rgb8`` (rows of ``step`` bytes) and
@@ -28,10 +15,9 @@ first ``camera_info``: ``K``, ``D`` (``dist``), width and height.
 
 from __future__ import annotations
 
-import dataclasses
 import shutil
 from collections.abc import Container, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -40,9 +26,9 @@ from .camera import CameraIntrinsics
 from .dataset import Poses, atomic_write_bytes, write_dataset
 from .dh import N_JOINTS, DHTable
 from .exceptions import BagError
+from .still import JointTrack, StillOptions, StillPeriod, still_periods
 from .targets import Target
 
-STILL_METHODS = ("auto", "velocity", "position")
 IMAGE_ENCODINGS = ("mono8", "bgr8", "rgb8")
 _JOINT_STATE = "sensor_msgs/msg/JointState"
 _IMAGE = "sensor_msgs/msg/Image"
@@ -60,78 +46,7 @@ class BagTopics:
     camera_info: str = "/camera/camera_info"
 
 
-@dataclass(frozen=True)
-class StillOptions:
-    """What counts as standing still.
-
-    Attributes
-    ----------
-    settle_s : float
-        Shortest still period, s.
-    velocity_tol_rad_s : float
-        Every joint's reported velocity below this, rad/s (``method`` velocity).
-    position_tol_rad : float
-        Every joint within this range over ``settle_s``, rad (``method`` position).
-    method : {'auto', 'velocity', 'position'}
-        ``auto``: velocity when every joint-state message carries velocities.
-    """
-
-    settle_s: float = 0.5
-    velocity_tol_rad_s: float = 0.01
-    position_tol_rad: float = 0.002
-    method: str = "auto"
-
-    def __post_init__(self) -> None:
-        if not (self.settle_s > 0 and self.velocity_tol_rad_s > 0 and self.position_tol_rad > 0):
-            raise ValueError("still: settle_s, velocity_tol_rad_s and position_tol_rad must be "
-                             "positive")
-        if self.method not in STILL_METHODS:
-            raise ValueError(f"still.method: expected one of {', '.join(STILL_METHODS)}, "
-                             f"got {self.method!r}")
-
-
 # ----------------------------------------------------------------------------- data
-@dataclass(frozen=True)
-class JointTrack:
-    """Joint states in the robot's order, sorted by time.
-
-    Attributes
-    ----------
-    t_s : array, shape (n,)
-        Stamps, s (as in the bag: header stamps, or receive times).
-    q_rad : array, shape (n, 7)
-    qd_rad_s : array, shape (n, 7) or None
-        Reported velocities, when every message has them.
-    """
-
-    t_s: np.ndarray
-    q_rad: np.ndarray
-    qd_rad_s: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class StillPeriod:
-    """A stretch of time in which the robot stood still.
-
-    Attributes
-    ----------
-    start_s, end_s : float
-        First and last still sample, s.
-    q_rad : array, shape (7,)
-        Mean joint angles over the period.
-    n_samples : int
-    """
-
-    start_s: float
-    end_s: float
-    q_rad: np.ndarray
-    n_samples: int
-
-    @property
-    def middle_s(self) -> float:
-        return 0.5 * (self.start_s + self.end_s)
-
-
 @dataclass(frozen=True)
 class ImportResult:
     """What `import_bag` wrote.
@@ -160,84 +75,6 @@ class ImportResult:
     image_t_s: np.ndarray
     skipped: tuple[tuple[StillPeriod, str], ...] = field(default_factory=tuple)
     method: str = "velocity"
-
-
-# ----------------------------------------------------------------------------- still periods
-def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First and last index of every run of True in a boolean array."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
-
-
-def _window_range(q: np.ndarray, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
-    """``max - min`` of ``q[start_i : stop_i + 1]`` per window and column, shape (m, k).
-
-    A sparse table: level ``l`` holds the extremes of the ``2^l`` samples from each index, and
-    a window is covered by two overlapping blocks of the largest level that fits.
-    """
-    length = stop - start + 1
-    top = int(np.floor(np.log2(max(int(length.max()), 1))))
-    hi, lo = [q], [q]
-    for lvl in range(1, top + 1):
-        h = 1 << (lvl - 1)
-        hi.append(np.maximum(hi[-1][:-h], hi[-1][h:]))
-        lo.append(np.minimum(lo[-1][:-h], lo[-1][h:]))
-    lvl = np.floor(np.log2(length)).astype(int)
-    out = np.empty((start.size, q.shape[1]))
-    for level in np.unique(lvl):
-        sel = lvl == level
-        a, b = start[sel], stop[sel] - (1 << level) + 1
-        out[sel] = (np.maximum(hi[level][a], hi[level][b])
-                    - np.minimum(lo[level][a], lo[level][b]))
-    return out
-
-
-def still_mask(track: JointTrack, options: StillOptions) -> tuple[np.ndarray, str]:
-    """Which samples are still, and the criterion used (``velocity`` or ``position``).
-
-    Returns
-    -------
-    still : array of bool, shape (n,)
-    method : str
-    """
-    method = options.method
-    if method == "auto":
-        method = "velocity" if track.qd_rad_s is not None else "position"
-    if method == "velocity":
-        if track.qd_rad_s is None:
-            raise ValueError("still.method=velocity: the joint states carry no velocities")
-        return np.all(np.abs(track.qd_rad_s) < options.velocity_tol_rad_s, axis=1), method
-    t = track.t_s
-    start = np.arange(t.size)
-    stop = np.searchsorted(t, t + options.settle_s, side="left")
-    ok = stop < t.size                      # windows that end inside the recording
-    start, stop = start[ok], stop[ok]
-    if start.size == 0:
-        return np.zeros(t.size, dtype=bool), method
-    steady = np.all(_window_range(track.q_rad, start, stop) <= options.position_tol_rad, axis=1)
-    cover = np.zeros(t.size + 1, dtype=np.int64)  # samples inside any steady window
-    np.add.at(cover, start[steady], 1)
-    np.add.at(cover, stop[steady] + 1, -1)
-    return np.cumsum(cover[:-1]) > 0, method
-
-
-def still_periods(track: JointTrack, options: StillOptions) -> tuple[list[StillPeriod], str]:
-    """The still periods of a joint track (the module docstring's criteria).
-
-    Returns
-    -------
-    periods : list of StillPeriod
-        In time order, each at least ``settle_s`` long.
-    method : str
-        ``velocity`` or ``position``.
-    """
-    mask, method = still_mask(track, options)
-    first, last = _runs(mask)
-    t = track.t_s
-    keep = t[last] - t[first] >= options.settle_s - 1e-9
-    periods = [StillPeriod(float(t[a]), float(t[b]), track.q_rad[a:b + 1].mean(axis=0),
-                           int(b - a + 1)) for a, b in zip(first[keep], last[keep])]
-    return periods, method
 
 
 # ----------------------------------------------------------------------------- bag reading
@@ -413,7 +250,7 @@ def _encode_png(img: np.ndarray) -> bytes:
 # ----------------------------------------------------------------------------- the import
 def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[str],
                nominal_dh: DHTable, joint_limits_rad: np.ndarray, board: Target | None,
-               topics: BagTopics = BagTopics(), still: StillOptions = StillOptions(),
+               topics: BagTopics | None = None, still: StillOptions | None = None,
                extra: dict | None = None) -> ImportResult:
     """Read a bag and write a dataset folder (DESIGN.md §4) with one pose per still period.
 
@@ -429,8 +266,10 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         The nominal camera-frame model (`rmc.nominal.nominal_model`).
     joint_limits_rad : array, shape (7, 2)
     board : Target or None
-    topics : BagTopics
-    still : StillOptions
+    topics : BagTopics, optional
+        Default `BagTopics()`.
+    still : StillOptions, optional
+        Default `StillOptions()`.
     extra : dict, optional
         Further keys for dataset.yaml (robot name, camera placement).
 
@@ -441,6 +280,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         that does not decode or has another size than camera_info. The message names the bag.
     """
     bag_path, root = Path(bag_path), Path(out)
+    topics, still = topics or BagTopics(), still or StillOptions()
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise BagError(f"{root}: out exists and is not empty (choose a new folder)")
     bag = _Bag(bag_path, topics)
@@ -497,7 +337,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
     finally:
         bag.close()
     poses = Poses(np.arange(len(used)), np.array([p.q_rad for p in used]), images)
-    info = {"source": "rmc-import", "bag": str(bag_path), "topics": dataclasses.asdict(topics),
+    info = {"source": "rmc-import", "bag": str(bag_path), "topics": asdict(topics),
             "joint_names": list(joint_names), "still_method": method,
             "still_periods": [{"pose_id": i, "start_s": p.start_s, "end_s": p.end_s,
                                "samples": p.n_samples, "image_stamp_s": float(t_img[c])}
@@ -510,6 +350,5 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
     return ImportResult(root, poses, camera, tuple(used), t_img[chosen], tuple(skipped), method)
 
 
-__all__ = ["BagTopics", "StillOptions", "JointTrack", "StillPeriod", "ImportResult",
-           "STILL_METHODS", "IMAGE_ENCODINGS", "still_mask", "still_periods", "decode_image",
-           "read_joint_track", "read_camera", "image_stamps", "import_bag"]
+__all__ = ["BagTopics", "ImportResult", "IMAGE_ENCODINGS", "decode_image", "read_joint_track",
+           "read_camera", "image_stamps", "import_bag"]

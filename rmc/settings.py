@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .bag import STILL_METHODS, BagTopics, StillOptions
+from .bag import BagTopics
 from .camera import CameraIntrinsics
 from .dh import N_JOINTS
 from .exceptions import ConfigError
@@ -22,6 +22,7 @@ from .identify import IdentifyOptions
 from .nominal import RigPlacement
 from .residuals import MODES, PAIRINGS
 from .robot import RobotSpec, robot_from_config
+from .still import STILL_METHODS, StillOptions
 from .targets import Target, target_from_mapping
 
 _REQUIRED = object()

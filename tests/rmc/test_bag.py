@@ -1,4 +1,5 @@
-"""rmc.bag: still periods, image decoding and the import of bags written with rosbags."""
+"""rmc.still and rmc.bag: still periods, image decoding, the import of bags written with
+rosbags."""
 
 from __future__ import annotations
 
@@ -7,18 +8,11 @@ import numpy as np
 import pytest
 import yaml
 
-from rmc.bag import (
-    BagTopics,
-    JointTrack,
-    StillOptions,
-    _window_range,
-    decode_image,
-    import_bag,
-    still_periods,
-)
+from rmc.bag import BagTopics, decode_image, import_bag
 from rmc.dataset import read_dataset
 from rmc.dh import DHTable
 from rmc.exceptions import BagError
+from rmc.still import JointTrack, StillOptions, _window_range, still_periods
 from rmc.targets import BoardSpec
 
 pytest.importorskip("rosbags")
