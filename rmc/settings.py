@@ -171,11 +171,15 @@ def rig_placement(cfg: Mapping[str, Any]) -> RigPlacement:
     """``camera.position``, ``camera.look_at`` [, ``camera.up``] (base frame, m) of rmc-nominal
     and rmc-import."""
     c = Section(cfg, "camera")
-    try:
-        return RigPlacement(c.array("position", (3,)), c.array("look_at", (3,)),
-                            c.array("up", (3,), (0.0, 0.0, 1.0)))
-    except ValueError as exc:
-        raise ConfigError(f"camera: {exc}") from None
+    eye, target = c.array("position", (3,)), c.array("look_at", (3,))
+    up = c.array("up", (3,), (0.0, 0.0, 1.0))
+    view = target - eye
+    if np.linalg.norm(view) < 1e-6:
+        raise ConfigError("camera.look_at: expected a point other than camera.position")
+    if np.linalg.norm(np.cross(view, up)) < 1e-9 * np.linalg.norm(view) * np.linalg.norm(up):
+        raise ConfigError("camera.up: parallel to the view direction (camera.look_at - "
+                          "camera.position); give the direction that is up in the image")
+    return RigPlacement(eye, target, up)
 
 
 def board_mount_row(cfg: Mapping[str, Any]) -> np.ndarray | None:

@@ -45,6 +45,10 @@ def test_nominal_writes_dataset_yaml_from_a_placement(tmp_path, wam):
      "the camera z-axis and the joint-1 axis are parallel"),
     (("camera.position=[2,0,1]", "camera.look_at=[0,0,1]", "board.mount=[1,2]"),
      "board.mount: expected a list of 4 numbers"),
+    (("camera.position=[2,0,1]", "camera.look_at=[2,0,1]"),
+     "camera.look_at: expected a point other than camera.position"),
+    (("camera.position=[2,0,1]", "camera.look_at=[2,0,0]"),
+     "camera.up: parallel to the view direction"),
 ])
 def test_nominal_mistakes_are_one_line(tmp_path, args, message):
     p = run("rmc-nominal", *args, f"out={tmp_path / 'rig'}", f"hydra.run.dir={tmp_path / 'r'}")
