@@ -28,11 +28,19 @@ cache:
   dir: ${oc.env:RMC_CACHE_DIR,.cache/rmc}
 resume: true
 
+# Run folders carry the time to the microsecond and the process id (rmc.apps._common), so
+# two runs started together never share one; a run also locks its folder (.rmc.lock).
 hydra:
   run:
-    dir: outputs/calibrate/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: outputs/calibrate/${now:%Y-%m-%d}/${rmc_unique:}
   sweep:
-    dir: multirun/calibrate/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: multirun/calibrate/${now:%Y-%m-%d}/${rmc_unique:}
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  job_logging:
+    loggers:
+      rmc.run:             # what the command prints, into <run folder>/calibrate.log only
+        level: INFO
+        handlers: [file]
+        propagate: false

@@ -12,11 +12,19 @@ intrinsics: dataset        # measuring images: dataset (dataset.yaml's camera) |
 seed: 0
 progress: true
 
+# Run folders carry the time to the microsecond and the process id (rmc.apps._common), so
+# two runs started together never share one; a run also locks its folder (.rmc.lock).
 hydra:
   run:
-    dir: outputs/identify/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: outputs/identify/${now:%Y-%m-%d}/${rmc_unique:}
   sweep:
-    dir: multirun/identify/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: multirun/identify/${now:%Y-%m-%d}/${rmc_unique:}
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  job_logging:
+    loggers:
+      rmc.run:             # what the command prints, into <run folder>/identify.log only
+        level: INFO
+        handlers: [file]
+        propagate: false

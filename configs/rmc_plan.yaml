@@ -12,11 +12,19 @@ mode: relative             # relative | absolute
 pairs: consecutive         # consecutive | star (star: pose 0 is the reference)
 seed: 0
 
+# Run folders carry the time to the microsecond and the process id (rmc.apps._common), so
+# two runs started together never share one; a run also locks its folder (.rmc.lock).
 hydra:
   run:
-    dir: outputs/plan/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: outputs/plan/${now:%Y-%m-%d}/${rmc_unique:}
   sweep:
-    dir: multirun/plan/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: multirun/plan/${now:%Y-%m-%d}/${rmc_unique:}
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  job_logging:
+    loggers:
+      rmc.run:             # what the command prints, into <run folder>/plan.log only
+        level: INFO
+        handlers: [file]
+        propagate: false

@@ -139,12 +139,26 @@ class Truth:
 
 
 # ----------------------------------------------------------------------------- atomic writes
+def _umask() -> int:
+    """The process's umask, read without changing it where Linux allows (/proc)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: Path | str, data: bytes) -> None:
     """Write a file so that readers never see it half-written (temp file + rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; a plain open() would not
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -277,15 +291,54 @@ def _numeric_block(path: Path, header: list[str], rows: list[tuple[int, list[str
 
 
 # ----------------------------------------------------------------------------- readers
-def read_poses(path: Path) -> Poses:
+def read_poses(path: Path, joint_limits_rad: np.ndarray | None = None) -> Poses:
+    """poses.csv; with ``joint_limits_rad`` (7x2, rad) every angle must lie within them."""
     header, rows = _read_csv(path, POSE_COLUMNS, ("image",))
     pose_id = _pose_ids(path, rows, header.index("pose_id"))
     q = _numeric_block(path, header, rows, POSE_COLUMNS[1:])
+    if joint_limits_rad is not None:
+        check_joint_limits(path, [line for line, _ in rows], q, joint_limits_rad)
     image = None
     if "image" in header:
         k = header.index("image")
         image = tuple(fields[k] for _, fields in rows)
     return Poses(pose_id, q, image)
+
+
+def check_joint_limits(path: Path, lines: list[int], q_rad: np.ndarray,
+                       joint_limits_rad: np.ndarray, tol_rad: float = 1e-6) -> None:
+    """Refuse joint angles outside the limits, naming the file, line and joint.
+
+    Parameters
+    ----------
+    path : Path
+        The file the angles came from (for the message).
+    lines : list of int, length n
+        Line number of each row.
+    q_rad : array, shape (n, 7)
+    joint_limits_rad : array, shape (7, 2)
+        [lower, upper] per joint.
+    tol_rad : float
+        Slack for angles written at the limit and rounded.
+
+    Raises
+    ------
+    DatasetError
+        At the first angle outside; "degrees?" when all angles would fit as degrees.
+    """
+    lim = np.asarray(joint_limits_rad, float)
+    q = np.asarray(q_rad, float)
+    bad = (q < lim[:, 0] - tol_rad) | (q > lim[:, 1] + tol_rad)
+    if not bad.any():
+        return
+    i, j = (int(k) for k in np.argwhere(bad)[0])
+    as_deg = np.deg2rad(q)
+    hint = ""
+    if np.all((as_deg >= lim[:, 0] - tol_rad) & (as_deg <= lim[:, 1] + tol_rad)):
+        hint = " (degrees? the angles are in rad, and in degrees they would all fit)"
+    raise DatasetError(f"{path}: line {lines[i]}: q{j + 1} = {q[i, j]:.6g} rad is outside the "
+                       f"joint limits [{lim[j, 0]:.4g}, {lim[j, 1]:.4g}] rad "
+                       f"({int(bad.sum())} angles outside){hint}")
 
 
 def read_measurements(path: Path, known_ids: np.ndarray | None = None) -> Measurements:
@@ -341,7 +394,7 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
         except ValueError as exc:  # "board.key: what" or "board: what"
             key, _, what = str(exc).partition(": ")
             raise DatasetError(f"{ypath}: field '{key}': {what}") from None
-    poses = read_poses(root / "poses.csv")
+    poses = read_poses(root / "poses.csv", limits)
     mpath = root / "measurements.csv"
     measurements = read_measurements(mpath, poses.pose_id) if mpath.is_file() else None
     if measurements is None and require_measurements:

@@ -12,12 +12,14 @@ from pathlib import Path
 
 from rmc.dh import DHTable
 from rmc.geometry import invert
+from rmc.resources import ASSET_DIR as _ASSET_DIR
 from rmc.robot import nominal_table
 
 from . import config
 from .scene import asset_files, write_asset_folder
 
-ASSET_DIR = Path(__file__).resolve().parents[1] / "assets" / "wam"
+#: The model folder: the repository's assets/wam (editable install) or the wheel's copy.
+ASSET_DIR = _ASSET_DIR
 
 
 def nominal_asset_files(config_dir: str | Path = config.CONFIG_DIR) -> dict[str, bytes]:

@@ -13,14 +13,15 @@ from typing import Any
 import yaml
 
 from rmc.exceptions import ConfigError
+from rmc.resources import CONFIG_DIR as _CONFIG_DIR
 from rmc.settings import Section, board_spec, camera_intrinsics, robot_spec  # noqa: F401
 
 from .noise import NoiseSpec
 from .scene import PlateSpec
 from .truth import CameraPlacement, ErrorModel, RandomErrors, TableErrors
 
-#: The repository's configs/ folder (an editable install keeps it beside the package).
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+#: The configs folder: the repository's configs/ (editable install) or the wheel's copy.
+CONFIG_DIR = _CONFIG_DIR
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:

@@ -4,8 +4,9 @@
 kind: planned
 count: 40                   # identification poses to plan
 validation_count: 20        # held-out poses (rmc-calibrate): random visible ones, not planned
-file: null                  # a poses.csv from rmc-plan to use as it is (its rows = count);
+file: null                  # a poses.csv from rmc-plan: exactly its poses;
                             # null: plan with the settings of the plan group
+fill: false                 # with file: true fills up to count with random poses
 margin_px: 20.0             # the checkered area stays this far inside the image
 max_angle_deg: 60.0         # board normal vs view ray
 joint_margin_rad: 0.1       # stay this far inside the joint limits

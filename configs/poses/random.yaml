@@ -3,7 +3,8 @@
 kind: random
 count: 40                   # identification poses
 validation_count: 20        # held-out poses (rmc-calibrate), rendered and measured too
-file: null                  # a poses.csv (pose_id,q1..q7) to use instead of random draws
+file: null                  # a poses.csv (pose_id,q1..q7): exactly its poses
+fill: false                 # with file: true fills up to count with random poses
 margin_px: 20.0             # the checkered area stays this far inside the image
 max_angle_deg: 60.0         # board normal vs view ray
 joint_margin_rad: 0.1       # stay this far inside the joint limits

@@ -1,17 +1,61 @@
-"""What every entry point shares: the config folder, one-line user errors, the run folder."""
+"""What every entry point shares: the config folder, one-line user errors, the run folder.
+
+`hydra_app` replaces ``@hydra.main``: before Hydra runs it prints a usage line with
+``--help``, and refuses an override of a key no config defines (with or without ``+``) or a
+missing mandatory value in one line (exit status 2, the nearest known key named); inside the
+job it takes the run folder's lock and copies what the command prints into its log file.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import difflib
+import fcntl
+import functools
+import io
+import json
+import logging
+import os
 import sys
-from collections.abc import Iterator
+import textwrap
+from collections.abc import Callable, Iterator, Mapping
+from datetime import datetime
 from pathlib import Path
+from typing import Any
 
-from ..exceptions import RmcError
+from ..exceptions import ConfigError, RmcError
+from ..resources import CONFIG_DIR, code_fingerprint
 from ..settings import Section
 
-#: configs/ sits at the repository's top level; the editable install keeps this path valid.
-CONFIG_PATH = str(Path(__file__).resolve().parents[2] / "configs")
+#: The configs folder: the repository's configs/ (editable install) or the copy in the wheel.
+CONFIG_PATH = str(CONFIG_DIR)
+
+#: Mappings whose entries the user names (no config lists them all).
+OPEN_MAPPINGS = ("errors.values",)
+
+#: Top-level keys that do not change a run's results (left out of its settings fingerprint).
+NOT_SETTINGS = ("resume", "progress", "cache")
+
+#: Where the printed lines of a run are logged (configs/rmc_*.yaml: file handler only).
+RUN_LOG = "rmc.run"
+logging.getLogger(RUN_LOG).addHandler(logging.NullHandler())  # outside a job: nowhere
+
+
+def _unique_stamp() -> str:
+    """Time to the microsecond and the process id: no two runs share a default folder."""
+    return f"{datetime.now():%H-%M-%S.%f}-p{os.getpid()}"
+
+
+def register_resolvers() -> None:
+    """``${rmc_unique:}`` for the run folders of configs/rmc_*.yaml (cached per config, so a
+    sweep's jobs share one sweep folder, as Hydra's ``now`` does)."""
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("rmc_unique"):
+        OmegaConf.register_new_resolver("rmc_unique", _unique_stamp, use_cache=True)
+
+
+register_resolvers()
 
 
 @contextlib.contextmanager
@@ -20,13 +64,17 @@ def user_errors(prog: str) -> Iterator[None]:
     try:
         yield
     except RmcError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        _fail(prog, str(exc))
     except (ValueError, KeyError) as exc:
         # Config values the core rejects (out of range, unknown names).
         msg = exc.args[0] if exc.args else repr(exc)
-        print(f"{prog}: error: {msg}", file=sys.stderr)
-        sys.exit(2)
+        _fail(prog, str(msg))
+
+
+def _fail(prog: str, msg: str) -> None:
+    logging.getLogger(RUN_LOG).error(f"error: {msg}")
+    print(f"{prog}: error: {msg}", file=sys.stderr)
+    sys.exit(2)
 
 
 def run_dir() -> Path:
@@ -57,10 +105,296 @@ def view_limits(poses: dict):
                       floor_clearance_m=p.float("floor_clearance_m"))
 
 
-def poses_file(poses: dict):
-    """Joint angles of ``poses.file`` (a poses.csv), or None for random poses."""
+def poses_file(poses: dict, robot: Mapping[str, Any] | None = None):
+    """Joint angles of ``poses.file`` (a poses.csv), or None for random poses.
+
+    With ``robot`` (configs/robot) every angle must lie within its ``joint_limits_rad``.
+    """
     if not poses.get("file"):
         return None
     from rmc.dataset import read_poses
 
-    return read_poses(original_path(poses["file"])).q_rad
+    limits = None
+    if robot is not None:
+        limits = Section(robot, "robot").array("joint_limits_rad", (7, 2))
+    return read_poses(original_path(poses["file"]), limits).q_rad
+
+
+def pose_count(poses: dict, q_given, what: str = "calibration") -> int:
+    """How many poses a run uses, and a line saying where they come from.
+
+    ``poses.file`` means exactly its poses; ``poses.fill=true`` fills up to ``poses.count``
+    with random ones; without a file, ``poses.count`` random (or planned) poses.
+    """
+    p = Section(poses, "poses")
+    count = p.int("count", min=1)
+    if q_given is None or not p.mapping.get("file"):
+        return count if q_given is None else len(q_given)
+    k = len(q_given)
+    fill = p.bool("fill", False)
+    n = max(count, k) if fill else k
+    if fill and n > k:
+        how = f"the {k} poses of {p.mapping['file']} and {n - k} random ones (poses.fill=true)"
+    else:
+        how = f"exactly the {k} poses of {p.mapping['file']}" + \
+            ("" if fill or count == k else
+             f" (poses.count={count} ignored; poses.fill=true fills up with random ones)")
+    print(f"{what} poses: {how}")
+    return n
+
+
+# ----------------------------------------------------------------------------- run folders
+_LOCKS: dict[Path, int] = {}
+
+
+def lock_run_dir(out: Path) -> None:
+    """Hold ``out/.rmc.lock`` exclusively until the process ends; refuse a folder that
+    another live run holds (the lock goes with its process, so a crashed run's folder is
+    free again)."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / ".rmc.lock"
+    if path.resolve() in _LOCKS:
+        return
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise RmcError(f"{out}: another run is writing into this folder (it holds "
+                       f"{path.name}); give another hydra.run.dir") from None
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    _LOCKS[path.resolve()] = fd
+
+
+def settings_of(cfg) -> dict:
+    """The resolved config of a job without the keys that do not change its results."""
+    from omegaconf import OmegaConf
+
+    c = OmegaConf.to_container(cfg, resolve=True)
+    return {k: v for k, v in c.items() if k not in NOT_SETTINGS and k != "hydra"}
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(d, Mapping):
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out.update(_flat(v, f"{prefix}{k}."))
+        return out or {prefix[:-1]: {}}
+    return {prefix[:-1]: d}
+
+
+def _digest(obj: Any) -> str:
+    import hashlib
+
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def resume_check(cfg, out: Path, resume: bool) -> bool:
+    """Record the run's fingerprint (settings and code) in ``out/fingerprint.json``; True
+    when the folder already holds a finished run of the same settings and code.
+
+    A finished run of other settings or code is an error naming what differs (unless
+    ``resume`` is false: then it is redone).
+    """
+    from ..dataset import atomic_write_text
+
+    settings = settings_of(cfg)
+    mine = {"settings": _digest(settings), "code": code_fingerprint(),
+            "values": _flat(settings)}
+    fp_path, done = out / "fingerprint.json", (out / "metrics.json").is_file()
+    if done and resume:
+        try:
+            old = json.loads(fp_path.read_text())
+        except (OSError, ValueError):
+            raise ConfigError(f"{out}: holds a finished run without a fingerprint.json (of an "
+                              "older rmc): resume=false redoes it") from None
+        if old.get("settings") == mine["settings"] and old.get("code") == mine["code"]:
+            print(f"{out}: finished before with the same settings and code "
+                  f"(fingerprint {mine['settings'][:12]}/{mine['code'][:12]}), skipped")
+            return True
+        diffs = []
+        if old.get("settings") != mine["settings"]:
+            a, b = old.get("values", {}), mine["values"]
+            for k in sorted(set(a) | set(b)):
+                if a.get(k, "<unset>") != b.get(k, "<unset>"):
+                    diffs.append(f"{k}: {a.get(k, '<unset>')} -> {b.get(k, '<unset>')}")
+            what = "other settings (" + (", ".join(diffs[:4]) or "?") + \
+                (f", {len(diffs) - 4} more" if len(diffs) > 4 else "") + ")"
+        else:
+            what = f"other code (rmc sources {old.get('code', '?')[:12]} -> " \
+                   f"{mine['code'][:12]})"
+        raise ConfigError(f"{out}: holds a finished run of {what}; resume=false redoes it, "
+                          "or give another hydra.run.dir")
+    if done:  # redone: the old results must not pass for this run's if it stops early
+        (out / "metrics.json").unlink()
+    atomic_write_text(fp_path, json.dumps(mine, indent=2, default=repr) + "\n")
+    return False
+
+
+# ----------------------------------------------------------------------------- the entry point
+def hydra_app(prog: str, config_name: str) -> Callable[[Callable], Callable[[], None]]:
+    """``@hydra_app("rmc-x", "rmc_x")`` in place of ``@hydra.main(...)`` (see the module
+    docstring)."""
+    import hydra
+
+    def decorate(task: Callable) -> Callable[[], None]:
+        @functools.wraps(task)
+        def job(cfg) -> Any:
+            log = logging.getLogger(RUN_LOG)
+            with user_errors(prog):
+                lock_run_dir(run_dir())
+            log.info(f"{prog} {' '.join(_task_overrides())}")
+            real = sys.stdout
+            sys.stdout = _Tee(real, log)
+            try:
+                return task(cfg)
+            finally:
+                sys.stdout.flush()
+                sys.stdout = real
+
+        hydra_main = hydra.main(version_base="1.3", config_path=CONFIG_PATH,
+                                config_name=config_name)(job)
+
+        @functools.wraps(task)
+        def main() -> None:
+            argv = sys.argv[1:]
+            if "--help" in argv or "-h" in argv:
+                print(usage(prog, config_name, sys.modules[task.__module__].__doc__))
+            else:
+                check_overrides(prog, config_name, argv)
+            hydra_main()
+
+        return main
+
+    return decorate
+
+
+def _task_overrides() -> list[str]:
+    from hydra.core.hydra_config import HydraConfig
+
+    return list(HydraConfig.get().overrides.task)
+
+
+class _Tee(io.TextIOBase):
+    """Print as usual and log each complete line to the run's log file."""
+
+    def __init__(self, stream, log: logging.Logger):
+        self.stream, self.log, self.pending = stream, log, ""
+
+    def write(self, s: str) -> int:
+        self.stream.write(s)
+        self.pending += s
+        *lines, self.pending = self.pending.split("\n")
+        for line in lines:
+            if line.strip():
+                self.log.info(line)
+        return len(s)
+
+    def flush(self) -> None:
+        if self.pending.strip():
+            self.log.info(self.pending)
+        self.pending = ""
+        self.stream.flush()
+
+    def isatty(self) -> bool:
+        return self.stream.isatty()
+
+
+def usage(prog: str, config_name: str, doc: str | None) -> str:
+    """The usage line (from the app module's docstring) and the primary config's keys with
+    their comments (the config file without its ``hydra:`` block)."""
+    pars = [p.strip("\n") for p in (doc or prog).replace("``", "").strip().split("\n\n")]
+    line = next((p for p in pars[1:] if p.strip().startswith(prog)), None)
+    if line is not None:
+        use, desc = textwrap.dedent(line).strip(), pars[0].strip()
+    else:
+        use, _, desc = pars[0].strip().rstrip(".").partition(": ")
+        desc = desc or (pars[1].strip() if len(pars) > 1 else "")
+    if use.startswith(prog + ":"):
+        use = prog + " [key=value ...]"
+    lines = (Path(CONFIG_PATH) / f"{config_name}.yaml").read_text().splitlines()
+    end = next((k for k, t in enumerate(lines) if t.startswith("hydra:")), len(lines))
+    while end > 0 and (not lines[end - 1].strip() or lines[end - 1].startswith("#")):
+        end -= 1
+    keys = "\n".join("  " + t for t in lines[:end])
+    return (f"usage: {use}\n\n{desc}\n\n"
+            f"main keys (key=value on the command line; configs/{config_name}.yaml):\n"
+            f"{keys}\n\nGroups are the folders of {CONFIG_PATH} (e.g. noise=none); "
+            "Hydra's own help follows.\n")
+
+
+def _leaves(d: Any, prefix: str = "") -> list[str]:
+    """Every key path of a nested mapping (inner ones too)."""
+    out = []
+    if isinstance(d, Mapping):
+        for k, v in d.items():
+            key = f"{prefix}{k}"
+            out.append(key)
+            out.extend(_leaves(v, key + "."))
+    return out
+
+
+def _groups() -> set[str]:
+    root = Path(CONFIG_PATH)
+    return {str(p.relative_to(root)) for p in root.rglob("*") if p.is_dir()}
+
+
+def check_overrides(prog: str, config_name: str, argv: list[str]) -> None:
+    """Refuse, in one line and with exit status 2, an override of a key that the composed
+    config does not define (with or without ``+``; the nearest known key is named), and a
+    mandatory value (``???``) that no override gives."""
+    from hydra import compose, initialize_config_dir
+    from hydra._internal.utils import get_args_parser
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import OmegaConf
+
+    try:
+        args = get_args_parser().parse_args(argv)
+        overrides = OverridesParser.create().parse_overrides(args.overrides)
+    except BaseException:  # Hydra reports malformed command lines itself
+        return
+    if args.config_name or args.config_path or args.config_dir or args.info \
+            or args.shell_completion or args.hydra_help:
+        return
+    groups = _groups()
+    selections, keys = [], []
+    for o in overrides:
+        key = o.key_or_group
+        if key == "hydra" or key.startswith(("hydra.", "hydra/")):
+            continue
+        if key in groups:
+            if not o.is_sweep_override() and not o.is_delete():
+                selections.append(o.input_line)
+        else:
+            keys.append(o)
+    try:
+        GlobalHydra.instance().clear()
+        with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+            cfg = compose(config_name, overrides=selections)
+    except Exception as exc:  # e.g. a group option that does not exist
+        msg = str(exc).split("\nConfig search path")[0]
+        _fail(prog, " ".join(msg.split()))
+    finally:
+        GlobalHydra.instance().clear()
+    container = OmegaConf.to_container(cfg, resolve=False, throw_on_missing=False)
+    container.pop("hydra", None)
+    known = _leaves(container)
+    known_set = set(known)
+    given = set()
+    for o in keys:
+        key = o.key_or_group
+        given.add(key)
+        if key in known_set or any(key.startswith(m + ".") for m in OPEN_MAPPINGS
+                                   if m in known_set):
+            continue
+        near = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+        hint = f"; did you mean {near[0]}?" if near else ""
+        _fail(prog, f"unknown config key '{key}' in '{o.input_line}': no config defines "
+                    f"it{hint} (`{prog} --help` lists the keys)")
+    for key in OmegaConf.missing_keys(cfg):
+        if key not in given and not key.startswith("hydra."):
+            _fail(prog, f"missing value for '{key}': give {key}=... on the command line "
+                        f"(`{prog} --help` says what it is)")

@@ -6,13 +6,21 @@
 
 from __future__ import annotations
 
-import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from ..measure_dataset import INTRINSICS
 from ..settings import Section, identify_options
-from ._common import CONFIG_PATH, original_path, poses_file, run_dir, user_errors, view_limits
+from ._common import (
+    hydra_app,
+    original_path,
+    pose_count,
+    poses_file,
+    resume_check,
+    run_dir,
+    user_errors,
+    view_limits,
+)
 
 
 def settings_from_config(cfg: DictConfig):
@@ -24,14 +32,14 @@ def settings_from_config(cfg: DictConfig):
     top, poses, measure = Section(c), Section(c["poses"], "poses"), \
         Section(c["measure"], "measure")
     options = identify_options(c)
-    q_given = poses_file(c["poses"])
+    q_given = poses_file(c["poses"], c["robot"])
     count = poses.int("count", min=1)
     if q_given is None and poses.str("kind", "random", choices=("random", "planned")) == \
             "planned":
         from .plan import planned_poses
 
         q_given = planned_poses(cfg, count, options.mode, options.pairs, options.seed)
-    n_cal = count if q_given is None else len(q_given)
+    n_cal = pose_count(c["poses"], q_given)
     workers = measure.mapping.get("workers")
     return ExperimentSettings(
         robot=sc.robot_spec(c["robot"]), placement=sc.camera_placement(c["camera"]),
@@ -46,15 +54,14 @@ def settings_from_config(cfg: DictConfig):
         progress=top.bool("progress"), title=top.str("title"))
 
 
-@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_calibrate")
+@hydra_app("rmc-calibrate", "rmc_calibrate")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-calibrate"):
         from sim.cache import ViewCache
         from sim.experiment import run_experiment
 
         out = run_dir()
-        if bool(cfg.resume) and (out / "metrics.json").is_file():
-            print(f"{out}: finished before (metrics.json exists), skipped")
+        if resume_check(cfg, out, bool(cfg.resume)):
             return
         cache = ViewCache(original_path(str(cfg.cache.dir))) if bool(cfg.cache.enabled) \
             else None

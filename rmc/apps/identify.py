@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
@@ -21,7 +20,7 @@ from ..identify import Identification, IdentifyOptions, identify
 from ..measure_dataset import INTRINSICS, measure_dataset
 from ..report import ReportInputs, write_report
 from ..settings import Section, identify_options
-from ._common import CONFIG_PATH, original_path, run_dir, user_errors
+from ._common import hydra_app, original_path, run_dir, user_errors
 
 
 @dataclass(frozen=True)
@@ -106,7 +105,7 @@ def options_from_config(cfg: DictConfig) -> IdentifyOptions:
     return identify_options(OmegaConf.to_container(cfg, resolve=True))
 
 
-@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_identify")
+@hydra_app("rmc-identify", "rmc_identify")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-identify"):
         folder = original_path(str(cfg.dataset))

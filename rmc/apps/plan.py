@@ -14,7 +14,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
@@ -38,7 +37,7 @@ from ..plan import (
 from ..residuals import MODES, PAIRINGS
 from ..robot import RobotSpec, nominal_table
 from ..settings import Section, board_spec, camera_intrinsics, camera_pose, robot_spec
-from ._common import CONFIG_PATH, run_dir, user_errors
+from ._common import hydra_app, run_dir, user_errors
 
 OCCLUSION_CHOICES = ("auto", "true", "false")
 
@@ -294,7 +293,7 @@ def plan_report(setup: Setup, run: PlanRun, seed: int) -> dict:
     }
 
 
-@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_plan")
+@hydra_app("rmc-plan", "rmc_plan")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-plan"):
         setup = setup_from_config(cfg)

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from ..settings import Section
-from ._common import CONFIG_PATH, poses_file, run_dir, user_errors, view_limits
+from ._common import hydra_app, pose_count, poses_file, run_dir, user_errors, view_limits
 
 
-@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_simulate")
+@hydra_app("rmc-simulate", "rmc_simulate")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-simulate"):
         from sim import config as sc
@@ -19,12 +18,12 @@ def main(cfg: DictConfig) -> None:
         c = OmegaConf.to_container(cfg, resolve=True)
         robot = sc.robot_spec(c["robot"])
         placement = sc.camera_placement(c["camera"])
-        q_given = poses_file(c["poses"])
+        q_given = poses_file(c["poses"], c["robot"])
         sim = simulate_dataset(robot, placement, sc.camera_intrinsics(c["camera"]),
                                sc.board_spec(c["board"]), sc.plate_spec(c["board"]),
                                sc.noise_spec(c["noise"]), sc.error_model(c["errors"]),
                                Section(c).int("seed"),
-                               Section(c["poses"], "poses").int("count", min=1),
+                               pose_count(c["poses"], q_given, "simulated"),
                                view_limits=view_limits(c["poses"]),
                                progress=bool(c["progress"]), q_commanded_rad=q_given)
         out = write_simulated_dataset(run_dir() / "dataset", sim, robot=robot,
