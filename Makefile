@@ -24,11 +24,14 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 -m ""
 
+# Every benchmark in benchmarks/ (each prints JSON lines); stops at the first that fails.
 bench: $(STAMP)
-	$(BIN)/python benchmarks/identify.py
+	for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+# Also the view and results cache (.cache/rmc; `rmc-cache prune` bounds it instead) and
+# build leftovers. A cache elsewhere ($$RMC_CACHE_DIR) is the user's to remove.
 clean:
-	rm -rf $(VENV) outputs multirun
+	rm -rf $(VENV) outputs multirun .cache/rmc build dist *.egg-info

@@ -1,24 +1,32 @@
 """A content-addressed cache of rendered and measured views, shared across runs and sweeps.
 
 An entry is keyed by everything that determines the images and their measurements (robot,
-camera, board, plate, noise, injected-error model, seed, poses, measurement settings and a
-format version) and holds the dataset folder exactly as a run writes it (images, truth,
-measurements.csv) plus the rejected views. Entries are written to a temporary folder and
-renamed into place, so an interrupted run never leaves a half-written entry.
+camera, board, plate, noise, injected-error model, seed, poses, measurement settings, a
+format version) and by the code that made it (`rmc.resources.code_fingerprint`: a hash of
+rmc's and sim's sources, the configs and the assets), and holds the dataset folder exactly as
+a run writes it (images, truth, measurements.csv) plus the rejected views. Entries are written
+to a temporary folder and renamed into place, so an interrupted run never leaves a
+half-written entry. Images are hard-linked between the cache and the run folders (copied
+across file systems); every other file is copied. Restoring an entry marks it used
+(``COMPLETE``'s mtime), and `ViewCache.prune` removes the least recently used first.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
 import shutil
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from rmc.resources import code_fingerprint
 
 #: Bump when what an entry holds, or how it is made, changes.
 CACHE_FORMAT = 1
@@ -42,10 +50,53 @@ def _plain(x: Any) -> Any:
 
 
 def fingerprint(**parts: Any) -> str:
-    """A stable hex key of dataclasses, arrays and plain values (float bits included)."""
-    text = json.dumps({"format": CACHE_FORMAT, **{k: _plain(v) for k, v in parts.items()}},
+    """A stable hex key of dataclasses, arrays and plain values (float bits included), and
+    of the code (`rmc.resources.code_fingerprint`)."""
+    text = json.dumps({"format": CACHE_FORMAT, "code": code_fingerprint(),
+                       **{k: _plain(v) for k, v in parts.items()}},
                       sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+#: Bookkeeping of a run folder that is no part of a cached result.
+RUN_FILES = (".rmc.lock", "fingerprint.json")
+
+#: What is hard-linked rather than copied (large, and never edited in place).
+LINKED = (".png",)
+
+
+def _link_or_copy(src: str, dst: str) -> str:
+    """Hard-link images (copy across file systems, or where links are refused); copy the
+    rest, so that a user who edits a run's text files never changes the cache."""
+    if src.endswith(LINKED):
+        with contextlib.suppress(OSError):
+            if os.path.lexists(dst):
+                os.unlink(dst)
+            os.link(src, dst)
+            return dst
+    return shutil.copy2(src, dst)
+
+
+@dataclasses.dataclass(frozen=True)
+class CacheEntry:
+    """One entry: ``kind`` (views or results), ``key``, size in bytes, last use (epoch s)."""
+
+    kind: str
+    key: str
+    path: Path
+    size_bytes: int
+    used_s: float
+
+
+def _size(folder: Path, seen: set[tuple[int, int]]) -> int:
+    """Bytes of the files under ``folder``, each inode once (hard links share their data)."""
+    total = 0
+    for p in folder.rglob("*"):
+        st = p.lstat()
+        if p.is_file() and (st.st_dev, st.st_ino) not in seen:
+            seen.add((st.st_dev, st.st_ino))
+            total += st.st_size
+    return total
 
 
 class ViewCache:
@@ -72,7 +123,8 @@ class ViewCache:
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{key}."))
         try:
-            shutil.copytree(folder, tmp / "payload", ignore=shutil.ignore_patterns(*ignore))
+            shutil.copytree(folder, tmp / "payload", copy_function=_link_or_copy,
+                            ignore=shutil.ignore_patterns(*ignore, *RUN_FILES))
             for name, text in (extra_files or {}).items():
                 (tmp / name).write_text(text)
             (tmp / "COMPLETE").write_text("")
@@ -85,8 +137,40 @@ class ViewCache:
             raise
 
     def restore(self, kind: str, key: str, folder: Path) -> Path:
-        """Copy the entry's payload into ``folder`` (copies, not links: a user who edits the
-        run's files must not change the cache). Returns the entry's folder."""
+        """The entry's payload into ``folder``: images hard-linked (copied across file
+        systems), other files copied. Marks the entry used; returns the entry's folder."""
         folder.mkdir(parents=True, exist_ok=True)
-        shutil.copytree(self.path(kind, key) / "payload", folder, dirs_exist_ok=True)
-        return self.path(kind, key)
+        entry = self.path(kind, key)
+        shutil.copytree(entry / "payload", folder, dirs_exist_ok=True,
+                        copy_function=_link_or_copy)
+        with contextlib.suppress(OSError):
+            os.utime(entry / "COMPLETE")
+        return entry
+
+    def entries(self) -> list[CacheEntry]:
+        """Every complete entry, least recently used first."""
+        out, seen = [], set()
+        for kind_dir in sorted(p for p in self.root.glob("*") if p.is_dir()):
+            for e in sorted(kind_dir.iterdir()):
+                if (e / "COMPLETE").is_file():
+                    out.append(CacheEntry(kind_dir.name, e.name, e, _size(e, seen),
+                                          (e / "COMPLETE").stat().st_mtime))
+        return sorted(out, key=lambda e: e.used_s)
+
+    def prune(self, max_bytes: int) -> list[CacheEntry]:
+        """Remove the least recently used entries until the rest hold at most ``max_bytes``
+        (and unfinished temporary folders). Returns the removed entries."""
+        for tmp in self.root.glob("*/.*"):
+            # a live job may be writing one: only those untouched for a day are left-overs
+            if tmp.is_dir() and time.time() - tmp.stat().st_mtime > 86400:
+                shutil.rmtree(tmp, ignore_errors=True)
+        entries = self.entries()
+        total = sum(e.size_bytes for e in entries)
+        removed = []
+        for e in entries:
+            if total <= max_bytes:
+                break
+            shutil.rmtree(e.path, ignore_errors=True)
+            total -= e.size_bytes
+            removed.append(e)
+        return removed
