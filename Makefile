@@ -26,7 +26,7 @@ test-all: $(STAMP)
 
 # Every benchmark in benchmarks/ (each prints JSON lines); stops at the first that fails.
 bench: $(STAMP)
-	for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	set -e; for b in $(sort $(wildcard benchmarks/*.py)); do echo "== $$b"; $(BIN)/python $$b; done
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -324,7 +324,8 @@ def check_joint_limits(path: Path, lines: list[int], q_rad: np.ndarray,
     Raises
     ------
     DatasetError
-        At the first angle outside; "degrees?" when all angles would fit as degrees.
+        At the first angle outside; "degrees?" when some exceed a full turn and all would
+        fit as degrees.
     """
     lim = np.asarray(joint_limits_rad, float)
     q = np.asarray(q_rad, float)
@@ -334,7 +335,9 @@ def check_joint_limits(path: Path, lines: list[int], q_rad: np.ndarray,
     i, j = (int(k) for k in np.argwhere(bad)[0])
     as_deg = np.deg2rad(q)
     hint = ""
-    if np.all((as_deg >= lim[:, 0] - tol_rad) & (as_deg <= lim[:, 1] + tol_rad)):
+    # angles beyond a full turn are no joint angles in rad; if all fit as degrees, say so
+    if np.abs(q).max() > 2 * np.pi and \
+            np.all((as_deg >= lim[:, 0] - tol_rad) & (as_deg <= lim[:, 1] + tol_rad)):
         hint = " (degrees? the angles are in rad, and in degrees they would all fit)"
     raise DatasetError(f"{path}: line {lines[i]}: q{j + 1} = {q[i, j]:.6g} rad is outside the "
                        f"joint limits [{lim[j, 0]:.4g}, {lim[j, 1]:.4g}] rad "

@@ -50,7 +50,8 @@ def test_joblib_sweep_aggregate_cache_and_resume(tmp_path):
         [r["val_rel_position_after_mm"] for r in rows]
     # and into the first folder: finished jobs are skipped
     p = run("rmc-calibrate", *SWEEP, f"hydra.sweep.dir={first}", cache=cache)
-    assert p.returncode == 0 and p.stdout.count("finished before (metrics.json exists)") == 8
+    assert p.returncode == 0
+    assert p.stdout.count("finished before with the same settings and code") == 8
 
 
 def test_submitit_local_sweep_takes_the_cluster_code_path(tmp_path):
