@@ -301,6 +301,13 @@ class _Tee(io.TextIOBase):
     def isatty(self) -> bool:
         return self.stream.isatty()
 
+    def fileno(self) -> int:
+        return self.stream.fileno()
+
+    @property
+    def encoding(self) -> str:
+        return getattr(self.stream, "encoding", "utf-8")
+
 
 def usage(prog: str, config_name: str, doc: str | None) -> str:
     """The usage line (from the app module's docstring) and the primary config's keys with
