@@ -12,7 +12,8 @@ seed: 0
 progress: true
 
 # Run folders carry the time to the microsecond and the process id (rmc.apps._common), so
-# two runs started together never share one; a run also locks its folder (.rmc.lock).
+# two runs started together never share one; a run also locks its folder (.rmc.lock)
+# and refuses one that another live run holds before it writes anything there.
 hydra:
   run:
     dir: outputs/simulate/${now:%Y-%m-%d}/${rmc_unique:}
@@ -21,7 +22,11 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  output_subdir: null      # .hydra/ is written once the run holds its folder's lock
   job_logging:
+    handlers:
+      file:
+        delay: true        # the log file is opened at the first line, after the lock
     loggers:
       rmc.run:             # what the command prints, into <run folder>/simulate.log only
         level: INFO

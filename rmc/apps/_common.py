@@ -71,8 +71,9 @@ def user_errors(prog: str) -> Iterator[None]:
         _fail(prog, str(msg))
 
 
-def _fail(prog: str, msg: str) -> None:
-    logging.getLogger(RUN_LOG).error(f"error: {msg}")
+def _fail(prog: str, msg: str, log: bool = True) -> None:
+    if log:
+        logging.getLogger(RUN_LOG).error(f"error: {msg}")
     print(f"{prog}: error: {msg}", file=sys.stderr)
     sys.exit(2)
 
@@ -167,6 +168,21 @@ def lock_run_dir(out: Path) -> None:
     _LOCKS[path.resolve()] = fd
 
 
+def save_hydra_configs(cfg, out: Path) -> None:
+    """``.hydra/config.yaml``, ``hydra.yaml`` and ``overrides.yaml`` as Hydra writes them, but
+    only once the run holds its folder (configs/rmc_*.yaml set ``hydra.output_subdir: null``,
+    so that a refused run cannot overwrite a live run's record)."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    from ..dataset import atomic_write_text
+
+    hydra_cfg = HydraConfig.instance().cfg
+    for name, node in (("config.yaml", cfg), ("hydra.yaml", hydra_cfg),
+                       ("overrides.yaml", hydra_cfg.hydra.overrides.task)):
+        atomic_write_text(out / ".hydra" / name, OmegaConf.to_yaml(node))
+
+
 def settings_of(cfg) -> dict:
     """The resolved config of a job without the keys that do not change its results."""
     from omegaconf import OmegaConf
@@ -243,8 +259,11 @@ def hydra_app(prog: str, config_name: str) -> Callable[[Callable], Callable[[], 
         @functools.wraps(task)
         def job(cfg) -> Any:
             log = logging.getLogger(RUN_LOG)
-            with user_errors(prog):
+            try:
                 lock_run_dir(run_dir())
+            except RmcError as exc:  # not logged: the log file is the live run's
+                _fail(prog, str(exc), log=False)
+            save_hydra_configs(cfg, run_dir())
             log.info(f"{prog} {' '.join(_task_overrides())}")
             real = sys.stdout
             sys.stdout = _Tee(real, log)

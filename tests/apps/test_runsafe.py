@@ -60,8 +60,13 @@ def test_two_runs_at_once_get_their_own_folders_and_results(two_runs):
     assert len(folders) == 2
     seeds = []
     for f in folders:
+        assert {p.name for p in f.glob(".hydra/*")} == {"config.yaml", "hydra.yaml",
+                                                         "overrides.yaml"}
         overrides = yaml.safe_load((f / ".hydra/overrides.yaml").read_text())
         seed = int(next(o for o in overrides if o.startswith("seed=")).split("=")[1])
+        assert yaml.safe_load((f / ".hydra/config.yaml").read_text())["seed"] == seed
+        hydra_cfg = yaml.safe_load((f / ".hydra/hydra.yaml").read_text())["hydra"]
+        assert hydra_cfg["runtime"]["output_dir"] == str(f.resolve())
         m = json.loads((f / "metrics.json").read_text())
         assert m["seed"] == seed and m["n_rejected"] == 0 and m["n_calibration"] == 15
         assert yaml.safe_load((f / "calibration.yaml").read_text())["rank"] == 31
@@ -83,7 +88,9 @@ def test_log_file_holds_what_was_printed(two_runs):
 
 def test_a_folder_held_by_a_live_run_is_refused(tmp_path):
     out = tmp_path / "run"
-    out.mkdir()
+    (out / ".hydra").mkdir(parents=True)
+    (out / ".hydra/overrides.yaml").write_text("- seed=11\n")  # the live run's record
+    (out / "calibrate.log").write_text("live\n")
     fd = os.open(out / ".rmc.lock", os.O_RDWR | os.O_CREAT)
     fcntl.flock(fd, fcntl.LOCK_EX)
     try:
@@ -93,6 +100,9 @@ def test_a_folder_held_by_a_live_run_is_refused(tmp_path):
         os.close(fd)
     assert "another run is writing into this folder" in one_line_error(p, "rmc-calibrate")
     assert not (out / "dataset").exists()
+    assert (out / ".hydra/overrides.yaml").read_text() == "- seed=11\n"
+    assert (out / "calibrate.log").read_text() == "live\n"
+    assert sorted(p.name for p in out.glob(".hydra/*")) == ["overrides.yaml"]
 
 
 # ----------------------------------------------------------------------------- resume
