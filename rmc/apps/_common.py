@@ -401,8 +401,12 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> None:
         with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
             cfg = compose(config_name, overrides=selections)
     except Exception as exc:  # e.g. a group option that does not exist
-        msg = str(exc).split("\nConfig search path")[0]
-        _fail(prog, " ".join(msg.split()))
+        msg = " ".join(str(exc).split("\nConfig search path")[0].split())
+        head, _, options = msg.partition(" Available options in ")
+        if options:  # "'noise': default none" -> "(noise: default, none)"
+            group, _, names = options.partition(": ")
+            head += f" (options of {group}: {', '.join(names.split())})"
+        _fail(prog, head)
     finally:
         GlobalHydra.instance().clear()
     container = OmegaConf.to_container(cfg, resolve=False, throw_on_missing=False)

@@ -39,7 +39,7 @@ def _parse(argv: list[str]) -> tuple[str, dict[str, str]]:
 
 
 def _gb(n: int) -> str:
-    return f"{n / 1e9:.3f} GB"
+    return f"{n / 1e9:.2f} GB" if n >= 1e8 else f"{n / 1e6:.1f} MB"
 
 
 def main(argv: list[str] | None = None) -> None:
