@@ -14,11 +14,24 @@ progress: true
 allow_warnings: false     # a doubtful result (fit not converged, held-out error up, little
                           # redundancy) exits 4 unless this is true
 
+# Run folders carry the time to the microsecond and the process id (rmc.apps._common), so
+# two runs started together never share one; a run also locks its folder (.rmc.lock)
+# and refuses one that another live run holds before it writes anything there.
 hydra:
   run:
-    dir: outputs/identify/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: outputs/identify/${now:%Y-%m-%d}/${rmc_unique:}
   sweep:
-    dir: multirun/identify/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: multirun/identify/${now:%Y-%m-%d}/${rmc_unique:}
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  output_subdir: null      # .hydra/ is written once the run holds its folder's lock
+  job_logging:
+    handlers:
+      file:
+        delay: true        # the log file is opened at the first line, after the lock
+    loggers:
+      rmc.run:             # what the command prints, into <run folder>/identify.log only
+        level: INFO
+        handlers: [file]
+        propagate: false

@@ -20,9 +20,19 @@ board:
 
 hydra:
   run:
-    dir: outputs/nominal/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: outputs/nominal/${now:%Y-%m-%d}/${rmc_unique:}
   sweep:
-    dir: multirun/nominal/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: multirun/nominal/${now:%Y-%m-%d}/${rmc_unique:}
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  output_subdir: null      # .hydra/ is written once the run holds its folder's lock
+  job_logging:
+    handlers:
+      file:
+        delay: true        # the log file is opened at the first line, after the lock
+    loggers:
+      rmc.run:             # what the command prints, into <run folder>/nominal.log only
+        level: INFO
+        handlers: [file]
+        propagate: false

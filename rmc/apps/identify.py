@@ -6,7 +6,6 @@ absent), identifies the DH errors and writes calibration.yaml into the Hydra run
 
 from __future__ import annotations
 
-import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
@@ -16,7 +15,7 @@ from ..identify import IdentifyOptions
 from ..measure_dataset import INTRINSICS, measure_dataset
 from ..pipeline import PipelineInputs, PipelineResult, run_pipeline, truth_from_dataset
 from ..settings import Section, identify_options
-from ._common import CONFIG_PATH, exit_for_warnings, original_path, run_dir, user_errors
+from ._common import exit_for_warnings, hydra_app, original_path, run_dir, user_errors
 
 
 def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: int = 0,
@@ -53,7 +52,7 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
     return res, rejections, estimated
 
 
-@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_identify")
+@hydra_app("rmc-identify", "rmc_identify")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-identify"):
         folder = original_path(str(cfg.dataset))

@@ -6,17 +6,16 @@ nearest the middle), the camera from camera_info, the nominal model from the pla
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from .. import settings
 from ..bag import import_bag
 from ..exceptions import ConfigError
 from ..nominal import nominal_model
-from ._common import CONFIG_PATH, original_path, user_errors
+from ._common import hydra_app, original_path, user_errors
 
 
-@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_import")
+@hydra_app("rmc-import", "rmc_import")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-import"):
         missing = sorted(OmegaConf.missing_keys(cfg))

@@ -6,17 +6,16 @@ camera when its intrinsics are given) from a rough camera placement in the base 
 
 from __future__ import annotations
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from .. import settings
 from ..dataset import dataset_meta, write_yaml
 from ..exceptions import ConfigError
 from ..nominal import nominal_model
-from ._common import CONFIG_PATH, original_path, user_errors
+from ._common import hydra_app, original_path, user_errors
 
 
-@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_nominal")
+@hydra_app("rmc-nominal", "rmc_nominal")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-nominal"):
         missing = sorted(OmegaConf.missing_keys(cfg))
