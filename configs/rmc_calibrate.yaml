@@ -12,6 +12,7 @@ defaults:
   - plan: default
   - identify: default
   - measure: default
+  - gate: default
   - _self_
   - experiment: null
   - override hydra/launcher: local
@@ -29,6 +30,10 @@ cache:
 resume: true
 
 hydra:
+  callbacks:
+    # a sweep ends with how many jobs failed (exit status) and which gates failed
+    sweep_outcome:
+      _target_: rmc.apps.outcome.SweepOutcome
   run:
     dir: outputs/calibrate/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

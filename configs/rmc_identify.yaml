@@ -1,6 +1,7 @@
 # rmc-identify dataset=DIR [mode=relative|absolute] [pairs=consecutive|star]
 defaults:
   - identify: default
+  - gate: default
   - _self_
 
 dataset: ???               # folder with dataset.yaml, poses.csv[, measurements.csv, images/]
@@ -13,6 +14,10 @@ seed: 0
 progress: true
 
 hydra:
+  callbacks:
+    # a sweep ends with how many jobs failed (exit status) and which gates failed
+    sweep_outcome:
+      _target_: rmc.apps.outcome.SweepOutcome
   run:
     dir: outputs/identify/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

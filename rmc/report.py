@@ -337,6 +337,26 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     return folder / "report.md"
 
 
+def replace_report_section(folder: Path | str, heading: str, lines: list[str]) -> Path:
+    """Put a section (``heading`` and its ``lines``, the heading first) into an existing
+    report.md before its first ``## `` section, replacing one of the same heading, and
+    rewrite report.html; for results known only after the report (the gates)."""
+    folder = Path(folder)
+    old = (folder / "report.md").read_text().splitlines()
+    start = next((k for k, line in enumerate(old) if line == heading), None)
+    if start is not None:
+        end = next((k for k in range(start + 1, len(old)) if old[k].startswith("## ")),
+                   len(old))
+        old = old[:start] + old[end:]
+    at = next((k for k, line in enumerate(old) if line.startswith("## ")), len(old))
+    md = old[:at] + lines + [""] + old[at:]
+    text = "\n".join(md) + "\n"
+    title = old[0][2:] if old and old[0].startswith("# ") else "rmc report"
+    atomic_write_text(folder / "report.md", text)
+    atomic_write_text(folder / "report.html", markdown_to_html(text, title))
+    return folder / "report.md"
+
+
 def markdown_to_html(md: str, title: str) -> str:
     """A small converter for the report's own markdown (headings, lists, tables, images)."""
     out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
@@ -388,4 +408,5 @@ def markdown_to_html(md: str, title: str) -> str:
 
 
 __all__ = ["ReportInputs", "MeasurementAccuracy", "TruthComparison", "write_report",
+           "replace_report_section",
            "table_ii", "effective_truth", "COLS"]

@@ -1,14 +1,23 @@
-"""``rmc-aggregate DIR``: one table and the plots of a multirun folder.
+"""``rmc-aggregate DIR [baseline=OLD_SUMMARY.csv] [tolerance=0.1]``: one table and the plots
+of a multirun folder, and optionally what got worse against an earlier sweep.
 
-Reads every job folder under DIR that holds a ``metrics.json`` (its overrides from
-``.hydra/overrides.yaml``) and writes into DIR:
+Reads every job folder under DIR (its ``metrics.json``, its overrides from
+``.hydra/overrides.yaml``); a job whose metrics.json says ``status: failed``, or that has none,
+is listed with its reason and left out of the figures. Writes into DIR:
 
-* ``summary.csv``: one row a job, its overrides as columns, then the figures;
-* ``summary.md``: mean ± standard deviation over seeds per sweep point, a markdown table;
+* ``summary.csv``: one row a job, its overrides as columns, then the figures, ``status``
+  (ok | failed), ``reason`` and ``failed_gates`` (the names of the gates it failed);
+* ``summary.md``: mean ± standard deviation over seeds per sweep point, a markdown table, and
+  the failed jobs;
 * ``validation_vs_poses.png``: held-out relative position error against the pose count, one
   line per noise level (mean and spread over seeds), per mode;
 * ``kappa_vs_poses.png``: the condition number against the pose count;
 * ``relative_vs_absolute.png``: when the sweep varies ``mode``, the two on the same points.
+
+With ``baseline=`` the jobs are matched with the baseline's by their settings and every metric
+that got worse by more than ``tolerance`` (a fraction, default 0.1) is printed in a table;
+then the exit status is 3 (`rmc.baseline` says what "worse" means). Exit status 2: a user
+error (a missing folder or file, a malformed summary).
 """
 
 from __future__ import annotations
@@ -25,8 +34,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ..baseline import Comparison, compare, comparison_table, read_summary
 from ..dataset import atomic_write_text
 from ..exceptions import RmcError
+from ..settings import Section
 
 METRIC_COLUMNS = (
     "mode", "pairs", "seed", "n_calibration", "n_validation", "n_rejected", "rank",
@@ -42,11 +53,23 @@ METRIC_COLUMNS = (
 
 @dataclass(frozen=True)
 class Job:
-    """One finished job of a sweep: its folder, overrides and flattened figures."""
+    """One job of a sweep: its folder, overrides, flattened figures and outcome.
+
+    ``status`` is ``ok`` or ``failed`` (then ``reason`` says why in one line, and the
+    figures are empty but for ``mode``, ``pairs`` and ``seed`` from the job's config);
+    ``gates`` are the entries of its metrics.json (name, limit, value, verdict).
+    """
 
     folder: Path
     overrides: dict[str, str]
     figures: dict[str, object]
+    status: str = "ok"
+    reason: str = ""
+    gates: tuple = ()
+
+    @property
+    def failed_gates(self) -> list[dict]:
+        return [g for g in self.gates if g.get("verdict") != "pass"]
 
 
 def _flatten(m: dict) -> dict[str, object]:
@@ -80,24 +103,51 @@ def _flatten(m: dict) -> dict[str, object]:
     }
 
 
+def read_job(folder: Path) -> Job:
+    """The job in ``folder``: its metrics.json (a job without one failed: it never finished)
+    and its overrides from ``.hydra/overrides.yaml``."""
+    overrides: dict[str, str] = {}
+    ofile = folder / ".hydra" / "overrides.yaml"
+    if ofile.is_file():
+        for item in yaml.safe_load(ofile.read_text()) or []:
+            key, _, value = str(item).partition("=")
+            overrides[key.lstrip("+~")] = value
+    mfile = folder / "metrics.json"
+    if not mfile.is_file():
+        return _failed(folder, overrides, "no metrics.json: the job did not finish (killed, "
+                       "out of memory, or still running?)")
+    try:
+        metrics = json.loads(mfile.read_text())
+    except json.JSONDecodeError as exc:
+        raise RmcError(f"{mfile}: line {exc.lineno}: not valid JSON") from None
+    if metrics.get("status") == "failed":
+        return _failed(folder, overrides, str(metrics.get("reason") or "no reason given"))
+    return Job(folder, overrides, _flatten(metrics), "ok", "",
+               tuple(metrics.get("gates") or ()))
+
+
+def _failed(folder: Path, overrides: dict[str, str], reason: str) -> Job:
+    figures: dict[str, object] = dict.fromkeys(METRIC_COLUMNS)
+    cfile = folder / ".hydra" / "config.yaml"
+    config = (yaml.safe_load(cfile.read_text()) or {}) if cfile.is_file() else {}
+    for key in ("mode", "pairs", "seed"):  # what a row is matched by, known without results
+        figures[key] = config.get(key)
+    return Job(folder, overrides, figures, "failed", " ".join(reason.split()))
+
+
+def job_folders(root: Path) -> list[Path]:
+    """Folders under ``root`` that hold a job (a metrics.json or Hydra's .hydra/overrides.yaml),
+    in a stable (natural) order."""
+    found = {m.parent for m in root.rglob("metrics.json")} | \
+        {o.parent.parent for o in root.rglob(".hydra/overrides.yaml")}
+    return sorted(found, key=lambda p: _natural(p, root))
+
+
 def read_jobs(root: Path) -> list[Job]:
-    """Every job folder under ``root`` with a metrics.json, in a stable order."""
+    """Every job folder under ``root``, finished or failed, in a stable order."""
     if not root.is_dir():
         raise RmcError(f"{root}: folder not found")
-    jobs = []
-    for mfile in sorted(root.rglob("metrics.json"), key=lambda p: _natural(p.parent, root)):
-        folder = mfile.parent
-        try:
-            metrics = json.loads(mfile.read_text())
-        except json.JSONDecodeError as exc:
-            raise RmcError(f"{mfile}: line {exc.lineno}: not valid JSON") from None
-        overrides: dict[str, str] = {}
-        ofile = folder / ".hydra" / "overrides.yaml"
-        if ofile.is_file():
-            for item in yaml.safe_load(ofile.read_text()) or []:
-                key, _, value = str(item).partition("=")
-                overrides[key.lstrip("+~")] = value
-        jobs.append(Job(folder, overrides, _flatten(metrics)))
+    jobs = [read_job(folder) for folder in job_folders(root)]
     if not jobs:
         raise RmcError(f"{root}: no job folder with a metrics.json (is it a multirun folder of "
                        "rmc-calibrate?)")
@@ -114,10 +164,11 @@ def summary_csv(jobs: list[Job], root: Path) -> str:
     keys = [k for k in keys if k not in METRIC_COLUMNS]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["job", *keys, *METRIC_COLUMNS])
+    w.writerow(["job", *keys, *METRIC_COLUMNS, "status", "reason", "failed_gates"])
     for j in jobs:
         w.writerow([str(j.folder.relative_to(root)), *(j.overrides.get(k, "") for k in keys),
-                    *("" if j.figures[c] is None else j.figures[c] for c in METRIC_COLUMNS)])
+                    *("" if j.figures[c] is None else j.figures[c] for c in METRIC_COLUMNS),
+                    j.status, j.reason, " ".join(g["name"] for g in j.failed_gates)])
     return buf.getvalue()
 
 
@@ -215,7 +266,8 @@ TABLE_COLUMNS = (("truth_rel_position_after_mm", "vs truth, position [mm]", 3),
 def summary_markdown(jobs: list[Job]) -> str:
     """Mean ± standard deviation over seeds of the held-out figures, one row per sweep point
     (the overrides other than ``seed``)."""
-    keys = sorted({k for j in jobs for k in j.overrides if k not in ("seed", "progress")})
+    keys = sorted({k for j in jobs for k in j.overrides
+                   if k not in ("seed", "progress") and not k.startswith("gate.")})
     groups: dict[tuple, list[Job]] = defaultdict(list)
     for j in jobs:
         groups[tuple(j.overrides.get(k, "") for k in keys)].append(j)
@@ -239,33 +291,123 @@ def summary_markdown(jobs: list[Job]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def aggregate(root: Path) -> tuple[Path, list[Path]]:
-    """Write summary.csv, summary.md and the plots into ``root``; return their paths."""
+def failed_jobs_markdown(jobs: list[Job], root: Path) -> str:
+    """The failed jobs of a sweep with their reasons, a markdown table ('' when none)."""
+    failed = [j for j in jobs if j.status == "failed"]
+    if not failed:
+        return ""
+    lines = ["", f"## Failed jobs ({len(failed)} of {len(jobs)})", "",
+             "| job | overrides | reason |", "|---|---|---|"]
+    lines += [f"| {j.folder.relative_to(root)} | "
+              f"{' '.join(f'{k}={v}' for k, v in j.overrides.items())} | {j.reason} |"
+              for j in failed]
+    return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class Aggregated:
+    """What `aggregate` wrote and read."""
+
+    summary_csv: Path
+    plots: list[Path]
+    jobs: list[Job]
+
+
+def aggregate(root: Path) -> Aggregated:
+    """Write summary.csv, summary.md and the plots into ``root`` (the figures of the jobs
+    that finished; the failed ones listed)."""
     jobs = read_jobs(root)
+    ok = [j for j in jobs if j.status == "ok"]
     atomic_write_text(root / "summary.csv", summary_csv(jobs, root))
-    atomic_write_text(root / "summary.md", summary_markdown(jobs))
+    atomic_write_text(root / "summary.md", (summary_markdown(ok) if ok else "No job finished.\n")
+                      + failed_jobs_markdown(jobs, root))
+    plots: list[Path] = []
+    if not ok:
+        return Aggregated(root / "summary.csv", plots, jobs)
     plots = [root / "validation_vs_poses.png", root / "kappa_vs_poses.png"]
     col = "truth_rel_position_after_mm" if any(
-        j.figures["truth_rel_position_after_mm"] is not None for j in jobs) \
+        j.figures["truth_rel_position_after_mm"] is not None for j in ok) \
         else "val_rel_position_after_mm"
-    _plot_against_poses(jobs, col, "held-out relative position error [mm]", plots[0], True)
-    _plot_against_poses(jobs, "condition_number_scaled", "κ (unit-norm columns)", plots[1])
-    if _plot_relative_vs_absolute(jobs, root / "relative_vs_absolute.png"):
+    _plot_against_poses(ok, col, "held-out relative position error [mm]", plots[0], True)
+    _plot_against_poses(ok, "condition_number_scaled", "κ (unit-norm columns)", plots[1])
+    if _plot_relative_vs_absolute(ok, root / "relative_vs_absolute.png"):
         plots.append(root / "relative_vs_absolute.png")
-    return root / "summary.csv", plots
+    return Aggregated(root / "summary.csv", plots, jobs)
+
+
+def _settings(items: list[str]) -> dict[str, str]:
+    """``key=value`` arguments after DIR (baseline, tolerance)."""
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or key not in ("baseline", "tolerance"):
+            raise RmcError(f"{item!r}: expected baseline=FILE or tolerance=FRACTION")
+        out[key] = value
+    if "tolerance" in out and "baseline" not in out:
+        raise RmcError("tolerance: needs baseline=OLD_SUMMARY.csv")
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="rmc-aggregate", description=__doc__.split("\n")[0])
     ap.add_argument("dir", type=Path, help="a multirun folder of rmc-calibrate")
+    ap.add_argument("settings", nargs="*", metavar="key=value",
+                    help="baseline=OLD_SUMMARY.csv: compare with an earlier sweep; "
+                         "tolerance=0.1: the allowed relative rise of a metric")
     args = ap.parse_args(argv)
     try:
-        csv_path, plots = aggregate(args.dir)
+        opts = _settings(args.settings)
+        tolerance = Section(opts).float("tolerance", 0.1, min=0.0)
+        baseline = Path(opts["baseline"]) if "baseline" in opts else None
+        # read first: the baseline may be this folder's own summary.csv
+        base = None if baseline is None else read_summary(baseline)
+        res = aggregate(args.dir)
+        comparison = None if base is None else compare(
+            base, read_summary(res.summary_csv), tolerance, METRIC_COLUMNS, str(baseline),
+            str(res.summary_csv))
     except RmcError as exc:
         print(f"rmc-aggregate: error: {exc}", file=sys.stderr)
         sys.exit(2)
-    n = len(csv_path.read_text().splitlines()) - 1
-    print(f"wrote {csv_path} ({n} jobs) and {', '.join(p.name for p in plots)}")
+    root = args.dir
+    failed = [j for j in res.jobs if j.status == "failed"]
+    for j in failed:
+        print(f"failed job {j.folder.relative_to(root)} "
+              f"({' '.join(f'{k}={v}' for k, v in j.overrides.items())}): {j.reason}")
+    print(f"wrote {res.summary_csv} ({len(res.jobs)} jobs"
+          + (f", {len(failed)} failed, aggregated the other {len(res.jobs) - len(failed)}"
+             if failed else "") + ")"
+          + (f" and {', '.join(p.name for p in res.plots)}" if res.plots else ""))
+    if comparison is None:
+        return
+    _print_comparison(comparison, baseline)
+    if not comparison.passed:
+        by_job: dict[str, list[str]] = defaultdict(list)
+        for r in comparison.regressions:
+            by_job[r.job].append(r.metric)
+        sys.stdout.flush()
+        print(f"rmc-aggregate: {len(comparison.regressions)} metrics got worse than {baseline} "
+              f"by more than {100 * tolerance:g}%: "
+              + "; ".join(f"job {job}: {', '.join(ms)}" for job, ms in
+                          sorted(by_job.items(), key=lambda kv: _natural_str(kv[0]))),
+              file=sys.stderr)
+        sys.exit(3)
+
+
+def _natural_str(s: str) -> tuple:
+    return tuple(int(p) if p.isdigit() else p for p in Path(s).parts)
+
+
+def _print_comparison(c: Comparison, baseline: Path) -> None:
+    for line in c.only_now:
+        print(f"no partner in the baseline (not compared): job {line}")
+    for line in c.only_baseline:
+        print(f"in the baseline only (not compared): job {line}")
+    if c.regressions:
+        print(f"against {baseline} (tolerance {100 * c.tolerance:g}%), worse:")
+        print(comparison_table(c))
+    else:
+        print(f"against {baseline}: {c.n_matched} jobs compared, no metric worse by more than "
+              f"{100 * c.tolerance:g}%")
 
 
 if __name__ == "__main__":

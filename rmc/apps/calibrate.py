@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from ..measure_dataset import INTRINSICS
 from ..settings import Section, identify_options
 from ._common import CONFIG_PATH, original_path, poses_file, run_dir, user_errors, view_limits
+from .outcome import finish, finished_before, gate_settings, sweep_job
 
 
 def settings_from_config(cfg: DictConfig):
@@ -48,12 +49,13 @@ def settings_from_config(cfg: DictConfig):
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_calibrate")
 def main(cfg: DictConfig) -> None:
-    with user_errors("rmc-calibrate"):
+    with user_errors("rmc-calibrate"), sweep_job("rmc-calibrate"):
         from sim.cache import ViewCache
         from sim.experiment import run_experiment
 
+        gates = gate_settings(cfg)
         out = run_dir()
-        if bool(cfg.resume) and (out / "metrics.json").is_file():
+        if bool(cfg.resume) and finished_before(out):
             print(f"{out}: finished before (metrics.json exists), skipped")
             return
         cache = ViewCache(original_path(str(cfg.cache.dir))) if bool(cfg.cache.enabled) \
@@ -83,6 +85,7 @@ def main(cfg: DictConfig) -> None:
         else:
             print(f"wrote {res.out_dir / 'report.md'} in {m['timings_s']['total']:.1f} s"
                   + (" (views from the cache)" if res.cache_hit else ""))
+        finish("rmc-calibrate", gates, out, m)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from ..measure_dataset import INTRINSICS, measure_dataset
 from ..report import ReportInputs, write_report
 from ..settings import Section, identify_options
 from ._common import CONFIG_PATH, original_path, run_dir, user_errors
+from .outcome import finish, gate_settings, identify_metrics, sweep_job
 
 
 @dataclass(frozen=True)
@@ -108,7 +109,8 @@ def options_from_config(cfg: DictConfig) -> IdentifyOptions:
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="rmc_identify")
 def main(cfg: DictConfig) -> None:
-    with user_errors("rmc-identify"):
+    with user_errors("rmc-identify"), sweep_job("rmc-identify"):
+        gates = gate_settings(cfg)
         folder = original_path(str(cfg.dataset))
         out = run_dir()
         top = Section(OmegaConf.to_container(cfg, resolve=True))
@@ -127,6 +129,7 @@ def main(cfg: DictConfig) -> None:
         if res.unmeasured and not res.rejections:
             print(f"poses without a measurement (not used): {res.unmeasured}")
         print(f"wrote {out / 'calibration.yaml'} and {out / 'report.md'}")
+        finish("rmc-identify", gates, out, identify_metrics(res))
 
 
 if __name__ == "__main__":
