@@ -176,6 +176,13 @@ def _job_overrides(folder: Path) -> frozenset[str]:
         else frozenset()
 
 
+def _gate_line(g: dict) -> str:
+    """A gate entry of metrics.json in one line: name, value, limit, verdict."""
+    v, u = g.get("value"), f" {g['unit']}" if g.get("unit") else ""
+    value = "n/a" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
+    return f"{g['name']}: {value}{u}, limit {g['limit']}{u} ({g['verdict']})"
+
+
 class SweepOutcome(Callback):
     """At the end of a multirun: which jobs failed (and why), which failed a gate; sets the
     exit status (see the module docstring)."""
@@ -202,9 +209,9 @@ class SweepOutcome(Callback):
         for o in missing:
             print(f"sweep: job ({' '.join(sorted(o))}) failed: no job folder (it never started)")
         for j in gated:
-            print(f"sweep: job {j.folder.relative_to(root)} failed "
-                  + "; ".join(f"{g['name']} (value {g['value']}, limit {g['limit']}, "
-                              f"{g['verdict']})" for g in j.failed_gates))
+            print(f"sweep: job {j.folder.relative_to(root)} "
+                  f"({' '.join(f'{k}={v}' for k, v in j.overrides.items())}) failed "
+                  + "; ".join(_gate_line(g) for g in j.failed_gates))
         n_failed = len(failed) + len(missing)
         sys.stdout.flush()
         if n_failed:
