@@ -349,7 +349,9 @@ def _settings(items: list[str]) -> dict[str, str]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="rmc-aggregate", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="rmc-aggregate", description="One table and the plots of a multirun folder, and "
+        "what got worse against an earlier sweep's summary.csv (exit status 3).")
     ap.add_argument("dir", type=Path, help="a multirun folder of rmc-calibrate")
     ap.add_argument("settings", nargs="*", metavar="key=value",
                     help="baseline=OLD_SUMMARY.csv: compare with an earlier sweep; "

@@ -151,3 +151,24 @@ def test_sweep_against_baselines(sweep, cache, tmp_path):
            "truth_rel_position_after_mm |" in p.stdout and "+25.0% |" in p.stdout
     assert last_line(p) == (f"rmc-aggregate: {len(errors)} metrics got worse than {base} by "
                             f"more than 10%: job 1: {', '.join(errors)}")
+
+
+def test_a_crashing_sweep_job_records_its_exception_and_returns(monkeypatch, tmp_path, capsys):
+    from rmc.apps import outcome
+
+    monkeypatch.setattr(outcome, "in_multirun", lambda: True)
+    monkeypatch.setattr(outcome, "run_dir", lambda: tmp_path)
+    with outcome.sweep_job("rmc-calibrate"):
+        {}["missing"] = 1 / 0
+    assert json.loads((tmp_path / "metrics.json").read_text()) == {
+        "status": "failed", "reason": "ZeroDivisionError: division by zero",
+        "error": "ZeroDivisionError"}
+    err = capsys.readouterr().err
+    assert "Traceback" in err and err.strip().endswith(
+        "rmc-calibrate: error: ZeroDivisionError: division by zero (job "
+        f"{tmp_path.name}; the sweep goes on)")
+    with outcome.sweep_job("rmc-calibrate"):
+        sys.exit(2)
+    assert json.loads((tmp_path / "metrics.json").read_text())["reason"] == \
+        "exited with status 2"
+    assert not outcome.finished_before(tmp_path)  # a failed job is redone by a rerun
