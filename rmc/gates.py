@@ -40,7 +40,7 @@ import yaml
 
 from .calibration import error_figures
 from .dataset import atomic_write_bytes, atomic_write_text, write_yaml
-from .dh import DHTable, forward_kinematics
+from .dh import PARAMETER_NAMES, DHTable, forward_kinematics
 from .exceptions import ConfigError
 from .report import TruthComparison, replace_report_section
 from .residuals import Pairs
@@ -104,8 +104,9 @@ def gate_spec(mapping: Mapping[str, Any] | None) -> GateSpec:
         return None if g.mapping.get(key) is None else g.float(key, **kw)
 
     rank = None if g.mapping.get("rank") is None else g.int("rank", min=1)
-    if rank is not None and rank > 36:
-        raise ConfigError(f"gate.rank: expected an integer from 1 to 36, got {rank!r}")
+    if rank is not None and rank > len(PARAMETER_NAMES):
+        raise ConfigError(f"gate.rank: expected an integer from 1 to {len(PARAMETER_NAMES)}, "
+                          f"got {rank!r}")
     junit = g.mapping.get("junit")
     return GateSpec(
         heldout_position_mm=limit("heldout_position_mm", positive=True),
@@ -342,21 +343,24 @@ def write_junit(path: Path | str, results: list[GateResult], suite: str,
     atomic_write_bytes(path, junit_xml(results, suite, run_dir))
 
 
-def record_gates(out_dir: Path | str, results: list[GateResult]) -> None:
-    """Add ``gates`` to metrics.json and calibration.yaml and a section to the report, in
-    the run folder ``out_dir`` (each file that exists; every write atomic)."""
+def record_gates(out_dir: Path | str, results: list[GateResult],
+                 metrics: Mapping[str, Any] | None = None) -> None:
+    """Add ``gates`` to calibration.yaml, a section to the report and ``gates`` to
+    metrics.json in the run folder ``out_dir`` (each file that exists; every write atomic,
+    metrics.json last). ``metrics``: what metrics.json is to hold (else the file's own)."""
     out = Path(out_dir)
     entries = [r.as_dict() for r in results]
     if (out / "calibration.yaml").is_file():
         rec = yaml.safe_load((out / "calibration.yaml").read_text()) or {}
         rec["gates"] = entries
         write_yaml(out / "calibration.yaml", rec)
-    if (out / "metrics.json").is_file():
-        m = json.loads((out / "metrics.json").read_text())
-        m["gates"] = entries
-        atomic_write_text(out / "metrics.json", json.dumps(m, indent=2) + "\n")
     if results and (out / "report.md").is_file():
         replace_report_section(out, "## Gates", gates_markdown(results))
+    if metrics is None and (out / "metrics.json").is_file():
+        metrics = json.loads((out / "metrics.json").read_text())
+    if metrics is not None:
+        atomic_write_text(out / "metrics.json",
+                          json.dumps({**metrics, "gates": entries}, indent=2) + "\n")
 
 
 __all__ = ["GateSpec", "GateFigures", "GateResult", "gate_spec", "figures_from_metrics",

@@ -62,12 +62,13 @@ def gate_settings(cfg: DictConfig) -> GateSpec:
 
 
 def finished_before(out: Path) -> bool:
-    """A run folder whose job finished (metrics.json, not ``status: failed``): resume skips it."""
+    """A run folder whose job finished (metrics.json with ``status: ok``, written last by
+    `finish`): resume skips it; a failed or interrupted job is redone."""
     f = out / "metrics.json"
     if not f.is_file():
         return False
     try:
-        return json.loads(f.read_text()).get("status") != "failed"
+        return json.loads(f.read_text()).get("status") == "ok"
     except json.JSONDecodeError:
         return False
 
@@ -75,17 +76,18 @@ def finished_before(out: Path) -> bool:
 def finish(prog: str, spec: GateSpec, out: Path, metrics: dict) -> None:
     """End a job that wrote its outputs into ``out``: status, gates, JUnit file, verdicts.
 
-    ``metrics`` is what the job's metrics.json holds (written here when the job has none).
+    ``metrics`` is what the job's metrics.json holds; it is rewritten with ``status: ok`` and
+    ``gates`` after calibration.yaml and the report got theirs (written when the job has none).
     In a single run a failed gate exits with status 3 after everything is written.
     """
-    atomic_write_text(out / "metrics.json", json.dumps({**metrics, "status": "ok"}, indent=2)
-                      + "\n")
     results = evaluate_gates(spec, figures_from_metrics(metrics))
-    record_gates(out, results)
+    if spec.junit is not None:
+        write_junit(spec.junit, results, f"{prog} gates", str(out))
+    # metrics.json last, with its status: a job interrupted before is redone on resume
+    record_gates(out, results, {**metrics, "status": "ok"})
     for r in results:
         print(f"{'PASS' if r.passed else 'FAIL'}: {r.message()}")
     if spec.junit is not None:
-        write_junit(spec.junit, results, f"{prog} gates", str(out))
         print(f"wrote {spec.junit} (JUnit XML, {len(results)} "
               f"gate{'' if len(results) == 1 else 's'})")
     line = failure_line(results)
