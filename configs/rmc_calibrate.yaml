@@ -12,6 +12,7 @@ defaults:
   - plan: default
   - identify: default
   - measure: default
+  - gate: default
   - _self_
   - experiment: null
   - override hydra/launcher: local
@@ -34,6 +35,10 @@ resume: true
 # two runs started together never share one; a run also locks its folder (.rmc.lock)
 # and refuses one that another live run holds before it writes anything there.
 hydra:
+  callbacks:
+    # a sweep ends with how many jobs failed (exit status) and which gates failed
+    sweep_outcome:
+      _target_: rmc.apps.outcome.SweepOutcome
   run:
     dir: outputs/calibrate/${now:%Y-%m-%d}/${rmc_unique:}
   sweep:

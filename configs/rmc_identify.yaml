@@ -1,6 +1,7 @@
 # rmc-identify dataset=DIR [mode=relative|absolute] [pairs=consecutive|star]
 defaults:
   - identify: default
+  - gate: default
   - _self_
 
 dataset: ???               # folder with dataset.yaml, poses.csv[, measurements.csv, images/]
@@ -18,6 +19,10 @@ allow_warnings: false     # a doubtful result (fit not converged, held-out error
 # two runs started together never share one; a run also locks its folder (.rmc.lock)
 # and refuses one that another live run holds before it writes anything there.
 hydra:
+  callbacks:
+    # a sweep ends with how many jobs failed (exit status) and which gates failed
+    sweep_outcome:
+      _target_: rmc.apps.outcome.SweepOutcome
   run:
     dir: outputs/identify/${now:%Y-%m-%d}/${rmc_unique:}
   sweep:

@@ -49,6 +49,22 @@ class ErrorFigures:
         return {k: float(v) for k, v in self.__dict__.items()}
 
 
+def pose_figures(T_model: np.ndarray, T_ref: np.ndarray, pairs: str | Pairing = "consecutive"
+                 ) -> ErrorFigures:
+    """Relative and absolute RMS errors of predicted board poses against reference ones.
+
+    Parameters
+    ----------
+    T_model, T_ref : array, shape (k, 4, 4)
+        Predicted and measured (or true) board poses, camera frame.
+    pairs : str or Pairing
+    """
+    pairing = pairs if isinstance(pairs, Pairing) else Pairing(pairs)
+    rel = error_rms(relative_errors(T_model, T_ref, pairing.pairs(len(T_model))))
+    ab = error_rms(absolute_errors(T_model, T_ref))
+    return ErrorFigures(*rel, *ab)
+
+
 def error_figures(model, q_rad: np.ndarray, T_cam_board: np.ndarray,
                   pairs: str | Pairing = "consecutive", tau_Nm: np.ndarray | None = None
                   ) -> ErrorFigures:
@@ -63,11 +79,7 @@ def error_figures(model, q_rad: np.ndarray, T_cam_board: np.ndarray,
     pairs : str or Pairing
     tau_Nm : array, shape (k, 7), optional
     """
-    pairing = pairs if isinstance(pairs, Pairing) else Pairing(pairs)
-    T = board_pose(model, q_rad, tau_Nm)
-    rel = error_rms(relative_errors(T, T_cam_board, pairing.pairs(len(T))))
-    ab = error_rms(absolute_errors(T, T_cam_board))
-    return ErrorFigures(*rel, *ab)
+    return pose_figures(board_pose(model, q_rad, tau_Nm), T_cam_board, pairs)
 
 
 @dataclass(frozen=True)
@@ -108,4 +120,49 @@ def validate(nominal, calibrated, q_cal: np.ndarray, T_cal: np.ndarray,
         len(q_cal), len(q_val) if has_val else 0)
 
 
-__all__ = ["error_rms", "ErrorFigures", "error_figures", "Validation", "validate"]
+@dataclass(frozen=True)
+class TruthComparison:
+    """Held-out figures only a simulation has: each model against the true robot at the
+    commanded joints, and the true robot against the measurements (the noise floor)."""
+
+    nominal_vs_truth: ErrorFigures
+    calibrated_vs_truth: ErrorFigures
+    true_model_vs_measurements: ErrorFigures
+
+    def as_dict(self) -> dict:
+        return {k: v.as_dict() for k, v in self.__dict__.items()}
+
+
+def truth_comparison(nominal, calibrated, q_val_rad: np.ndarray, T_true_commanded: np.ndarray,
+                     T_val_meas: np.ndarray, pairs: str | Pairing = "consecutive",
+                     tau_val_Nm: np.ndarray | None = None) -> TruthComparison | None:
+    """Held-out figures against the true robot.
+
+    Parameters
+    ----------
+    nominal, calibrated : DHTable or Parameters
+    q_val_rad : array, shape (k, 7)
+        Commanded joint angles of the held-out poses.
+    T_true_commanded : array, shape (k, 4, 4)
+        The true robot's board poses at those commanded joints (no joint noise).
+    T_val_meas : array, shape (k, 4, 4)
+        The measured board poses.
+    pairs : str or Pairing
+    tau_val_Nm : array, shape (k, 7), optional
+        Joint torques (for a calibrated joint model).
+
+    Returns
+    -------
+    TruthComparison or None
+        None for fewer than two held-out poses.
+    """
+    if len(q_val_rad) < 2:
+        return None
+    return TruthComparison(
+        error_figures(nominal, q_val_rad, T_true_commanded, pairs),
+        error_figures(calibrated, q_val_rad, T_true_commanded, pairs, tau_val_Nm),
+        pose_figures(T_true_commanded, T_val_meas, pairs))
+
+
+__all__ = ["error_rms", "ErrorFigures", "error_figures", "pose_figures", "Validation",
+           "validate", "TruthComparison", "truth_comparison"]

@@ -36,9 +36,9 @@ from .exceptions import DatasetError, TooFewPosesError
 from .export import write_dh_yaml, write_urdf
 from .geometry import so3_log
 from .identify import Identification, IdentifyOptions, identify
-from .metrics import Validation, error_figures, validate
+from .metrics import TruthComparison, Validation, truth_comparison, validate
 from .pose_errors import Pairing
-from .report import MeasurementAccuracy, ReportInputs, TruthComparison, write_report
+from .report import MeasurementAccuracy, ReportInputs, write_report
 
 
 @dataclass(frozen=True)
@@ -205,6 +205,15 @@ def holdout_mask(pose_id: np.ndarray, every: int, listed: list | None = None) ->
     return mask
 
 
+def _paired_torques(ds: Dataset, pose_id: np.ndarray) -> np.ndarray | None:
+    """poses.csv's tau1..tau7 of the measured poses (None when the dataset has none)."""
+    tau = getattr(ds.poses, "tau_Nm", None)
+    if tau is None:
+        return None
+    row = {int(p): k for k, p in enumerate(ds.poses.pose_id)}
+    return np.asarray(tau)[[row[int(p)] for p in pose_id]]
+
+
 def _listed_validation(ds: Dataset) -> list | None:
     listed = (ds.meta or {}).get("validation_pose_ids")
     if listed is not None and not isinstance(listed, list):
@@ -229,32 +238,33 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     timings = dict(inp.timings_s)
     t0 = time.perf_counter()
     pose_id, q, T = ds.paired()
+    tau = _paired_torques(ds, pose_id)
     held = holdout_mask(pose_id, inp.holdout_every, _listed_validation(ds))
     n_unmeasured = len(ds.poses) - len(pose_id)
     cal, val = ~held, held
     try:
-        ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad)
+        ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad,
+                         None if tau is None else tau[cal])
     except TooFewPosesError as exc:
         raise TooFewPosesError(
             f"{ds.root}: {int(cal.sum())} valid calibration poses remain ({n_unmeasured} of "
             f"{len(ds.poses)} views without a measurement, {int(held.sum())} held out): "
             f"{exc}") from None
     pairing = Pairing(options.pairs)  # relative figures use the run's pairing in any mode
-    validation = validate(ds.nominal_dh, ident.calibrated, q[cal], T[cal], q[val], T[val],
-                          pairing)
+    tau_cal, tau_val = (None, None) if tau is None else (tau[cal], tau[val])
+    calibrated = ident.calibrated_parameters  # with its joint model, if any
+    validation = validate(ds.nominal_dh, calibrated, q[cal], T[cal], q[val], T[val], pairing,
+                          tau_cal, tau_val)
     timings["identify + validate"] = time.perf_counter() - t0
 
     truth_cmp = accuracy = None
     if inp.truth is not None:
         tr = inp.truth
-        if int(val.sum()) >= 2:
-            # Only a simulation can tell: each model against the true robot at the commanded
-            # joints, and the true model's own error against the measurements (noise floor).
-            T_cmd = tr.T_cam_board_commanded[tr.rows(pose_id[val])]
-            truth_cmp = TruthComparison(
-                error_figures(ds.nominal_dh, q[val], T_cmd, pairing),
-                error_figures(ident.calibrated, q[val], T_cmd, pairing),
-                error_figures(tr.true_dh, q[val], T[val], pairing))
+        # Only a simulation can tell: each model against the true robot at the commanded
+        # joints, and the true robot's own error against the measurements (noise floor).
+        truth_cmp = truth_comparison(ds.nominal_dh, calibrated, q[val],
+                                     tr.T_cam_board_commanded[tr.rows(pose_id[val])], T[val],
+                                     pairing, tau_val)
         m = ds.measurements
         accuracy = measurement_accuracy(m.T_cam_board, tr.T_cam_board_true[tr.rows(m.pose_id)])
 

@@ -13,7 +13,7 @@ import numpy as np
 from .dataset import atomic_write_text
 from .dh import COLS, IS_ANGLE, PARAMETER_NAMES, ROWS, DHTable, forward_kinematics
 from .identify import Identification, singular_threshold
-from .metrics import ErrorFigures, Validation
+from .metrics import ErrorFigures, TruthComparison, Validation
 from .parameters import DISPLAY_UNITS
 from .pose_errors import Pairing
 
@@ -36,19 +36,6 @@ class MeasurementAccuracy:
         return {"median_position_mm": float(np.median(p)), "max_position_mm": float(p.max()),
                 "median_orientation_deg": float(np.median(a)),
                 "max_orientation_deg": float(a.max()), "views": int(p.size)}
-
-
-@dataclass(frozen=True)
-class TruthComparison:
-    """Held-out figures only a simulation has: each model against the true robot at the
-    commanded joints, and the true model against the measurements (the noise floor)."""
-
-    nominal_vs_truth: ErrorFigures
-    calibrated_vs_truth: ErrorFigures
-    true_model_vs_measurements: ErrorFigures
-
-    def as_dict(self) -> dict:
-        return {k: v.as_dict() for k, v in self.__dict__.items()}
 
 
 @dataclass(frozen=True)
@@ -427,6 +414,26 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     return folder / "report.md"
 
 
+def replace_report_section(folder: Path | str, heading: str, lines: list[str]) -> Path:
+    """Put a section (``heading`` and its ``lines``, the heading first) into an existing
+    report.md before its first ``## `` section, replacing one of the same heading, and
+    rewrite report.html; for results known only after the report (the gates)."""
+    folder = Path(folder)
+    old = (folder / "report.md").read_text().splitlines()
+    start = next((k for k, line in enumerate(old) if line == heading), None)
+    if start is not None:
+        end = next((k for k in range(start + 1, len(old)) if old[k].startswith("## ")),
+                   len(old))
+        old = old[:start] + old[end:]
+    at = next((k for k, line in enumerate(old) if line.startswith("## ")), len(old))
+    md = old[:at] + lines + [""] + old[at:]
+    text = "\n".join(md) + "\n"
+    title = old[0][2:] if old and old[0].startswith("# ") else "rmc report"
+    atomic_write_text(folder / "report.md", text)
+    atomic_write_text(folder / "report.html", markdown_to_html(text, title))
+    return folder / "report.md"
+
+
 _CSS = ("body{font-family:sans-serif;max-width:1100px;margin:auto}"
         "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:2px 6px;"
         "font-size:13px}img{max-width:100%}.warning{background:#fff3cd;padding:4px 8px}")
@@ -442,4 +449,5 @@ def markdown_to_html(md: str, title: str) -> str:
 
 
 __all__ = ["ReportInputs", "MeasurementAccuracy", "TruthComparison", "write_report",
+           "replace_report_section",
            "table_ii", "effective_truth", "COLS"]

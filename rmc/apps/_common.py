@@ -207,6 +207,15 @@ def _digest(obj: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
+def _finished(metrics: Path) -> bool:
+    """Whether metrics.json says the job finished (``status: ok``; a failed or interrupted
+    job is redone)."""
+    try:
+        return json.loads(metrics.read_text()).get("status") == "ok"
+    except (OSError, ValueError):
+        return False
+
+
 def resume_check(cfg, out: Path, resume: bool) -> bool:
     """Record the run's fingerprint (settings and code) in ``out/fingerprint.json``; True
     when the folder already holds a finished run of the same settings and code.
@@ -219,7 +228,8 @@ def resume_check(cfg, out: Path, resume: bool) -> bool:
     settings = settings_of(cfg)
     mine = {"settings": _digest(settings), "code": code_fingerprint(),
             "values": _flat(settings)}
-    fp_path, done = out / "fingerprint.json", (out / "metrics.json").is_file()
+    fp_path = out / "fingerprint.json"
+    done = _finished(out / "metrics.json")
     if done and resume:
         try:
             old = json.loads(fp_path.read_text())
@@ -243,7 +253,7 @@ def resume_check(cfg, out: Path, resume: bool) -> bool:
                    f"{mine['code'][:12]})"
         raise ConfigError(f"{out}: holds a finished run of {what}; resume=false redoes it, "
                           "or give another hydra.run.dir")
-    if done:  # redone: the old results must not pass for this run's if it stops early
+    if (out / "metrics.json").is_file():  # redone: old results must not pass for this run's
         (out / "metrics.json").unlink()
     atomic_write_text(fp_path, json.dumps(mine, indent=2, default=repr) + "\n")
     return False

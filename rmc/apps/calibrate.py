@@ -12,7 +12,6 @@ from omegaconf import DictConfig, OmegaConf
 from ..measure_dataset import INTRINSICS
 from ..settings import Section, identify_options
 from ._common import (
-    exit_for_warnings,
     hydra_app,
     original_path,
     pose_count,
@@ -22,6 +21,7 @@ from ._common import (
     user_errors,
     view_limits,
 )
+from .outcome import finish, gate_settings, sweep_job
 
 
 def settings_from_config(cfg: DictConfig):
@@ -74,10 +74,11 @@ def settings_from_config(cfg: DictConfig):
 
 @hydra_app("rmc-calibrate", "rmc_calibrate")
 def main(cfg: DictConfig) -> None:
-    with user_errors("rmc-calibrate"):
+    with user_errors("rmc-calibrate"), sweep_job("rmc-calibrate"):
         from sim.cache import ViewCache
         from sim.experiment import run_experiment
 
+        gates = gate_settings(cfg)
         out = run_dir()
         if resume_check(cfg, out, bool(cfg.resume)):
             return
@@ -114,7 +115,7 @@ def main(cfg: DictConfig) -> None:
         else:
             print(f"wrote {res.out_dir / 'report.md'} in {m['timings_s']['total']:.1f} s"
                   + (" (views from the cache)" if res.cache_hit else ""))
-        exit_for_warnings("rmc-calibrate", m.get("warnings") or [], top.bool("allow_warnings"))
+        finish("rmc-calibrate", gates, out, m, top.bool("allow_warnings"))
 
 
 if __name__ == "__main__":

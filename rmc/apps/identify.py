@@ -15,7 +15,8 @@ from ..identify import IdentifyOptions
 from ..measure_dataset import INTRINSICS, measure_dataset
 from ..pipeline import PipelineInputs, PipelineResult, run_pipeline, truth_from_dataset
 from ..settings import Section, identify_options
-from ._common import exit_for_warnings, hydra_app, original_path, run_dir, user_errors
+from ._common import hydra_app, original_path, run_dir, user_errors
+from .outcome import finish, gate_settings, sweep_job
 
 
 def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: int = 0,
@@ -54,7 +55,8 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
 
 @hydra_app("rmc-identify", "rmc_identify")
 def main(cfg: DictConfig) -> None:
-    with user_errors("rmc-identify"):
+    with user_errors("rmc-identify"), sweep_job("rmc-identify"):
+        gates = gate_settings(cfg)
         folder = original_path(str(cfg.dataset))
         out = run_dir()
         c = OmegaConf.to_container(cfg, resolve=True)
@@ -80,7 +82,7 @@ def main(cfg: DictConfig) -> None:
         if res.unmeasured and not rejections:
             print(f"poses without a measurement (not used): {res.unmeasured}")
         print(f"wrote {out / 'calibration.yaml'} and {out / 'report.md'}")
-        exit_for_warnings("rmc-identify", res.warnings, top.bool("allow_warnings"))
+        finish("rmc-identify", gates, out, res.metrics, top.bool("allow_warnings"))
 
 
 if __name__ == "__main__":
