@@ -5,6 +5,7 @@ well as the simulated dataset they came from."""
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import cv2
@@ -12,10 +13,12 @@ import numpy as np
 import pytest
 import yaml
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 
 from conftest import CONFIGS, REPO, load_config
-from rmc.apps.identify import identify_dataset, options_from_config
+from rmc.apps.identify import identify_folder
 from rmc.dataset import read_dataset
+from rmc.settings import identify_options
 
 pytestmark = pytest.mark.slow
 BIN = Path(sys.executable).parent
@@ -37,9 +40,11 @@ def simulated(tmp_path_factory) -> Path:
 def held_out_error(folder: Path) -> tuple[float, float]:
     """Held-out relative RMS after identification: position mm, orientation deg."""
     with initialize_config_dir(str(CONFIGS), version_base="1.3"):
-        options = options_from_config(compose("rmc_identify", ["dataset=x"]))
-    res = identify_dataset(folder, options, holdout_every=HOLDOUT_EVERY, progress=False)
-    assert res.rejections == [] and res.identification.rank == 31
+        cfg = compose("rmc_identify", ["dataset=x"])
+    options = identify_options(OmegaConf.to_container(cfg, resolve=True))
+    out = Path(tempfile.mkdtemp(prefix="rmc-id-"))
+    res, rejections, _ = identify_folder(folder, options, out, HOLDOUT_EVERY, progress=False)
+    assert rejections == [] and res.identification.rank == 31
     v = res.validation.validation_after
     return v.relative_position_mm, v.relative_orientation_deg
 
