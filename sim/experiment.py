@@ -38,7 +38,7 @@ from rmc.exceptions import TooFewPosesError
 from rmc.export import write_dh_yaml, write_urdf
 from rmc.geometry import invert, so3_log
 from rmc.identify import IdentifyOptions, identify, min_poses, structural_identifiability
-from rmc.measure_dataset import measure_dataset
+from rmc.measure import measure_dataset
 from rmc.report import MeasurementAccuracy, ReportInputs, TruthComparison, write_report
 from rmc.robot import RobotSpec, nominal_table
 

@@ -10,7 +10,7 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from ..measure_dataset import INTRINSICS
+from ..measure import INTRINSICS
 from ..settings import Section, identify_options
 from ._common import CONFIG_PATH, original_path, poses_file, run_dir, user_errors, view_limits
 

@@ -18,7 +18,7 @@ from ..camera import CameraIntrinsics
 from ..dataset import Dataset, camera_to_yaml, read_dataset, read_truth, write_measurements
 from ..exceptions import DatasetError, TooFewPosesError
 from ..identify import Identification, IdentifyOptions, identify
-from ..measure_dataset import INTRINSICS, measure_dataset
+from ..measure import INTRINSICS, measure_dataset
 from ..report import ReportInputs, write_report
 from ..settings import Section, identify_options
 from ._common import CONFIG_PATH, original_path, run_dir, user_errors

@@ -146,7 +146,7 @@ def test_corners_accurate_and_in_object_point_order(views):
 
 def test_mirrored_detector_output_is_turned_right(views, monkeypatch):
     # OpenCV 5.1's detectors return right-handed grids; the guard must still undo a mirror
-    import rmc.measure as measure
+    import rmc.measure.detect as measure
 
     real = measure._find_sb
 

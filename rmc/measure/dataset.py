@@ -7,11 +7,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .camera import CameraIntrinsics
-from .dataset import Dataset, Measurements
-from .dh import forward_kinematics
-from .exceptions import DatasetError
-from .measure import calibrate_intrinsics, estimate_pose, measure_views
+from ..camera import CameraIntrinsics
+from ..dataset import Dataset, Measurements
+from ..dh import forward_kinematics
+from ..exceptions import DatasetError
+from .batch import measure_views
+from .intrinsics import calibrate_intrinsics
+from .pose import estimate_pose
 
 INTRINSICS = ("dataset", "estimate")
 

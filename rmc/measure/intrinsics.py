@@ -1,0 +1,93 @@
+"""Camera intrinsics from the views themselves (``cv2.calibrateCamera``)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+
+from ..camera import BoardSpec, CameraIntrinsics
+from ..exceptions import RmcError
+from .pose import _OUTLIER_MADS, _OUTLIER_MIN_PX
+
+log = logging.getLogger(__name__)
+
+def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: BoardSpec,
+                         image_size: tuple[int, int], *, n_dist: int = 5,
+                         fix_aspect_ratio: bool = False, max_rms_px: float = 1.0,
+                         camera_guess: CameraIntrinsics | None = None) -> CameraIntrinsics:
+    """Camera intrinsics from the views themselves (``cv2.calibrateCamera``).
+
+    Parameters
+    ----------
+    corners_px : sequence of array, shape (rows*cols, 2)
+        Corners of at least 3 views in object-point order (e.g.
+        ``MeasurementResult.corners_px``); the views need varied tilts, or the focal length
+        and the distance trade off.
+    board : BoardSpec
+    image_size : (width, height)
+        px.
+    n_dist : {0, 4, 5}
+        Distortion coefficients to estimate (``k1, k2, p1, p2[, k3]``; 0 = pinhole).
+    fix_aspect_ratio : bool
+        Keep ``fx / fy`` at the guess's (1 without a guess), as for a MuJoCo camera.
+    max_rms_px : float
+        Raise if the calibration's overall reprojection RMS is larger, px.
+    camera_guess : CameraIntrinsics, optional
+        Start from these intrinsics.
+
+    Returns
+    -------
+    CameraIntrinsics
+
+    Raises
+    ------
+    RmcError
+        Too few views, or the fit's RMS exceeds ``max_rms_px``.
+    """
+    if n_dist not in (0, 4, 5):
+        raise ValueError(f"n_dist must be 0, 4 or 5, got {n_dist}")
+    if len(corners_px) < 3:
+        raise RmcError(f"intrinsics need at least 3 views, got {len(corners_px)}")
+    W, H = (int(v) for v in image_size)
+    X = board.object_points().astype(np.float32)
+    obj = [X] * len(corners_px)
+    img = [np.asarray(c, dtype=np.float32).reshape(-1, 1, 2) for c in corners_px]
+    flags = 0
+    if n_dist == 0:
+        flags |= cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2
+    if n_dist in (0, 4):
+        flags |= cv2.CALIB_FIX_K3
+    if fix_aspect_ratio:
+        flags |= cv2.CALIB_FIX_ASPECT_RATIO
+    if camera_guess is not None:
+        K0 = np.array(camera_guess.K, dtype=np.float64)
+        d0 = np.zeros(5)
+        d0[: min(5, camera_guess.dist.size)] = camera_guess.dist[:5]
+        flags |= cv2.CALIB_USE_INTRINSIC_GUESS
+    else:
+        # without USE_INTRINSIC_GUESS OpenCV initialises K itself, keeping only fx/fy (= 1)
+        f0 = float(max(W, H))
+        K0 = np.array([[f0, 0, (W - 1) / 2], [0, f0, (H - 1) / 2], [0, 0, 1.0]])
+        d0 = np.zeros(5)
+    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, (W, H), K0, d0, flags=flags)
+    # A corner that sub-pixel refinement pulled onto a neighbouring edge biases K: drop clear
+    # outliers (> 0.5 px and > 6 robust sigmas of the first fit) and fit again.
+    res = [np.linalg.norm(cv2.projectPoints(X, r, t, K, dist)[0].reshape(-1, 2)
+                          - i.reshape(-1, 2), axis=1) for r, t, i in zip(rvecs, tvecs, img)]
+    allres = np.concatenate(res)
+    limit = max(_OUTLIER_MIN_PX, _OUTLIER_MADS * 1.4826 * float(np.median(allres)))
+    if np.any(allres > limit):
+        keep = [r <= limit for r in res]
+        log.info("intrinsics: %d of %d corners off by more than %.2f px left out",
+                 int((allres > limit).sum()), allres.size, limit)
+        obj = [X[k] for k in keep]
+        img = [i[k] for i, k in zip(img, keep)]
+        rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, (W, H), K, dist,
+                                                 flags=flags | cv2.CALIB_USE_INTRINSIC_GUESS)
+    if not rms <= max_rms_px:
+        raise RmcError(f"intrinsic calibration RMS {rms:.2f} px > {max_rms_px:.2f} px")
+    d = np.asarray(dist, dtype=float).reshape(-1)[:5]
+    return CameraIntrinsics(W, H, K, d[:4] if n_dist == 4 else d)
