@@ -5,7 +5,11 @@
     dataset.yaml       nominal_dh (9x4), joint_limits (7x2), camera, board
     poses.csv          pose_id,q1..q7[,image]                 (rad)
     images/            one PNG per pose                        (optional)
-    measurements.csv   pose_id,tx,ty,tz,rx,ry,rz[,reproj_rms_px]   (m, rotation vector)
+    measurements.csv   pose_id,tx,ty,tz,rx,ry,rz[,reproj_rms_px][,cov_tx_tx,...,cov_rz_rz]
+                       (m, rotation vector; the 21 upper-triangle entries of each pose's 6x6
+                       covariance in the order tx,ty,tz,rx,ry,rz: m^2, m rad, rad^2)
+    corners.csv        pose_id,corner_id,u_px,v_px   the corners each measured view gave
+                       (optional; corner ids of the target, `rmc.targets`)
     truth.yaml         simulated datasets only
 
 Every problem is a `DatasetError` whose message names the file and the line or field.
@@ -33,7 +37,12 @@ from .targets import Target, target_from_mapping
 
 POSE_COLUMNS = ("pose_id",) + tuple(f"q{k}" for k in range(1, N_JOINTS + 1))
 MEASUREMENT_COLUMNS = ("pose_id", "tx", "ty", "tz", "rx", "ry", "rz")
-FILES = ("dataset.yaml", "poses.csv", "measurements.csv", "truth.yaml")
+_POSE_PARAMS = MEASUREMENT_COLUMNS[1:]
+# upper triangle, row by row: cov_tx_tx, cov_tx_ty, ..., cov_rz_rz
+COVARIANCE_COLUMNS = tuple(f"cov_{a}_{b}" for i, a in enumerate(_POSE_PARAMS)
+                           for b in _POSE_PARAMS[i:])
+CORNER_COLUMNS = ("pose_id", "corner_id", "u_px", "v_px")
+FILES = ("dataset.yaml", "poses.csv", "measurements.csv", "corners.csv", "truth.yaml")
 
 
 # ----------------------------------------------------------------------------- dataclasses
@@ -58,6 +67,42 @@ class Poses:
 
 
 @dataclass(frozen=True)
+class Corners:
+    """The raw observations behind measurements: the corners each view gave (corners.csv).
+
+    Attributes
+    ----------
+    pose_id : array of int, shape (k,)
+    corner_id : array of int, shape (k,)
+        The target's corner ids (`rmc.targets`: object points by id).
+    uv_px : array, shape (k, 2)
+        Pixel coordinates (OpenCV: centre of the top-left pixel at (0, 0)).
+    """
+
+    pose_id: np.ndarray
+    corner_id: np.ndarray
+    uv_px: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.pose_id.size)
+
+    def of_pose(self, pose_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(corner_id (j,), uv_px (j, 2))`` of one view."""
+        sel = self.pose_id == int(pose_id)
+        return self.corner_id[sel], self.uv_px[sel]
+
+    @classmethod
+    def from_views(cls, pose_id, corner_ids, uv_px) -> Corners:
+        """From per-view lists: ``corner_ids[i]`` (j_i,), ``uv_px[i]`` (j_i, 2)."""
+        counts = [len(c) for c in corner_ids]
+        return cls(np.repeat(np.asarray(pose_id, dtype=np.int64), counts),
+                   np.concatenate([np.asarray(c, dtype=np.int64) for c in corner_ids]
+                                  or [np.zeros(0, np.int64)]),
+                   np.concatenate([np.asarray(u, dtype=float).reshape(-1, 2) for u in uv_px]
+                                  or [np.zeros((0, 2))]))
+
+
+@dataclass(frozen=True)
 class Measurements:
     """Measured board poses in the camera frame.
 
@@ -66,11 +111,18 @@ class Measurements:
     pose_id : array of int, shape (m,)
     T_cam_board : array, shape (m, 4, 4)
     reproj_rms_px : array, shape (m,) or None
+    corners : Corners or None
+        The corners the views gave (corners.csv).
+    covariance : array, shape (m, 6, 6) or None
+        Per pose, the covariance of ``[tx, ty, tz, rx, ry, rz]`` (the columns of
+        measurements.csv: m and rotation vector, rad), m^2, m rad, rad^2.
     """
 
     pose_id: np.ndarray
     T_cam_board: np.ndarray
     reproj_rms_px: np.ndarray | None = None
+    corners: Corners | None = None
+    covariance: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.pose_id.size)
@@ -289,8 +341,9 @@ def read_poses(path: Path) -> Poses:
 
 
 def read_measurements(path: Path, known_ids: np.ndarray | None = None) -> Measurements:
-    """measurements.csv; every pose_id must be one of ``known_ids`` when given."""
-    header, rows = _read_csv(path, MEASUREMENT_COLUMNS, ("reproj_rms_px",))
+    """measurements.csv (and corners.csv beside it, when present); every pose_id must be one of
+    ``known_ids`` when given."""
+    header, rows = _read_csv(path, MEASUREMENT_COLUMNS, ("reproj_rms_px", "cov_tx_tx", "..."))
     pose_id = _pose_ids(path, rows, header.index("pose_id"))
     if known_ids is not None:
         known = {int(p) for p in known_ids}
@@ -301,7 +354,63 @@ def read_measurements(path: Path, known_ids: np.ndarray | None = None) -> Measur
     rms = None
     if "reproj_rms_px" in header:
         rms = _numeric_block(path, header, rows, ("reproj_rms_px",))[:, 0]
-    return Measurements(pose_id, pose_from_vector(x), rms)
+    cov = None
+    if any(c in header for c in COVARIANCE_COLUMNS):
+        missing = [c for c in COVARIANCE_COLUMNS if c not in header]
+        if missing:
+            raise DatasetError(f"{path}: line 1: missing column '{missing[0]}' (the covariance "
+                               f"takes all 21 columns {COVARIANCE_COLUMNS[0]}.."
+                               f"{COVARIANCE_COLUMNS[-1]})")
+        cov = covariance_from_columns(_numeric_block(path, header, rows, COVARIANCE_COLUMNS))
+        for (line, _), c in zip(rows, cov):
+            bad = [a for k, a in enumerate(_POSE_PARAMS) if not c[k, k] > 0]
+            if bad:
+                raise DatasetError(f"{path}: line {line}: field 'cov_{bad[0]}_{bad[0]}': "
+                                   "expected a positive variance")
+    cpath = path.with_name("corners.csv")
+    corners = read_corners(cpath, pose_id) if cpath.is_file() else None
+    return Measurements(pose_id, pose_from_vector(x), rms, corners, cov)
+
+
+def covariance_from_columns(c: np.ndarray) -> np.ndarray:
+    """(m, 21) upper-triangle entries (`COVARIANCE_COLUMNS`) to (m, 6, 6) symmetric matrices."""
+    iu = np.triu_indices(6)
+    cov = np.zeros((c.shape[0], 6, 6))
+    cov[:, iu[0], iu[1]] = c
+    cov[:, iu[1], iu[0]] = c
+    return cov
+
+
+def read_corners(path: Path, known_ids: np.ndarray | None = None) -> Corners:
+    """corners.csv; every pose_id must be one of ``known_ids`` (the measured views) when
+    given, and a (pose_id, corner_id) pair appear once."""
+    header, rows = _read_csv(path, CORNER_COLUMNS)
+    known = None if known_ids is None else {int(p) for p in known_ids}
+    ids, seen = [], {}
+    for line, fields in rows:
+        pair = []
+        for col in ("pose_id", "corner_id"):
+            text = fields[header.index(col)]
+            try:
+                v = int(text)
+            except ValueError:
+                raise DatasetError(f"{path}: line {line}: field '{col}': expected an integer, "
+                                   f"got {text!r}") from None
+            if v < 0 and col == "corner_id":
+                raise DatasetError(f"{path}: line {line}: field 'corner_id': expected an id "
+                                   f">= 0, got {v}")
+            pair.append(v)
+        if known is not None and pair[0] not in known:
+            raise DatasetError(f"{path}: line {line}: pose_id {pair[0]} has no measurement in "
+                               "measurements.csv")
+        if tuple(pair) in seen:
+            raise DatasetError(f"{path}: line {line}: corner {pair[1]} of pose_id {pair[0]} "
+                               f"repeats line {seen[tuple(pair)]}")
+        seen[tuple(pair)] = line
+        ids.append(pair)
+    a = np.array(ids, dtype=np.int64).reshape(-1, 2)
+    uv = _numeric_block(path, header, rows, ("u_px", "v_px"))
+    return Corners(a[:, 0], a[:, 1], uv)
 
 
 def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> Dataset:
@@ -392,15 +501,33 @@ def write_poses(path: Path, poses: Poses) -> None:
 
 
 def write_measurements(path: Path | str, m: Measurements) -> None:
+    """measurements.csv at ``path`` and, when ``m.corners`` is set, corners.csv beside it."""
+    path = Path(path)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(MEASUREMENT_COLUMNS + (("reproj_rms_px",) if m.reproj_rms_px is not None else ()))
+    w.writerow(MEASUREMENT_COLUMNS + (("reproj_rms_px",) if m.reproj_rms_px is not None else ())
+               + (COVARIANCE_COLUMNS if m.covariance is not None else ()))
     x = pose_vector(m.T_cam_board) if len(m) else np.zeros((0, 6))
+    iu = np.triu_indices(6)
     for k, pid in enumerate(m.pose_id):
         row = [int(pid)] + [_fmt(v) for v in x[k]]
         if m.reproj_rms_px is not None:
             row.append(_fmt(m.reproj_rms_px[k]))
+        if m.covariance is not None:
+            row += [_fmt(v) for v in m.covariance[k][iu]]
         w.writerow(row)
+    atomic_write_text(path, buf.getvalue())
+    if m.corners is not None:
+        write_corners(path.with_name("corners.csv"), m.corners)
+
+
+def write_corners(path: Path | str, c: Corners) -> None:
+    """corners.csv: ``pose_id,corner_id,u_px,v_px``, one row per corner."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CORNER_COLUMNS)
+    for p, i, (u, v) in zip(c.pose_id, c.corner_id, c.uv_px):
+        w.writerow([int(p), int(i), _fmt(u), _fmt(v)])
     atomic_write_text(path, buf.getvalue())
 
 

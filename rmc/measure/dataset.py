@@ -8,7 +8,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..camera import CameraIntrinsics
-from ..dataset import Dataset, Measurements
+from ..dataset import Corners, Dataset, Measurements
 from ..dh import forward_kinematics
 from ..exceptions import DatasetError
 from .batch import measure_views
@@ -86,5 +86,15 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
                        for p, r in zip(pose_id[bad], rms[bad])]
         pose_id, T, rms = pose_id[~bad], T[~bad], rms[~bad]
         ds = replace(ds, camera=camera)
-    meas = Measurements(pose_id, T, rms)
+    corners = _corners(pose_id, res.pose_id, res.corners_px)
+    meas = Measurements(pose_id, T, rms, corners)
     return MeasuredDataset(replace(ds, measurements=meas), rejections, camera)
+
+
+def _corners(pose_id: np.ndarray, res_pose_id: np.ndarray, corners_px: np.ndarray) -> Corners:
+    """The seen corners (finite rows of ``corners_px``, (M, n_corners, 2)) of the views in
+    ``pose_id`` (a subset of ``res_pose_id``), with their corner ids."""
+    row = {int(p): k for k, p in enumerate(res_pose_id)}
+    uv = [corners_px[row[int(p)]] for p in pose_id]
+    ids = [np.flatnonzero(np.isfinite(u).all(axis=1)) for u in uv]
+    return Corners.from_views(pose_id, ids, [u[i] for u, i in zip(uv, ids)])

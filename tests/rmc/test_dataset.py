@@ -11,6 +11,7 @@ from rmc.dataset import (
     read_dataset,
     read_truth,
     write_dataset,
+    write_measurements,
     write_truth,
 )
 from rmc.dh import forward_kinematics
@@ -86,3 +87,64 @@ def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
         atomic_write_text(target, "new")
     assert target.read_text() == "old"
     assert [f.name for f in tmp_path.iterdir()] == ["x.txt"]
+
+
+def _with_corners_and_covariance(root, T, ids):
+    from rmc.dataset import Corners
+
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(3, 6, 6))
+    cov = A @ A.transpose(0, 2, 1) * 1e-8 + np.eye(6) * 1e-9
+    corners = Corners.from_views(ids[:3], [np.arange(54), np.array([0, 7, 9]), np.arange(12)],
+                                 [rng.uniform(0, 1000, (54, 2)), rng.uniform(0, 1000, (3, 2)),
+                                  rng.uniform(0, 1000, (12, 2))])
+    write_measurements(root / "measurements.csv",
+                       Measurements(ids[:3], T[:3], np.full(3, 0.05), corners, cov))
+    return corners, cov
+
+
+def test_corners_and_covariance_roundtrip(written):
+    root, q, T, ids = written
+    corners, cov = _with_corners_and_covariance(root, T, ids)
+    lines = (root / "corners.csv").read_text().splitlines()
+    assert lines[0] == "pose_id,corner_id,u_px,v_px" and len(lines) == 1 + 54 + 3 + 12
+    header = (root / "measurements.csv").read_text().splitlines()[0].split(",")
+    assert header[8] == "cov_tx_tx" and header[9] == "cov_tx_ty" and header[-1] == "cov_rz_rz"
+    assert len(header) == 8 + 21
+    m = read_dataset(root).measurements
+    np.testing.assert_array_equal(m.corners.pose_id, corners.pose_id)
+    np.testing.assert_array_equal(m.corners.corner_id, corners.corner_id)
+    np.testing.assert_array_equal(m.corners.uv_px, corners.uv_px)
+    np.testing.assert_array_equal(m.covariance, cov)
+    ci, uv = m.corners.of_pose(ids[1])
+    np.testing.assert_array_equal(ci, [0, 7, 9])
+    # both are optional: without corners.csv and the cov_ columns nothing is made up
+    (root / "corners.csv").unlink()
+    write_measurements(root / "measurements.csv", Measurements(ids[:3], T[:3]))
+    m = read_dataset(root).measurements
+    assert m.corners is None and m.covariance is None
+
+
+@pytest.mark.parametrize("file, edit, message", [
+    ("corners.csv", lambda L: L[:3] + [L[2]] + L[3:],
+     "line 4: corner 1 of pose_id 3 repeats line 3"),
+    ("corners.csv", lambda L: L + ["4,0,1.0,2.0"],
+     "line 71: pose_id 4 has no measurement in measurements.csv"),
+    ("corners.csv", lambda L: L[:1] + ["3,x,1.0,2.0"] + L[1:],
+     "line 2: field 'corner_id': expected an integer"),
+    ("corners.csv", lambda L: L[:1] + ["3,60,nan,2.0"] + L[1:],
+     "line 2: field 'u_px': expected a finite number"),
+    ("measurements.csv", lambda L: [",".join(r.split(",")[:-1]) for r in L],
+     "line 1: missing column 'cov_rz_rz'"),
+    ("measurements.csv", lambda L: L[:2] + [",".join(L[2].split(",")[:8] + ["-1"]
+                                                     + L[2].split(",")[9:])] + L[3:],
+     "line 3: field 'cov_tx_tx': expected a positive variance"),
+])
+def test_corners_and_covariance_errors_name_file_line_field(written, file, edit, message):
+    root, q, T, ids = written
+    _with_corners_and_covariance(root, T, ids)
+    path = root / file
+    path.write_text("\n".join(edit(path.read_text().splitlines())) + "\n")
+    with pytest.raises(DatasetError) as e:
+        read_dataset(root)
+    assert str(e.value).startswith(str(path)) and message in str(e.value)
