@@ -1,4 +1,23 @@
-"""Measuring many views: every view is measured or rejected with its reason, on all cores."""
+"""Measuring many views: every view is measured or rejected with its reason, on all cores.
+
+Detection (the costly part) runs per view in worker processes; the corner order, the board's
+phase and the poses are decided here, over all views together:
+
+* ChArUco: the ids order the corners.
+* Chessboard with ``origin_square`` white or black: the colours decide, checked against the
+  prediction (`rmc.measure.order`).
+* Chessboard with ``origin_square: auto``: the phase is decided once per dataset by vote. A
+  view votes when both its nominal prediction and its corner colours are clear: for the
+  colour of the square outside corner 0 of the predicted order. The phase with at least twice
+  the votes of the other wins (`PhaseVote`); a closer split, or no vote at all, stops with
+  `PhaseUndecided` asking for the key ``board.origin_square``. Every view is then ordered with
+  that phase, so a view whose clear prediction contradicts it is rejected (``ORDER
+  AMBIGUOUS``), never accepted off by the board's diagonal.
+
+The pose (`rmc.measure.pose.fit_pose`) is robust; a chessboard view with more than 10 % of its
+corners off the fit is rejected as ``CORNERS HIDDEN``, a ChArUco view keeps the corners that
+fit when at least ``min_corners`` of them remain.
+"""
 
 from __future__ import annotations
 
@@ -13,14 +32,48 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from ..camera import BoardSpec, CameraIntrinsics
+from ..camera import CameraIntrinsics, project
+from ..exceptions import RmcError
 from ..geometry import pose_vector
-from .detect import detect_corners
-from .images import _to_gray_u8, load_image
-from .pose import estimate_pose
+from ..targets import CharucoSpec, Target
+from .detect import MIN_CORNERS, CornerDetection, GridCandidate, detect_charuco, locate_chessboard
+from .images import _blank_std, _to_gray_u8, load_image
+from .pose import PoseFit, fit_pose
 from .rejections import Rejection, RejectReason, ViewRejected
 
 log = logging.getLogger(__name__)
+
+_CHESSBOARD_OUTLIER_SHARE = 0.1   # more corners off the fit: hidden or pulled off
+_CHARUCO_OUTLIER_SHARE = 0.5
+_VOTE_MARGIN = 2.0                # the winning phase needs this many times the other's votes
+
+
+class PhaseUndecided(RmcError):
+    """``origin_square: auto`` and the views cannot decide the board's phase."""
+
+
+@dataclass(frozen=True)
+class PhaseVote:
+    """The chessboard's phase for a set of views, and how it was decided.
+
+    Attributes
+    ----------
+    origin_square : {'white', 'black'}
+    source : {'board', 'vote'}
+        Given by the board description, or decided by the views' vote.
+    votes_white, votes_black : int
+        Views whose clear prediction and clear colours imply each phase (counted either way).
+    """
+
+    origin_square: str
+    source: str
+    votes_white: int
+    votes_black: int
+
+    def to_mapping(self) -> dict:
+        """For calibration.yaml and the report."""
+        return {"origin_square": self.origin_square, "source": self.source,
+                "votes": {"white": self.votes_white, "black": self.votes_black}}
 
 
 @dataclass(frozen=True)
@@ -34,11 +87,16 @@ class MeasurementResult:
     T_cam_board : array, shape (M, 4, 4)
         Board pose in the camera frame (``X_cam = R X_board + t``), m.
     reproj_rms_px : array, shape (M,)
-        RMS over the corners of the reprojection error's length, px.
-    corners_px : array, shape (M, rows*cols, 2)
-        The detected corners, object-point order (e.g. for :func:`calibrate_intrinsics`).
+        RMS over the corners used of the reprojection error's length, px.
+    corners_px : array, shape (M, n_corners, 2)
+        The corners each view gave, by corner id (object-point order), NaN for corners not
+        seen or left out of the pose (e.g. for :func:`calibrate_intrinsics`), px.
+    covariance : array, shape (M, 6, 6)
+        Of ``[tx, ty, tz, rx, ry, rz]`` per view (`rmc.measure.pose`), m^2, m rad, rad^2.
     rejections : tuple of Rejection
         One per view that was not measured, in input order.
+    phase : PhaseVote or None
+        The chessboard's phase (None for ChArUco, or when no board was found).
     """
 
     pose_id: np.ndarray
@@ -46,13 +104,14 @@ class MeasurementResult:
     reproj_rms_px: np.ndarray
     corners_px: np.ndarray
     rejections: tuple[Rejection, ...]
+    covariance: np.ndarray | None = None
+    phase: PhaseVote | None = None
 
     @property
     def pose_vectors(self) -> np.ndarray:
         """``[tx, ty, tz, rx, ry, rz]`` per measured view, shape (M, 6), m and rotation vector
         (the columns of ``measurements.csv``)."""
         return pose_vector(self.T_cam_board)
-
 
 
 @dataclass(frozen=True)
@@ -62,28 +121,78 @@ class _Job:
     T_cam_board_pred: np.ndarray | None
 
 
-def _measure_one(job: _Job, board: BoardSpec, camera: CameraIntrinsics, max_reproj_px: float,
-                 detect_kwargs: dict):
-    """(index, (T, rms, corners) or None, ViewRejected or None) for one view."""
+def _detect_one(job: _Job, board: Target, camera: CameraIntrinsics, detect_kwargs: dict):
+    """(index, GridCandidate or CornerDetection or None, ViewRejected or None) for one view."""
     try:
         image = job.source if isinstance(job.source, np.ndarray) else load_image(job.source)
         try:
-            image = _to_gray_u8(image)
+            gray = _to_gray_u8(image)
         except ValueError as e:  # e.g. a float or two-channel file: unusable, not a crash
             raise ViewRejected(RejectReason.CORRUPT_IMAGE, str(e)) from None
-        if image.shape[:2] != (camera.height, camera.width):
+        if gray.shape[:2] != (camera.height, camera.width):
             raise ViewRejected(RejectReason.IMAGE_SIZE,
-                               f"{image.shape[1]}x{image.shape[0]}, camera "
+                               f"{gray.shape[1]}x{gray.shape[0]}, camera "
                                f"{camera.width}x{camera.height}")
-        det = detect_corners(image, board, camera=camera, T_cam_board_pred=job.T_cam_board_pred,
-                             **detect_kwargs)
-        T, rms = estimate_pose(det.corners_px, board, camera)
-        if not rms <= max_reproj_px:
-            raise ViewRejected(RejectReason.REPROJECTION,
-                               f"rms {rms:.2f} px > {max_reproj_px:.2f} px")
-        return job.index, (T, rms, np.asarray(det.corners_px)), None
+        kw = dict(detect_kwargs)
+        blank_std = kw.pop("blank_std", 2.0)
+        std = _blank_std(gray)
+        if std < blank_std:
+            raise ViewRejected(RejectReason.BLANK_IMAGE,
+                               f"grey-level std {std:.2f} < {blank_std}")
+        if isinstance(board, CharucoSpec):
+            return job.index, detect_charuco(gray, board, min_corners=kw.get(
+                "min_corners", MIN_CORNERS)), None
+        kw.pop("min_corners", None)
+        kw.pop("origin_square", None)
+        uv_pred = None if job.T_cam_board_pred is None else project(
+            camera, job.T_cam_board_pred, board.object_points())
+        return job.index, locate_chessboard(gray, board, uv_pred=uv_pred, **kw), None
     except ViewRejected as e:
         return job.index, None, e
+
+
+def decide_phase(candidates: Sequence[GridCandidate], origin_square: str) -> PhaseVote:
+    """The chessboard's phase: given, or by the candidates' vote (module docstring).
+
+    Raises
+    ------
+    PhaseUndecided
+        ``auto`` with a split vote or no vote.
+    """
+    votes = [c.evidence.phase_vote for c in candidates]
+    white, black = votes.count("white"), votes.count("black")
+    if origin_square in ("white", "black"):
+        return PhaseVote(origin_square, "board", white, black)
+    hint = ("set board.origin_square to white or black in dataset.yaml (the colour of the "
+            "square diagonally outside corner 0, the first inner corner of the board frame)")
+    if white + black == 0:
+        raise PhaseUndecided(f"board.origin_square is auto, but none of the {len(candidates)} "
+                             f"views with a whole board has a clear nominal prediction: {hint}")
+    if max(white, black) < _VOTE_MARGIN * min(white, black):
+        raise PhaseUndecided(f"board.origin_square is auto, but the views' nominal predictions "
+                             f"split {white} white / {black} black: {hint}")
+    return PhaseVote("white" if white > black else "black", "vote", white, black)
+
+
+def _pose_of(det: CornerDetection, board: Target, camera: CameraIntrinsics,
+             max_reproj_px: float, min_corners: int) -> PoseFit:
+    charuco = isinstance(board, CharucoSpec)
+    fit = fit_pose(det.corners_px, board, camera, max_outlier_share=_CHARUCO_OUTLIER_SHARE
+                   if charuco else _CHESSBOARD_OUTLIER_SHARE)
+    if not fit.robust_ok:
+        off = fit.residual_px > max(0.5, 6 * 1.4826 * float(np.median(fit.residual_px)))
+        raise ViewRejected(RejectReason.CORNERS_HIDDEN if not charuco else
+                           RejectReason.TOO_FEW_CORNERS,
+                           f"{int(off.sum())} of {len(fit.used)} corners off the fitted pose by "
+                           f"more than 0.5 px and 6 robust sigmas (hidden or pulled off)")
+    if charuco and int(fit.used.sum()) < min_corners:
+        raise ViewRejected(RejectReason.TOO_FEW_CORNERS,
+                           f"{int(fit.used.sum())} corners fit the pose (at least {min_corners} "
+                           "needed)")
+    if not fit.reproj_rms_px <= max_reproj_px:
+        raise ViewRejected(RejectReason.REPROJECTION,
+                           f"rms {fit.reproj_rms_px:.2f} px > {max_reproj_px:.2f} px")
+    return fit
 
 
 def _pool_context() -> multiprocessing.context.BaseContext:
@@ -102,18 +211,20 @@ def _init_worker() -> None:
     cv2.setNumThreads(1)
 
 
-def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: BoardSpec,
+def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target,
                   camera: CameraIntrinsics, *, pose_ids: Sequence[int] | None = None,
                   T_cam_board_pred: np.ndarray | None = None, max_reproj_px: float = 1.0,
                   workers: int | None = None, progress: bool = True,
-                  **detect_kwargs) -> MeasurementResult:
+                  min_corners: int = MIN_CORNERS, **detect_kwargs) -> MeasurementResult:
     """Measure the board pose in every view; every view is either measured or rejected.
 
     Parameters
     ----------
     views : sequence of (array or path), length N
         Images (as for :func:`detect_corners`) or image files (PNG, ...).
-    board : BoardSpec
+    board : BoardSpec or CharucoSpec
+        A chessboard's ``origin_square`` (or ``detect_kwargs["origin_square"]``) gives its
+        phase; ``auto`` decides it by vote (module docstring).
     camera : CameraIntrinsics
         Views must be ``camera.width x camera.height``.
     pose_ids : sequence of int, length N, optional
@@ -130,13 +241,21 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: BoardS
         view, against 42 ms for one process with 2 OpenCV threads and 52 ms with one.
     progress : bool
         Show a tqdm progress bar.
+    min_corners : int
+        ChArUco: fewest corners a view must give (and keep in its pose).
     **detect_kwargs
-        Passed to :func:`detect_corners` (``method``, ``coarse_scale``, ``exhaustive``, ...).
+        Passed to the detection (``method``, ``coarse_scale``, ``exhaustive``,
+        ``origin_square``, ``check_junctions``, ...; see :func:`detect_corners`).
 
     Returns
     -------
     MeasurementResult
         ``len(pose_id) + len(rejections) == N``.
+
+    Raises
+    ------
+    PhaseUndecided
+        A chessboard with ``origin_square: auto`` whose views do not decide the phase.
     """
     n = len(views)
     ids = np.arange(n) if pose_ids is None else np.asarray(pose_ids, dtype=int).reshape(-1)
@@ -147,10 +266,15 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: BoardS
         if T_cam_board_pred.shape != (n, 4, 4):
             raise ValueError(f"T_cam_board_pred must be ({n}, 4, 4), "
                              f"got {T_cam_board_pred.shape}")
+    origin_square = detect_kwargs.get("origin_square") or board.origin_square
+    if origin_square not in ("white", "black", "auto"):
+        raise ValueError(f"origin_square must be 'black', 'white' or 'auto', got "
+                         f"{origin_square!r}")
+    detect_kwargs = {**detect_kwargs, "min_corners": min_corners}
     jobs = [_Job(i, v, None if T_cam_board_pred is None or not np.all(
         np.isfinite(T_cam_board_pred[i])) else T_cam_board_pred[i]) for i, v in enumerate(views)]
     workers = max(1, min(int(workers or os.cpu_count() or 1), n))
-    outcomes: dict[int, tuple] = {}
+    found: dict[int, tuple] = {}
     with tqdm(total=n, desc="measure", unit="view", disable=not progress) as bar:
         # starting the processes costs 0.2-0.5 s: a few views are quicker in this process
         # Inside a worker of another pool (a sweep's joblib/loky job) the cores are taken and
@@ -158,18 +282,40 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: BoardS
         nested = multiprocessing.current_process().name != "MainProcess"
         if workers == 1 or n <= 8 * workers or nested:
             for job in jobs:
-                i, ok, err = _measure_one(job, board, camera, max_reproj_px, detect_kwargs)
-                outcomes[i] = (ok, err)
+                i, ok, err = _detect_one(job, board, camera, detect_kwargs)
+                found[i] = (ok, err)
                 bar.update()
         else:
             with ProcessPoolExecutor(workers, mp_context=_pool_context(),
                                      initializer=_init_worker) as pool:
-                futures = [pool.submit(_measure_one, job, board, camera, max_reproj_px,
-                                       detect_kwargs) for job in jobs]
+                futures = [pool.submit(_detect_one, job, board, camera, detect_kwargs)
+                           for job in jobs]
                 for fut in as_completed(futures):
                     i, ok, err = fut.result()
-                    outcomes[i] = (ok, err)
+                    found[i] = (ok, err)
                     bar.update()
+
+    phase = None
+    candidates = [found[i][0] for i in range(n) if isinstance(found[i][0], GridCandidate)]
+    if candidates:
+        phase = decide_phase(candidates, origin_square)
+        log.info("board phase: %s origin square (%s; votes %d white, %d black)",
+                 phase.origin_square, phase.source, phase.votes_white, phase.votes_black)
+    outcomes: dict[int, tuple] = {}
+    for i in range(n):
+        det, err = found[i]
+        if det is None:
+            outcomes[i] = (None, err)
+            continue
+        try:
+            if isinstance(det, GridCandidate):
+                det = det.ordered(phase.origin_square)
+            fit = _pose_of(det, board, camera, max_reproj_px, min_corners)
+            corners = np.array(det.corners_px, dtype=float)
+            corners[fit.corner_ids[~fit.used]] = np.nan
+            outcomes[i] = ((fit, corners), None)
+        except ViewRejected as e:
+            outcomes[i] = (None, e)
 
     measured = [i for i in range(n) if outcomes[i][0] is not None]
     rejections = tuple(Rejection(int(ids[i]), outcomes[i][1].reason, outcomes[i][1].detail)
@@ -177,11 +323,13 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: BoardS
     for r in rejections:
         log.info("pose %d rejected: %s%s", r.pose_id, r.reason.value,
                  f" ({r.detail})" if r.detail else "")
-    n_c = board.n_corners
+    fits = [outcomes[i][0][0] for i in measured]
     return MeasurementResult(
         pose_id=ids[measured],
-        T_cam_board=np.array([outcomes[i][0][0] for i in measured]).reshape(-1, 4, 4),
-        reproj_rms_px=np.array([outcomes[i][0][1] for i in measured], dtype=float),
-        corners_px=np.array([outcomes[i][0][2] for i in measured]).reshape(-1, n_c, 2),
-        rejections=rejections)
-
+        T_cam_board=np.array([f.T_cam_board for f in fits]).reshape(-1, 4, 4),
+        reproj_rms_px=np.array([f.reproj_rms_px for f in fits], dtype=float),
+        corners_px=np.array([outcomes[i][0][1] for i in measured]).reshape(
+            -1, board.n_corners, 2),
+        rejections=rejections,
+        covariance=np.array([f.covariance for f in fits]).reshape(-1, 6, 6),
+        phase=phase)

@@ -11,9 +11,11 @@ from ..camera import CameraIntrinsics
 from ..dataset import Corners, Dataset, Measurements
 from ..dh import forward_kinematics
 from ..exceptions import DatasetError
-from .batch import measure_views
+from ..targets import CharucoSpec
+from .batch import PhaseUndecided, PhaseVote, measure_views
+from .detect import MIN_CORNERS
 from .intrinsics import calibrate_intrinsics
-from .pose import estimate_pose
+from .pose import fit_pose
 
 INTRINSICS = ("dataset", "estimate")
 
@@ -25,23 +27,31 @@ class MeasuredDataset:
     Attributes
     ----------
     dataset : Dataset
-        With ``measurements`` filled in (and ``camera`` replaced when estimated).
+        With ``measurements`` filled in (poses, RMS, covariance, corners; and ``camera``
+        replaced when estimated).
     rejections : list of (pose_id, reason)
     estimated_camera : CameraIntrinsics or None
         The intrinsics estimated from the views (``intrinsics="estimate"``).
+    phase : PhaseVote or None
+        A chessboard's phase and the views' vote (for calibration.yaml and the report:
+        `PhaseVote.to_mapping`); None for a ChArUco board.
     """
 
     dataset: Dataset
     rejections: list[tuple[int, str]]
     estimated_camera: CameraIntrinsics | None = None
+    phase: PhaseVote | None = None
 
 
 def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: float = 1.0,
-                    progress: bool = True, intrinsics: str = "dataset") -> MeasuredDataset:
+                    progress: bool = True, intrinsics: str = "dataset",
+                    min_corners: int = MIN_CORNERS) -> MeasuredDataset:
     """Detect the board in every image of ``poses.csv`` and estimate its pose.
 
-    The corner colours fix the corner order, checked against the pose the nominal model
-    predicts at the reported joints. Intrinsics come from dataset.yaml, or, with
+    The corner order comes from the target: ChArUco ids, or a chessboard's colours in the
+    phase ``board.origin_square`` (``auto``: decided by the views whose nominal prediction,
+    the pose the nominal model predicts at the reported joints, is clear; `rmc.measure.batch`),
+    checked against that prediction. Intrinsics come from dataset.yaml, or, with
     ``intrinsics="estimate"``, from ``cv2.calibrateCamera`` on the detected corners of the
     views themselves (dataset.yaml's camera, when there is one, is the starting guess); the
     poses are then estimated with those.
@@ -49,7 +59,8 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
     Raises
     ------
     DatasetError
-        When the dataset has no images, no camera or no board in dataset.yaml.
+        When the dataset has no images, no camera or no board in dataset.yaml, or
+        ``board.origin_square: auto`` cannot be decided from the views.
     """
     poses_csv, yaml_file = ds.root / "poses.csv", ds.root / "dataset.yaml"
     if ds.poses.image is None:
@@ -65,36 +76,38 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
         raise ValueError(f"intrinsics must be one of {INTRINSICS}, got {intrinsics!r}")
     # With estimated intrinsics the first pass only detects: its poses, made with the
     # guessed camera, are replaced, so it must not reject views for their reprojection.
-    res = measure_views(paths, ds.board, ds.camera, pose_ids=ds.poses.pose_id.tolist(),
-                        T_cam_board_pred=T_pred,
-                        max_reproj_px=max_reproj_px if intrinsics == "dataset" else np.inf,
-                        workers=workers, progress=progress)
+    try:
+        res = measure_views(paths, ds.board, ds.camera, pose_ids=ds.poses.pose_id.tolist(),
+                            T_cam_board_pred=T_pred,
+                            max_reproj_px=max_reproj_px if intrinsics == "dataset" else np.inf,
+                            workers=workers, progress=progress, min_corners=min_corners)
+    except PhaseUndecided as exc:
+        raise DatasetError(f"{yaml_file}: field 'board.origin_square': {exc}") from None
     rejections = [(int(r.pose_id), r.reason.value + (f": {r.detail}" if r.detail else ""))
                   for r in res.rejections]
-    pose_id, T, rms = np.asarray(res.pose_id, dtype=np.int64), res.T_cam_board, \
-        res.reproj_rms_px
+    pose_id, T, rms, cov = np.asarray(res.pose_id, dtype=np.int64), res.T_cam_board, \
+        res.reproj_rms_px, res.covariance
+    corners_px = res.corners_px
     camera = None
     if intrinsics == "estimate":
         camera = calibrate_intrinsics(list(res.corners_px), ds.board,
                                       (ds.camera.width, ds.camera.height), camera_guess=ds.camera)
-        fits = [estimate_pose(c, ds.board, camera) for c in res.corners_px]
-        T = np.array([f[0] for f in fits]).reshape(-1, 4, 4)
-        rms = np.array([f[1] for f in fits])
+        share = 0.5 if isinstance(ds.board, CharucoSpec) else 0.1
+        fits = [fit_pose(c, ds.board, camera, max_outlier_share=share) for c in res.corners_px]
+        T = np.array([f.T_cam_board for f in fits]).reshape(-1, 4, 4)
+        rms = np.array([f.reproj_rms_px for f in fits])
+        cov = np.array([f.covariance for f in fits]).reshape(-1, 6, 6)
+        corners_px = res.corners_px.copy()
+        for k, f in enumerate(fits):
+            corners_px[k, f.corner_ids[~f.used]] = np.nan
         bad = rms > max_reproj_px
         rejections += [(int(p), f"reprojection error too large: rms {r:.2f} px > "
                         f"{max_reproj_px:.2f} px (estimated intrinsics)")
                        for p, r in zip(pose_id[bad], rms[bad])]
-        pose_id, T, rms = pose_id[~bad], T[~bad], rms[~bad]
+        pose_id, T, rms, cov, corners_px = pose_id[~bad], T[~bad], rms[~bad], cov[~bad], \
+            corners_px[~bad]
         ds = replace(ds, camera=camera)
-    corners = _corners(pose_id, res.pose_id, res.corners_px)
-    meas = Measurements(pose_id, T, rms, corners)
-    return MeasuredDataset(replace(ds, measurements=meas), rejections, camera)
-
-
-def _corners(pose_id: np.ndarray, res_pose_id: np.ndarray, corners_px: np.ndarray) -> Corners:
-    """The seen corners (finite rows of ``corners_px``, (M, n_corners, 2)) of the views in
-    ``pose_id`` (a subset of ``res_pose_id``), with their corner ids."""
-    row = {int(p): k for k, p in enumerate(res_pose_id)}
-    uv = [corners_px[row[int(p)]] for p in pose_id]
-    ids = [np.flatnonzero(np.isfinite(u).all(axis=1)) for u in uv]
-    return Corners.from_views(pose_id, ids, [u[i] for u, i in zip(uv, ids)])
+    ids = [np.flatnonzero(np.isfinite(c).all(axis=1)) for c in corners_px]
+    corners = Corners.from_views(pose_id, ids, [c[i] for c, i in zip(corners_px, ids)])
+    meas = Measurements(pose_id, T, rms, corners, cov)
+    return MeasuredDataset(replace(ds, measurements=meas), rejections, camera, res.phase)

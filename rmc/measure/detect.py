@@ -1,49 +1,69 @@
 """Corner detection per target type.
 
-Chessboard (`detect_corners`): full-resolution ``findChessboardCornersSB`` with its accuracy
-flag is slow (0.5-0.8 s a 1280x960 view on one core here) and, on tilted boards, no more
-accurate, so by default the board is located on an image downscaled by ``coarse_scale``
-(``findChessboardCornersSB``, falling back to the classic ``findChessboardCorners``, then to
-the SB detector at full resolution) and each corner is refined at full resolution with
-``cornerSubPix`` in a window sized from the local spacing of the grid (40 % of the distance to
-the nearest neighbouring corner, diagonals included). The corners are then put in
+Chessboard (`locate_chessboard`, `detect_corners`): full-resolution
+``findChessboardCornersSB`` with its accuracy flag is slow (0.5-0.8 s a 1280x960 view on one
+core here) and, on tilted boards, no more accurate, so by default the board is located on an
+image downscaled by ``coarse_scale`` (``findChessboardCornersSB``, falling back to the classic
+``findChessboardCorners``, then to the SB detector at full resolution) and each corner is
+refined at full resolution with ``cornerSubPix`` in a window sized from the local spacing of
+the grid (40 % of the distance to the nearest neighbouring corner, diagonals included).
+
+Every chessboard corner is then checked to be a real X-junction of the expected orientation
+(`junction_check`): with the grid's local axes ``e_c``, ``e_r`` (half the vectors between the
+corner's neighbours along the columns and the rows), the four squares around corner ``(c, r)``
+have their centres at ``u + (+-e_c +- e_r) / 2``; their grey levels (median of 9 samples over
+the middle 40 % of each square) must form the chessboard pattern: the two diagonal pairs equal
+within ``0.35 x`` the corner's contrast ``g = ((q_++ + q_--) - (q_+- + q_-+)) / 2``, ``|g|``
+at least a third of the board's median, and the sign of ``g (-1)^(r+c)`` the board's. A
+corner the arm hides, or that an edge pulled off, fails; the view is rejected as ``CORNERS
+HIDDEN`` (a chessboard's pose is only taken from the whole board). The corners are then put in
 `BoardSpec.object_points` order (`rmc.measure.order`).
+
+ChArUco (`detect_charuco`): ``cv2.aruco.CharucoDetector``; the markers give every corner its
+id, so the order needs no rule, and a partly hidden board gives the corners it shows; a view is
+measured when at least ``min_corners`` remain and they are not all on one line (their board
+points spread by at least half a square across their main direction).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from ..camera import BoardSpec, CameraIntrinsics, project
+from ..targets import CharucoSpec, Target
 from .images import _blank_std, _to_gray_u8
-from .order import decide_order, order_evidence, right_handed
+from .order import OrderEvidence, decide_order, order_evidence, right_handed
 from .rejections import RejectReason, ViewRejected
 
 _SB_FLAGS = cv2.CALIB_CB_NORMALIZE_IMAGE
 _CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
+MIN_CORNERS = 12
 
 
 @dataclass(frozen=True)
 class CornerDetection:
-    """Inner corners of one view, in :meth:`BoardSpec.object_points` order.
+    """The corners of one view, by corner id (`BoardSpec.object_points` order).
 
     Attributes
     ----------
-    corners_px : array, shape (rows*cols, 2)
-        Pixel coordinates (OpenCV: centre of the top-left pixel at (0, 0)); corner ``(c, r)``
-        at index ``r*cols + c``.
+    corners_px : array, shape (n_corners, 2)
+        Pixel coordinates (OpenCV: centre of the top-left pixel at (0, 0)) of every corner of
+        the target, NaN for corners not seen (ChArUco); chessboard corner ``(c, r)`` at index
+        ``r*cols + c``.
     method : str
         Which detector located the board and how it was refined, e.g. ``"sb@0.5+subpix"``.
     order_source : str
-        ``"prediction"`` or ``"colour"``: what fixed the 180-degree ambiguity.
+        ``"prediction"`` or ``"colour"``: what fixed the 180-degree ambiguity; ``"ids"`` for
+        a ChArUco board.
     order_margin : float
         How decisive the order was: with a prediction, the RMS distance (px) of the rejected
         ordering over that of the chosen one; with the colour rule, the grey-level difference
-        of the two corner squares over the board's contrast.
+        of the two corner squares over the board's contrast (inf for ids).
     colour_agrees : bool or None
         With a prediction: whether the colour rule gives the same order (None when it is
         inconclusive or there is no prediction).
@@ -55,6 +75,42 @@ class CornerDetection:
     order_margin: float
     colour_agrees: bool | None = None
 
+    @property
+    def corner_ids(self) -> np.ndarray:
+        """Ids of the corners seen, shape (k,)."""
+        return np.flatnonzero(np.isfinite(self.corners_px).all(axis=1))
+
+
+@dataclass(frozen=True)
+class GridCandidate:
+    """A whole chessboard found in a view, checked, not yet ordered.
+
+    Attributes
+    ----------
+    grid_px : array, shape (rows, cols, 2)
+        The corners as detected, turned right-handed (`rmc.measure.order`), px.
+    method : str
+    evidence : OrderEvidence
+        What the corner colours and the prediction say about the order.
+    """
+
+    grid_px: np.ndarray
+    method: str
+    evidence: OrderEvidence
+
+    def ordered(self, origin_square: str | None) -> CornerDetection:
+        """In object-point order for the board's phase (``None``: the prediction alone).
+
+        Raises
+        ------
+        ViewRejected
+            ``ORDER_AMBIGUOUS`` (`rmc.measure.order.decide_order`).
+        """
+        keep, source, margin, agrees = decide_order(self.evidence, origin_square)
+        grid = self.grid_px if keep else self.grid_px[::-1, ::-1]
+        corners_px = np.ascontiguousarray(grid.reshape(-1, 2))
+        corners_px.setflags(write=False)
+        return CornerDetection(corners_px, self.method, source, float(margin), agrees)
 
 
 def _find_sb(gray: np.ndarray, board: BoardSpec, flags: int) -> np.ndarray | None:
@@ -133,73 +189,71 @@ def _diagnose_failure(gray: np.ndarray, small: np.ndarray, scale: float, board: 
 
 
 
-def detect_corners(image_u8: np.ndarray, board: BoardSpec, *,
-                   camera: CameraIntrinsics | None = None,
-                   T_cam_board_pred: np.ndarray | None = None, method: str = "coarse_to_fine",
-                   coarse_scale: float = 0.5, exhaustive: bool = False,
-                   origin_square: str = "white", order_ratio_max: float = 0.5,
-                   blank_std: float = 2.0, max_window_px: int = 30) -> CornerDetection:
-    """Find the board's inner corners in a view, ordered like ``board.object_points()``.
+def _bilinear(gray: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Grey levels at sub-pixel points uv (..., 2), bilinear; outside the image: NaN."""
+    flat = uv.reshape(-1, 2).astype(np.float32)
+    val = cv2.remap(gray.astype(np.float32), flat[:, :1].copy(), flat[:, 1:].copy(),
+                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    return val.reshape(uv.shape[:-1])
 
-    Parameters
-    ----------
-    image_u8 : array, shape (H, W) or (H, W, 3|4), uint8
-        Grey or BGR(A) view (uint16 is scaled down to 8 bit).
-    board : BoardSpec
-    camera : CameraIntrinsics, optional
-        Needed only with ``T_cam_board_pred``.
-    T_cam_board_pred : array, shape (4, 4), optional
-        Predicted board pose in the camera frame (e.g. from the nominal kinematic model), m;
-        resolves the corner order (module docstring).
-    method : {"coarse_to_fine", "sb_accuracy"}
-        ``"coarse_to_fine"``: locate on a copy downscaled by ``coarse_scale`` (SB detector,
-        then the classic one, then SB at full resolution), refine each corner with
-        ``cornerSubPix`` at full resolution. ``"sb_accuracy"``: ``findChessboardCornersSB``
-        with ``CALIB_CB_ACCURACY`` on the full image (about 10x slower, and less accurate
-        on tilted boards).
-    coarse_scale : float
-        Downscale factor of the locating pass, in (0, 1].
-    exhaustive : bool
-        Add ``CALIB_CB_EXHAUSTIVE`` to the SB detector (slower, finds harder boards).
-    origin_square : {"black", "white"}
-        Colour of the square diagonally outside corner 0 (colour rule of the order).
-    order_ratio_max : float
-        With a prediction, the chosen ordering's RMS distance to the predicted corners must be
-        below this fraction of the other's.
-    blank_std : float
-        Views whose 4x-averaged grey levels vary less than this (std) are blank.
-    max_window_px : int
-        Largest ``cornerSubPix`` half window, px.
+
+def junction_check(gray: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Whether each corner of a (rows, cols, 2) grid is a chessboard X-junction of the
+    orientation its neighbours give (module docstring).
 
     Returns
     -------
-    CornerDetection
+    ok : array of bool, shape (rows, cols)
+    contrast : array, shape (rows, cols)
+        ``g (-1)^(r+c)`` over the board's median ``|g|`` (about +-1 at good corners).
+    """
+    rows, cols = grid.shape[:2]
+    pad = np.pad(grid, ((1, 1), (1, 1), (0, 0)), mode="reflect", reflect_type="odd")
+    e_c = (pad[1:-1, 2:] - pad[1:-1, :-2]) / 2  # (rows, cols, 2): one column step
+    e_r = (pad[2:, 1:-1] - pad[:-2, 1:-1]) / 2
+    g = (np.arange(3) - 1) * 0.2  # 3x3 samples over the middle 40 % of a square
+    a, b = np.meshgrid(g, g)
+    samples = np.stack([a.ravel(), b.ravel()], axis=-1)  # (9, 2) in square units
+    q = []
+    for sc, sr in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
+        centre = grid + 0.5 * (sc * e_c + sr * e_r)
+        pts = (centre[:, :, None, :] + samples[None, None, :, :1] * e_c[:, :, None, :]
+               + samples[None, None, :, 1:] * e_r[:, :, None, :])
+        q.append(np.median(_bilinear(gray, pts), axis=-1))
+    q_pp, q_mm, q_pm, q_mp = q
+    g = ((q_pp + q_mm) - (q_pm + q_mp)) / 2
+    parity = np.where((np.add.outer(np.arange(rows), np.arange(cols)) % 2) == 0, 1.0, -1.0)
+    signed = g * parity
+    finite = np.isfinite(signed)
+    ref = float(np.median(signed[finite])) if finite.any() else 0.0
+    if ref == 0.0:
+        return np.zeros((rows, cols), bool), np.zeros((rows, cols))
+    rel = signed / ref
+    with np.errstate(invalid="ignore"):
+        ok = (finite & (rel > 1 / 3) & (np.abs(q_pp - q_mm) < 0.35 * np.abs(g))
+              & (np.abs(q_pm - q_mp) < 0.35 * np.abs(g)))
+    return ok, np.where(finite, rel, np.nan)
+
+
+def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray | None = None,
+                      method: str = "coarse_to_fine", coarse_scale: float = 0.5,
+                      exhaustive: bool = False, order_ratio_max: float = 0.5,
+                      max_window_px: int = 30, check_junctions: bool = True) -> GridCandidate:
+    """Find, refine and check the whole chessboard in a grey view (not yet ordered).
+
+    Parameters are those of `detect_corners`; ``uv_pred`` (rows*cols, 2): the predicted
+    corners in object-point order, px.
 
     Raises
     ------
     ViewRejected
-        ``BLANK_IMAGE``, ``BOARD_NOT_FOUND``, ``OUTSIDE_FRAME``, ``INCOMPLETE_CORNERS`` or
-        ``ORDER_AMBIGUOUS``.
+        ``BOARD_NOT_FOUND``, ``OUTSIDE_FRAME``, ``INCOMPLETE_CORNERS`` or ``CORNERS_HIDDEN``.
     """
     if method not in ("coarse_to_fine", "sb_accuracy"):
         raise ValueError(f"unknown method {method!r}")
-    if origin_square not in ("black", "white"):
-        raise ValueError(f"origin_square must be 'black' or 'white', got {origin_square!r}")
     if not 0 < coarse_scale <= 1:
         raise ValueError(f"coarse_scale must be in (0, 1], got {coarse_scale}")
-    if T_cam_board_pred is not None and camera is None:
-        raise ValueError("a predicted pose needs the camera to project it")
-    gray = _to_gray_u8(image_u8)
     H, W = gray.shape
-    std = _blank_std(gray)
-    if std < blank_std:
-        raise ViewRejected(RejectReason.BLANK_IMAGE, f"grey-level std {std:.2f} < {blank_std}")
-
-    uv_pred = None
-    if T_cam_board_pred is not None:
-        uv_pred = project(camera, np.asarray(T_cam_board_pred, dtype=float),
-                          board.object_points())
-
     sb_flags = _SB_FLAGS | (cv2.CALIB_CB_EXHAUSTIVE if exhaustive else 0)
     small = gray if coarse_scale == 1 else cv2.resize(
         gray, None, fx=coarse_scale, fy=coarse_scale, interpolation=cv2.INTER_AREA)
@@ -226,7 +280,6 @@ def detect_corners(image_u8: np.ndarray, board: BoardSpec, *,
         raise _diagnose_failure(gray, small, scale, board, uv_pred)
 
     grid = right_handed(corners.reshape(board.rows, board.cols, 2))
-
     if method == "coarse_to_fine":
         half_win = _subpix_windows(grid, max_window_px)
         grid = _refine_subpix(gray, grid.reshape(-1, 2), half_win).reshape(grid.shape)
@@ -238,13 +291,127 @@ def detect_corners(image_u8: np.ndarray, board: BoardSpec, *,
     if (np.any(flat[:, 0] < border) or np.any(flat[:, 0] > W - 1 - border)
             or np.any(flat[:, 1] < border) or np.any(flat[:, 1] > H - 1 - border)):
         raise ViewRejected(RejectReason.OUTSIDE_FRAME, "corners at the image border")
+    if check_junctions:
+        ok, rel = junction_check(gray, grid)
+        if not ok.all():
+            worst = np.nanmin(rel) if np.isfinite(rel).any() else float("nan")
+            raise ViewRejected(RejectReason.CORNERS_HIDDEN,
+                               f"{int((~ok).sum())} of {board.n_corners} corners are not a clear "
+                               f"chessboard junction (weakest at {worst:.2f} of the board's "
+                               "contrast)")
+    grid.setflags(write=False)
+    return GridCandidate(grid, tag, order_evidence(gray, grid, board, uv_pred, order_ratio_max))
 
-    ev = order_evidence(gray, grid, board, uv_pred, order_ratio_max)
-    keep, source, margin, agrees = decide_order(ev, origin_square)
-    if not keep:
-        grid = grid[::-1, ::-1]
-    corners_px = np.ascontiguousarray(grid.reshape(-1, 2))
+
+@functools.lru_cache(maxsize=8)
+def _charuco_detector(board: CharucoSpec):
+    return board.cv_board(), cv2.aruco.CharucoDetector(board.cv_board())
+
+
+def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
+                   min_corners: int = MIN_CORNERS) -> CornerDetection:
+    """The ChArUco corners a grey view shows, by OpenCV's corner ids (module docstring).
+
+    Raises
+    ------
+    ViewRejected
+        ``BOARD_NOT_FOUND`` (no marker of the board) or ``TOO_FEW_CORNERS``.
+    """
+    _, detector = _charuco_detector(board)
+    ch_corners, ch_ids, _, marker_ids = detector.detectBoard(gray)
+    if marker_ids is None or len(marker_ids) == 0:
+        raise ViewRejected(RejectReason.BOARD_NOT_FOUND, "no marker of the ChArUco board")
+    n = 0 if ch_ids is None else len(ch_ids)
+    if n < min_corners:
+        raise ViewRejected(RejectReason.TOO_FEW_CORNERS,
+                           f"{n} of {board.n_corners} corners seen (at least {min_corners} "
+                           "needed)")
+    ids = np.asarray(ch_ids, dtype=np.int64).reshape(-1)
+    X = board.object_points()[ids, :2]
+    sv = np.linalg.svd(X - X.mean(axis=0), compute_uv=False)
+    spread = sv[1] / np.sqrt(len(ids))
+    if spread < 0.5 * board.square_m:
+        raise ViewRejected(RejectReason.TOO_FEW_CORNERS,
+                           f"the {n} corners seen lie on one line (spread {spread * 1e3:.1f} mm "
+                           f"across it, a square is {board.square_m * 1e3:.1f} mm)")
+    corners_px = np.full((board.n_corners, 2), np.nan)
+    corners_px[ids] = np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2)
     corners_px.setflags(write=False)
-    return CornerDetection(corners_px, tag, source, float(margin), agrees)
+    return CornerDetection(corners_px, "charuco", "ids", float("inf"), None)
 
 
+def detect_corners(image_u8: np.ndarray, board: Target, *,
+                   camera: CameraIntrinsics | None = None,
+                   T_cam_board_pred: np.ndarray | None = None, method: str = "coarse_to_fine",
+                   coarse_scale: float = 0.5, exhaustive: bool = False,
+                   origin_square: str | None = None, order_ratio_max: float = 0.5,
+                   blank_std: float = 2.0, max_window_px: int = 30,
+                   min_corners: int = MIN_CORNERS, check_junctions: bool = True
+                   ) -> CornerDetection:
+    """Find the board's corners in a view, by corner id (``board.object_points()`` order).
+
+    Parameters
+    ----------
+    image_u8 : array, shape (H, W) or (H, W, 3|4), uint8
+        Grey or BGR(A) view (uint16 is scaled down to 8 bit).
+    board : BoardSpec or CharucoSpec
+    camera : CameraIntrinsics, optional
+        Needed only with ``T_cam_board_pred``.
+    T_cam_board_pred : array, shape (4, 4), optional
+        Predicted board pose in the camera frame (e.g. from the nominal kinematic model), m;
+        resolves a chessboard's corner order (`rmc.measure.order`).
+    method : {"coarse_to_fine", "sb_accuracy"}
+        Chessboard: ``"coarse_to_fine"``: locate on a copy downscaled by ``coarse_scale`` (SB
+        detector, then the classic one, then SB at full resolution), refine each corner with
+        ``cornerSubPix`` at full resolution. ``"sb_accuracy"``: ``findChessboardCornersSB``
+        with ``CALIB_CB_ACCURACY`` on the full image (about 10x slower, and less accurate
+        on tilted boards).
+    coarse_scale : float
+        Downscale factor of the locating pass, in (0, 1].
+    exhaustive : bool
+        Add ``CALIB_CB_EXHAUSTIVE`` to the SB detector (slower, finds harder boards).
+    origin_square : {"black", "white", "auto"}, optional
+        Colour of the square diagonally outside corner 0; default ``board.origin_square``.
+        With ``"auto"`` (a phase not yet decided) only the prediction orders the corners.
+    order_ratio_max : float
+        With a prediction, the chosen ordering's RMS distance to the predicted corners must be
+        below this fraction of the other's.
+    blank_std : float
+        Views whose 4x-averaged grey levels vary less than this (std) are blank.
+    max_window_px : int
+        Largest ``cornerSubPix`` half window, px.
+    min_corners : int
+        ChArUco: fewest corners a view must show.
+    check_junctions : bool
+        Chessboard: reject a view whose corners are not all clear X-junctions.
+
+    Returns
+    -------
+    CornerDetection
+
+    Raises
+    ------
+    ViewRejected
+        ``BLANK_IMAGE``, ``BOARD_NOT_FOUND``, ``OUTSIDE_FRAME``, ``INCOMPLETE_CORNERS``,
+        ``CORNERS_HIDDEN``, ``ORDER_AMBIGUOUS`` or ``TOO_FEW_CORNERS``.
+    """
+    phase = board.origin_square if origin_square is None else origin_square
+    if phase not in ("black", "white", "auto"):
+        raise ValueError(f"origin_square must be 'black', 'white' or 'auto', got {phase!r}")
+    if T_cam_board_pred is not None and camera is None:
+        raise ValueError("a predicted pose needs the camera to project it")
+    gray = _to_gray_u8(image_u8)
+    std = _blank_std(gray)
+    if std < blank_std:
+        raise ViewRejected(RejectReason.BLANK_IMAGE, f"grey-level std {std:.2f} < {blank_std}")
+    if isinstance(board, CharucoSpec):
+        return detect_charuco(gray, board, min_corners=min_corners)
+    uv_pred = None
+    if T_cam_board_pred is not None:
+        uv_pred = project(camera, np.asarray(T_cam_board_pred, dtype=float),
+                          board.object_points())
+    cand = locate_chessboard(gray, board, uv_pred=uv_pred, method=method,
+                             coarse_scale=coarse_scale, exhaustive=exhaustive,
+                             order_ratio_max=order_ratio_max, max_window_px=max_window_px,
+                             check_junctions=check_junctions)
+    return cand.ordered(None if phase == "auto" else phase)

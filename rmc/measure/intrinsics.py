@@ -8,13 +8,14 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from ..camera import BoardSpec, CameraIntrinsics
+from ..camera import CameraIntrinsics
 from ..exceptions import RmcError
+from ..targets import Target
 from .pose import _OUTLIER_MADS, _OUTLIER_MIN_PX
 
 log = logging.getLogger(__name__)
 
-def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: BoardSpec,
+def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
                          image_size: tuple[int, int], *, n_dist: int = 5,
                          fix_aspect_ratio: bool = False, max_rms_px: float = 1.0,
                          camera_guess: CameraIntrinsics | None = None) -> CameraIntrinsics:
@@ -22,11 +23,11 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: BoardSpec,
 
     Parameters
     ----------
-    corners_px : sequence of array, shape (rows*cols, 2)
-        Corners of at least 3 views in object-point order (e.g.
-        ``MeasurementResult.corners_px``); the views need varied tilts, or the focal length
-        and the distance trade off.
-    board : BoardSpec
+    corners_px : sequence of array, shape (n_corners, 2)
+        Corners of at least 3 views in object-point order, NaN for corners not seen (e.g.
+        ``MeasurementResult.corners_px``: any subset of a view's corners serves); the views
+        need varied tilts, or the focal length and the distance trade off.
+    board : BoardSpec or CharucoSpec
     image_size : (width, height)
         px.
     n_dist : {0, 4, 5}
@@ -52,9 +53,12 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: BoardSpec,
     if len(corners_px) < 3:
         raise RmcError(f"intrinsics need at least 3 views, got {len(corners_px)}")
     W, H = (int(v) for v in image_size)
-    X = board.object_points().astype(np.float32)
-    obj = [X] * len(corners_px)
-    img = [np.asarray(c, dtype=np.float32).reshape(-1, 1, 2) for c in corners_px]
+    X_all = board.object_points().astype(np.float32)
+    seen = [np.isfinite(np.asarray(c, dtype=float).reshape(-1, 2)).all(axis=1)
+            for c in corners_px]
+    obj = [X_all[s] for s in seen]
+    img = [np.asarray(c, dtype=np.float32).reshape(-1, 2)[s].reshape(-1, 1, 2)
+           for c, s in zip(corners_px, seen)]
     flags = 0
     if n_dist == 0:
         flags |= cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2
@@ -76,14 +80,15 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: BoardSpec,
     # A corner that sub-pixel refinement pulled onto a neighbouring edge biases K: drop clear
     # outliers (> 0.5 px and > 6 robust sigmas of the first fit) and fit again.
     res = [np.linalg.norm(cv2.projectPoints(X, r, t, K, dist)[0].reshape(-1, 2)
-                          - i.reshape(-1, 2), axis=1) for r, t, i in zip(rvecs, tvecs, img)]
+                          - i.reshape(-1, 2), axis=1)
+           for X, r, t, i in zip(obj, rvecs, tvecs, img)]
     allres = np.concatenate(res)
     limit = max(_OUTLIER_MIN_PX, _OUTLIER_MADS * 1.4826 * float(np.median(allres)))
     if np.any(allres > limit):
         keep = [r <= limit for r in res]
         log.info("intrinsics: %d of %d corners off by more than %.2f px left out",
                  int((allres > limit).sum()), allres.size, limit)
-        obj = [X[k] for k in keep]
+        obj = [X[k] for X, k in zip(obj, keep)]
         img = [i[k] for i, k in zip(img, keep)]
         rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, (W, H), K, dist,
                                                  flags=flags | cv2.CALIB_USE_INTRINSIC_GUESS)

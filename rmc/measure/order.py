@@ -126,13 +126,15 @@ def order_evidence(gray: np.ndarray, grid: np.ndarray, board: BoardSpec,
                          has_pred)
 
 
-def decide_order(ev: OrderEvidence, origin_square: str) -> tuple[bool, str, float, bool | None]:
+def decide_order(ev: OrderEvidence,
+                 origin_square: str | None) -> tuple[bool, str, float, bool | None]:
     """Keep or turn the detected grid, given the board's phase.
 
     Parameters
     ----------
     ev : OrderEvidence
-    origin_square : {'white', 'black'}
+    origin_square : {'white', 'black'} or None
+        The board's phase; None when it is not known (the prediction alone decides).
 
     Returns
     -------
@@ -148,7 +150,7 @@ def decide_order(ev: OrderEvidence, origin_square: str) -> tuple[bool, str, floa
     ViewRejected
         ``ORDER_AMBIGUOUS`` when neither rule is clear, or both are and disagree.
     """
-    colour_keep = None if ev.first_is_black is None else \
+    colour_keep = None if ev.first_is_black is None or origin_square is None else \
         ev.first_is_black == (origin_square == "black")
     # The colour of the corner squares is a property of the board itself, so it decides when
     # it is clear; a nominal model far from the truth (the paper's 7.theta ~ 62 deg) makes
@@ -162,7 +164,9 @@ def decide_order(ev: OrderEvidence, origin_square: str) -> tuple[bool, str, floa
         return colour_keep, "colour", ev.colour_ratio, None if ev.pred_keep is None else True
     if ev.pred_keep is not None:
         return ev.pred_keep, "prediction", ev.d_other / max(ev.d_best, 1e-9), None
-    seen = ("a corner square is outside the image" if np.isnan(ev.colour_ratio) else
+    seen = ("the board's phase is not known (board.origin_square: auto)"
+            if origin_square is None else
+            "a corner square is outside the image" if np.isnan(ev.colour_ratio) else
             f"the corner squares differ by {ev.colour_ratio:.2f} of the contrast")
     pred = ("no predicted pose" if not ev.has_prediction else
             f"predicted corners {ev.d_best:.1f} px from one ordering and {ev.d_other:.1f} px "

@@ -1,78 +1,206 @@
-"""Board pose from its corners: PnP (IPPE, then Levenberg-Marquardt), with clear outliers
-refitted out."""
+"""Board pose from any subset of its corners: PnP, a robust refit, and the pose's covariance.
+
+With corners ``u_k`` (px) of object points ``X_k`` (corner ids carried, so any subset works),
+``solvePnP`` (IPPE, planar) gives a start and ``solvePnPRefineLM`` minimises
+``sum_k |pi(K, d; R(r) X_k + t) - u_k|^2`` over ``(r, t)``.
+
+Robust refit: with ``e_k = |pi(...) - u_k|`` of the fit, a corner is *used* when
+``e_k <= max(0.5 px, 6 * 1.4826 * median_used(e))``; the fit is redone on the used corners
+(re-admitting any that now fit) until the used set no longer changes (at most 10 rounds), so
+no used corner is off the final pose by more than that bound. More left out than
+``max_outlier_share`` of the corners: the fit keeps every corner (its large RMS then rejects
+the view, or the caller reports hidden corners).
+
+Covariance: with the Jacobian ``J`` (2k x 6) of the used corners' projections with respect to
+``[t, r]`` (m, rotation vector in rad: the order of measurements.csv) at the solution, and the
+corner noise estimated from the view's own residual,
+``s^2 = max(sigma_floor^2, sum_k e_k^2 / (2k - 6))`` (px^2, per image coordinate),
+``cov([t, r]) = s^2 (J^T J)^-1`` (m^2, m rad, rad^2), the Gauss-Newton (Cramer-Rao) covariance
+of independent isotropic corner noise. At 2 m a board of 30 cm is seen under about 9 degrees,
+so its depth (along the ray) is several times less certain than its lateral position.
+"""
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from ..camera import BoardSpec, CameraIntrinsics, project
+from ..camera import CameraIntrinsics, project
 from ..geometry import so3_exp, transform
+from ..targets import Target
 from .rejections import RejectReason, ViewRejected
 
 log = logging.getLogger(__name__)
 
 _LM_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-12)
+_OUTLIER_MIN_PX = 0.5        # a corner this far off its fit may be an outlier ...
+_OUTLIER_MADS = 6.0          # ... if it is also this many robust sigmas off
+_MAX_OUTLIER_SHARE = 0.1     # more outliers than this: the view keeps its (large) RMS
+_MAX_ROUNDS = 10
+SIGMA_FLOOR_PX = 0.05        # corner noise is never taken as smaller than this
+
 
 def _dist_or_none(camera: CameraIntrinsics) -> np.ndarray | None:
     return camera.dist if camera.dist.size else None
 
 
-_OUTLIER_MIN_PX = 0.5        # a corner this far off its fit may be an outlier ...
-_OUTLIER_MADS = 6.0          # ... if it is also this many robust sigmas off
-_MAX_OUTLIER_SHARE = 0.1     # more outliers than this: the view keeps its (large) RMS
+@dataclass(frozen=True)
+class PoseFit:
+    """A board pose fitted to corners.
 
-
-def estimate_pose(corners_px: np.ndarray, board: BoardSpec,
-                  camera: CameraIntrinsics) -> tuple[np.ndarray, float]:
-    """Board pose from its corners: ``solvePnP`` (IPPE) refined by ``solvePnPRefineLM``.
-
-    Parameters
+    Attributes
     ----------
-    corners_px : array, shape (rows*cols, 2)
-        Corners in ``board.object_points()`` order, px.
-    board : BoardSpec
-    camera : CameraIntrinsics
-        Its distortion is modelled.
-
-    Returns
-    -------
     T_cam_board : array, shape (4, 4)
         ``X_cam = R X_board + t``, m.
     reproj_rms_px : float
-        ``sqrt(mean_k |project(T, X_k) - corner_k|^2)`` over the corners used, px. Up to 10%
-        of the corners that lie clearly off the first fit (> 0.5 px and > 6 robust sigmas)
-        are left out of a second fit (logged).
+        ``sqrt(mean_k e_k^2)`` over the used corners, px.
+    covariance : array, shape (6, 6)
+        Of ``[tx, ty, tz, rx, ry, rz]`` (m, rotation vector rad), m^2, m rad, rad^2.
+    sigma_px : float
+        The corner noise ``s`` behind ``covariance`` (per image coordinate), px.
+    corner_ids : array of int, shape (k,)
+        The corners given.
+    used : array of bool, shape (k,)
+        Which of them the final fit used.
+    residual_px : array, shape (k,)
+        ``e_k`` of every given corner against the final pose, px.
+    robust_ok : bool
+        False when more than ``max_outlier_share`` of the corners were off the fit (then
+        ``used`` is all True).
+    """
+
+    T_cam_board: np.ndarray
+    reproj_rms_px: float
+    covariance: np.ndarray
+    sigma_px: float
+    corner_ids: np.ndarray
+    used: np.ndarray
+    residual_px: np.ndarray
+    robust_ok: bool
+
+    @property
+    def n_left_out(self) -> int:
+        return int((~self.used).sum())
+
+
+def _as_subset(corners_px: np.ndarray, board: Target,
+               corner_ids: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ids (k,), X (k, 3), uv (k, 2)) of the corners given: by ``corner_ids``, or, without
+    them, the finite rows of a (n_corners, 2) array in object-point order."""
+    uv = np.asarray(corners_px, dtype=np.float64).reshape(-1, 2)
+    X_all = board.object_points()
+    if corner_ids is None:
+        if uv.shape[0] != X_all.shape[0]:
+            raise ValueError(f"{uv.shape[0]} corners for a board of {X_all.shape[0]}")
+        ids = np.flatnonzero(np.isfinite(uv).all(axis=1))
+    else:
+        ids = np.asarray(corner_ids, dtype=np.int64).reshape(-1)
+        if ids.shape[0] != uv.shape[0]:
+            raise ValueError(f"{ids.shape[0]} corner ids for {uv.shape[0]} corners")
+        if ids.size and (ids.min() < 0 or ids.max() >= X_all.shape[0]):
+            raise ValueError(f"corner ids must lie in 0..{X_all.shape[0] - 1}")
+        ids = ids[np.isfinite(uv).all(axis=1)]
+        uv = uv[np.isfinite(uv).all(axis=1)]
+        return ids, X_all[ids], uv
+    return ids, X_all[ids], uv[ids]
+
+
+def _pose_jacobian(X: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
+                   camera: CameraIntrinsics) -> np.ndarray:
+    """d(u, v)/d[t, r], shape (2k, 6) (rows u_1, v_1, u_2, ...)."""
+    _, J = cv2.projectPoints(X, rvec, tvec, camera.K, _dist_or_none(camera))
+    return np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
+
+
+def fit_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
+             corner_ids: np.ndarray | None = None, robust: bool = True,
+             max_outlier_share: float = _MAX_OUTLIER_SHARE,
+             sigma_floor_px: float = SIGMA_FLOOR_PX) -> PoseFit:
+    """Board pose from any subset of its corners (module docstring).
+
+    Parameters
+    ----------
+    corners_px : array, shape (n_corners, 2) or (k, 2)
+        Without ``corner_ids``: every corner in object-point order, NaN for corners not seen;
+        with them: the corners of those ids, px.
+    board : BoardSpec or CharucoSpec
+    camera : CameraIntrinsics
+        Its distortion is modelled.
+    corner_ids : array of int, shape (k,), optional
+    robust : bool
+        Refit without corners off the fit (module docstring).
+    max_outlier_share : float
+        Most corners the robust refit may leave out, as a share of those given.
+    sigma_floor_px : float
+        Smallest corner noise taken for the covariance, px.
+
+    Returns
+    -------
+    PoseFit
 
     Raises
     ------
     ViewRejected
-        ``POSE_FAILED`` when PnP fails or puts the board behind the camera.
+        ``POSE_FAILED`` when PnP fails, has fewer than 4 corners or puts the board behind the
+        camera.
     """
-    uv = np.asarray(corners_px, dtype=np.float64).reshape(-1, 2)
-    X = board.object_points()
-    if uv.shape[0] != X.shape[0]:
-        raise ValueError(f"{uv.shape[0]} corners for a board of {X.shape[0]}")
+    ids, X, uv = _as_subset(corners_px, board, corner_ids)
+    if len(ids) < 4:
+        raise ViewRejected(RejectReason.POSE_FAILED, f"{len(ids)} corners (PnP needs 4)")
     K, dist = camera.K, _dist_or_none(camera)
     ok, rvec, tvec = cv2.solvePnP(X, uv, K, dist, flags=cv2.SOLVEPNP_IPPE)
     if not ok:
         raise ViewRejected(RejectReason.POSE_FAILED, "solvePnP (IPPE) found no solution")
     rvec, tvec = cv2.solvePnPRefineLM(X, uv, K, dist, rvec, tvec, criteria=_LM_CRITERIA)
+    used = np.ones(len(ids), bool)
+    robust_ok = True
+
+    def residual(rv, tv):
+        T = transform(so3_exp(rv.reshape(3)), tv.reshape(3))
+        return np.linalg.norm(project(camera, T, X) - uv, axis=1)
+
+    r = residual(rvec, tvec)
+    for _ in range(_MAX_ROUNDS if robust else 0):
+        # A corner that sub-pixel refinement pulled onto a neighbouring edge, or one the arm
+        # hides, moves the pose by millimetres: refit without clear outliers until none is left.
+        limit = max(_OUTLIER_MIN_PX, _OUTLIER_MADS * 1.4826 * float(np.median(r[used])))
+        new_used = r <= limit
+        if np.array_equal(new_used, used):
+            break
+        if (~new_used).sum() > max_outlier_share * len(ids) or new_used.sum() < 4:
+            robust_ok, used = False, np.ones(len(ids), bool)
+            rvec, tvec = cv2.solvePnPRefineLM(X, uv, K, dist, rvec, tvec, criteria=_LM_CRITERIA)
+            r = residual(rvec, tvec)
+            break
+        used = new_used
+        rvec, tvec = cv2.solvePnPRefineLM(X[used], uv[used], K, dist, rvec, tvec,
+                                          criteria=_LM_CRITERIA)
+        r = residual(rvec, tvec)
+    if (~used).any():
+        log.info("%d of %d corners off by more than %.2f px: pose refit without them",
+                 (~used).sum(), len(ids), r[~used].min())
     T_cam_board = transform(so3_exp(rvec.reshape(3)), tvec.reshape(3))
     if T_cam_board[2, 3] <= 0:
         raise ViewRejected(RejectReason.POSE_FAILED, "board behind the camera")
-    r = np.linalg.norm(project(camera, T_cam_board, X) - uv, axis=1)
-    # A corner that sub-pixel refinement pulled onto a neighbouring edge (seen: 5 px off on a
-    # small, tilted board) moves the pose by millimetres: refit without clear outliers.
-    outlier = r > max(_OUTLIER_MIN_PX, _OUTLIER_MADS * 1.4826 * np.median(r))
-    if 0 < outlier.sum() <= _MAX_OUTLIER_SHARE * r.size:
-        log.info("%d of %d corners off by more than %.2f px: pose refit without them",
-                  outlier.sum(), r.size, r[outlier].min())
-        rvec, tvec = cv2.solvePnPRefineLM(X[~outlier], uv[~outlier], K, dist, rvec, tvec,
-                                          criteria=_LM_CRITERIA)
-        T_cam_board = transform(so3_exp(rvec.reshape(3)), tvec.reshape(3))
-        r = np.linalg.norm(project(camera, T_cam_board, X) - uv, axis=1)[~outlier]
-    return T_cam_board, float(np.sqrt(np.mean(r**2)))
+    k = int(used.sum())
+    ru = r[used]
+    s2 = max(sigma_floor_px**2, float(np.sum(ru**2)) / max(2 * k - 6, 1))
+    J = _pose_jacobian(X[used], rvec, tvec, camera)
+    cov = s2 * np.linalg.inv(J.T @ J)
+    cov = 0.5 * (cov + cov.T)
+    return PoseFit(T_cam_board, float(np.sqrt(np.mean(ru**2))), cov, float(np.sqrt(s2)), ids,
+                   used, r, robust_ok)
 
+
+def estimate_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
+                  corner_ids: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """``(T_cam_board (4, 4), reproj_rms_px)`` of `fit_pose` (robust, default settings).
+
+    ``corners_px`` (n_corners, 2) in ``board.object_points()`` order (NaN: not seen), or
+    (k, 2) with ``corner_ids``. The RMS is over the corners used, px.
+    """
+    fit = fit_pose(corners_px, board, camera, corner_ids=corner_ids)
+    return fit.T_cam_board, fit.reproj_rms_px

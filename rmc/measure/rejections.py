@@ -20,6 +20,8 @@ class RejectReason(str, Enum):
     OUTSIDE_FRAME = "board partially outside the frame"
     INCOMPLETE_CORNERS = "incomplete corner set"
     ORDER_AMBIGUOUS = "order ambiguous"
+    CORNERS_HIDDEN = "corners hidden"
+    TOO_FEW_CORNERS = "too few corners"
     POSE_FAILED = "pose estimation failed"
     REPROJECTION = "reprojection error too large"
 

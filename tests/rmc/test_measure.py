@@ -41,7 +41,7 @@ def _load_synth():
 synth = _load_synth()
 
 CAMERA = CameraIntrinsics.from_fovy(1280, 960, 30.0)
-BOARD = BoardSpec(9, 6, 0.035)
+BOARD = BoardSpec(9, 6, 0.035, origin_square="white")
 X_BOARD = BOARD.object_points()
 
 # (distance m, tilt about x deg, tilt about y deg, spin about the normal deg, centre offset m)
