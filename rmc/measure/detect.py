@@ -10,13 +10,13 @@ the grid (40 % of the distance to the nearest neighbouring corner, diagonals inc
 
 Every chessboard corner is then checked to be a real X-junction of the expected orientation
 (`junction_check`): with the grid's local axes ``e_c``, ``e_r`` (half the vectors between the
-corner's neighbours along the columns and the rows), the four squares around corner ``(c, r)``
-have their centres at ``u + (+-e_c +- e_r) / 2``; their grey levels (median of 9 samples over
-the middle 40 % of each square) must form the chessboard pattern: the two diagonal pairs equal
-within ``0.35 x`` the corner's contrast ``g = ((q_++ + q_--) - (q_+- + q_-+)) / 2``, ``|g|``
-at least a third of the board's median, and the sign of ``g (-1)^(r+c)`` the board's. A
-corner the arm hides, or that an edge pulled off, fails; the view is rejected as ``CORNERS
-HIDDEN`` (a chessboard's pose is only taken from the whole board). The corners are then put in
+corner's neighbours along the columns and the rows), the grey levels ``v_k`` on two rings
+``u + rho (cos a_k e_c + sin a_k e_r)`` (``rho`` = 0.15 and 0.3, 16 angles ``a_k`` between
+the axes) must correlate with the X pattern ``sign(cos a_k sin a_k)`` by at least 0.8 on both
+rings, with the sign ``(-1)^(r+c)`` times the board's (the colours alternate from corner to
+corner). A corner that the arm hides, or that an edge pulled off its junction (the ring is
+then off-centre), fails; the view is rejected as ``CORNERS HIDDEN`` (a chessboard's pose is
+only taken from the whole board). The corners are then put in
 `BoardSpec.object_points` order (`rmc.measure.order`).
 
 ChArUco (`detect_charuco`): ``cv2.aruco.CharucoDetector``; the markers give every corner its
@@ -197,42 +197,46 @@ def _bilinear(gray: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return val.reshape(uv.shape[:-1])
 
 
-def junction_check(gray: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+_RING_RADII = (0.15, 0.3)     # of the local grid step
+_RING_ANGLES = (np.arange(16) + 0.5) * (2 * np.pi / 16)
+JUNCTION_MIN_CORR = 0.8
+
+
+def junction_check(gray: np.ndarray, grid: np.ndarray,
+                   min_corr: float = JUNCTION_MIN_CORR) -> tuple[np.ndarray, np.ndarray]:
     """Whether each corner of a (rows, cols, 2) grid is a chessboard X-junction of the
     orientation its neighbours give (module docstring).
 
     Returns
     -------
     ok : array of bool, shape (rows, cols)
-    contrast : array, shape (rows, cols)
-        ``g (-1)^(r+c)`` over the board's median ``|g|`` (about +-1 at good corners).
+    corr : array, shape (rows, cols)
+        The smaller over the two rings of the signed correlation with the X pattern (1 at a
+        perfect junction of the board's orientation).
     """
     rows, cols = grid.shape[:2]
     pad = np.pad(grid, ((1, 1), (1, 1), (0, 0)), mode="reflect", reflect_type="odd")
     e_c = (pad[1:-1, 2:] - pad[1:-1, :-2]) / 2  # (rows, cols, 2): one column step
     e_r = (pad[2:, 1:-1] - pad[:-2, 1:-1]) / 2
-    g = (np.arange(3) - 1) * 0.2  # 3x3 samples over the middle 40 % of a square
-    a, b = np.meshgrid(g, g)
-    samples = np.stack([a.ravel(), b.ravel()], axis=-1)  # (9, 2) in square units
-    q = []
-    for sc, sr in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
-        centre = grid + 0.5 * (sc * e_c + sr * e_r)
-        pts = (centre[:, :, None, :] + samples[None, None, :, :1] * e_c[:, :, None, :]
-               + samples[None, None, :, 1:] * e_r[:, :, None, :])
-        q.append(np.median(_bilinear(gray, pts), axis=-1))
-    q_pp, q_mm, q_pm, q_mp = q
-    g = ((q_pp + q_mm) - (q_pm + q_mp)) / 2
+    c, s = np.cos(_RING_ANGLES), np.sin(_RING_ANGLES)
+    template = np.sign(c * s)  # + where the square at (+c, +r) lies
+    rs = []
+    for rho in _RING_RADII:
+        pts = (grid[:, :, None, :] + rho * (c[:, None] * e_c[:, :, None, :]
+                                            + s[:, None] * e_r[:, :, None, :]))
+        v = _bilinear(gray, pts)
+        v = v - v.mean(axis=-1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rs.append((v @ template) / (np.linalg.norm(v, axis=-1) * np.linalg.norm(template)))
     parity = np.where((np.add.outer(np.arange(rows), np.arange(cols)) % 2) == 0, 1.0, -1.0)
-    signed = g * parity
+    signed = np.stack(rs) * parity
     finite = np.isfinite(signed)
-    ref = float(np.median(signed[finite])) if finite.any() else 0.0
-    if ref == 0.0:
-        return np.zeros((rows, cols), bool), np.zeros((rows, cols))
-    rel = signed / ref
+    board_sign = np.sign(np.median(signed[finite])) if finite.any() else 0.0
+    signed = np.min(signed * board_sign, axis=0)  # NaN (outside the image) stays NaN
+    finite = np.isfinite(signed)
     with np.errstate(invalid="ignore"):
-        ok = (finite & (rel > 1 / 3) & (np.abs(q_pp - q_mm) < 0.35 * np.abs(g))
-              & (np.abs(q_pm - q_mp) < 0.35 * np.abs(g)))
-    return ok, np.where(finite, rel, np.nan)
+        ok = finite & (signed >= min_corr)
+    return ok, signed
 
 
 def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray | None = None,

@@ -11,7 +11,12 @@ Texture convention (the one ``rmc.measure`` documents, and the one ``sim.scene.b
 paints): the board frame's origin is the first inner corner; square ``(i, j)`` spans
 ``x in [i s, (i+1) s]``, ``y in [j s, (j+1) s]`` for ``i = -1..cols-1``, ``j = -1..rows-1`` and
 is black when ``i + j`` is odd, so the square diagonally outside corner 0 (``i = j = -1``) is
-white.
+white; a board with ``origin_square="black"`` is drawn in the other phase (black when ``i + j``
+is even). A `CharucoSpec` is drawn from OpenCV's own ``CharucoBoard.generateImage`` (its frame:
+the outer corner of square (0, 0)). With ``camera.dist`` the view is rendered through OpenCV's
+distortion model: each sub-pixel centre is undistorted (``undistortPoints``, iterated to 1e-12, on the pixel
+grid, bilinear between pixels) before it is mapped onto the board. ``occluders`` (pixel
+polygons, e.g. an arm in front of the board) are painted over the board.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import cv2
 import numpy as np
 
 from rmc.camera import BoardSpec, CameraIntrinsics
+from rmc.targets import CharucoSpec
 
 
 def board_texture(board: BoardSpec, margin_m: float) -> tuple[np.ndarray, float, float]:
@@ -43,11 +49,23 @@ def board_texture(board: BoardSpec, margin_m: float) -> tuple[np.ndarray, float,
     m = round(margin_m / texel)
     i = (np.arange(-m, (board.cols + 1) * k + m) // k) - 1  # square index of each texel column
     j = (np.arange(-m, (board.rows + 1) * k + m) // k) - 1
-    black = ((i[None, :] + j[:, None]) % 2 == 1)
+    black = ((i[None, :] + j[:, None]) % 2 == (0 if board.origin_square == "black" else 1))
     inside = ((i[None, :] >= -1) & (i[None, :] <= board.cols - 1)
               & (j[:, None] >= -1) & (j[:, None] <= board.rows - 1))
     tex = np.where(black & inside, 0.0, 1.0).astype(np.float32)
     return tex, texel, -s - m * texel
+
+
+def charuco_texture(board: CharucoSpec, margin_m: float,
+                    px_per_square: int = 64) -> tuple[np.ndarray, float, float]:
+    """A ChArUco board face from ``CharucoBoard.generateImage`` plus a white margin, as
+    `board_texture` returns it (1 white, 0 black; texel side, m; outer edge, m)."""
+    X, Y = board.squares
+    img = board.cv_board().generateImage((X * px_per_square, Y * px_per_square), marginSize=0)
+    texel = board.square_m / px_per_square
+    m = round(margin_m / texel)
+    tex = np.pad(img.astype(np.float32) / 255.0, m, constant_values=1.0)
+    return tex, texel, -m * texel
 
 
 def image_from_board(camera: CameraIntrinsics, T_cam_board: np.ndarray) -> np.ndarray:
@@ -56,11 +74,26 @@ def image_from_board(camera: CameraIntrinsics, T_cam_board: np.ndarray) -> np.nd
     return camera.K @ np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]])
 
 
-def render_view(camera: CameraIntrinsics, board: BoardSpec, T_cam_board: np.ndarray, *,
-                margin_m: float = 0.02, supersample: int = 8, black: float = 25.0,
-                white: float = 225.0, background: float = 110.0, noise_sigma: float = 0.0,
-                blur_sigma_px: float = 0.0, seed: int = 0) -> np.ndarray:
-    """Render a grey chessboard view of a pinhole camera (``camera.dist`` is ignored).
+def _undistorted_subpixels(camera: CameraIntrinsics, u0: int, v0: int, u1: int, v1: int,
+                           S: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pinhole pixel coordinates (U, V), each ((v1-v0) S, (u1-u0) S), of the sub-pixel centres
+    of the distorted ROI: exact at pixel centres, bilinear between them."""
+    u, v = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
+    pts = np.stack([u.ravel(), v.ravel()], axis=-1).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+    und = cv2.undistortPoints(pts, camera.K, camera.dist, None, None, camera.K, crit)
+    und = und.reshape(v1 - v0, u1 - u0, 2).astype(np.float32)
+    # cv2.resize maps sub-pixel X to source (X + 0.5)/S - 0.5: the sub-pixel centres
+    big = cv2.resize(und, ((u1 - u0) * S, (v1 - v0) * S), interpolation=cv2.INTER_LINEAR)
+    return big[..., 0], big[..., 1]
+
+
+def render_view(camera: CameraIntrinsics, board: BoardSpec | CharucoSpec,
+                T_cam_board: np.ndarray, *, margin_m: float = 0.02, supersample: int = 8,
+                black: float = 25.0, white: float = 225.0, background: float = 110.0,
+                noise_sigma: float = 0.0, blur_sigma_px: float = 0.0, seed: int = 0,
+                occluders: list | None = None, occluder_grey: float = 70.0) -> np.ndarray:
+    """Render a grey chessboard (or ChArUco) view, through ``camera.dist`` when it has one.
 
     Parameters
     ----------
@@ -77,14 +110,18 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec, T_cam_board: np.ndar
         Gaussian noise, grey levels.
     blur_sigma_px : float
         Optional Gaussian blur (defocus), px.
+    occluders : list of array (k, 2), optional
+        Pixel polygons painted ``occluder_grey`` over the view (before blur and noise).
 
     Returns
     -------
     image : array, shape (height, width), uint8
     """
     W, H, S = camera.width, camera.height, int(supersample)
-    tex, texel, x0 = board_texture(board, margin_m)
+    tex, texel, x0 = (charuco_texture(board, margin_m) if isinstance(board, CharucoSpec)
+                      else board_texture(board, margin_m))
     H_img_board = image_from_board(camera, T_cam_board)
+    distorted = bool(np.any(camera.dist != 0))
     # the plate's outline in the image bounds the region worth supersampling
     h_t, w_t = tex.shape
     outline = np.array([[x0, x0, 1], [x0 + w_t * texel, x0, 1],
@@ -93,8 +130,18 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec, T_cam_board: np.ndar
     if np.any(uvw[2] <= 0):
         raise ValueError("board is (partly) behind the camera")
     uv = uvw[:2] / uvw[2]
-    u0, v0 = (max(0, int(np.floor(uv[k].min())) - 1) for k in (0, 1))
-    u1, v1 = min(W, int(np.ceil(uv[0].max())) + 2), min(H, int(np.ceil(uv[1].max())) + 2)
+    if distorted:  # the distorted outline: project the plate's edges densely
+        from rmc.camera import project
+
+        t = np.linspace(0, 1, 50)[:, None]
+        edge = np.concatenate([outline[:2, k] * (1 - t) + outline[:2, (k + 1) % 4] * t
+                               for k in range(4)])
+        uv = project(camera, T_cam_board, np.column_stack([edge, np.zeros(len(edge))])).T
+        uv = np.clip(np.nan_to_num(uv, nan=0.0), -10, max(W, H) + 10)
+    pad = 3 if distorted else 1
+    u0, v0 = (max(0, int(np.floor(uv[k].min())) - pad) for k in (0, 1))
+    u1 = min(W, int(np.ceil(uv[0].max())) + pad + 1)
+    v1 = min(H, int(np.ceil(uv[1].max())) + pad + 1)
 
     ramp = background + 20.0 * (np.arange(W) / max(W - 1, 1) - 0.5)
     img = np.broadcast_to(ramp, (H, W)).astype(np.float64).copy()
@@ -105,16 +152,29 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec, T_cam_board: np.ndar
         # board (x, y) -> texel index coordinate (texel i covers [x0 + i d, x0 + (i+1) d))
         B = np.array([[1 / texel, 0, -x0 / texel - 0.5], [0, 1 / texel, -x0 / texel - 0.5],
                       [0, 0, 1]])
-        M_tex_sub = B @ np.linalg.inv(H_img_board) @ A
-        sub = cv2.warpPerspective(tex, M_tex_sub, ((u1 - u0) * S, (v1 - v0) * S),
-                                  flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                                  borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
+        if distorted:
+            U, V = _undistorted_subpixels(camera, u0, v0, u1, v1, S)
+            M = B @ np.linalg.inv(H_img_board)
+            w = M[2, 0] * U + M[2, 1] * V + M[2, 2]
+            mx = ((M[0, 0] * U + M[0, 1] * V + M[0, 2]) / w).astype(np.float32)
+            my = ((M[1, 0] * U + M[1, 1] * V + M[1, 2]) / w).astype(np.float32)
+            sub = cv2.remap(tex, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                            borderValue=-1.0)
+        else:
+            M_tex_sub = B @ np.linalg.inv(H_img_board) @ A
+            sub = cv2.warpPerspective(tex, M_tex_sub, ((u1 - u0) * S, (v1 - v0) * S),
+                                      flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                                      borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
         on_plate = (sub >= 0).astype(np.float32)
         face = np.clip(sub, 0.0, 1.0)
         cov = cv2.resize(on_plate, (u1 - u0, v1 - v0), interpolation=cv2.INTER_AREA)
         val = cv2.resize(face * on_plate, (u1 - u0, v1 - v0), interpolation=cv2.INTER_AREA)
         roi = img[v0:v1, u0:u1]
         img[v0:v1, u0:u1] = (1 - cov) * roi + black * cov + (white - black) * val
+    for poly in occluders or ():
+        # anti-aliased at 1/8 px: fillPoly's shift bits
+        pts = np.rint(np.asarray(poly, dtype=float) * 8).astype(np.int32).reshape(-1, 1, 2)
+        cv2.fillPoly(img, [pts], occluder_grey, lineType=cv2.LINE_AA, shift=3)
     if blur_sigma_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px)
     if noise_sigma > 0:
