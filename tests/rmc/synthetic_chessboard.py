@@ -15,8 +15,8 @@ white; a board with ``origin_square="black"`` is drawn in the other phase (black
 is even). A `CharucoSpec` is drawn from OpenCV's own ``CharucoBoard.generateImage`` (its frame:
 the outer corner of square (0, 0)). With ``camera.dist`` the view is rendered through OpenCV's
 distortion model: each sub-pixel centre is undistorted (``undistortPoints``, iterated to
-1e-12, on the pixel grid, bilinear between pixels) before it is mapped onto the board. ``occluders`` (pixel
-polygons, e.g. an arm in front of the board) are painted over the board.
+1e-12, on the pixel grid, bilinear between pixels) before it is mapped onto the board.
+``occluders`` (pixel polygons, e.g. an arm in front of the board) are painted over the board.
 """
 
 from __future__ import annotations
