@@ -8,13 +8,21 @@ Prints one JSON object per line:
   ``CALIB_CB_ACCURACY`` on the full image);
 * ``pnp``: ms per view of :func:`rmc.measure.estimate_pose` and its pose error (mm, deg);
 * ``measure_views``: wall-clock ms per view of the whole batch (PNG files in, poses out) in
-  this process and in a process pool.
+  this process and in a process pool;
+* ``condition`` (``--conditions``): the domain-randomised grid (`CONDITIONS`: both chessboard
+  phases and ChArUco, distortion on/off, blur 0-1.5 px, noise 0-4 grey levels, light jitter,
+  an arm occluding the board): accepted share, per-corner error against the true projection
+  (median, p95, max, px, over the corners the accepted views gave), per-view pose error
+  (median, p95, max, mm and deg), the share of accepted views within 3 sigma of their own
+  covariance (``e^T C^-1 e <= chi2_6(0.9973) = 20.06``), wall-clock and CPU ms per view (one
+  process, one OpenCV thread, image array to pose; on a shared machine the CPU time is the
+  cost).
 
 Per-view timings use one OpenCV thread (``--threads``), i.e. the cost on one core. Views are
 rendered exactly by ``tests/rmc/synthetic_chessboard.py`` (board 9x6 corners, 35 mm squares,
 1.5-2.5 m away, tilts up to 40 deg, grey-level noise sigma 1).
 
-    .venv/bin/python benchmarks/measure.py [--views 12] [--threads 1]
+    .venv/bin/python benchmarks/measure.py [--views 12] [--threads 1] [--conditions [NAME ...]]
 """
 
 from __future__ import annotations
@@ -25,14 +33,16 @@ import json
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from rmc.camera import BoardSpec, CameraIntrinsics, project
-from rmc.geometry import invert, so3_log
+from rmc.geometry import invert, pose_vector, so3_exp, so3_log
 from rmc.measure import detect_corners, estimate_pose, measure_views
+from rmc.targets import CharucoSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,15 +56,134 @@ def _synth():
     return mod
 
 
+@dataclass(frozen=True)
+class Condition:
+    """One cell of the benchmark grid.
+
+    ``target``: ``white`` / ``black`` (chessboard phase, measured with ``origin_square:
+    auto``) or ``charuco``; ``dist``: k1 = -0.2 lens; ``blur_px``: Gaussian blur sigma;
+    ``noise``: grey-level noise sigma; ``light``: per-view gain jitter (uniform +-);
+    ``occluded``: an arm (a 50-90 px bar) across the board in every view.
+    """
+
+    name: str
+    target: str = "white"
+    dist: bool = False
+    blur_px: float = 0.0
+    noise: float = 1.0
+    light: float = 0.0
+    occluded: bool = False
+
+
+CONDITIONS = (
+    Condition("white"),
+    Condition("black", "black"),
+    Condition("charuco", "charuco"),
+    Condition("noise0", noise=0.0),
+    Condition("white_dist", dist=True),
+    Condition("charuco_dist", "charuco", dist=True),
+    Condition("blur0.6_noise1.5_light", blur_px=0.6, noise=1.5, light=0.2),
+    Condition("blur1_noise2", blur_px=1.0, noise=2.0),
+    Condition("blur1.5_noise4", blur_px=1.5, noise=4.0),
+    Condition("white_occluded", occluded=True),
+    Condition("charuco_occluded", "charuco", occluded=True),
+    Condition("black_dist_blur0.6_noise1.5_light", "black", dist=True, blur_px=0.6, noise=1.5,
+              light=0.2),
+)
+CHESSBOARD = BoardSpec(9, 6, 0.035)
+CHARUCO = CharucoSpec((10, 7), 0.035, 0.026, "DICT_5X5_100")
+CHI2_6_3SIGMA = 20.06  # chi-square quantile, 6 dof, 0.9973
+
+
+def _quantiles(x: list[float], scale: float = 1.0, nd: int = 4) -> dict:
+    if not x:
+        return {"median": None, "p95": None, "max": None}
+    a = np.asarray(x) * scale
+    return {"median": round(float(np.median(a)), nd), "p95": round(float(np.quantile(a, 0.95)), nd),
+            "max": round(float(a.max()), nd)}
+
+
+def run_condition(cond: Condition, n_views: int, seed: int = 0, synth=None) -> dict:
+    """Render ``n_views`` seeded views of ``cond``, measure them, and compare with the truth."""
+    synth = synth or _synth()
+    rng = np.random.default_rng([seed, sum(map(ord, cond.name))])
+    K = CameraIntrinsics.from_fovy(1280, 960, 30.0).K
+    camera = CameraIntrinsics(1280, 960, K, [-0.2, 0.05, 0.0, 0.0, 0.0] if cond.dist else [])
+    board = CHARUCO if cond.target == "charuco" else CHESSBOARD.with_origin_square(cond.target)
+    measured_board = board if cond.target == "charuco" else board.with_origin_square("auto")
+    X = board.object_points()
+    centre = X.mean(axis=0)
+    views, truth, pred = [], [], []
+    for k in range(n_views):
+        a, tilt = rng.uniform(0, 2 * np.pi), 40.0 * np.sqrt(rng.uniform())
+        T = synth.board_pose(rng.uniform(1.6, 2.4), tilt * np.cos(a), tilt * np.sin(a),
+                             rng.uniform(-180, 180), tuple(rng.uniform(-0.15, 0.15, 2)))
+        T[:3, 3] -= T[:3, :3] @ centre  # the board's centre where board_pose puts the origin
+        gain = 1.0 + rng.uniform(-cond.light, cond.light)
+        occ = []
+        if cond.occluded:
+            c = project(camera, T, X[rng.integers(len(X))][None])[0]
+            w, ang = rng.uniform(50, 90), rng.uniform(0, np.pi)
+            d = np.array([np.cos(ang), np.sin(ang)])
+            n = np.array([-d[1], d[0]]) * w / 2
+            occ = [np.array([c - 2000 * d - n, c - 2000 * d + n, c + n, c - n])]
+        views.append(synth.render_view(camera, board, T, supersample=4, black=25 * gain,
+                                       white=225 * gain, background=110 * gain,
+                                       noise_sigma=cond.noise, blur_sigma_px=cond.blur_px,
+                                       seed=int(rng.integers(1 << 30)), occluders=occ))
+        truth.append(T)
+        u, w = rng.normal(size=3), rng.normal(size=3)  # a nominal prediction 1 cm, 1 deg off
+        Tp = T.copy()
+        Tp[:3, 3] += 0.01 * u / np.linalg.norm(u)
+        Tp[:3, :3] = so3_exp(np.deg2rad(1.0) * w / np.linalg.norm(w)) @ T[:3, :3]
+        pred.append(Tp)
+    truth = np.array(truth)
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = measure_views(views, measured_board, camera, T_cam_board_pred=np.array(pred),
+                        workers=1, progress=False)
+    ms = 1e3 * (time.perf_counter() - t0) / n_views
+    cpu_ms = 1e3 * (time.process_time() - c0) / n_views
+    corner_err, dp, da, within = [], [], [], []
+    for k, pid in enumerate(res.pose_id):
+        T = truth[pid]
+        seen = np.isfinite(res.corners_px[k]).all(axis=1)
+        corner_err += np.linalg.norm(res.corners_px[k][seen] - project(camera, T, X[seen]),
+                                     axis=1).tolist()
+        dT = invert(T) @ res.T_cam_board[k]
+        dp.append(float(np.linalg.norm(res.T_cam_board[k][:3, 3] - T[:3, 3])))
+        da.append(float(np.rad2deg(np.linalg.norm(so3_log(dT[:3, :3])))))
+        e = pose_vector(res.T_cam_board[k]) - pose_vector(T)
+        within.append(float(e @ np.linalg.solve(res.covariance[k], e)) <= CHI2_6_3SIGMA)
+    reasons: dict[str, int] = {}
+    for r in res.rejections:
+        reasons[r.reason.value] = reasons.get(r.reason.value, 0) + 1
+    return {"bench": "condition", "condition": cond.name, "views": n_views,
+            "accepted_share": round(len(res.pose_id) / n_views, 3), "rejected": reasons,
+            "corner_err_px": _quantiles(corner_err), "pose_err_mm": _quantiles(dp, 1e3, 3),
+            "pose_err_deg": _quantiles(da, 1.0, 4),
+            "within_3sigma": round(float(np.mean(within)), 3) if within else None,
+            "ms_per_view": round(ms, 1), "cpu_ms_per_view": round(cpu_ms, 1),
+            "phase": None if res.phase is None else res.phase.to_mapping()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--views", type=int, default=12)
     ap.add_argument("--threads", type=int, default=1, help="OpenCV threads for per-view timings")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--conditions", nargs="*", default=None,
+                    help="run the condition grid (all, or the names given) instead")
     args = ap.parse_args()
     synth = _synth()
+    if args.conditions is not None:
+        cv2.setNumThreads(args.threads)
+        names = args.conditions or [c.name for c in CONDITIONS]
+        for cond in CONDITIONS:
+            if cond.name in names:
+                print(json.dumps(run_condition(cond, args.views, args.seed, synth)), flush=True)
+        return
     camera = CameraIntrinsics.from_fovy(1280, 960, 30.0)
-    board = BoardSpec(9, 6, 0.035)
+    board = BoardSpec(9, 6, 0.035, "white")
     X = board.object_points()
     rng = np.random.default_rng(args.seed)
     views = []

@@ -68,6 +68,8 @@ class ExperimentSettings:
         Views whose PnP reprojection RMS exceeds this are rejected.
     intrinsics : {'dataset', 'estimate'}
         Measure with the camera's known intrinsics, or with ones estimated from the views.
+    min_corners : int
+        ChArUco: fewest corners a view must show (``measure.min_corners``).
     workers : int or None
         Processes for the measurement (None: all cores).
     q_commanded_rad : array, shape (n, 7), optional
@@ -91,6 +93,7 @@ class ExperimentSettings:
     identify: IdentifyOptions = field(default_factory=IdentifyOptions)
     max_reproj_px: float = 1.0
     intrinsics: str = "dataset"
+    min_corners: int = 12
     workers: int | None = None
     q_commanded_rad: np.ndarray | None = None
     progress: bool = True
@@ -141,7 +144,8 @@ def views_key(s: ExperimentSettings) -> str:
                        plate=s.plate, noise=s.noise, errors=s.errors, seed=s.seed,
                        n_calibration=s.n_calibration, n_validation=s.n_validation,
                        view_limits=s.view_limits, q=s.q_commanded_rad,
-                       max_reproj_px=s.max_reproj_px, intrinsics=s.intrinsics)
+                       max_reproj_px=s.max_reproj_px, intrinsics=s.intrinsics,
+                       min_corners=s.min_corners)
 
 
 def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
@@ -187,7 +191,7 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     t = time.perf_counter()
     measured = measure_dataset(read_dataset(dataset_dir), workers=s.workers,
                                max_reproj_px=s.max_reproj_px, progress=s.progress,
-                               intrinsics=s.intrinsics)
+                               intrinsics=s.intrinsics, min_corners=s.min_corners)
     measurements = measured.dataset.measurements
     write_measurements(dataset_dir / "measurements.csv", measurements)
     if measured.estimated_camera is not None:

@@ -1,5 +1,6 @@
-# OpenCV measurement: chessboard corners, then IPPE PnP + LM refinement.
+# OpenCV measurement: chessboard or ChArUco corners, then IPPE PnP + LM refinement (robust).
 max_reproj_px: 1.0          # reject a view whose reprojection RMS exceeds this
 workers: null               # processes; null = all cores
 intrinsics: dataset         # dataset: the camera's known K | estimate: cv2.calibrateCamera
                             # on the views themselves (rmc-identify: the key `intrinsics`)
+min_corners: 12             # ChArUco: fewest corners a view must show (not all on one line)

@@ -41,6 +41,7 @@ def settings_from_config(cfg: DictConfig):
         n_validation=poses.int("validation_count", min=0), view_limits=view_limits(c["poses"]),
         identify=options, max_reproj_px=measure.float("max_reproj_px", positive=True),
         intrinsics=measure.str("intrinsics", choices=INTRINSICS),
+        min_corners=measure.int("min_corners", min=4),
         workers=None if workers is None else measure.int("workers", min=1),
         q_commanded_rad=None if q_given is None else np.asarray(q_given),
         progress=top.bool("progress"), title=top.str("title"))

@@ -1,0 +1,40 @@
+"""A few cells of benchmarks/measure.py's condition grid, run in `make test`: the measurement
+on seeded synthetic views it was not tuned on (either phase through a lens, ChArUco with an
+arm in front) stays accurate, and every accepted view lies within its own covariance."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("bench_measure", ROOT / "benchmarks" /
+                                                  "measure.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("bench_measure", mod)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+bench = _bench()
+BY_NAME = {c.name: c for c in bench.CONDITIONS}
+
+
+@pytest.mark.parametrize("name, min_share, corner_p95_px, pose_max_mm", [
+    ("black_dist_blur0.6_noise1.5_light", 1.0, 0.1, 0.5),
+    ("charuco_occluded", 0.75, 0.2, 2.0),  # fewer corners: a wider, honest covariance
+])
+def test_benchmark_conditions_hold(name, min_share, corner_p95_px, pose_max_mm):
+    out = bench.run_condition(BY_NAME[name], n_views=4, seed=1)
+    assert out["accepted_share"] >= min_share, out["rejected"]
+    assert out["corner_err_px"]["p95"] <= corner_p95_px
+    assert out["pose_err_mm"]["max"] <= pose_max_mm
+    assert out["within_3sigma"] == 1.0
+    if "black" in name:  # the phase was voted from the predictions, not given
+        assert out["phase"]["origin_square"] == "black" and out["phase"]["source"] == "vote"
