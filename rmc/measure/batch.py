@@ -7,8 +7,9 @@ phase and the poses are decided here, over all views together:
 * Chessboard with ``origin_square`` white or black: the colours decide, checked against the
   prediction (`rmc.measure.order`).
 * Chessboard with ``origin_square: auto``: the phase is decided once per dataset by vote. A
-  view votes when both its nominal prediction and its corner colours are clear: for the
-  colour of the square outside corner 0 of the predicted order. The phase with at least twice
+  view votes when both its nominal prediction and its corner colours are clear (the
+  prediction clear enough for a vote: `rmc.measure.order.VOTE_RATIO_MAX`): for the colour of
+  the square outside corner 0 of the predicted order. The phase with at least twice
   the votes of the other wins (`PhaseVote`); a closer split, or no vote at all, stops with
   `PhaseUndecided` asking for the key ``board.origin_square``. Every view is then ordered with
   that phase, so a view whose clear prediction contradicts it is rejected (``ORDER

@@ -31,6 +31,11 @@ import numpy as np
 from ..camera import BoardSpec
 from .rejections import RejectReason, ViewRejected
 
+# A nominal model off by a spin phi about the board normal moves the corners by 2 sin(phi/2)
+# and the turned order's by 2 cos(phi/2): below 0.8 up to phi ~ 77 deg (the paper's 7.theta
+# error is 62 deg), so a vote still counts where the prediction cannot order a view alone.
+VOTE_RATIO_MAX = 0.8
+
 
 @dataclass(frozen=True)
 class OrderEvidence:
@@ -45,7 +50,11 @@ class OrderEvidence:
         Grey-level difference of the two corner squares over the board's contrast (NaN when
         a corner square is outside the image).
     pred_keep : bool or None
-        Whether the detected order is the predicted one; None without a clear prediction.
+        Whether the detected order is the predicted one; None without a clear prediction
+        (``d_best <= order_ratio_max d_other``).
+    vote_keep : bool or None
+        The same with the looser ``d_best <= VOTE_RATIO_MAX d_other``: enough for one vote of
+        many on the board's phase, not to order a view by itself.
     d_best, d_other : float
         RMS distance (px) of the predicted corners to the closer and the farther ordering
         (NaN without a prediction).
@@ -55,6 +64,7 @@ class OrderEvidence:
     first_is_black: bool | None
     colour_ratio: float
     pred_keep: bool | None
+    vote_keep: bool | None
     d_best: float
     d_other: float
     has_prediction: bool
@@ -62,10 +72,10 @@ class OrderEvidence:
     @property
     def phase_vote(self) -> str | None:
         """The ``origin_square`` this view's clear prediction and clear colours imply."""
-        if self.pred_keep is None or self.first_is_black is None:
+        if self.vote_keep is None or self.first_is_black is None:
             return None
         # kept: the first square is the origin square; turned: the last one (other colour)
-        return "black" if self.first_is_black == self.pred_keep else "white"
+        return "black" if self.first_is_black == self.vote_keep else "white"
 
 
 def right_handed(grid: np.ndarray) -> np.ndarray:
@@ -113,7 +123,8 @@ def order_evidence(gray: np.ndarray, grid: np.ndarray, board: BoardSpec,
     ``uv_pred`` (rows*cols, 2): the predicted corners in object-point order, px, or None.
     """
     first_is_black, colour_ratio = _first_square_is_black(gray, grid, board)
-    pred_keep, d_best, d_other = None, float("nan"), float("nan")
+    pred_keep = vote_keep = None
+    d_best, d_other = float("nan"), float("nan")
     has_pred = uv_pred is not None and bool(np.all(np.isfinite(uv_pred)))
     if has_pred:
         d_keep = float(np.sqrt(np.mean(np.sum((grid.reshape(-1, 2) - uv_pred) ** 2, axis=1))))
@@ -122,8 +133,10 @@ def order_evidence(gray: np.ndarray, grid: np.ndarray, board: BoardSpec,
         d_best, d_other = min(d_keep, d_flip), max(d_keep, d_flip)
         if d_best <= order_ratio_max * d_other:
             pred_keep = d_keep <= d_flip
-    return OrderEvidence(first_is_black, float(colour_ratio), pred_keep, d_best, d_other,
-                         has_pred)
+        if d_best <= VOTE_RATIO_MAX * d_other:
+            vote_keep = d_keep <= d_flip
+    return OrderEvidence(first_is_black, float(colour_ratio), pred_keep, vote_keep, d_best,
+                         d_other, has_pred)
 
 
 def decide_order(ev: OrderEvidence,

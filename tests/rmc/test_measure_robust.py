@@ -56,14 +56,14 @@ def _perturbed(T: np.ndarray, dp_m: float, dangle_deg: float, seed: int) -> np.n
     return T2
 
 
-def _turned(T: np.ndarray, board: BoardSpec) -> np.ndarray:
-    """The board pose turned by 180 deg about its normal through its centre: the order of
-    the other phase."""
+def _turned(T: np.ndarray, board: BoardSpec, angle_rad: float = np.pi) -> np.ndarray:
+    """The board pose turned about its normal through its centre (by 180 deg: the order of
+    the other phase)."""
     from rmc.geometry import rot_z, transform
 
     c = np.array([(board.cols - 1) * board.square_m / 2, (board.rows - 1) * board.square_m / 2, 0])
     T_c = transform(np.eye(3), c)
-    return T @ T_c @ transform(rot_z(np.pi), np.zeros(3)) @ invert(T_c)
+    return T @ T_c @ transform(rot_z(angle_rad), np.zeros(3)) @ invert(T_c)
 
 
 def _pose_error(T_est: np.ndarray, T: np.ndarray) -> tuple[float, float]:
@@ -149,6 +149,18 @@ def test_decide_phase_counts_only_clear_votes(black_views):
     assert (vote.origin_square, vote.votes_black, vote.votes_white) == ("black", 2, 0)
     assert vote.to_mapping() == {"origin_square": "black", "source": "vote",
                                  "votes": {"white": 0, "black": 2}}
+
+
+def test_a_prediction_62_deg_off_votes_but_does_not_order_alone(black_views):
+    # the paper's nominal 7.theta is 62 deg off: corners 2 sin(31 deg) vs 2 cos(31 deg) away
+    board, views = black_views
+    img, T = views[0]
+    uv = project(CAMERA, _turned(T, board, np.deg2rad(62.0)), board.object_points())
+    ev = locate_chessboard(img, board, uv_pred=uv).evidence
+    assert ev.d_best / ev.d_other == pytest.approx(np.tan(np.deg2rad(31.0)), abs=0.08)
+    assert ev.pred_keep is None and ev.phase_vote == "black"
+    uv = project(CAMERA, _turned(T, board, np.deg2rad(85.0)), board.object_points())
+    assert locate_chessboard(img, board, uv_pred=uv).evidence.phase_vote is None
 
 
 # ------------------------------------------------------------------------------- ChArUco
