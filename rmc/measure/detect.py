@@ -14,8 +14,10 @@ corner's neighbours along the columns and the rows), the grey levels ``v_k`` on 
 ``u + rho (cos a_k e_c + sin a_k e_r)`` (``rho`` = 0.15 and 0.3, 16 angles ``a_k`` between
 the axes) must correlate with the X pattern ``sign(cos a_k sin a_k)`` by at least 0.8 on both
 rings, with the sign ``(-1)^(r+c)`` times the board's (the colours alternate from corner to
-corner). A corner that the arm hides, or that an edge pulled off its junction (the ring is
-then off-centre), fails; the view is rejected as ``CORNERS HIDDEN`` (a chessboard's pose is
+corner). A corner that fails is refined once more from where the homography of the others puts
+it (``cornerSubPix`` cannot move a corner whose coarse start lies farther than its window);
+one the arm hides, or that an edge pulls off its junction (the ring is then off-centre), still
+fails, and the view is rejected as ``CORNERS HIDDEN`` (a chessboard's pose is
 only taken from the whole board). The corners are then put in
 `BoardSpec.object_points` order (`rmc.measure.order`).
 
@@ -239,6 +241,20 @@ def junction_check(gray: np.ndarray, grid: np.ndarray,
     return ok, signed
 
 
+def _rerefine_from_homography(gray: np.ndarray, grid: np.ndarray, board: BoardSpec,
+                              ok: np.ndarray, half_win: np.ndarray) -> np.ndarray:
+    """The grid with its corners ``~ok`` refined again from the homography of the ``ok`` ones."""
+    X = board.object_points()[:, :2].astype(np.float32)  # labels of the detected grid positions
+    flat, good = grid.reshape(-1, 2), ok.reshape(-1)
+    H_img_board, _ = cv2.findHomography(X[good], flat[good].astype(np.float32), 0)
+    if H_img_board is None:
+        return grid
+    start = cv2.perspectiveTransform(X[~good].reshape(-1, 1, 2), H_img_board).reshape(-1, 2)
+    out = flat.copy()
+    out[~good] = _refine_subpix(gray, start, half_win[~good])
+    return out.reshape(grid.shape)
+
+
 def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray | None = None,
                       method: str = "coarse_to_fine", coarse_scale: float = 0.5,
                       exhaustive: bool = False, order_ratio_max: float = 0.5,
@@ -297,6 +313,11 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
         raise ViewRejected(RejectReason.OUTSIDE_FRAME, "corners at the image border")
     if check_junctions:
         ok, rel = junction_check(gray, grid)
+        if not ok.all() and ok.sum() >= 4 and method == "coarse_to_fine":
+            # a corner that cornerSubPix left off its junction (a coarse start too far for its
+            # window): refine again from where the other corners' homography puts it
+            grid = _rerefine_from_homography(gray, grid, board, ok, half_win)
+            ok, rel = junction_check(gray, grid)
         if not ok.all():
             worst = np.nanmin(rel) if np.isfinite(rel).any() else float("nan")
             raise ViewRejected(RejectReason.CORNERS_HIDDEN,
