@@ -343,3 +343,30 @@ def test_undecided_phase_of_a_dataset_names_the_key(tmp_path, monkeypatch, nomin
     msg = str(e.value)
     assert msg.startswith(f"{tmp_path / 'dataset.yaml'}: field 'board.origin_square': ")
     assert "split 3 white / 2 black" in msg and "\n" not in msg
+
+
+def test_charuco_corners_all_on_one_line_are_too_few(monkeypatch):
+    # a long board whose only seen corners are one row: enough of them, but no pose
+    import rmc.measure.detect as detect
+
+    spec = CharucoSpec((16, 5), 0.03, 0.022, "DICT_5X5_100")
+    T = synth.board_pose(2.0, 10.0, -10.0, 0.0, (0.0, 0.0))
+    row = np.arange(spec.cols)  # ids 0..14: the first row of corners
+    uv = project(CAMERA, T, spec.object_points()[row]).astype(np.float32)
+
+    class OneRow:
+        def detectBoard(self, gray):
+            return uv.reshape(-1, 1, 2), row.reshape(-1, 1), None, np.arange(7).reshape(-1, 1)
+
+    monkeypatch.setattr(detect, "_charuco_detector", lambda board: (None, OneRow()))
+    img = synth.render_view(CAMERA, spec, T, noise_sigma=1.0, supersample=2)
+    res = measure_views([img], spec, CAMERA, workers=1, progress=False)
+    (r,) = res.rejections
+    assert r.reason is RejectReason.TOO_FEW_CORNERS and "lie on one line" in r.detail
+    # the same corners with the next row added are measured
+    two = np.concatenate([row, row + spec.cols])
+    uv = project(CAMERA, T, spec.object_points()[two]).astype(np.float32)
+    row = two
+    res = measure_views([img], spec, CAMERA, workers=1, progress=False)
+    assert list(res.pose_id) == [0]
+    assert _pose_error(res.T_cam_board[0], T)[0] < 1e-6  # exact corners, exact pose
