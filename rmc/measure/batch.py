@@ -39,7 +39,7 @@ from ..geometry import pose_vector
 from ..targets import CharucoSpec, Target
 from .detect import MIN_CORNERS, CornerDetection, GridCandidate, detect_charuco, locate_chessboard
 from .images import _blank_std, _to_gray_u8, load_image
-from .pose import PoseFit, fit_pose
+from .pose import SIGMA_FLOOR_PX, PoseFit, fit_pose
 from .rejections import Rejection, RejectReason, ViewRejected
 
 log = logging.getLogger(__name__)
@@ -47,6 +47,10 @@ log = logging.getLogger(__name__)
 _CHESSBOARD_OUTLIER_SHARE = 0.1   # more corners off the fit: hidden or pulled off
 _CHARUCO_OUTLIER_SHARE = 0.5
 _VOTE_MARGIN = 2.0                # the winning phase needs this many times the other's votes
+# OpenCV's ChArUco corners (refined in the few pixels between a corner and its markers) err
+# by 0.05 px median, 0.14 px p95 on sharp synthetic views, against 0.04 / 0.09 px for the
+# chessboard's: a larger floor keeps their covariance honest (benchmarks/measure.py)
+_CHARUCO_SIGMA_FLOOR_PX = 0.1
 
 
 class PhaseUndecided(RmcError):
@@ -178,8 +182,10 @@ def decide_phase(candidates: Sequence[GridCandidate], origin_square: str) -> Pha
 def _pose_of(det: CornerDetection, board: Target, camera: CameraIntrinsics,
              max_reproj_px: float, min_corners: int) -> PoseFit:
     charuco = isinstance(board, CharucoSpec)
-    fit = fit_pose(det.corners_px, board, camera, max_outlier_share=_CHARUCO_OUTLIER_SHARE
-                   if charuco else _CHESSBOARD_OUTLIER_SHARE)
+    fit = fit_pose(det.corners_px, board, camera,
+                   max_outlier_share=_CHARUCO_OUTLIER_SHARE if charuco
+                   else _CHESSBOARD_OUTLIER_SHARE,
+                   sigma_floor_px=_CHARUCO_SIGMA_FLOOR_PX if charuco else SIGMA_FLOOR_PX)
     if not fit.robust_ok:
         off = fit.residual_px > max(0.5, 6 * 1.4826 * float(np.median(fit.residual_px)))
         raise ViewRejected(RejectReason.CORNERS_HIDDEN if not charuco else

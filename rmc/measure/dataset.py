@@ -15,7 +15,7 @@ from ..targets import CharucoSpec
 from .batch import PhaseUndecided, PhaseVote, measure_views
 from .detect import MIN_CORNERS
 from .intrinsics import calibrate_intrinsics
-from .pose import fit_pose
+from .pose import SIGMA_FLOOR_PX, fit_pose
 
 INTRINSICS = ("dataset", "estimate")
 
@@ -92,8 +92,10 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
     if intrinsics == "estimate":
         camera = calibrate_intrinsics(list(res.corners_px), ds.board,
                                       (ds.camera.width, ds.camera.height), camera_guess=ds.camera)
-        share = 0.5 if isinstance(ds.board, CharucoSpec) else 0.1
-        fits = [fit_pose(c, ds.board, camera, max_outlier_share=share) for c in res.corners_px]
+        charuco = isinstance(ds.board, CharucoSpec)
+        fits = [fit_pose(c, ds.board, camera, max_outlier_share=0.5 if charuco else 0.1,
+                         sigma_floor_px=0.1 if charuco else SIGMA_FLOOR_PX)
+                for c in res.corners_px]
         T = np.array([f.T_cam_board for f in fits]).reshape(-1, 4, 4)
         rms = np.array([f.reproj_rms_px for f in fits])
         cov = np.array([f.covariance for f in fits]).reshape(-1, 6, 6)
