@@ -81,6 +81,7 @@ class ReportInputs:
     injected_extra: dict[str, float] | None = None
     settings: dict[str, object] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    board_phase: dict | None = None
     estimated_camera: dict | None = None
     dataset_camera: dict | None = None
 
@@ -397,6 +398,12 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
                f"{a['median_position_mm']:.3f} mm (max {a['max_position_mm']:.3f}), orientation "
                f"median {a['median_orientation_deg']:.4f}° (max {a['max_orientation_deg']:.4f}).",
                ""]
+    if inp.board_phase is not None:
+        v = inp.board_phase
+        md += ["## Board phase", "",
+               f"The chessboard was ordered with a **{v['origin_square']}** square diagonally "
+               f"outside corner 0 ({v['source']}; views whose nominal prediction was clear "
+               f"voted {v['votes']['white']} white, {v['votes']['black']} black).", ""]
     if inp.estimated_camera is not None:
         md += _intrinsics_section(inp.estimated_camera, inp.dataset_camera)
     md += ["## Rejected views", ""]
