@@ -252,7 +252,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
                nominal_dh: DHTable, joint_limits_rad: np.ndarray, board: Target | None,
                topics: BagTopics | None = None, still: StillOptions | None = None,
                extra: dict | None = None) -> ImportResult:
-    """Read a bag and write a dataset folder (DESIGN.md §4) with one pose per still period.
+    """Read a bag and write a dataset folder with one pose per still period.
 
     Parameters
     ----------

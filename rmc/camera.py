@@ -46,7 +46,7 @@ class CameraIntrinsics:
 
     @classmethod
     def from_fovy(cls, width: int, height: int, fovy_deg: float) -> CameraIntrinsics:
-        """The intrinsics of a MuJoCo camera (DESIGN.md §5): ``fx = fy = (H/2)/tan(fovy/2)``,
+        """The intrinsics of a MuJoCo camera (docs/method.md §9): ``fx = fy = (H/2)/tan(fovy/2)``,
         principal point ``((W-1)/2, (H-1)/2)``."""
         f = (height / 2.0) / np.tan(np.deg2rad(fovy_deg) / 2.0)
         K = np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0, 0, 1.0]])

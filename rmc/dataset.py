@@ -1,4 +1,5 @@
-"""The data contract of DESIGN.md §4: a dataset folder, read with validation, written atomically.
+"""The data contract (the README's "The dataset format"): a dataset folder, read with
+validation, written atomically.
 
 ::
 
@@ -495,7 +496,7 @@ def read_corners(path: Path, known_ids: np.ndarray | None = None) -> Corners:
 
 
 def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> Dataset:
-    """Read and validate a dataset folder (DESIGN.md §4).
+    """Read and validate a dataset folder (the README's "The dataset format").
 
     Raises
     ------

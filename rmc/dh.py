@@ -1,4 +1,4 @@
-"""The 9x4 Denavit-Hartenberg table of DESIGN.md §1 and batched forward kinematics.
+"""The 9x4 Denavit-Hartenberg table of docs/method.md §1 and batched forward kinematics.
 
 ``T_w_board(q; zeta) = L_b . L_1(q1) ... L_7(q7) . L_n`` with the standard DH link
 ``L(theta, d, a, alpha) = Rz(theta) Tz(d) Tx(a) Rx(alpha)``; a joint row uses ``theta + q_k``.
@@ -24,7 +24,7 @@ IS_ANGLE = np.tile(np.array([True, False, False, True]), N_ROWS)
 
 @dataclass(frozen=True)
 class DHTable:
-    """A kinematic model: the 9x4 DH table of DESIGN.md §1.
+    """A kinematic model: the 9x4 DH table of docs/method.md §1.
 
     Attributes
     ----------

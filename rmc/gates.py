@@ -2,7 +2,7 @@
 
 A gate compares one figure of a run with a limit from the ``gate.*`` config keys (all off,
 ``null``, by default). The figures are RMS values over the held-out poses (those not used to
-identify), relative errors of consecutive (or star) pairs as in DESIGN.md §3:
+identify), relative errors of consecutive (or star) pairs as in docs/method.md §2:
 
     key                           value                                        passes when
     gate.heldout_position_mm      RMS |Δp|, calibrated model against the       value <= limit

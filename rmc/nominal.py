@@ -1,4 +1,4 @@
-"""The nominal model of a real rig from a rough camera placement (DESIGN.md §1).
+"""The nominal model of a real rig from a rough camera placement (docs/method.md §1).
 
 A user measures, in the robot's base-plate frame (metres; z up along joint 1), where the
 camera is (``position_base_m``) and a point it looks at (``look_at_base_m``). With OpenCV's

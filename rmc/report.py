@@ -105,7 +105,7 @@ def _display(name: str, value: float) -> float:
 
 def effective_truth(injected: np.ndarray, identified: np.ndarray) -> np.ndarray:
     """Injected errors as the identification can see them: a removed duplicate's error is
-    added to its partner (n.theta -> 7.theta, n.d -> 7.d), as DESIGN.md §3 compares sums."""
+    added to its partner (n.theta -> 7.theta, n.d -> 7.d), as docs/method.md §5 compares sums."""
     eff = np.array(injected, dtype=float)
     for dup, partner in (("n.theta", "7.theta"), ("n.d", "7.d")):
         i, j = PARAMETER_NAMES.index(dup), PARAMETER_NAMES.index(partner)

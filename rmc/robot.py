@@ -1,4 +1,5 @@
-"""A robot description (data, not code) and the nominal camera-frame DH table of DESIGN.md §1."""
+"""A robot description (data, not code) and the nominal camera-frame DH table (docs/method.md
+§1)."""
 
 from __future__ import annotations
 
@@ -137,7 +138,7 @@ def base_table(robot: RobotSpec) -> DHTable:
 
 
 def nominal_table(robot: RobotSpec, T_cam_base: np.ndarray) -> DHTable:
-    """The nominal 9x4 table in the camera frame (DESIGN.md §1).
+    """The nominal 9x4 table in the camera frame (docs/method.md §1).
 
     Row ``b`` takes the camera frame to frame 0 on the joint-1 axis at its common normal with
     the camera z-axis; row 1's theta and d absorb the rest, so that

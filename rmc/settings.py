@@ -136,7 +136,7 @@ def robot_spec(cfg: Mapping[str, Any]) -> RobotSpec:
 
 
 def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:
-    """configs/camera: the MuJoCo camera's intrinsics (DESIGN.md §5), with the lens's
+    """configs/camera: the MuJoCo camera's intrinsics (docs/method.md §9), with the lens's
     ``dist`` (OpenCV k1, k2, p1, p2, k3; zeros when absent)."""
     c = Section(cfg, "camera")
     cam = CameraIntrinsics.from_fovy(c.int("width", min=1), c.int("height", min=1),

@@ -1,6 +1,6 @@
 """A MuJoCo scene built from any DH table: the arm, the chessboard plate, the camera, a floor.
 
-The body chain reproduces the DH chain of DESIGN.md §1 exactly. Body ``link{k}`` (k = 1..7)
+The body chain reproduces the DH chain of docs/method.md §1 exactly. Body ``link{k}`` (k = 1..7)
 carries joint ``j{k}``, a hinge about its own z-axis, and sits at
 
     F_{k-1} · Rz(theta_k + q_k)
@@ -415,7 +415,7 @@ def wam_mjcf(dh: DHTable, robot: RobotSpec, board: Target, plate: PlateSpec,
 def mujoco_fovy_deg(camera: CameraIntrinsics) -> float:
     """The vertical field of view of the MuJoCo camera with these intrinsics, degrees.
 
-    Raises ValueError unless the intrinsics are those of a MuJoCo camera (DESIGN.md §5):
+    Raises ValueError unless the intrinsics are those of a MuJoCo camera (docs/method.md §9):
     square pixels, principal point ((W-1)/2, (H-1)/2), no distortion, no skew.
     """
     K = camera.K

@@ -1,4 +1,4 @@
-"""Write a simulated experiment in the dataset format of DESIGN.md §4."""
+"""Write a simulated experiment in the dataset format of the README."""
 
 from __future__ import annotations
 
