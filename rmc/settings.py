@@ -18,9 +18,11 @@ from .dh import N_JOINTS
 from .exceptions import ConfigError
 from .geometry import invert, look_at
 from .identify import IdentifyOptions
+from .plan import PlanSettings
 from .residuals import MODES, PAIRINGS
 from .robot import RobotSpec, robot_from_config
 from .targets import Target, target_from_mapping
+from .visibility import ViewLimits
 
 _REQUIRED = object()
 
@@ -161,3 +163,17 @@ def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:
                            allow_rank_deficient=i.bool("allow_rank_deficient"),
                            structural_poses=i.int("structural_poses", min=2),
                            seed=top.int("seed"))
+
+
+def plan_settings(cfg: Mapping[str, Any]) -> PlanSettings:
+    """configs/plan -> `rmc.plan.PlanSettings` (its view limits in radians; ranges are checked
+    by `PlanSettings`, ``plan.occlusion`` is the entry point's)."""
+    p = Section(cfg, "plan")
+    limits = ViewLimits(margin_px=p.float("margin_px"),
+                        max_angle_rad=float(np.deg2rad(p.float("max_angle_deg"))),
+                        joint_margin_rad=p.float("margin_rad"),
+                        floor_clearance_m=p.float("floor_clearance_m"))
+    return PlanSettings(candidates=p.int("candidates"), index=p.str("index"), limits=limits,
+                        max_draws=p.int("max_draws"), screen=p.int("screen"),
+                        max_passes=p.int("max_passes"), rel_tol=p.float("rel_tol"),
+                        random_draws=p.int("random_draws"), curve_points=p.int("curve_points"))

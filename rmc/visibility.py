@@ -3,14 +3,42 @@
 A view is usable when every inner corner projects inside the image with a pixel margin and
 the printed face (the board's -z side) is turned towards the camera: the angle between the
 board's z-axis and the ray from the camera to the board's centre stays below a limit. Whether
-the arm hides the board is a question for a scene (see ``sim.poses``).
+the arm hides the board is a question for a scene (see ``sim.poses``). `ViewLimits` holds
+these limits, the joint margin of the candidate draws and the floor clearance a scene checks,
+for the planner and the simulator alike.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .camera import BoardSpec, CameraIntrinsics, project
+
+
+@dataclass(frozen=True)
+class ViewLimits:
+    """What makes a view usable.
+
+    Attributes
+    ----------
+    margin_px : float
+        Minimum distance of the checkered area's outline (so of every inner corner) from the
+        image border, px.
+    max_angle_rad : float
+        Largest angle between the board's z-axis and the ray from the camera to its centre.
+    joint_margin_rad : float
+        Candidates keep this far inside every joint limit, rad.
+    floor_clearance_m : float
+        Joint axes (plus their link radius) and plate corners stay this far above the floor,
+        m; checked by a scene's occlusion test (``sim.poses.scene_occlusion``), not here.
+    """
+
+    margin_px: float = 20.0
+    max_angle_rad: float = float(np.deg2rad(60.0))
+    joint_margin_rad: float = 0.1
+    floor_clearance_m: float = 0.05
 
 
 def board_center(board: BoardSpec) -> np.ndarray:

@@ -1,10 +1,11 @@
-"""Random joint configurations whose chessboard view is usable.
+"""Random joint configurations whose chessboard view is usable in a MuJoCo scene.
 
-A candidate is drawn uniformly inside the joint limits (less a margin) and kept when, in the
-scene it will be rendered in,
+The draw and the geometric test are the core's (`rmc.plan.candidates.sample_candidates`, the
+sampler the planner uses too): uniform inside the joint limits less a margin, every inner
+corner inside the image with a pixel margin, the printed face turned towards the camera. This
+module adds what only a scene knows, as the sampler's ``occluded`` callable
+(`scene_occlusion`):
 
-* every inner corner projects inside the image with a pixel margin and the printed face is
-  turned towards the camera (`rmc.visibility.visible`, batched over candidates);
 * the arm and the board stay above the floor (frame origins and plate corners, batched);
 * no part of the scene hides the pattern: rays from the camera to every corner of every square
   (`mujoco.mj_multiRay`) reach the board unobstructed.
@@ -12,59 +13,16 @@ scene it will be rendered in,
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import numpy as np
 
-from rmc.dh import chain_frames, forward_kinematics
-from rmc.visibility import visible
+from rmc.dh import chain_frames
+from rmc.plan.candidates import random_configurations, sample_candidates
+from rmc.visibility import ViewLimits
 
 from . import _mujoco as mj
 from .scene import RAY_GEOM_GROUPS, Scene, set_joints
-
-
-@dataclass(frozen=True)
-class ViewLimits:
-    """What makes a view usable.
-
-    Attributes
-    ----------
-    margin_px : float
-        Minimum distance of every inner corner from the image border, px.
-    max_angle_rad : float
-        Largest angle between the board's z-axis and the ray from the camera to its centre.
-    joint_margin_rad : float
-        Candidates keep this far inside every joint limit, rad.
-    floor_clearance_m : float
-        Joint axes (plus their link radius) and plate corners stay this far above the floor, m.
-    """
-
-    margin_px: float = 20.0
-    max_angle_rad: float = float(np.deg2rad(60.0))
-    joint_margin_rad: float = 0.1
-    floor_clearance_m: float = 0.05
-
-
-def random_configurations(joint_limits_rad: np.ndarray, n: int, rng: np.random.Generator,
-                          margin_rad: float = 0.0) -> np.ndarray:
-    """Joint angles drawn uniformly inside the limits less a margin.
-
-    Parameters
-    ----------
-    joint_limits_rad : array, shape (7, 2)
-    n : int
-    rng : numpy.random.Generator
-    margin_rad : float
-
-    Returns
-    -------
-    q_rad : array, shape (n, 7)
-    """
-    lo, hi = np.asarray(joint_limits_rad, dtype=float).T
-    lo, hi = lo + margin_rad, hi - margin_rad
-    if np.any(lo >= hi):
-        raise ValueError(f"joint margin {margin_rad} rad leaves an empty range")
-    return rng.uniform(lo, hi, (n, len(lo)))
 
 
 def _pattern_points(scene: Scene) -> np.ndarray:
@@ -134,11 +92,41 @@ def occluded(scene: Scene, data, q_rad: np.ndarray, points_board: np.ndarray | N
     return bool(np.any((dist >= 0) & (dist < length - tolerance_m)))
 
 
+def scene_occlusion(scene: Scene, link_radius_m: np.ndarray, floor_clearance_m: float
+                    ) -> Callable[[np.ndarray], np.ndarray]:
+    """The scene's test for the core sampler: below the floor (`above_floor`) or hidden
+    (`occluded`; rays only for configurations above the floor).
+
+    Parameters
+    ----------
+    scene : Scene
+    link_radius_m : array, shape (7,)
+    floor_clearance_m : float
+
+    Returns
+    -------
+    unusable : callable
+        ``unusable(q_rad (k, 7)) -> bool array (k,)``, True where the view is unusable.
+    """
+    data = mj.mujoco.MjData(scene.model)
+
+    def unusable(q_rad: np.ndarray) -> np.ndarray:
+        bad = ~above_floor(scene, q_rad, link_radius_m, floor_clearance_m)
+        for k in np.flatnonzero(~bad):
+            bad[k] = occluded(scene, data, q_rad[k])
+        return bad
+
+    return unusable
+
+
 def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
                                   link_radius_m: np.ndarray, n: int,
-                                  rng: np.random.Generator, limits: ViewLimits = ViewLimits(),
+                                  rng: np.random.Generator, limits: ViewLimits | None = None,
                                   max_candidates: int = 200_000) -> np.ndarray:
     """Draw ``n`` joint configurations whose view of the board is usable in ``scene``.
+
+    `rmc.plan.candidates.sample_candidates` on the scene's model, camera and board, in batches
+    of ``max(256, 8 n)``, with `scene_occlusion` as its occlusion test.
 
     Parameters
     ----------
@@ -148,32 +136,22 @@ def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
     link_radius_m : array, shape (7,)
     n : int
     rng : numpy.random.Generator
-    limits : ViewLimits
+    limits : ViewLimits, optional
+        Default ``ViewLimits()``.
     max_candidates : int
-        Give up (RuntimeError) after drawing this many candidates.
+        Give up (`rmc.plan.NoUsableViewsError`, also a RuntimeError) after drawing this many
+        candidates.
 
     Returns
     -------
     q_rad : array, shape (n, 7)
     """
-    data = mj.mujoco.MjData(scene.model)
-    accepted: list[np.ndarray] = []
-    drawn = 0
-    batch = max(256, 8 * n)
-    while len(accepted) < n:
-        if drawn >= max_candidates:
-            raise RuntimeError(f"only {len(accepted)} of {n} usable views in {drawn} random "
-                               "configurations: relax the view limits or move the camera")
-        q = random_configurations(joint_limits_rad, batch, rng, limits.joint_margin_rad)
-        drawn += batch
-        T_cam_board = forward_kinematics(scene.dh, q)
-        ok = visible(T_cam_board, scene.camera, scene.board, margin_px=limits.margin_px,
-                     max_angle_rad=limits.max_angle_rad)
-        ok &= above_floor(scene, q, link_radius_m, limits.floor_clearance_m)
-        for qi in q[ok]:
-            if not occluded(scene, data, qi):
-                accepted.append(qi)
-                if len(accepted) == n:
-                    break
-    return np.array(accepted)
+    limits = limits or ViewLimits()
+    return sample_candidates(scene.dh, joint_limits_rad, scene.camera, scene.board, n, rng,
+                             limits, occluded=scene_occlusion(scene, link_radius_m,
+                                                              limits.floor_clearance_m),
+                             max_draws=max_candidates, batch=max(256, 8 * n))
 
+
+__all__ = ["ViewLimits", "above_floor", "occluded", "random_configurations",
+           "sample_visible_configurations", "scene_occlusion"]

@@ -44,10 +44,10 @@ def original_path(p: str | Path) -> Path:
 
 
 def view_limits(poses: dict):
-    """configs/poses -> `sim.poses.ViewLimits`."""
+    """configs/poses -> `rmc.visibility.ViewLimits`."""
     import numpy as np
 
-    from sim.poses import ViewLimits
+    from ..visibility import ViewLimits
 
     p = Section(poses, "poses")
     return ViewLimits(margin_px=p.float("margin_px", min=0.0),

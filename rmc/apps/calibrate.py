@@ -28,9 +28,12 @@ def settings_from_config(cfg: DictConfig):
     count = poses.int("count", min=1)
     if q_given is None and poses.str("kind", "random", choices=("random", "planned")) == \
             "planned":
-        from .plan import planned_poses
+        from ..plan import planned_poses
+        from .plan import plan_inputs
 
-        q_given = planned_poses(cfg, count, options.mode, options.pairs, options.seed)
+        p = plan_inputs(cfg)
+        q_given = planned_poses(p.setup, count, options.mode, options.pairs, p.settings,
+                                options.seed, p.occluded)
     n_cal = count if q_given is None else len(q_given)
     workers = measure.mapping.get("workers")
     return ExperimentSettings(

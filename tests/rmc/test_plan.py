@@ -10,8 +10,6 @@ from rmc.exceptions import ConfigError
 from rmc.plan import (
     INDICES,
     PlanOptions,
-    _index_gradient,
-    _index_of_eigenvalues,
     candidate_pool,
     indices_from_singular_values,
     jacobian_indices,
@@ -23,8 +21,9 @@ from rmc.plan import (
     sequence_indices,
     sequence_information,
 )
+from rmc.plan.indices import _index_gradient, _index_of_eigenvalues
 from rmc.residuals import identification_jacobian
-from rmc.visibility import visible
+from rmc.visibility import ViewLimits, visible
 
 MODES = [("relative", "consecutive"), ("relative", "star"), ("absolute", "consecutive")]
 
@@ -117,7 +116,8 @@ def test_candidates_are_visible_inside_the_margin_and_not_occluded(nominal, wam,
         return q[:, 0] < 0.0
 
     q = sample_candidates(nominal, wam.joint_limits_rad, camera, board, 200,
-                          np.random.default_rng(3), margin_rad=0.2, occluded=occluded)
+                          np.random.default_rng(3), ViewLimits(joint_margin_rad=0.2),
+                          occluded=occluded)
     assert q.shape == (200, 7)
     assert visible(forward_kinematics(nominal, q), camera, board).all()
     lo, hi = wam.joint_limits_rad.T
@@ -131,7 +131,8 @@ def test_candidates_are_visible_inside_the_margin_and_not_occluded(nominal, wam,
 def test_an_impossible_view_raises(nominal, wam, camera, board):
     with pytest.raises(ConfigError, match="usable views"):
         sample_candidates(nominal, wam.joint_limits_rad, camera, board, 10,
-                          np.random.default_rng(0), max_angle_rad=1e-6, max_draws=20_000)
+                          np.random.default_rng(0), ViewLimits(max_angle_rad=1e-6),
+                          max_draws=20_000)
 
 
 # ----------------------------------------------------------------------------- planning
