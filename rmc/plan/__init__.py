@@ -23,7 +23,14 @@ One topic per module:
 from __future__ import annotations
 
 from .candidates import NoUsableViewsError, Occlusion, random_configurations, sample_candidates
-from .figure import kappa_of_prefixes, plot_kappa_vs_poses, random_indices, random_sequences
+from .figure import (
+    kappa_curve,
+    kappa_of_prefixes,
+    kappa_of_prefixes_batch,
+    plot_kappa_vs_poses,
+    random_indices,
+    random_sequences,
+)
 from .indices import (
     INDICES,
     REPORT_KEYS,
@@ -39,12 +46,22 @@ from .pool import (
     world_blocks,
 )
 from .run import PlanRun, PlanSettings, PlanSetup, plan_report, planned_poses, run_plan
-from .search import Plan, PlanOptions, plan_poses, refine
+from .search import (
+    Plan,
+    PlanOptions,
+    one_blas_thread,
+    plan_poses,
+    plans_for_curve,
+    plans_for_sizes,
+    refine,
+)
 
 __all__ = ["INDICES", "REPORT_KEYS", "CandidatePool", "NoUsableViewsError", "Occlusion", "Plan",
            "PlanOptions", "PlanRun", "PlanSettings", "PlanSetup", "candidate_pool",
-           "indices_from_singular_values", "jacobian_indices", "kappa_of_prefixes",
-           "observability_indices", "plan_poses", "plan_report", "planned_poses",
+           "indices_from_singular_values", "jacobian_indices", "kappa_curve", "kappa_of_prefixes",
+           "kappa_of_prefixes_batch", "one_blas_thread",
+           "observability_indices", "plan_poses", "plan_report", "plans_for_curve",
+           "plans_for_sizes", "planned_poses",
            "plot_kappa_vs_poses", "random_configurations", "random_indices", "random_sequences",
            "refine", "run_plan", "sample_candidates", "sequence_indices", "sequence_information",
            "world_blocks"]

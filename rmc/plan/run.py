@@ -22,10 +22,10 @@ from ..residuals import MODES, PAIRINGS
 from ..robot import RobotSpec
 from ..visibility import ViewLimits
 from .candidates import Occlusion, sample_candidates
-from .figure import random_sequences
+from .figure import kappa_curve, random_sequences
 from .indices import REPORT_KEYS
 from .pool import CandidatePool, candidate_pool, jacobian_indices, sequence_indices
-from .search import Plan, PlanOptions, plan_poses
+from .search import Plan, PlanOptions, one_blas_thread, plan_poses, plans_for_curve
 
 
 @dataclass(frozen=True)
@@ -204,29 +204,23 @@ def run_plan(setup: PlanSetup, n_poses: int, mode: str, pairs: str, settings: Pl
     q_pool = _candidates(setup, settings, rng, None if occluded is None else counted)
     t1 = time.perf_counter()
     pool = _pool(setup, q_pool, mode, pairs)
-    plan = plan_poses(pool, n_poses, options)
-    t2 = time.perf_counter()
-    planned = jacobian_indices(setup.nominal, plan.q_rad, mode, pairs, pool.keep, pool.scale)
-
-    # random visible sets of the same size, in random order, from the same pool
-    seqs = random_sequences(len(pool), n_poses, settings.random_draws, rng)
-    rand = [sequence_indices(pool, s) for s in seqs]
-    stats = {k: _summary(np.array([r[k] for r in rand])) for k in REPORT_KEYS}
-
-    # the paper's Fig. 5: kappa of the first N of random sequences vs a plan for N
     n_min = min_poses(pool.n_params, mode, pairs)
-    sizes = np.arange(n_min, n_poses + 1)
-    prefix = np.array([[sequence_indices(pool, s[:n])["kappa"] for n in sizes] for s in seqs])
-    q25, q50, q75 = np.percentile(np.where(np.isfinite(prefix), prefix, np.inf), [25, 50, 75],
-                                  axis=0)
     grid = (np.unique(np.linspace(n_min, n_poses, settings.curve_points).round().astype(int))
-            if settings.curve_points > 1 else np.array([n_poses]))
-    planned_kappa = [sequence_indices(pool, plan_poses(pool, int(n), options).sequence)["kappa"]
-                     if n != n_poses else planned["kappa"] for n in grid]
+            if settings.curve_points > 1 and n_poses >= n_min else np.array([n_poses]))
+    # the plan, and quicker ones for the curve's sizes, from one search (plans_for_curve)
+    with one_blas_thread():
+        plans = plans_for_curve(pool, n_poses, grid, options)
+        plan = plans[n_poses]
+        t2 = time.perf_counter()
+        planned = jacobian_indices(setup.nominal, plan.q_rad, mode, pairs, pool.keep,
+                                   pool.scale)
+        # random visible sets of the same size, in random order, from the same pool
+        seqs = random_sequences(len(pool), n_poses, settings.random_draws, rng)
+        rand = [sequence_indices(pool, s) for s in seqs]
+        stats = {k: _summary(np.array([r[k] for r in rand])) for k in REPORT_KEYS}
+        # the paper's Fig. 5: kappa of the first N of the random sequences vs a plan for N
+        curve = kappa_curve(pool, seqs, {int(n): plans[int(n)] for n in grid}, n_min, n_poses)
     t3 = time.perf_counter()
-    curve = {"n_poses": sizes.tolist(), "random_median": q50.tolist(),
-             "random_p25": q25.tolist(), "random_p75": q75.tolist(),
-             "planned_n_poses": grid.tolist(), "planned": [float(k) for k in planned_kappa]}
     return PlanRun(pool, plan, planned, {k: v[1] for k, v in stats.items()},
                    {k: [v[0], v[2]] for k, v in stats.items()}, curve, settings.random_draws,
                    occlusion, counter["tested"], counter["hidden"],

@@ -14,6 +14,7 @@ reference and exchange with it fixed (and the reference itself); consecutive pai
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -92,6 +93,13 @@ class Plan:
     ordering: str
 
 
+#: Indices with cheap bounds (`_Search._values`), the Ritz subspace of the bound on
+#: lambda_min, and the candidates evaluated exactly per round.
+_BOUNDED = ("O2", "O3", "O4")
+_RITZ = 8
+_CHUNK = 8
+
+
 class _Search:
     """What the moves share: the pool's blocks, their Gram matrices, the objective.
 
@@ -118,6 +126,12 @@ class _Search:
         self.history: list[float] = []
         self.moves = 0
 
+    def fork(self) -> _Search:
+        """A search on the same pool products, with its own history and move count."""
+        other = copy.copy(self)
+        other.history, other.moves = [], 0
+        return other
+
     def record(self, value: float) -> None:
         self.history.append(value)
 
@@ -127,16 +141,17 @@ class _Search:
     def objective(self, M: np.ndarray) -> float:
         return float(_index_of_eigenvalues(np.linalg.eigvalsh(M), self.index))
 
-    def _screen_weights(self, M0: np.ndarray) -> tuple[np.ndarray, float]:
+    def _screen_weights(self, M0: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
         """``Q`` (t, L, L): the regularised inverse of M0 and the index's gradient there (for O1
-        the gradient is proportional to the inverse: t = 1); and the eigenvalue floor."""
+        the gradient is proportional to the inverse: t = 1); the eigenvalue floor; and the
+        eigenvectors of M0 (L, L), ascending, for the bounds of `_values`."""
         lam, V = np.linalg.eigh(M0)
         floor = max(1e-9 * max(lam[-1], 0.0), 1e-12)
         lam_r = np.maximum(lam, floor)
         Q = [(V / lam_r) @ V.T]
         if self.index != "O1":
             Q.append((V * _index_gradient(lam_r, self.index)) @ V.T)
-        return np.stack(Q), floor
+        return np.stack(Q), floor, V
 
     def _shortlist(self, scores: np.ndarray, allowed: np.ndarray) -> np.ndarray:
         idx = np.flatnonzero(allowed)
@@ -146,8 +161,42 @@ class _Search:
         picks = [idx[np.argpartition(-scores[idx, j], k)[:k]] for j in range(scores.shape[1])]
         return np.unique(np.concatenate(picks))
 
-    def _pick(self, Ms: np.ndarray, floor: float) -> tuple[int, float]:
-        values = _index_of_eigenvalues(np.linalg.eigvalsh(Ms), self.index)
+    def _values(self, Ms: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """The index of each ``Ms`` (k, L, L), or 0 where it provably cannot be the largest.
+
+        O2..O4 grow with lambda_min and fall with lambda_max, and both have cheap bounds for
+        any orthonormal basis V: lambda_min(M) <= lambda_min(V_r^T M V_r) for the r columns
+        V_r (Rayleigh-Ritz; V's weakest directions make it tight) and lambda_max(M) >=
+        v^T M v (v: V's last column). Candidates are evaluated exactly in the order of their
+        bound, a few at a time, until no bound exceeds the best value found: the largest value
+        is the one that evaluating every candidate gives, at a fraction of the eigenvalues.
+        O1 and O5 depend on every eigenvalue: all are evaluated.
+        """
+        n = len(Ms)
+        if self.index not in _BOUNDED or n <= _CHUNK:
+            return _index_of_eigenvalues(np.linalg.eigvalsh(Ms), self.index)
+        Vr, v = V[:, :_RITZ], V[:, -1]
+        hi = (Ms @ v) @ v
+        # rounding: eigenvalues are exact to ~1e-16 lambda_max, so the bound on lambda_min is
+        # raised by far more (values at that level, a rank-deficient M, are all evaluated)
+        lo = (np.clip(np.linalg.eigvalsh(Vr.T @ Ms @ Vr)[:, 0], 0.0, None)
+              + 1e-10 * np.max(np.abs(hi)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = {"O2": np.sqrt(lo / hi), "O3": np.sqrt(lo), "O4": lo / np.sqrt(hi)}[
+                self.index]
+        bound = np.where(hi > 0, bound * (1.0 + 1e-9), np.inf)
+        order = np.argsort(-bound, kind="stable")
+        values = np.zeros(n)
+        best, i = 0.0, 0
+        while i < n and bound[order[i]] > best:
+            chunk = order[i:i + _CHUNK]
+            values[chunk] = _index_of_eigenvalues(np.linalg.eigvalsh(Ms[chunk]), self.index)
+            best = max(best, float(values[chunk].max()))
+            i += _CHUNK
+        return values
+
+    def _pick(self, Ms: np.ndarray, floor: float, V: np.ndarray) -> tuple[int, float]:
+        values = self._values(Ms, V)
         if np.all(values <= 0):  # not yet full rank: the D-optimal criterion decides
             logdet = np.linalg.slogdet(Ms + floor * np.eye(self.L))[1]
             return int(np.argmax(logdet)), 0.0
@@ -175,28 +224,27 @@ class _Search:
         W = float(np.sum(w))
         b = np.einsum("k,kri->ri", w, anchors)                       # (6, L)
         C0 = np.einsum("k,kri,krj->ij", w, anchors, anchors)
-        Q, floor = self._screen_weights(M0)
-        # einsum, not BLAS: a threaded gemm on a shared machine costs more than it saves
+        Q, floor, V = self._screen_weights(M0)
+        # BLAS products (single precision, (n, L^2) x (L^2, t)): einsum's loop is 4x slower
         Qu = Q[:, self._iu[0], self._iu[1]].astype(np.float32)
         bQ = (b @ Q).reshape(len(Q), -1).astype(np.float32)
-        scores = (W * np.einsum("nk,tk->nt", self.Pu, Qu)
-                  - 2.0 * np.einsum("nk,tk->nt", self.Af, bQ)).astype(float)
+        scores = (W * (self.Pu @ Qu.T) - 2.0 * (self.Af @ bQ.T)).astype(float)
         short = self._shortlist(scores, allowed)
         if short.size == 0:
             return -1, -np.inf
         Ab = np.swapaxes(self.A[short], 1, 2) @ b                     # A_c^T b, (k, L, L)
         Ms = M0 + C0 + W * self.P[short] - Ab - np.swapaxes(Ab, 1, 2)
-        k, value = self._pick(Ms, floor)
+        k, value = self._pick(Ms, floor, V)
         return int(short[k]), value
 
     def best_matrix(self, M: np.ndarray, scores_of: Callable, delta_of: Callable
                     ) -> tuple[int, float]:
         """Best move k for ``M + dM_k``: ``scores_of(Q)`` gives ``<dM_k, Q_t>`` (moves, 2)
         cheaply, ``delta_of(k)`` the exact ``dM_k`` of a shortlist (len(k), L, L)."""
-        Q, floor = self._screen_weights(M)
+        Q, floor, V = self._screen_weights(M)
         scores = scores_of(Q)
         short = self._shortlist(scores, np.ones(len(scores), dtype=bool))
-        k, value = self._pick(M + delta_of(short), floor)
+        k, value = self._pick(M + delta_of(short), floor, V)
         return int(short[k]), value
 
 
@@ -404,8 +452,9 @@ def refine(pool: CandidatePool, sequence: np.ndarray, options: PlanOptions = Pla
         Starting pose set, pool indices in order (star: the first is the reference).
     options : PlanOptions
     """
-    s = _Search(pool, options)
-    return _refine(s, pool, [int(i) for i in sequence], options, "given")
+    with one_blas_thread():
+        s = _Search(pool, options)
+        return _refine(s, pool, [int(i) for i in sequence], options, "given")
 
 
 def _refine(s: _Search, pool: CandidatePool, seq: list[int], options: PlanOptions,
@@ -434,6 +483,39 @@ def _refine(s: _Search, pool: CandidatePool, seq: list[int], options: PlanOption
                 selection, ordering)
 
 
+def one_blas_thread():
+    """A context in which BLAS runs on one thread. The planner's products are small (L x L with
+    L ~ 31, or n x L^2 once per move); a threaded BLAS spends more on waking and waiting threads
+    than it computes, and on a loaded two-core machine it ran the search ten times slower."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _check_size(pool: CandidatePool, n_poses: int) -> None:
+    need = min_poses(pool.n_params, pool.mode, pool.pairs)
+    if n_poses < need:
+        raise ConfigError(f"{n_poses} poses cannot identify the {pool.n_params} identifiable "
+                          f"parameters of {pool.mode} mode: at least {need} are needed")
+    if n_poses > len(pool):
+        raise ConfigError(f"{n_poses} poses requested from a pool of {len(pool)} candidates")
+
+
+def _start(s: _Search, pool: CandidatePool, greedy: list[int]) -> tuple[list[int], str]:
+    """The start of the exchange from a greedy selection, and how it was made."""
+    X = list(greedy)
+    if pool.mode == "absolute":
+        return X, "greedy, then exchange, on sum A_j^T A_j"
+    selection = "greedy on the centred information sum (A_j - mean A)^T (...)"
+    if pool.pairs == "star":
+        A = pool.A
+        r = int(np.argmax([s.objective(_gram(A[X] - A[r])) for r in X]))
+        X = [X[r]] + X[:r] + X[r + 1:]
+        selection += ("; the best member as the reference (pose 0); exchange on the star pairs, "
+                      "the reference too")
+    return X, selection
+
+
 def plan_poses(pool: CandidatePool, n_poses: int, options: PlanOptions = PlanOptions()) -> Plan:
     """Choose and order ``n_poses`` poses of the pool that maximise the chosen index.
 
@@ -452,26 +534,144 @@ def plan_poses(pool: CandidatePool, n_poses: int, options: PlanOptions = PlanOpt
     -------
     Plan
     """
-    need = min_poses(pool.n_params, pool.mode, pool.pairs)
-    if n_poses < need:
-        raise ConfigError(f"{n_poses} poses cannot identify the {pool.n_params} identifiable "
-                          f"parameters of {pool.mode} mode: at least {need} are needed")
-    if n_poses > len(pool):
-        raise ConfigError(f"{n_poses} poses requested from a pool of {len(pool)} candidates")
-    s = _Search(pool, options)
-    if pool.mode == "absolute":
-        X = _greedy(s, n_poses, centred=False)
-        return _refine(s, pool, X, options, "greedy, then exchange, on sum A_j^T A_j")
-    X = _greedy(s, n_poses, centred=True)
-    selection = "greedy on the centred information sum (A_j - mean A)^T (...)"
-    if pool.pairs == "star":
-        A = pool.A
-        r = int(np.argmax([s.objective(_gram(A[X] - A[r])) for r in X]))
-        X = [X[r]] + X[:r] + X[r + 1:]
-        selection += ("; the best member as the reference (pose 0); exchange on the star pairs, "
-                      "the reference too")
-    return _refine(s, pool, X, options, selection)
+    return plans_for_sizes(pool, [n_poses], options)[n_poses]
 
 
+def plans_for_sizes(pool: CandidatePool, sizes, options: PlanOptions = PlanOptions()
+                    ) -> dict[int, Plan]:
+    """`plan_poses` for each of several sizes, sharing the work that they have in common.
 
-__all__ = ["Plan", "PlanOptions", "plan_poses", "refine"]
+    The pool's products (`_Search`) are computed once, and the greedy selection once, for the
+    largest size: a greedy step depends only on the poses chosen before it, so the greedy
+    start of every smaller size is a prefix of that order. Each size is then refined from its
+    own start, so each plan is the one `plan_poses` gives for that size alone.
+
+    Parameters
+    ----------
+    pool : CandidatePool
+    sizes : sequence of int
+    options : PlanOptions
+
+    Returns
+    -------
+    plans : dict
+        Size -> Plan.
+    """
+    sizes = sorted({int(n) for n in sizes})
+    for n in sizes:
+        _check_size(pool, n)
+    with one_blas_thread():
+        s = _Search(pool, options)
+        order = _greedy(s, sizes[-1], centred=pool.mode != "absolute")
+        plans = {}
+        for n in sizes:
+            sn = s.fork()
+            X, selection = _start(sn, pool, order[:n])
+            plans[n] = _refine(sn, pool, X, options, selection)
+    return plans
+
+
+def _drop_weakest(s: _Search, pool: CandidatePool, seq: list[int], n_poses: int) -> list[int]:
+    """Remove poses one at a time, each time the one whose removal leaves the highest index,
+    down to ``n_poses`` (consecutive pairs: the neighbours of a removed pose become a pair;
+    star pairs: the reference stays)."""
+    A = s.A
+    seq = list(seq)
+    while len(seq) > n_poses:
+        B = A[seq]
+        if pool.mode == "absolute":
+            G = _pair_gram(B)
+            Ms = G.sum(axis=0) - G
+        elif pool.pairs == "star":
+            G = _pair_gram(B[1:] - B[0])
+            Ms = np.concatenate([np.full((1,) + G.shape[1:], -np.inf), G.sum(axis=0) - G])
+        else:
+            G = _pair_gram(B[1:] - B[:-1])                      # the edges (k, k+1)
+            Ms = np.repeat(G.sum(axis=0)[None], len(seq), axis=0)
+            Ms[1:] -= G
+            Ms[:-1] -= G
+            Ms[1:-1] += _pair_gram(B[2:] - B[:-2])              # the new edges (k-1, k+1)
+        values = np.full(len(seq), -np.inf)
+        ok = np.isfinite(Ms[:, 0, 0])
+        values[ok] = _index_of_eigenvalues(np.linalg.eigvalsh(Ms[ok]), s.index)
+        seq.pop(int(np.argmax(values)))
+    return seq
+
+
+def _polish(s: _Search, pool: CandidatePool, seq: list[int], selection: str) -> Plan:
+    """One exchange pass (consecutive pairs: between two 2-opt orderings)."""
+    if pool.mode == "relative" and pool.pairs == "consecutive":
+        cur = _sequence_objective(s, seq)
+        s.record(cur)
+        seq, cur = _two_opt(s, seq, cur)
+        seq, cur = _exchange_sequence(s, seq, cur, 1)
+        seq, cur = _two_opt(s, seq, cur)
+        ordering = "2-opt, one position-wise exchange pass, 2-opt, on the consecutive pairs"
+    else:
+        kind = "absolute" if pool.mode == "absolute" else "star"
+        seq = _exchange_sets(s, seq, kind, 1)
+        order = _travel_order(pool.q_rad[seq], 0)
+        seq = [seq[k] for k in order]
+        ordering = ("reference first, then nearest neighbour in joint space"
+                    if kind == "star" else "nearest neighbour in joint space")
+    value = s.objective(sequence_information(pool, seq))
+    return Plan(np.array(seq), pool.q_rad[seq], s.index, value, np.array(s.history), s.moves,
+                selection, ordering)
+
+
+def plans_for_curve(pool: CandidatePool, n_poses: int, sizes,
+                    options: PlanOptions = PlanOptions()) -> dict[int, Plan]:
+    """The plan for ``n_poses`` (the one `plan_poses` gives) and quicker plans for smaller
+    sizes, for the kappa-vs-poses figure.
+
+    One search and one greedy order serve all sizes (`plans_for_sizes`). Going down from
+    ``n_poses``, each size starts from the plan of the next larger one less its weakest poses
+    (`_drop_weakest`) and gets one exchange pass (with 2-opt for consecutive pairs) instead of
+    the full exchange: a good set less a few poses is close to a good smaller set. Near the
+    minimum pose count (up to two above it) a subset of a larger plan is a poor start (each of
+    the few poses must cover many directions), and a full plan from the greedy start is cheap
+    there: those sizes are planned as `plan_poses` does. On the WAM (40 of 2000 candidates)
+    kappa stays within 5 % of a full plan at every size (tests/rmc/test_plan.py).
+
+    Parameters
+    ----------
+    pool : CandidatePool
+    n_poses : int
+        The plan's size (the largest).
+    sizes : sequence of int
+        Further sizes, each <= ``n_poses``.
+    options : PlanOptions
+
+    Returns
+    -------
+    plans : dict
+        Size -> Plan, ``n_poses`` included.
+    """
+    sizes = sorted({int(n) for n in sizes} - {int(n_poses)}, reverse=True)
+    _check_size(pool, n_poses)
+    for n in sizes:
+        _check_size(pool, n)
+        if n > n_poses:
+            raise ValueError(f"curve size {n} exceeds the plan's {n_poses} poses")
+    scratch = min_poses(pool.n_params, pool.mode, pool.pairs) + 2
+    with one_blas_thread():
+        s = _Search(pool, options)
+        order = _greedy(s, n_poses, centred=pool.mode != "absolute")
+        X, selection = _start(s, pool, order)
+        plans = {n_poses: _refine(s, pool, X, options, selection)}
+        seq = plans[n_poses].sequence.tolist()
+        for n in sizes:
+            sn = s.fork()
+            if n <= scratch:
+                X, selection = _start(sn, pool, order[:n])
+                plans[n] = _refine(sn, pool, X, options, selection)
+                continue
+            seq = _drop_weakest(sn, pool, seq, n)
+            plans[n] = _polish(sn, pool, seq, f"the plan for more poses less its weakest, "
+                                               f"down to {n}")
+            seq = plans[n].sequence.tolist()
+    return plans
+
+
+__all__ = ["Plan", "PlanOptions", "one_blas_thread", "plan_poses", "plans_for_curve",
+           "plans_for_sizes", "refine"]
