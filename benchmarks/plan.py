@@ -1,18 +1,28 @@
 """Pose-planning speed and quality: one JSON line per case, the core alone (no Hydra start-up).
 
     .venv/bin/python benchmarks/plan.py [--poses 40] [--candidates 2000] [--repeats 3]
+                                        [--no-command]
 
 Each case draws the visible candidate pool of the WAM seen from configs/camera/default.yaml
 (no occlusion test: that is MuJoCo's, in sim/), precomputes its blocks and plans the poses that
 maximise the index, as `rmc-plan` does. It reports the time of each stage (median of the
 repeats), kappa of the plan and the median kappa of 50 random pose sets of the same size.
-The budget: 40 poses from 2000 candidates within 10 s.
+A last line times the whole command, ``rmc-plan poses.count=P plan.candidates=C`` (MuJoCo
+occlusion, the random comparison and the kappa-vs-poses figure included): its wall time, the
+stages that plan.yaml records (candidates, planning: the plan and the figure's plans, curve:
+the random comparison and the curve) and the rest (start-up, Hydra, the MuJoCo scene, the files
+and the figure), with the load average of the machine. The budget: the whole command for 40
+poses of 2000 candidates within 3 s.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -34,6 +44,7 @@ def main() -> None:
     ap.add_argument("--candidates", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--index", nargs="*", default=["O4", "O1"])
+    ap.add_argument("--no-command", action="store_true", help="skip the whole-command timing")
     args = ap.parse_args()
     load = lambda f: yaml.safe_load((CONFIGS / f).read_text())  # noqa: E731
     r, c, b = load("robot/wam.yaml"), load("camera/default.yaml"), load("board/default.yaml")
@@ -71,13 +82,33 @@ def main() -> None:
                 "plan_s": round(float(np.median(t_plan)), 3),
                 "total_s": round(float(np.median(total)), 3),
                 "total_max_s": round(float(np.max(total)), 3),
-                "within_budget_10s": bool(np.max(total) <= 10.0),
                 "moves": plan.moves,
                 "kappa_planned": round(planned["kappa"], 3),
                 "kappa_random_median": round(float(np.median(rand["kappa"])), 3),
                 f"{index}_planned": round(planned[index], 4),
                 f"{index}_random_median": round(float(np.median(rand[index])), 4),
             }), flush=True)
+    if not args.no_command:
+        print(json.dumps(whole_command(args.poses, args.candidates)), flush=True)
+
+
+def whole_command(poses: int, candidates: int) -> dict:
+    """Wall time of ``rmc-plan`` as a user runs it, and its stages from plan.yaml."""
+    with tempfile.TemporaryDirectory() as tmp:
+        load = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        subprocess.run([str(Path(sys.executable).parent / "rmc-plan"), f"poses.count={poses}",
+                        f"plan.candidates={candidates}", f"hydra.run.dir={tmp}"], check=True,
+                       capture_output=True, env={**os.environ, "MUJOCO_GL": "egl"})
+        wall = time.perf_counter() - t0
+        rep = yaml.safe_load((Path(tmp) / "plan.yaml").read_text())
+    stages = rep["seconds"]
+    return {"case": "rmc-plan command", "poses": poses, "candidates": candidates,
+            "wall_s": round(wall, 3), **{f"{k}_s": v for k, v in stages.items()},
+            "rest_s": round(wall - sum(stages.values()), 3),
+            "within_budget_3s": bool(wall <= 3.0), "load_average_1min": round(load, 2),
+            "kappa_planned": round(rep["planned"]["kappa"], 3),
+            "kappa_vs_poses_planned": [round(k, 3) for k in rep["kappa_vs_poses"]["planned"]]}
 
 
 if __name__ == "__main__":

@@ -13,9 +13,14 @@ from rmc.plan import (
     candidate_pool,
     indices_from_singular_values,
     jacobian_indices,
+    kappa_of_prefixes,
+    kappa_of_prefixes_batch,
     observability_indices,
     plan_poses,
+    plans_for_curve,
+    plans_for_sizes,
     random_indices,
+    random_sequences,
     refine,
     sample_candidates,
     sequence_indices,
@@ -196,3 +201,57 @@ def test_too_few_poses_raise(pools):
         plan_poses(pools[("relative", "consecutive")], 6)
     with pytest.raises(ValueError, match="index must be one of"):
         PlanOptions(index="O6")
+
+
+# ----------------------------------------------------------------------------- the figure
+@pytest.mark.parametrize("mode,pairs", MODES)
+def test_curve_plans_are_as_good_as_plans_from_scratch(pools, mode, pairs):
+    # plans_for_curve warm-starts the smaller sizes from the larger plans; a full plan for
+    # each size (plan_poses) is the reference: kappa within 5 %, and the largest plan is
+    # exactly plan_poses's
+    pool = pools[(mode, pairs)]
+    sizes = [8, 10, 13, 16]
+    fast = plans_for_curve(pool, 20, sizes)
+    assert sorted(fast) == [8, 10, 13, 16, 20]
+    np.testing.assert_array_equal(fast[20].sequence, plan_poses(pool, 20).sequence)
+    for n in sizes:
+        assert len(set(fast[n].sequence.tolist())) == n
+        scratch = sequence_indices(pool, plan_poses(pool, n).sequence)["kappa"]
+        assert sequence_indices(pool, fast[n].sequence)["kappa"] <= 1.05 * scratch, n
+
+
+def test_plans_for_sizes_are_the_plans_of_each_size(pools):
+    # one greedy order serves all sizes: each plan is the one plan_poses makes alone
+    pool = pools[("relative", "star")]
+    plans = plans_for_sizes(pool, [9, 7, 12])
+    for n in (7, 9, 12):
+        np.testing.assert_array_equal(plans[n].sequence, plan_poses(pool, n).sequence)
+
+
+def test_bounded_evaluation_picks_what_evaluating_every_candidate_picks(pools):
+    # _Search._values prunes candidates by a bound; the full evaluation is the reference
+    from rmc.plan.search import _Search
+    pool = pools[("relative", "consecutive")]
+    s = _Search(pool, PlanOptions(index="O4"))
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        seq = rng.choice(len(pool), 15, replace=False)
+        M0 = sequence_information(pool, seq[1:])
+        short = rng.choice(len(pool), 64, replace=False)
+        Ms = M0 + s.P[short]
+        _, _, V = s._screen_weights(M0)
+        full = _index_of_eigenvalues(np.linalg.eigvalsh(Ms), "O4")
+        bounded = s._values(Ms, V)
+        assert np.argmax(bounded) == np.argmax(full)
+        assert bounded.max() == full.max()
+        kept = bounded > 0
+        np.testing.assert_array_equal(bounded[kept], full[kept])
+
+
+def test_prefix_kappa_in_one_batch_is_the_one_by_one(pools):
+    pool = pools[("relative", "consecutive")]
+    seqs = random_sequences(len(pool), 12, 5, np.random.default_rng(8))
+    sizes = np.arange(7, 13)
+    batch = kappa_of_prefixes_batch(pool, seqs, sizes)
+    one = np.array([kappa_of_prefixes(pool, q, sizes) for q in seqs])
+    np.testing.assert_allclose(batch, one, rtol=1e-12)

@@ -125,3 +125,34 @@ def test_nothing_of_the_arm_pokes_through_the_printed_face(seed, robot, placemen
         dist = mj.mujoco.mj_ray(scene.model, data, start, R[:, 2].copy(), RAY_GEOM_GROUPS,
                                 True, scene.board_body_id, geom)
         assert dist < 0 or dist > 0.05, f"geom {geom[0]} lies in front of the printed face"
+
+
+def test_the_simulator_draws_with_the_planners_sampler(nominal_scene, robot):
+    # One sampler of visible poses: sim's route is rmc.plan's sample_candidates with the
+    # scene's occlusion test, and both give what a hand-written draw gives (the loop sim/ had:
+    # batches of max(256, 8 n), the geometric test, the floor, then rays one view at a time).
+    import rmc.plan
+    import sim.poses
+    from rmc.plan import sample_candidates
+    from sim.poses import scene_occlusion
+
+    assert sim.poses.sample_candidates is rmc.plan.sample_candidates
+    scene, n, seed = nominal_scene, 6, 3
+    limits = ViewLimits(margin_px=30.0, max_angle_rad=np.deg2rad(55.0))
+    q_sim = sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m,
+                                          n, np.random.default_rng(seed), limits)
+    q_core = sample_candidates(scene.dh, robot.joint_limits_rad, scene.camera, scene.board, n,
+                               np.random.default_rng(seed), limits,
+                               occluded=scene_occlusion(scene, robot.link_radius_m,
+                                                        limits.floor_clearance_m),
+                               batch=max(256, 8 * n))
+    np.testing.assert_array_equal(q_sim, q_core)
+
+    rng, data, accepted = np.random.default_rng(seed), mj.mujoco.MjData(scene.model), []
+    while len(accepted) < n:
+        q = random_configurations(robot.joint_limits_rad, 256, rng, limits.joint_margin_rad)
+        ok = visible(forward_kinematics(scene.dh, q), scene.camera, scene.board,
+                     margin_px=limits.margin_px, max_angle_rad=limits.max_angle_rad)
+        ok &= above_floor(scene, q, robot.link_radius_m, limits.floor_clearance_m)
+        accepted += [qi for qi in q[ok] if not occluded(scene, data, qi)]
+    np.testing.assert_array_equal(q_sim, np.array(accepted[:n]))
