@@ -15,8 +15,9 @@ One topic per module:
     candidates.py  the one sampler of visible poses (planner and simulator); occlusion is a
                    callable that a scene supplies (``sim.poses.scene_occlusion``)
     pool.py        the candidates' scaled blocks and the information of a pose sequence
-    search.py      greedy start, exchange, 2-opt ordering: `plan_poses`, `refine`
-    figure.py      random baselines and the kappa-vs-poses curve (the paper's Fig. 5)
+    search.py      greedy start, exchange, 2-opt ordering: `plan_poses`, `plans_for_sizes`
+    figure.py      the kappa-vs-poses figure (the paper's Fig. 5): random baselines, the
+                   figure's plans (`plans_for_curve`), the plot
     run.py         a planning run (`run_plan`, `plan_report`) and `planned_poses`
 """
 
@@ -27,6 +28,7 @@ from .figure import (
     kappa_curve,
     kappa_of_prefixes,
     kappa_of_prefixes_batch,
+    plans_for_curve,
     plot_kappa_vs_poses,
     random_indices,
     random_sequences,
@@ -51,7 +53,6 @@ from .search import (
     PlanOptions,
     one_blas_thread,
     plan_poses,
-    plans_for_curve,
     plans_for_sizes,
     refine,
 )

@@ -1,4 +1,6 @@
-"""Random baselines and the paper's Fig. 5 (kappa against the number of poses)."""
+"""The paper's Fig. 5 (kappa against the number of poses): random baselines, the plans of the
+figure's sizes (`plans_for_curve`: one search for all, the smaller ones warm-started from the
+larger plans) and the plot."""
 
 from __future__ import annotations
 
@@ -7,8 +9,26 @@ from pathlib import Path
 import numpy as np
 
 from ..dataset import atomic_write_bytes
+from ..identify import min_poses
 from .indices import REPORT_KEYS
-from .pool import CandidatePool, _sequence_blocks, sequence_indices
+from .pool import CandidatePool, _sequence_blocks, sequence_indices, sequence_information
+from .search import (
+    Plan,
+    PlanOptions,
+    _check_size,
+    _exchange_sequence,
+    _exchange_sets,
+    _greedy,
+    _index_of_eigenvalues,
+    _pair_gram,
+    _refine,
+    _Search,
+    _sequence_objective,
+    _start,
+    _travel_order,
+    _two_opt,
+    one_blas_thread,
+)
 
 
 def random_sequences(n_pool: int, n_poses: int, draws: int, rng: np.random.Generator
@@ -96,6 +116,110 @@ def kappa_curve(pool: CandidatePool, random: np.ndarray, plans: dict, n_min: int
 
 
 
+def _drop_weakest(s: _Search, pool: CandidatePool, seq: list[int], n_poses: int) -> list[int]:
+    """Remove poses one at a time, each time the one whose removal leaves the highest index,
+    down to ``n_poses`` (consecutive pairs: the neighbours of a removed pose become a pair;
+    star pairs: the reference stays)."""
+    A = s.A
+    seq = list(seq)
+    while len(seq) > n_poses:
+        B = A[seq]
+        if pool.mode == "absolute":
+            G = _pair_gram(B)
+            Ms = G.sum(axis=0) - G
+        elif pool.pairs == "star":
+            G = _pair_gram(B[1:] - B[0])
+            Ms = np.concatenate([np.full((1,) + G.shape[1:], -np.inf), G.sum(axis=0) - G])
+        else:
+            G = _pair_gram(B[1:] - B[:-1])                      # the edges (k, k+1)
+            Ms = np.repeat(G.sum(axis=0)[None], len(seq), axis=0)
+            Ms[1:] -= G
+            Ms[:-1] -= G
+            Ms[1:-1] += _pair_gram(B[2:] - B[:-2])              # the new edges (k-1, k+1)
+        values = np.full(len(seq), -np.inf)
+        ok = np.isfinite(Ms[:, 0, 0])
+        values[ok] = _index_of_eigenvalues(np.linalg.eigvalsh(Ms[ok]), s.index)
+        seq.pop(int(np.argmax(values)))
+    return seq
+
+
+def _polish(s: _Search, pool: CandidatePool, seq: list[int], selection: str) -> Plan:
+    """One exchange pass (consecutive pairs: between two 2-opt orderings)."""
+    if pool.mode == "relative" and pool.pairs == "consecutive":
+        cur = _sequence_objective(s, seq)
+        s.record(cur)
+        seq, cur = _two_opt(s, seq, cur)
+        seq, cur = _exchange_sequence(s, seq, cur, 1)
+        seq, cur = _two_opt(s, seq, cur)
+        ordering = "2-opt, one position-wise exchange pass, 2-opt, on the consecutive pairs"
+    else:
+        kind = "absolute" if pool.mode == "absolute" else "star"
+        seq = _exchange_sets(s, seq, kind, 1)
+        order = _travel_order(pool.q_rad[seq], 0)
+        seq = [seq[k] for k in order]
+        ordering = ("reference first, then nearest neighbour in joint space"
+                    if kind == "star" else "nearest neighbour in joint space")
+    value = s.objective(sequence_information(pool, seq))
+    return Plan(np.array(seq), pool.q_rad[seq], s.index, value, np.array(s.history), s.moves,
+                selection, ordering)
+
+
+def plans_for_curve(pool: CandidatePool, n_poses: int, sizes,
+                    options: PlanOptions | None = None) -> dict[int, Plan]:
+    """The plan for ``n_poses`` (the one `plan_poses` gives) and quicker plans for smaller
+    sizes, for the kappa-vs-poses figure.
+
+    One search and one greedy order serve all sizes (`plans_for_sizes`). Going down from
+    ``n_poses``, each size starts from the plan of the next larger one less its weakest poses
+    (`_drop_weakest`) and gets one exchange pass (with 2-opt for consecutive pairs) instead of
+    the full exchange: a good set less a few poses is close to a good smaller set. Near the
+    minimum pose count (up to two above it) a subset of a larger plan is a poor start (each of
+    the few poses must cover many directions), and a full plan from the greedy start is cheap
+    there: those sizes are planned as `plan_poses` does. On the WAM (40 of 2000 candidates)
+    kappa stays within 5 % of a full plan at every size (tests/rmc/test_plan.py).
+
+    Parameters
+    ----------
+    pool : CandidatePool
+    n_poses : int
+        The plan's size (the largest).
+    sizes : sequence of int
+        Further sizes, each <= ``n_poses``.
+    options : PlanOptions, optional
+        Default ``PlanOptions()``.
+
+    Returns
+    -------
+    plans : dict
+        Size -> Plan, ``n_poses`` included.
+    """
+    options = options or PlanOptions()
+    sizes = sorted({int(n) for n in sizes} - {int(n_poses)}, reverse=True)
+    _check_size(pool, n_poses)
+    for n in sizes:
+        _check_size(pool, n)
+        if n > n_poses:
+            raise ValueError(f"curve size {n} exceeds the plan's {n_poses} poses")
+    scratch = min_poses(pool.n_params, pool.mode, pool.pairs) + 2
+    with one_blas_thread():
+        s = _Search(pool, options)
+        order = _greedy(s, n_poses, centred=pool.mode != "absolute")
+        X, selection = _start(s, pool, order)
+        plans = {n_poses: _refine(s, pool, X, options, selection)}
+        seq = plans[n_poses].sequence.tolist()
+        for n in sizes:
+            sn = s.fork()
+            if n <= scratch:
+                X, selection = _start(sn, pool, order[:n])
+                plans[n] = _refine(sn, pool, X, options, selection)
+                continue
+            seq = _drop_weakest(sn, pool, seq, n)
+            plans[n] = _polish(sn, pool, seq, f"the plan for more poses less its weakest, "
+                                               f"down to {n}")
+            seq = plans[n].sequence.tolist()
+    return plans
+
+
 def plot_kappa_vs_poses(path: Path, curve: dict, *, index: str, mode: str, pairs: str,
                         n_candidates: int, random_draws: int) -> None:
     """kappa against the number of poses, random prefixes vs plans (Lu & Hayes Fig. 5).
@@ -140,5 +264,5 @@ def plot_kappa_vs_poses(path: Path, curve: dict, *, index: str, mode: str, pairs
     atomic_write_bytes(path, png.getvalue())
 
 
-__all__ = ["kappa_curve", "kappa_of_prefixes", "kappa_of_prefixes_batch", "plot_kappa_vs_poses",
-           "random_indices", "random_sequences"]
+__all__ = ["kappa_curve", "kappa_of_prefixes", "kappa_of_prefixes_batch", "plans_for_curve",
+           "plot_kappa_vs_poses", "random_indices", "random_sequences"]

@@ -22,10 +22,10 @@ from ..residuals import MODES, PAIRINGS
 from ..robot import RobotSpec
 from ..visibility import ViewLimits
 from .candidates import Occlusion, sample_candidates
-from .figure import kappa_curve, random_sequences
+from .figure import kappa_curve, plans_for_curve, random_sequences
 from .indices import REPORT_KEYS
 from .pool import CandidatePool, candidate_pool, jacobian_indices, sequence_indices
-from .search import Plan, PlanOptions, one_blas_thread, plan_poses, plans_for_curve
+from .search import Plan, PlanOptions, one_blas_thread, plan_poses
 
 
 @dataclass(frozen=True)
