@@ -21,10 +21,12 @@ from .geometry import invert, look_at
 from .identify import IdentifyOptions
 from .nominal import RigPlacement
 from .parameters import JOINT_MODELS
+from .plan import PlanSettings
 from .residuals import MODES, PAIRINGS  # noqa: F401  (choices of the keys)
 from .robot import RobotSpec, robot_from_config
 from .still import STILL_METHODS, StillOptions
 from .targets import Target, target_from_mapping
+from .visibility import ViewLimits
 
 _REQUIRED = object()
 
@@ -242,3 +244,17 @@ def joint_names(cfg: Mapping[str, Any]) -> tuple[str, ...]:
         raise ConfigError(f"joints: expected {N_JOINTS} distinct joint names (joints 1..7 in "
                           f"the robot's order), got {names!r}")
     return tuple(str(n) for n in names)
+
+
+def plan_settings(cfg: Mapping[str, Any]) -> PlanSettings:
+    """configs/plan -> `rmc.plan.PlanSettings` (its view limits in radians; ranges are checked
+    by `PlanSettings`, ``plan.occlusion`` is the entry point's)."""
+    p = Section(cfg, "plan")
+    limits = ViewLimits(margin_px=p.float("margin_px"),
+                        max_angle_rad=float(np.deg2rad(p.float("max_angle_deg"))),
+                        joint_margin_rad=p.float("margin_rad"),
+                        floor_clearance_m=p.float("floor_clearance_m"))
+    return PlanSettings(candidates=p.int("candidates"), index=p.str("index"), limits=limits,
+                        max_draws=p.int("max_draws"), screen=p.int("screen"),
+                        max_passes=p.int("max_passes"), rel_tol=p.float("rel_tol"),
+                        random_draws=p.int("random_draws"), curve_points=p.int("curve_points"))

@@ -1,33 +1,11 @@
-"""Calibration pose planning: observability indices and their maximisation over a pool.
+"""The search: greedy selection and DETMAX-like exchange over a candidate pool.
 
-The identification Jacobian ``J`` (DESIGN.md §3) of a pose set decides how well the set
-identifies the parameters. Its singular values ``sigma_1 >= ... >= sigma_L`` on the
-*identifiable* parameters (the structural keep mask, `rmc.identify.structural_identifiability`),
-with every column divided by a scale fixed once from the candidate pool, give the observability
-indices of Sun & Hollerbach ("Observability index selection for robot calibration", ICRA 2008)::
-
-    O1 = (sigma_1 ... sigma_L)^(1/L) / sqrt(m)       Borm & Menq; D-optimality
-    O2 = sigma_L / sigma_1 = 1 / kappa               inverse condition number
-    O3 = sigma_L                                     minimum singular value (Nahvi); E-opt.
-    O4 = sigma_L^2 / sigma_1                         noise amplification index (Nahvi & Hollerbach)
-    O5 = 1 / (1/sigma_1 + ... + 1/sigma_L)           Sun & Hollerbach; related to A-optimality
-
-(``m`` = rows of J.) At zero residual the information ``J^T J`` of a set is a sum of 6x6-rank
-terms built from one world-frame block per pose, ``A_j = [dp_j ; dphi_j]`` (6 x L, the board's
-velocity and angular velocity per unit parameter; the rotation rows of J are ``A_j``'s rotated
-into a pose frame, which ``J^T J`` does not see):
-
-    absolute        J^T J = sum_j A_j^T A_j
-    relative star   J^T J = sum_j (A_j - A_r)^T (A_j - A_r)        reference r = pose 0
-    consecutive     J^T J = sum_k (A_{s(k+1)} - A_{s(k)})^T (...)  order s matters
-
-So adding or swapping a pose is a rank-6 (consecutive: rank-12) update of ``J^T J``. The planner
-draws candidates that the camera sees (`sample_candidates`), precomputes their blocks
-(`candidate_pool`), selects greedily and refines by exchange (DETMAX-like: swap a selected pose
-for a candidate whenever that raises the chosen index, until no swap does). A swap is screened
-over all candidates at once (D-optimal gain and the index's first-order gain, both from one
-eigen-decomposition of the information without the removed pose) and the best few are evaluated
-exactly. In relative mode the greedy start uses the centred information
+Adding or swapping a pose is a rank-6 (consecutive pairs: rank-12) update of the information
+``J^T J`` (`rmc.plan.pool`). The planner selects greedily and refines by exchange (DETMAX-like:
+swap a selected pose for a candidate whenever that raises the chosen index, until no swap does).
+A swap is screened over all candidates at once (D-optimal gain and the index's first-order gain,
+both from one eigen-decomposition of the information without the removed pose) and the best few
+are evaluated exactly. In relative mode the greedy start uses the centred information
 ``sum_j (A_j - mean A)^T (...)``, which needs neither a reference nor an order (half the expected
 information of a random order of consecutive pairs); star pairs then take the best member as the
 reference and exchange with it fixed (and the reference itself); consecutive pairs are ordered by
@@ -36,303 +14,19 @@ reference and exchange with it fixed (and the reference itself); consecutive pai
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
 
-from .camera import BoardSpec, CameraIntrinsics
-from .dh import DHTable, forward_kinematics
-from .exceptions import ConfigError
-from .identify import min_poses, structural_identifiability
-from .residuals import (
-    MODES,
-    PAIRINGS,
-    Mode,
-    Pairs,
-    board_twists,
-    identification_jacobian,
-    pair_indices,
-)
-from .visibility import facing_angle_rad, visible
-
-INDICES: tuple[str, ...] = ("O1", "O2", "O3", "O4", "O5")
-#: Keys of an index report: the five indices and the condition number (pool-scaled columns).
-REPORT_KEYS: tuple[str, ...] = INDICES + ("kappa",)
+from ..exceptions import ConfigError
+from ..identify import min_poses
+from .indices import INDICES, _index_gradient, _index_of_eigenvalues
+from .pool import CandidatePool, sequence_information
 
 
-# ----------------------------------------------------------------------------- indices
-def indices_from_singular_values(s: np.ndarray, m: int) -> dict[str, float]:
-    """The five observability indices and kappa from singular values.
-
-    Parameters
-    ----------
-    s : array, shape (L,)
-        Singular values of the (scaled, identifiable-column) Jacobian, any order.
-    m : int
-        Rows of the Jacobian (equations).
-
-    Returns
-    -------
-    indices : dict
-        ``O1..O5`` and ``kappa = sigma_1/sigma_L`` (inf when sigma_L = 0).
-    """
-    s = np.sort(np.clip(np.asarray(s, dtype=float), 0.0, None))[::-1]
-    if s.size == 0:
-        raise ValueError("no singular values")
-    s1, sL = s[0], s[-1]
-    with np.errstate(divide="ignore"):
-        o1 = float(np.exp(np.mean(np.log(s))) / np.sqrt(m)) if sL > 0 else 0.0
-        return {"O1": o1,
-                "O2": float(sL / s1) if s1 > 0 else 0.0,
-                "O3": float(sL),
-                "O4": float(sL**2 / s1) if s1 > 0 else 0.0,
-                "O5": float(1.0 / np.sum(1.0 / s)) if sL > 0 else 0.0,
-                "kappa": float(s1 / sL) if sL > 0 else float("inf")}
-
-
-def observability_indices(J: np.ndarray) -> dict[str, float]:
-    """`indices_from_singular_values` of a Jacobian as it is (no column selection or scaling).
-
-    Parameters
-    ----------
-    J : array, shape (m, L)
-    """
-    J = np.asarray(J, dtype=float)
-    return indices_from_singular_values(np.linalg.svd(J, compute_uv=False), J.shape[0])
-
-
-def _index_of_eigenvalues(lam: np.ndarray, index: str) -> np.ndarray:
-    """Index (with m = 1) of information eigenvalues ``lam`` (..., L), ascending (eigvalsh)."""
-    lam = np.clip(lam, 0.0, None)
-    lo, hi = lam[..., 0], lam[..., -1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if index == "O1":
-            v = np.exp(0.5 * np.mean(np.log(lam), axis=-1))
-        elif index == "O2":
-            v = np.sqrt(lo / hi)
-        elif index == "O3":
-            v = np.sqrt(lo)
-        elif index == "O4":
-            v = lo / np.sqrt(hi)
-        elif index == "O5":
-            v = 1.0 / np.sum(1.0 / np.sqrt(lam), axis=-1)
-        else:
-            raise ValueError(f"index must be one of {INDICES}, got {index!r}")
-    return np.where(lo > 0, np.nan_to_num(v, nan=0.0), 0.0)
-
-
-def _index_gradient(lam: np.ndarray, index: str) -> np.ndarray:
-    """d index / d lambda_i at eigenvalues ``lam`` (L,), ascending, all > 0 (m = 1)."""
-    g = np.zeros_like(lam)
-    lo, hi = lam[0], lam[-1]
-    if index == "O1":
-        g = np.exp(0.5 * np.mean(np.log(lam))) / (2 * lam.size * lam)
-    elif index == "O2":
-        g[0], g[-1] = 0.5 / np.sqrt(lo * hi), -0.5 * np.sqrt(lo) / hi**1.5
-    elif index == "O3":
-        g[0] = 0.5 / np.sqrt(lo)
-    elif index == "O4":
-        g[0], g[-1] = 1.0 / np.sqrt(hi), -0.5 * lo / hi**1.5
-    elif index == "O5":
-        g = 0.5 * lam**-1.5 / np.sum(lam**-0.5) ** 2
-    return g
-
-
-# ----------------------------------------------------------------------------- candidates
-def sample_candidates(dh: DHTable, joint_limits_rad: np.ndarray, camera: CameraIntrinsics,
-                      board: BoardSpec, n: int, rng: np.random.Generator, *,
-                      margin_rad: float = 0.1, margin_px: float = 20.0,
-                      max_angle_rad: float = float(np.deg2rad(60.0)),
-                      occluded: Callable[[np.ndarray], np.ndarray] | None = None,
-                      max_draws: int = 2_000_000, batch: int = 8192) -> np.ndarray:
-    """Random joint configurations whose board view is usable.
-
-    Drawn uniformly inside the joint limits less ``margin_rad``; kept when the checkered area
-    (its outline and every inner corner) projects into the image at least ``margin_px`` from
-    the border and the printed face turns towards the camera within ``max_angle_rad``
-    (`rmc.visibility.visible`), and, when given, ``occluded`` says the view is clear.
-
-    Parameters
-    ----------
-    dh : DHTable
-        The model the views are predicted with (the nominal one).
-    joint_limits_rad : array, shape (7, 2)
-    camera : CameraIntrinsics
-    board : BoardSpec
-    n : int
-        Candidates wanted.
-    rng : numpy.random.Generator
-    margin_rad, margin_px, max_angle_rad : float
-    occluded : callable, optional
-        ``occluded(q_rad (k, 7)) -> bool array (k,)``, True where something hides the board
-        (or the configuration is otherwise unusable, e.g. hits the floor). Called only on views
-        that pass the geometric test.
-    max_draws : int
-        Give up (`ConfigError`) after this many random configurations.
-    batch : int
-        Configurations drawn per round.
-
-    Returns
-    -------
-    q_rad : array, shape (n, 7)
-        In the order drawn.
-    """
-    lo, hi = np.asarray(joint_limits_rad, dtype=float).T
-    lo, hi = lo + margin_rad, hi - margin_rad
-    if np.any(lo >= hi):
-        raise ConfigError(f"joint margin {margin_rad} rad leaves an empty joint range")
-    if n < 1:
-        raise ConfigError(f"number of candidates must be >= 1, got {n}")
-    kept: list[np.ndarray] = []
-    count, drawn = 0, 0
-    while count < n:
-        if drawn >= max_draws:
-            raise ConfigError(f"only {count} of {n} usable views in {drawn} random "
-                              "configurations: relax the view limits or move the camera")
-        q = rng.uniform(lo, hi, (batch, lo.size))
-        drawn += batch
-        T = forward_kinematics(dh, q)
-        # the facing test is cheap and removes most draws before the projection
-        facing = facing_angle_rad(T, board) <= max_angle_rad
-        q, T = q[facing], T[facing]
-        q = q[visible(T, camera, board, margin_px=margin_px, max_angle_rad=max_angle_rad)]
-        if occluded is not None and len(q):
-            q = q[~np.asarray(occluded(q), dtype=bool)]
-        kept.append(q[: n - count])
-        count += len(kept[-1])
-    return np.concatenate(kept)
-
-
-# ----------------------------------------------------------------------------- the pool
-@dataclass(frozen=True)
-class CandidatePool:
-    """Per-candidate identification blocks on the identifiable parameters, scaled.
-
-    Attributes
-    ----------
-    q_rad : array, shape (n, 7)
-    mode : {'relative', 'absolute'}
-    pairs : {'consecutive', 'star'}
-    keep : array of bool, shape (36,)
-        The identifiable parameters (structural).
-    scale : array, shape (L,)
-        Column scale (m or rad per unit of the scaled column): the RMS norm of a column over
-        the pool, per pose (absolute) or per random pair of poses (relative).
-    A : array, shape (n, 6, L)
-        ``[dp ; dphi]`` of each candidate (world frame, per unit parameter) divided by
-        ``scale``: the rows one pose adds to J, up to the rotation of the last three.
-    """
-
-    q_rad: np.ndarray
-    mode: str
-    pairs: str
-    keep: np.ndarray
-    scale: np.ndarray
-    A: np.ndarray = field(repr=False)
-
-    def __len__(self) -> int:
-        return int(self.q_rad.shape[0])
-
-    @property
-    def n_params(self) -> int:
-        return int(self.A.shape[2])
-
-
-#: Per-pose blocks ``[dp ; dphi]`` (n, 6, 36) of the board per unit parameter, world frame.
-world_blocks = board_twists
-
-
-def candidate_pool(dh: DHTable, q_rad: np.ndarray, mode: Mode = "relative",
-                   pairs: Pairs = "consecutive", keep: np.ndarray | None = None,
-                   joint_limits_rad: np.ndarray | None = None) -> CandidatePool:
-    """Precompute the scaled blocks of a candidate pool.
-
-    Parameters
-    ----------
-    dh : DHTable
-    q_rad : array, shape (n, 7)
-    mode, pairs
-        As in `rmc.residuals.identification_jacobian`.
-    keep : array of bool, shape (36,), optional
-        Parameters to keep; by default the structural identifiability of ``mode`` and
-        ``pairs`` at ``joint_limits_rad`` (then required).
-    """
-    if mode not in MODES or pairs not in PAIRINGS:
-        raise ValueError(f"mode must be one of {MODES} and pairs one of {PAIRINGS}, "
-                         f"got {mode!r}, {pairs!r}")
-    q = np.asarray(q_rad, dtype=float)
-    if keep is None:
-        if joint_limits_rad is None:
-            raise ValueError("candidate_pool needs keep or joint_limits_rad")
-        keep, _ = structural_identifiability(dh, joint_limits_rad, mode, pairs)
-    keep = np.asarray(keep, dtype=bool)
-    A = world_blocks(dh, q)[:, :, keep]
-    if mode == "absolute":
-        ms = np.mean(np.sum(A**2, axis=1), axis=0)
-    else:  # E|A_i - A_j|^2 over independent pairs = 2 Var
-        ms = 2.0 * np.mean(np.sum((A - A.mean(axis=0)) ** 2, axis=1), axis=0)
-    scale = np.sqrt(ms)
-    scale = np.where(scale > 0, scale, 1.0)
-    return CandidatePool(q, mode, pairs, keep, scale, A / scale)
-
-
-def sequence_information(pool: CandidatePool, sequence: np.ndarray) -> np.ndarray:
-    """``J^T J`` (scaled, identifiable columns) of an ordered pose set at zero residual.
-
-    Parameters
-    ----------
-    pool : CandidatePool
-    sequence : array of int, shape (N,)
-        Pool indices in measurement order (star: the first is the reference).
-
-    Returns
-    -------
-    M : array, shape (L, L)
-    """
-    B = _sequence_blocks(pool, np.asarray(sequence, dtype=int))
-    return np.einsum("kri,krj->ij", B, B)
-
-
-def _sequence_blocks(pool: CandidatePool, seq: np.ndarray) -> np.ndarray:
-    A = pool.A[seq]
-    if pool.mode == "absolute":
-        return A
-    ij = pair_indices(len(seq), pool.pairs)
-    return A[ij[:, 1]] - A[ij[:, 0]]
-
-
-def _rows(mode: str, n_poses: int) -> int:
-    return 6 * n_poses if mode == "absolute" else 6 * (n_poses - 1)
-
-
-def sequence_indices(pool: CandidatePool, sequence: np.ndarray) -> dict[str, float]:
-    """O1..O5 and kappa of an ordered pose set from the pool's blocks (the planner's view)."""
-    seq = np.asarray(sequence, dtype=int)
-    B = _sequence_blocks(pool, seq).reshape(-1, pool.n_params)
-    return indices_from_singular_values(np.linalg.svd(B, compute_uv=False),
-                                        _rows(pool.mode, len(seq)))
-
-
-def jacobian_indices(dh: DHTable, q_rad: np.ndarray, mode: Mode, pairs: Pairs,
-                     keep: np.ndarray, scale: np.ndarray) -> dict[str, float]:
-    """O1..O5 and kappa of the identification Jacobian of ``q_rad`` (in order).
-
-    Computed from `rmc.residuals.identification_jacobian` (not from the planner's blocks) on
-    the ``keep`` columns divided by ``scale``; also ``kappa_unit_columns`` (each column of this
-    J scaled to unit norm, as `rmc.identify` reports ``condition_number_scaled``) and
-    ``kappa_raw`` (m and rad columns).
-    """
-    J = identification_jacobian(dh, np.asarray(q_rad, float), mode=mode, pairs=pairs)[:, keep]
-    out = observability_indices(J / scale)
-    norms = np.linalg.norm(J, axis=0)
-    out["kappa_unit_columns"] = observability_indices(J / np.where(norms > 0, norms, 1))["kappa"]
-    out["kappa_raw"] = observability_indices(J)["kappa"]
-    return out
-
-
-# ----------------------------------------------------------------------------- the search
 @dataclass(frozen=True)
 class PlanOptions:
     """Settings of the pose planner.
@@ -399,6 +93,13 @@ class Plan:
     ordering: str
 
 
+#: Indices with cheap bounds (`_Search._values`), the Ritz subspace of the bound on
+#: lambda_min, and the candidates evaluated exactly per round.
+_BOUNDED = ("O2", "O3", "O4")
+_RITZ = 8
+_CHUNK = 8
+
+
 class _Search:
     """What the moves share: the pool's blocks, their Gram matrices, the objective.
 
@@ -425,6 +126,12 @@ class _Search:
         self.history: list[float] = []
         self.moves = 0
 
+    def fork(self) -> _Search:
+        """A search on the same pool products, with its own history and move count."""
+        other = copy.copy(self)
+        other.history, other.moves = [], 0
+        return other
+
     def record(self, value: float) -> None:
         self.history.append(value)
 
@@ -434,16 +141,17 @@ class _Search:
     def objective(self, M: np.ndarray) -> float:
         return float(_index_of_eigenvalues(np.linalg.eigvalsh(M), self.index))
 
-    def _screen_weights(self, M0: np.ndarray) -> tuple[np.ndarray, float]:
+    def _screen_weights(self, M0: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
         """``Q`` (t, L, L): the regularised inverse of M0 and the index's gradient there (for O1
-        the gradient is proportional to the inverse: t = 1); and the eigenvalue floor."""
+        the gradient is proportional to the inverse: t = 1); the eigenvalue floor; and the
+        eigenvectors of M0 (L, L), ascending, for the bounds of `_values`."""
         lam, V = np.linalg.eigh(M0)
         floor = max(1e-9 * max(lam[-1], 0.0), 1e-12)
         lam_r = np.maximum(lam, floor)
         Q = [(V / lam_r) @ V.T]
         if self.index != "O1":
             Q.append((V * _index_gradient(lam_r, self.index)) @ V.T)
-        return np.stack(Q), floor
+        return np.stack(Q), floor, V
 
     def _shortlist(self, scores: np.ndarray, allowed: np.ndarray) -> np.ndarray:
         idx = np.flatnonzero(allowed)
@@ -453,8 +161,42 @@ class _Search:
         picks = [idx[np.argpartition(-scores[idx, j], k)[:k]] for j in range(scores.shape[1])]
         return np.unique(np.concatenate(picks))
 
-    def _pick(self, Ms: np.ndarray, floor: float) -> tuple[int, float]:
-        values = _index_of_eigenvalues(np.linalg.eigvalsh(Ms), self.index)
+    def _values(self, Ms: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """The index of each ``Ms`` (k, L, L), or 0 where it provably cannot be the largest.
+
+        O2..O4 grow with lambda_min and fall with lambda_max, and both have cheap bounds for
+        any orthonormal basis V: lambda_min(M) <= lambda_min(V_r^T M V_r) for the r columns
+        V_r (Rayleigh-Ritz; V's weakest directions make it tight) and lambda_max(M) >=
+        v^T M v (v: V's last column). Candidates are evaluated exactly in the order of their
+        bound, a few at a time, until no bound exceeds the best value found: the largest value
+        is the one that evaluating every candidate gives, at a fraction of the eigenvalues.
+        O1 and O5 depend on every eigenvalue: all are evaluated.
+        """
+        n = len(Ms)
+        if self.index not in _BOUNDED or n <= _CHUNK:
+            return _index_of_eigenvalues(np.linalg.eigvalsh(Ms), self.index)
+        Vr, v = V[:, :_RITZ], V[:, -1]
+        hi = (Ms @ v) @ v
+        # rounding: eigenvalues are exact to ~1e-16 lambda_max, so the bound on lambda_min is
+        # raised by far more (values at that level, a rank-deficient M, are all evaluated)
+        lo = (np.clip(np.linalg.eigvalsh(Vr.T @ Ms @ Vr)[:, 0], 0.0, None)
+              + 1e-10 * np.max(np.abs(hi)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = {"O2": np.sqrt(lo / hi), "O3": np.sqrt(lo), "O4": lo / np.sqrt(hi)}[
+                self.index]
+        bound = np.where(hi > 0, bound * (1.0 + 1e-9), np.inf)
+        order = np.argsort(-bound, kind="stable")
+        values = np.zeros(n)
+        best, i = 0.0, 0
+        while i < n and bound[order[i]] > best:
+            chunk = order[i:i + _CHUNK]
+            values[chunk] = _index_of_eigenvalues(np.linalg.eigvalsh(Ms[chunk]), self.index)
+            best = max(best, float(values[chunk].max()))
+            i += _CHUNK
+        return values
+
+    def _pick(self, Ms: np.ndarray, floor: float, V: np.ndarray) -> tuple[int, float]:
+        values = self._values(Ms, V)
         if np.all(values <= 0):  # not yet full rank: the D-optimal criterion decides
             logdet = np.linalg.slogdet(Ms + floor * np.eye(self.L))[1]
             return int(np.argmax(logdet)), 0.0
@@ -482,28 +224,27 @@ class _Search:
         W = float(np.sum(w))
         b = np.einsum("k,kri->ri", w, anchors)                       # (6, L)
         C0 = np.einsum("k,kri,krj->ij", w, anchors, anchors)
-        Q, floor = self._screen_weights(M0)
-        # einsum, not BLAS: a threaded gemm on a shared machine costs more than it saves
+        Q, floor, V = self._screen_weights(M0)
+        # BLAS products (single precision, (n, L^2) x (L^2, t)): einsum's loop is 4x slower
         Qu = Q[:, self._iu[0], self._iu[1]].astype(np.float32)
         bQ = (b @ Q).reshape(len(Q), -1).astype(np.float32)
-        scores = (W * np.einsum("nk,tk->nt", self.Pu, Qu)
-                  - 2.0 * np.einsum("nk,tk->nt", self.Af, bQ)).astype(float)
+        scores = (W * (self.Pu @ Qu.T) - 2.0 * (self.Af @ bQ.T)).astype(float)
         short = self._shortlist(scores, allowed)
         if short.size == 0:
             return -1, -np.inf
         Ab = np.swapaxes(self.A[short], 1, 2) @ b                     # A_c^T b, (k, L, L)
         Ms = M0 + C0 + W * self.P[short] - Ab - np.swapaxes(Ab, 1, 2)
-        k, value = self._pick(Ms, floor)
+        k, value = self._pick(Ms, floor, V)
         return int(short[k]), value
 
     def best_matrix(self, M: np.ndarray, scores_of: Callable, delta_of: Callable
                     ) -> tuple[int, float]:
         """Best move k for ``M + dM_k``: ``scores_of(Q)`` gives ``<dM_k, Q_t>`` (moves, 2)
         cheaply, ``delta_of(k)`` the exact ``dM_k`` of a shortlist (len(k), L, L)."""
-        Q, floor = self._screen_weights(M)
+        Q, floor, V = self._screen_weights(M)
         scores = scores_of(Q)
         short = self._shortlist(scores, np.ones(len(scores), dtype=bool))
-        k, value = self._pick(M + delta_of(short), floor)
+        k, value = self._pick(M + delta_of(short), floor, V)
         return int(short[k]), value
 
 
@@ -711,8 +452,9 @@ def refine(pool: CandidatePool, sequence: np.ndarray, options: PlanOptions = Pla
         Starting pose set, pool indices in order (star: the first is the reference).
     options : PlanOptions
     """
-    s = _Search(pool, options)
-    return _refine(s, pool, [int(i) for i in sequence], options, "given")
+    with one_blas_thread():
+        s = _Search(pool, options)
+        return _refine(s, pool, [int(i) for i in sequence], options, "given")
 
 
 def _refine(s: _Search, pool: CandidatePool, seq: list[int], options: PlanOptions,
@@ -741,6 +483,39 @@ def _refine(s: _Search, pool: CandidatePool, seq: list[int], options: PlanOption
                 selection, ordering)
 
 
+def one_blas_thread():
+    """A context in which BLAS runs on one thread. The planner's products are small (L x L with
+    L ~ 31, or n x L^2 once per move); a threaded BLAS spends more on waking and waiting threads
+    than it computes, and on a loaded two-core machine it ran the search ten times slower."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _check_size(pool: CandidatePool, n_poses: int) -> None:
+    need = min_poses(pool.n_params, pool.mode, pool.pairs)
+    if n_poses < need:
+        raise ConfigError(f"{n_poses} poses cannot identify the {pool.n_params} identifiable "
+                          f"parameters of {pool.mode} mode: at least {need} are needed")
+    if n_poses > len(pool):
+        raise ConfigError(f"{n_poses} poses requested from a pool of {len(pool)} candidates")
+
+
+def _start(s: _Search, pool: CandidatePool, greedy: list[int]) -> tuple[list[int], str]:
+    """The start of the exchange from a greedy selection, and how it was made."""
+    X = list(greedy)
+    if pool.mode == "absolute":
+        return X, "greedy, then exchange, on sum A_j^T A_j"
+    selection = "greedy on the centred information sum (A_j - mean A)^T (...)"
+    if pool.pairs == "star":
+        A = pool.A
+        r = int(np.argmax([s.objective(_gram(A[X] - A[r])) for r in X]))
+        X = [X[r]] + X[:r] + X[r + 1:]
+        selection += ("; the best member as the reference (pose 0); exchange on the star pairs, "
+                      "the reference too")
+    return X, selection
+
+
 def plan_poses(pool: CandidatePool, n_poses: int, options: PlanOptions = PlanOptions()) -> Plan:
     """Choose and order ``n_poses`` poses of the pool that maximise the chosen index.
 
@@ -759,54 +534,42 @@ def plan_poses(pool: CandidatePool, n_poses: int, options: PlanOptions = PlanOpt
     -------
     Plan
     """
-    need = min_poses(pool.n_params, pool.mode, pool.pairs)
-    if n_poses < need:
-        raise ConfigError(f"{n_poses} poses cannot identify the {pool.n_params} identifiable "
-                          f"parameters of {pool.mode} mode: at least {need} are needed")
-    if n_poses > len(pool):
-        raise ConfigError(f"{n_poses} poses requested from a pool of {len(pool)} candidates")
-    s = _Search(pool, options)
-    if pool.mode == "absolute":
-        X = _greedy(s, n_poses, centred=False)
-        return _refine(s, pool, X, options, "greedy, then exchange, on sum A_j^T A_j")
-    X = _greedy(s, n_poses, centred=True)
-    selection = "greedy on the centred information sum (A_j - mean A)^T (...)"
-    if pool.pairs == "star":
-        A = pool.A
-        r = int(np.argmax([s.objective(_gram(A[X] - A[r])) for r in X]))
-        X = [X[r]] + X[:r] + X[r + 1:]
-        selection += ("; the best member as the reference (pose 0); exchange on the star pairs, "
-                      "the reference too")
-    return _refine(s, pool, X, options, selection)
+    return plans_for_sizes(pool, [n_poses], options)[n_poses]
 
 
-# ----------------------------------------------------------------------------- baselines
-def random_sequences(n_pool: int, n_poses: int, draws: int, rng: np.random.Generator
-                     ) -> np.ndarray:
-    """``draws`` random orderings of ``n_poses`` distinct pool indices, shape (draws, n_poses)."""
-    return np.stack([rng.choice(n_pool, n_poses, replace=False) for _ in range(draws)])
+def plans_for_sizes(pool: CandidatePool, sizes, options: PlanOptions = PlanOptions()
+                    ) -> dict[int, Plan]:
+    """`plan_poses` for each of several sizes, sharing the work that they have in common.
 
+    The pool's products (`_Search`) are computed once, and the greedy selection once, for the
+    largest size: a greedy step depends only on the poses chosen before it, so the greedy
+    start of every smaller size is a prefix of that order. Each size is then refined from its
+    own start, so each plan is the one `plan_poses` gives for that size alone.
 
-def random_indices(pool: CandidatePool, n_poses: int, draws: int, rng: np.random.Generator
-                   ) -> dict[str, np.ndarray]:
-    """O1..O5 and kappa of random pose sequences of the pool, per draw.
+    Parameters
+    ----------
+    pool : CandidatePool
+    sizes : sequence of int
+    options : PlanOptions
 
     Returns
     -------
-    values : dict of arrays, shape (draws,)
+    plans : dict
+        Size -> Plan.
     """
-    seqs = random_sequences(len(pool), n_poses, draws, rng)
-    rows = [sequence_indices(pool, q) for q in seqs]
-    return {k: np.array([r[k] for r in rows]) for k in REPORT_KEYS}
+    sizes = sorted({int(n) for n in sizes})
+    for n in sizes:
+        _check_size(pool, n)
+    with one_blas_thread():
+        s = _Search(pool, options)
+        order = _greedy(s, sizes[-1], centred=pool.mode != "absolute")
+        plans = {}
+        for n in sizes:
+            sn = s.fork()
+            X, selection = _start(sn, pool, order[:n])
+            plans[n] = _refine(sn, pool, X, options, selection)
+    return plans
 
 
-def kappa_of_prefixes(pool: CandidatePool, sequence: np.ndarray, sizes: np.ndarray
-                      ) -> np.ndarray:
-    """kappa of the first N poses of a sequence, for each N in ``sizes`` (the paper's Fig. 5)."""
-    return np.array([sequence_indices(pool, sequence[:n])["kappa"] for n in sizes])
-
-
-__all__ = ["INDICES", "REPORT_KEYS", "CandidatePool", "Plan", "PlanOptions", "candidate_pool",
-           "indices_from_singular_values", "jacobian_indices", "kappa_of_prefixes",
-           "observability_indices", "plan_poses", "random_indices", "random_sequences", "refine",
-           "sample_candidates", "sequence_indices", "sequence_information", "world_blocks"]
+__all__ = ["Plan", "PlanOptions", "one_blas_thread", "plan_poses", "plans_for_sizes",
+           "refine"]
