@@ -55,9 +55,13 @@ class RigPlacement:
         if np.linalg.norm(self.look_at_base_m - self.position_base_m) < 1e-6:
             raise ValueError("camera placement: look_at must differ from the camera position")
 
+    def T_base_cam(self) -> np.ndarray:
+        """Pose of the camera (OpenCV axes) in the base frame, shape (4, 4)."""
+        return look_at(self.position_base_m, self.look_at_base_m, self.up_base)
+
     def T_cam_base(self) -> np.ndarray:
         """Pose of the base plate in the camera frame, shape (4, 4)."""
-        return invert(look_at(self.position_base_m, self.look_at_base_m, self.up_base))
+        return invert(self.T_base_cam())
 
     def to_mapping(self) -> dict:
         """The ``camera_placement`` entry of dataset.yaml (base frame, m)."""

@@ -17,7 +17,6 @@ from .bag import BagTopics
 from .camera import CameraIntrinsics
 from .dh import N_JOINTS
 from .exceptions import ConfigError
-from .geometry import invert, look_at
 from .identify import IdentifyOptions
 from .nominal import RigPlacement
 from .parameters import JOINT_MODELS
@@ -163,8 +162,8 @@ def camera_pose(cfg: Mapping[str, Any]) -> np.ndarray:
     T_cam_base : array, shape (4, 4)
     """
     c = Section(cfg, "camera")
-    return invert(look_at(c.array("position_base_m", (3,)), c.array("target_base_m", (3,)),
-                          c.array("up_base", (3,), (0.0, 0.0, 1.0))))
+    return RigPlacement(c.array("position_base_m", (3,)), c.array("target_base_m", (3,)),
+                        c.array("up_base", (3,), (0.0, 0.0, 1.0))).T_cam_base()
 
 
 def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:

@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rmc.dh import IS_ANGLE, N_PARAMS, PARAMETER_NAMES, DHTable, parameter_index
-from rmc.geometry import invert, look_at, so3_exp, transform
+from rmc.geometry import invert, so3_exp, transform
+from rmc.nominal import RigPlacement
 from rmc.robot import RobotSpec, nominal_table
 
 
@@ -66,7 +67,7 @@ class CameraPlacement:
 
     def T_base_cam(self) -> np.ndarray:
         """The planned camera pose in the base frame (OpenCV axes), shape (4, 4)."""
-        return look_at(self.position_base_m, self.target_base_m, self.up_base)
+        return RigPlacement(self.position_base_m, self.target_base_m, self.up_base).T_base_cam()
 
 
 @dataclass(frozen=True)

@@ -76,3 +76,17 @@ def test_importing_the_whole_core_loads_no_simulator_or_hydra():
                        timeout=120)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == ""
+
+
+def test_the_readme_layout_names_every_module():
+    text = (REPO / "README.md").read_text()
+    layout = text[text.index("## Layout"):text.index("## Choices where the design was silent")]
+    missing = []
+    for package in ("rmc", "sim"):
+        for f in sorted((REPO / package).rglob("*.py")):
+            rel = f.relative_to(REPO / package)
+            if f.name == "__init__.py" or rel.parts[0] == "apps":
+                continue
+            if f.name not in layout:
+                missing.append(str(f.relative_to(REPO)))
+    assert not missing, f"README's layout does not name: {missing}"
