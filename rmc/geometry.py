@@ -79,6 +79,22 @@ def so3_left_jacobian_inv(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) - 0.5 * K + c * (K @ K)
 
 
+def so3_right_jacobian(phi: np.ndarray) -> np.ndarray:
+    """Right Jacobian of SO(3): ``exp(phi + d) = exp(phi) exp(Jr(phi) d) + O(d^2)``.
+
+    ``Jr(phi) = I - (1 - cos t)/t^2 [phi]x + (t - sin t)/t^3 [phi]x^2``, ``t = |phi|``;
+    shape (..., 3) -> (..., 3, 3).
+    """
+    phi = np.asarray(phi, dtype=float)
+    th = np.linalg.norm(phi, axis=-1)[..., None, None]
+    K = skew(phi)
+    small = th < 1e-5
+    ths = np.where(small, 1.0, th)
+    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
+    c = np.where(small, 1.0 / 6.0 - th**2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    return np.eye(3) - b * K + c * (K @ K)
+
+
 def transform(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Homogeneous transforms from rotations (..., 3, 3) and translations (..., 3)."""
     R = np.asarray(R, dtype=float)

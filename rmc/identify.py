@@ -5,7 +5,19 @@ Gauss-Newton on ``J dx = e``: SVD of the analytic Jacobian of a residual kind
 floor), removal of the parameters that span the null space (the latest in the order of the
 parameter set — ``b, 1..7, n`` for the DH block, then further blocks — of each dependent set),
 the pseudo-inverse step on the rest, until the step is below tolerance. The parameters are
-named blocks (`rmc.parameters`): the DH table, and optionally a joint model.
+named blocks (`rmc.parameters`): the DH table, and optionally a joint model or the camera.
+
+Weighting and outliers (docs/method.md §11). With ``weighting='per_view'`` the solver runs on
+whitened errors ``W e`` and ``W J`` (``W C_e W^T = I`` from the measured pose covariances,
+`rmc.weighting`); the covariance of the estimate is ``s^2 (Jw^T Jw)^-1`` with the variance
+factor ``s^2 = |W e|^2 / (m - r)`` (1 when the covariances are right). With ``'none'`` the
+errors are unweighted and the covariance is that of §6 (`rmc.uncertainty`). With
+``outlier_p > 0`` each fit is followed by the view-level test of `rmc.robust`: the worst view
+beyond the chi^2_6 quantile is left out, the fit is repeated from the nominal model without it,
+until no view fails; the result is the fit of the remaining views and the list of those left
+out. kappa is reported on the unweighted Jacobian of the kept columns: raw (m, rad), with
+unit-norm columns, and in mm and degrees on rows and columns alike (`condition_number_mm_deg`,
+the units of the paper's tables).
 """
 
 from __future__ import annotations
@@ -19,7 +31,24 @@ from .exceptions import RankDeficiencyError, TooFewPosesError
 from .kinematics import board_pose
 from .metrics import error_rms
 from .parameters import JOINT_MODELS, Parameters, as_parameters, joint_block
-from .residuals import MODES, Mode, Observations, Pairs, PoseResidual, pose_errors, residual_kind
+from .pixels import INTRINSICS, CornerObservations, Pixels
+from .pose_errors import absolute_errors
+from .residuals import (
+    MODES,
+    RESIDUALS,
+    Mode,
+    Observations,
+    Pairs,
+    PoseResidual,
+    pose_errors,
+    residual_kind,
+)
+from .robust import OutlierView, outlier_view, view_statistics
+from .weighting import error_noise_covariance, isotropic_noise_covariance
+
+WEIGHTINGS: tuple[str, ...] = ("auto", "none", "per_view")
+#: kappa quoted by Lu & Hayes for their 40 poses (units not stated; their tables: mm, deg).
+PAPER_CONDITION_NUMBER = 208.88
 
 EPS = np.finfo(float).eps
 #: Converged when the predicted decrease is below this fraction of the cost.
@@ -52,6 +81,16 @@ class IdentifyOptions:
     joint_model : {'geometric', 'compliance', 'compliance_ratio'}
         Parameters of the effective joint angle identified beside the DH table
         (`rmc.parameters.joint_block`).
+    weighting : {'auto', 'none', 'per_view'}
+        ``per_view``: whitened errors from the measured pose covariances; ``none``: unweighted
+        (§6 noise model); ``auto``: ``per_view`` when the observations carry covariances
+        (`effective_weighting`). Pose residuals only; pixels weigh every corner alike.
+    outlier_p : float
+        False-alarm probability of the view-level outlier test (chi^2, 6 dof); 0 turns it off.
+    residual : {'pose', 'pixels'}
+        Pose errors of measured board poses, or reprojection errors of the raw corners.
+    intrinsics : {'fixed', 'free'}
+        With ``pixels``: estimate fx, fy, cx, cy and the distortion jointly.
     """
 
     mode: Mode = "relative"
@@ -63,17 +102,27 @@ class IdentifyOptions:
     structural_poses: int = 60
     seed: int = 0
     joint_model: str = "geometric"
+    weighting: str = "auto"
+    outlier_p: float = 1e-3
+    residual: str = "pose"
+    intrinsics: str = "fixed"
 
     def __post_init__(self) -> None:
-        residual_kind(self.mode, self.pairs)  # the strings are checked here, once
+        # the strings are checked here, once
+        residual_kind(self.mode, self.pairs, self.residual, self.intrinsics)
         joint_block(self.joint_model)
         if self.max_iterations < 1 or not self.step_tol > 0 or not 0 <= self.sv_floor < 1:
             raise ValueError("max_iterations >= 1, step_tol > 0 and 0 <= sv_floor < 1 required")
+        if self.weighting not in WEIGHTINGS:
+            raise ValueError(f"identify.weighting must be one of {', '.join(WEIGHTINGS)}, "
+                             f"got {self.weighting!r}")
+        if not 0 <= self.outlier_p < 1:
+            raise ValueError(f"identify.outlier_p must be in [0, 1), got {self.outlier_p}")
 
     @property
-    def residual(self) -> PoseResidual:
-        """The residual kind of ``mode`` and ``pairs``."""
-        return residual_kind(self.mode, self.pairs)
+    def kind(self) -> PoseResidual | Pixels:
+        """The residual kind of ``mode``, ``pairs``, ``residual`` and ``intrinsics``."""
+        return residual_kind(self.mode, self.pairs, self.residual, self.intrinsics)
 
     def parameters(self, nominal: DHTable | Parameters) -> Parameters:
         """The parameter set to identify: the nominal table and the joint model's block."""
@@ -82,6 +131,23 @@ class IdentifyOptions:
         if block is None or params.has("joint"):
             return params
         return Parameters.from_dh(params.dh, [(block, np.zeros(len(block)))])
+
+
+def effective_weighting(options: IdentifyOptions, has_covariance: bool) -> str:
+    """``'none'`` or ``'per_view'``: what ``options.weighting`` means for these measurements.
+
+    ``auto`` is ``per_view`` exactly when the measurements carry pose covariances; an explicit
+    ``per_view`` without them is an error; the pixel residual weighs corners, not views, and
+    is always ``none``.
+    """
+    if options.residual == "pixels":
+        return "none"
+    if options.weighting == "auto":
+        return "per_view" if has_covariance else "none"
+    if options.weighting == "per_view" and not has_covariance:
+        raise ValueError("identify.weighting=per_view needs pose covariances in the "
+                         "measurements; these have none (use identify.weighting=none)")
+    return options.weighting
 
 
 @dataclass(frozen=True)
@@ -125,6 +191,15 @@ class Identification:
         Of the identified errors (NaN rows/columns where unidentified).
     nominal_parameters, calibrated_parameters : Parameters
         The whole parameter sets (every block).
+    weighting : {'none', 'per_view'}
+        The weighting used (`effective_weighting`).
+    residual : {'pose', 'pixels'}
+    variance_factor : float
+        ``s^2 = |W e|^2 / (m - r)`` of a weighted fit (NaN unweighted).
+    outlier_views : tuple of OutlierView
+        Views left out by the outlier test, in the order they were found.
+    condition_number_mm_deg : float
+        kappa with rows and columns in mm and degrees (px and unit-1 columns as they are).
     """
 
     mode: str
@@ -151,6 +226,11 @@ class Identification:
     covariance: np.ndarray = field(repr=False, default=None)
     nominal_parameters: Parameters | None = field(repr=False, default=None)
     calibrated_parameters: Parameters | None = field(repr=False, default=None)
+    weighting: str = "none"
+    residual: str = "pose"
+    variance_factor: float = float("nan")
+    outlier_views: tuple[OutlierView, ...] = ()
+    condition_number_mm_deg: float = float("nan")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -221,9 +301,9 @@ _GENERIC_TAU_NM = 20.0
 
 
 def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: np.ndarray,
-                               mode: Mode | PoseResidual, pairs: Pairs = "consecutive",
-                               n_poses: int = 60, seed: int = 0, sv_floor: float = 1e-10
-                               ) -> tuple[np.ndarray, int]:
+                               mode: Mode | PoseResidual | Pixels, pairs: Pairs = "consecutive",
+                               n_poses: int = 60, seed: int = 0, sv_floor: float = 1e-10,
+                               like: Observations | None = None) -> tuple[np.ndarray, int]:
     """What the model can identify at all: `identifiable_columns` at generic random poses.
 
     Parameters
@@ -232,6 +312,8 @@ def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: 
     joint_limits_rad : array, shape (7, 2)
     mode : str or residual kind
         ``'relative'``/``'absolute'`` (with ``pairs``), or a residual kind.
+    like : Observations, optional
+        Observations whose target and camera a pixel residual's generic views use.
 
     Returns
     -------
@@ -243,20 +325,44 @@ def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: 
     lo, hi = np.asarray(joint_limits_rad, dtype=float).T
     key = b"".join([params.values.tobytes(), "|".join(params.names).encode(), lo.tobytes(),
                     hi.tobytes(), repr(kind).encode(),
-                    np.array([n_poses, seed, sv_floor]).tobytes()])
+                    np.array([n_poses, seed, sv_floor]).tobytes(),
+                    b"" if like is None or like.corners is None else like.corners.fingerprint()])
     if key not in _STRUCTURAL_CACHE:
         rng = np.random.default_rng(seed)
         q = rng.uniform(lo, hi, size=(n_poses, lo.size))
         tau = None
         if params.has("joint"):
             tau = rng.normal(0.0, _GENERIC_TAU_NM, size=q.shape)
-        obs = Observations(q, board_pose(params, q, tau), tau)
+        obs = kind.generic_observations(params, q, tau, like)
         _, J = kind.errors_and_jacobian(params, obs)
         if len(_STRUCTURAL_CACHE) > 64:
             _STRUCTURAL_CACHE.clear()
         _STRUCTURAL_CACHE[key] = identifiable_columns(J, sv_floor)
     keep, rank = _STRUCTURAL_CACHE[key]
     return keep.copy(), rank
+
+
+def condition_number_mm_deg(J: np.ndarray, row_scale: np.ndarray, units: tuple[str, ...]
+                            ) -> float:
+    """kappa of J in the units of the paper's tables: rows and columns in mm and degrees.
+
+    Parameters
+    ----------
+    J : array, shape (m, n)
+        Jacobian in internal units (rows m/rad or px; columns per m, rad, ...).
+    row_scale : array, shape (m,)
+        Factor of each row to mm or degrees (1 for px).
+    units : tuple of str, length n
+        Column units (`rmc.parameters`): ``m`` columns are divided by 1e3 (per mm), ``rad``
+        columns by 180/pi (per degree), others kept.
+
+    Returns
+    -------
+    float
+    """
+    col = np.array([1e3 if u == "m" else 180.0 / np.pi if u == "rad" else 1.0 for u in units])
+    s = np.linalg.svd(row_scale[:, None] * J / col, compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
 def _scaled_condition(J: np.ndarray) -> float:
@@ -275,14 +381,17 @@ def min_poses(n_identifiable: int, mode: Mode | PoseResidual, pairs: Pairs = "co
 def identify(nominal: DHTable | Parameters, q_rad: np.ndarray, T_cam_board: np.ndarray,
              options: IdentifyOptions = IdentifyOptions(),
              joint_limits_rad: np.ndarray | None = None,
-             tau_Nm: np.ndarray | None = None) -> Identification:
-    """Identify the model's errors from joint angles and measured board poses.
+             tau_Nm: np.ndarray | None = None, *,
+             covariance: np.ndarray | None = None,
+             corners: CornerObservations | None = None,
+             pose_id: np.ndarray | None = None) -> Identification:
+    """Identify the model's errors from joint angles and measured board poses (or corners).
 
     Parameters
     ----------
     nominal : DHTable or Parameters
         The model in the controller; the iteration starts here. A DH table gets the joint
-        model's block of ``options`` (starting at zero).
+        model's block of ``options`` (starting at zero), and with free intrinsics the camera's.
     q_rad : array, shape (n_poses, 7)
         Reported joint angles.
     T_cam_board : array, shape (n_poses, 4, 4)
@@ -293,6 +402,12 @@ def identify(nominal: DHTable | Parameters, q_rad: np.ndarray, T_cam_board: np.n
         set that identifies less raises `RankDeficiencyError` naming the parameters.
     tau_Nm : array, shape (n_poses, 7), optional
         Joint torques at rest; required by a compliance joint model.
+    covariance : array, shape (n_poses, 6, 6), optional
+        Pose covariances ``[t (m), r (rad)]`` (per-view weighting).
+    corners : CornerObservations, optional
+        Detected corners (``options.residual='pixels'``).
+    pose_id : array of int, shape (n_poses,), optional
+        Pose ids for the list of outlier views (default 0..n-1).
 
     Returns
     -------
@@ -309,44 +424,101 @@ def identify(nominal: DHTable | Parameters, q_rad: np.ndarray, T_cam_board: np.n
     T_cam_board = np.asarray(T_cam_board, dtype=float)
     if q_rad.shape[0] != T_cam_board.shape[0]:
         raise ValueError("q_rad and T_cam_board must have the same number of poses")
+    obs = Observations(q_rad, T_cam_board, tau_Nm, covariance, corners, pose_id)
+    return identify_observations(nominal, obs, options, joint_limits_rad)
+
+
+def identify_observations(nominal: DHTable | Parameters, obs: Observations,
+                          options: IdentifyOptions = IdentifyOptions(),
+                          joint_limits_rad: np.ndarray | None = None) -> Identification:
+    """`identify` on an `Observations` (every field: torques, covariances, corners, ids)."""
+    kind = options.kind
     params0 = options.parameters(nominal)
+    if isinstance(kind, Pixels):
+        params0 = kind.parameters(params0, obs.corners)
     if params0.has("joint") and any(n.endswith(".compliance") for n in params0.names) \
-            and tau_Nm is None:
+            and obs.tau_Nm is None:
         raise ValueError(f"identify.joint_model={options.joint_model} needs the joint torques "
                          "at rest (poses.csv columns tau1..tau7); the dataset has none")
-    obs = Observations(q_rad, T_cam_board, tau_Nm)
-    kind = options.residual
-    names = params0.names
-    n_params = params0.size
+    weighting = effective_weighting(options, obs.covariance is not None)
 
-    structural_keep = None
+    structural = None
     if joint_limits_rad is not None:
-        structural_keep, structural_rank = structural_identifiability(
+        structural = structural_identifiability(
             params0, joint_limits_rad, kind, n_poses=options.structural_poses,
-            seed=options.seed, sv_floor=options.sv_floor)
-        need = kind.min_poses(structural_rank)
+            seed=options.seed, sv_floor=options.sv_floor, like=obs)
+        need = kind.min_poses(structural[1])
         if len(obs) < need and not options.allow_rank_deficient:
             raise TooFewPosesError(
                 f"{len(obs)} poses give {kind.rows_per_observation * kind.n_observations(len(obs))}"
-                f" equations; the {structural_rank} identifiable parameters of {kind.name} mode "
+                f" equations; the {structural[1]} identifiable parameters of {kind.name} mode "
                 f"need at least {need} poses")
 
+    active = np.arange(len(obs))
+    outliers: list[OutlierView] = []
+    while True:
+        sub = obs.subset(active)
+        fit = _fit(params0, sub, kind, options, weighting, structural)
+        if options.outlier_p == 0 or len(active) <= max(kind.min_poses(fit.rank) + 1, 3):
+            break
+        test = view_statistics(_view_terms(fit, sub, kind, weighting), options.outlier_p)
+        worst = test.worst()
+        if worst is None:
+            break
+        outliers.append(outlier_view(int(sub.pose_id[worst]), test, worst))
+        active = np.delete(active, worst)
+    return _identification(fit, kind, options, weighting, tuple(outliers))
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """One Gauss-Newton fit (internal)."""
+
+    params0: Parameters
+    x: Parameters
+    e: np.ndarray               # unweighted errors at x
+    J: np.ndarray               # unweighted Jacobian at x (all columns)
+    keep: np.ndarray
+    rank: int
+    whitening: object | None
+    ew: np.ndarray
+    Jw: np.ndarray
+    singular_values: np.ndarray
+    iterations: int
+    stop_reason: str
+    history: list
+    rms_before: tuple[float, float]
+    obs: Observations
+
+
+def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
+         weighting: str, structural: tuple[np.ndarray, int] | None) -> _Fit:
+    """Gauss-Newton with the SVD on (whitened) errors of ``obs``."""
+    names = params0.names
+    n_params = params0.size
+    W = kind.whitening(obs) if weighting == "per_view" else None
+
+    def evaluate(x: Parameters) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        e, J = kind.errors_and_jacobian(x, obs)
+        if W is None:
+            return e, J, e, J
+        return e, J, W.apply(e), W.apply(J)
+
     x = params0
-    e, J = kind.errors_and_jacobian(x, obs)
-    m = e.size
+    e0, J0, e, J = evaluate(x)
     keep, rank = identifiable_columns(J, options.sv_floor)
     singular_values = np.linalg.svd(J, compute_uv=False)
-    if structural_keep is not None and rank < structural_rank and not options.allow_rank_deficient:
-        affected = [n for n, s, k in zip(names, structural_keep, keep) if s and not k]
+    if structural is not None and rank < structural[1] and not options.allow_rank_deficient:
+        affected = [n for n, s, k in zip(names, structural[0], keep) if s and not k]
         raise RankDeficiencyError(
-            f"rank deficient pose set: rank {rank} of the {structural_rank} that {kind.name} "
+            f"rank deficient pose set: rank {rank} of the {structural[1]} that {kind.name} "
             f"mode reaches with generic poses; not identifiable from these poses: "
-            f"{', '.join(affected)}", rank, structural_rank, affected)
+            f"{', '.join(affected)}", rank, structural[1], affected)
     if rank == 0:
         raise RankDeficiencyError("rank deficient pose set: the Jacobian is zero", 0,
                                   n_params, list(names))
 
-    rms_before = error_rms(e)
+    rms_before = _pose_rms(kind, x, obs, e0)
     cost = float(e @ e)
     history = [cost]
     stop_reason, iterations = "max_iterations", 0
@@ -368,40 +540,84 @@ def identify(nominal: DHTable | Parameters, q_rad: np.ndarray, T_cam_board: np.n
         t = 1.0
         for _ in range(20):
             trial = x + t * step
-            e_trial, J_trial = kind.errors_and_jacobian(trial, obs)
-            cost_trial = float(e_trial @ e_trial)
+            ev_trial = evaluate(trial)
+            cost_trial = float(ev_trial[2] @ ev_trial[2])
             if cost_trial <= cost:
                 break
             t *= 0.5
         if cost_trial > cost:
             stop_reason = "diverging"
             break
-        x, e, J, cost = trial, e_trial, J_trial, cost_trial
+        x, (e0, J0, e, J), cost = trial, ev_trial, cost_trial
         history.append(cost)
         if t * np.abs(step).max() < options.step_tol:
             stop_reason = "converged"
             break
+    return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
+                stop_reason, history, rms_before, obs)
 
-    Jk = J[:, keep]
-    s = np.linalg.svd(Jk, compute_uv=False)
+
+def _pose_rms(kind, x: Parameters, obs: Observations, e: np.ndarray) -> tuple[float, float]:
+    """RMS of the kind's own pose errors; for pixels, of absolute pose errors against the
+    measured poses."""
+    if isinstance(kind, Pixels):
+        return error_rms(absolute_errors(board_pose(x, obs.q_rad, obs.tau_Nm), obs.T_cam_board))
+    return error_rms(e)
+
+
+def _view_terms(fit: _Fit, obs: Observations, kind, weighting: str):
+    """The outlier test's terms: measured covariances (per_view), the §6 levels (none)."""
+    if isinstance(kind, Pixels):
+        return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J)
+    W = fit.whitening
+    if W is None:
+        _, sp, sr = kind.noise_covariance(fit.J[:, fit.keep], fit.e, obs)
+        W = kind.whitening(obs, isotropic_noise_covariance(len(obs), sp, sr))
+    return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, W)
+
+
+def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
+                    outliers: tuple[OutlierView, ...]) -> Identification:
+    params0, x, keep = fit.params0, fit.x, fit.keep
+    n_params = params0.size
+    m = fit.ew.size
+    Jw = fit.Jw[:, keep]
+    s = np.linalg.svd(Jw, compute_uv=False)
+    rank = int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0]))
+    cost = float(fit.ew @ fit.ew)
     dof = m - rank
     sigma_hat2 = cost / dof if dof > 0 else float("nan")
-    cov_k, sigma_p, sigma_r = kind.noise_covariance(Jk, e, obs)
+    variance_factor = float("nan")
+    if fit.whitening is None:
+        cov_k, sigma_p, sigma_r = kind.noise_covariance(fit.J[:, keep], fit.e, fit.obs)
+    else:
+        variance_factor = sigma_hat2
+        cov_k = sigma_hat2 * np.linalg.inv(Jw.T @ Jw)
+        # typical per-view noise the weights imply, scaled by the variance factor
+        C = error_noise_covariance(fit.obs.T_cam_board, fit.obs.covariance)
+        tr = np.einsum("nii->ni", C)
+        sigma_p = float(np.sqrt(sigma_hat2 * np.mean(tr[:, :3].sum(1)) / 3.0))
+        sigma_r = float(np.sqrt(sigma_hat2 * np.mean(tr[:, 3:].sum(1)) / 3.0))
     cov = np.full((n_params, n_params), np.nan)
     cov[np.ix_(keep, keep)] = cov_k
     std = np.full(n_params, np.nan)
     std[keep] = np.sqrt(np.diag(cov_k))
+    Jk = fit.J[:, keep]        # kappa of the geometry, unweighted (comparable across modes)
+    sk = np.linalg.svd(Jk, compute_uv=False)
+    units = tuple(u for u, k in zip(params0.units, keep) if k)
     return Identification(
         mode=kind.name, pairs=options.pairs, nominal=params0.dh, calibrated=x.dh,
-        error=x - params0, std=std, identified=keep,
-        rank=int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0])),
-        condition_number=float(s[0] / s[-1]), condition_number_scaled=_scaled_condition(Jk),
-        singular_values=singular_values, iterations=iterations,
-        converged=stop_reason == "converged", stop_reason=stop_reason, n_rows=m,
+        error=x - params0, std=std, identified=keep, rank=rank,
+        condition_number=float(sk[0] / sk[-1]), condition_number_scaled=_scaled_condition(Jk),
+        singular_values=fit.singular_values, iterations=fit.iterations,
+        converged=fit.stop_reason == "converged", stop_reason=fit.stop_reason, n_rows=m,
         sigma_hat=float(np.sqrt(sigma_hat2)), sigma_position_m=sigma_p,
-        sigma_orientation_rad=sigma_r, cost_history=np.array(history),
-        rms_before=rms_before, rms_after=error_rms(e), covariance=cov,
-        nominal_parameters=params0, calibrated_parameters=x)
+        sigma_orientation_rad=sigma_r, cost_history=np.array(fit.history),
+        rms_before=fit.rms_before, rms_after=_pose_rms(kind, x, fit.obs, fit.e),
+        covariance=cov, nominal_parameters=params0, calibrated_parameters=x,
+        weighting=weighting, residual=options.residual, variance_factor=variance_factor,
+        outlier_views=outliers,
+        condition_number_mm_deg=condition_number_mm_deg(Jk, kind.row_scale(Jk.shape[0]), units))
 
 
 def validation_rms(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray, mode: Mode,
@@ -410,6 +626,8 @@ def validation_rms(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray, mode
     return error_rms(pose_errors(dh, q_rad, T_cam_board, mode, pairs))
 
 
-__all__ = ["IdentifyOptions", "Identification", "identify", "identifiable_columns",
+__all__ = ["IdentifyOptions", "Identification", "identify", "identify_observations",
+           "identifiable_columns", "effective_weighting", "condition_number_mm_deg",
+           "PAPER_CONDITION_NUMBER", "WEIGHTINGS", "RESIDUALS", "INTRINSICS",
            "structural_identifiability", "validation_rms", "min_poses", "IS_ANGLE",
            "JOINT_MODELS", "MODES"]

@@ -72,6 +72,12 @@ DH_BLOCK = ParameterBlock("dh", PARAMETER_NAMES,
                           tuple("rad" if a else "m" for a in IS_ANGLE))
 
 
+#: The camera of a pixel residual (`rmc.pixels`): focal lengths and principal point (px) and
+#: OpenCV's distortion k1, k2, p1, p2, k3 (unit 1).
+INTRINSICS_BLOCK = ParameterBlock("intrinsics", ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2",
+                                                 "k3"), ("px",) * 4 + ("1",) * 5)
+
+
 JOINT_MODELS = ("geometric", "compliance", "compliance_ratio")
 
 
@@ -198,5 +204,6 @@ def as_parameters(model: DHTable | Parameters) -> Parameters:
     return model if isinstance(model, Parameters) else Parameters.from_dh(model)
 
 
-__all__ = ["ParameterBlock", "Parameters", "DH_BLOCK", "DISPLAY_UNITS", "JOINT_MODELS",
+__all__ = ["ParameterBlock", "Parameters", "DH_BLOCK", "INTRINSICS_BLOCK", "DISPLAY_UNITS",
+           "JOINT_MODELS",
            "as_parameters", "joint_block"]

@@ -10,7 +10,12 @@ few poses it needs, and how its measurement noise propagates into the estimate
 Kinds:
 
 * `AbsolutePoses`: 6 rows per pose (`rmc.pose_errors.absolute_errors`);
-* `RelativePoses`: 6 rows per pair of a `Pairing` (the paper's Eqs. 3-6).
+* `RelativePoses`: 6 rows per pair of a `Pairing` (the paper's Eqs. 3-6);
+* `rmc.pixels.Pixels`: 2 rows per detected corner (bundle adjustment).
+
+Weighting (docs/method.md §11): a pose kind builds the whitening of its errors from per-view
+noise covariances (`whitening`, `rmc.weighting`), and gives the view-level outlier test its
+terms (`view_terms`, `rmc.robust`), so the solver stays generic.
 
 `residual_kind` parses the user's strings (``mode``, ``pairs``) once, at the edge.
 """
@@ -26,6 +31,7 @@ from .dh import DHTable
 from .kinematics import board_motion, board_pose, board_twists
 from .metrics import error_rms
 from .parameters import Parameters, as_parameters
+from .pixels import CornerObservations, Pixels
 from .pose_errors import (
     PAIRINGS,
     Pairing,
@@ -34,6 +40,8 @@ from .pose_errors import (
     relative_errors,
     relative_jacobian,
 )
+from .robust import ViewTerms
+from .weighting import Whitening, error_noise_covariance
 
 Mode = Literal["relative", "absolute"]
 Pairs = Literal["consecutive", "star"]
@@ -52,11 +60,21 @@ class Observations:
         Measured board poses in the camera frame.
     tau_Nm : array, shape (n_poses, 7), optional
         Joint torques at rest (for a compliance joint model).
+    covariance : array, shape (n_poses, 6, 6), optional
+        Covariance of each measured pose in measurements.csv's coordinates
+        ``[tx, ty, tz (m), rx, ry, rz (rotation vector, rad)]`` (per-view weighting).
+    corners : CornerObservations, optional
+        The detected corners of the views (`rmc.pixels`, the ``pixels`` residual).
+    pose_id : array of int, shape (n_poses,), optional
+        Ids of the poses (for the outlier list); 0..n-1 when absent.
     """
 
     q_rad: np.ndarray
     T_cam_board: np.ndarray
     tau_Nm: np.ndarray | None = None
+    covariance: np.ndarray | None = None
+    corners: CornerObservations | None = None
+    pose_id: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         q = np.asarray(self.q_rad, dtype=float)
@@ -71,13 +89,30 @@ class Observations:
             if tau.shape != q.shape:
                 raise ValueError(f"tau_Nm must have the shape of q_rad {q.shape}, got {tau.shape}")
             object.__setattr__(self, "tau_Nm", tau)
+        if self.covariance is not None:
+            C = np.asarray(self.covariance, dtype=float)
+            if C.shape != (q.shape[0], 6, 6):
+                raise ValueError(f"covariance must have shape ({q.shape[0]}, 6, 6), got {C.shape}")
+            object.__setattr__(self, "covariance", C)
+        pid = np.arange(q.shape[0]) if self.pose_id is None else \
+            np.asarray(self.pose_id, dtype=np.int64).reshape(-1)
+        if pid.shape != (q.shape[0],):
+            raise ValueError(f"pose_id must have shape ({q.shape[0]},), got {pid.shape}")
+        object.__setattr__(self, "pose_id", pid)
 
     def __len__(self) -> int:
         return int(self.q_rad.shape[0])
 
     def subset(self, rows: np.ndarray) -> Observations:
+        """The views ``rows`` (indices or a mask), every field alike."""
+        rows = np.asarray(rows)
+        if rows.dtype == bool:
+            rows = np.flatnonzero(rows)
         return Observations(self.q_rad[rows], self.T_cam_board[rows],
-                            None if self.tau_Nm is None else self.tau_Nm[rows])
+                            None if self.tau_Nm is None else self.tau_Nm[rows],
+                            None if self.covariance is None else self.covariance[rows],
+                            None if self.corners is None else self.corners.subset(rows),
+                            self.pose_id[rows])
 
 
 class ResidualKind(Protocol):
@@ -110,9 +145,56 @@ class ResidualKind(Protocol):
         """Covariance of the estimate ``J^+ e`` under the kind's noise model, and the noise
         levels (position m, orientation rad) estimated from the residual."""
 
+    def generic_observations(self, params: Parameters, q_rad: np.ndarray,
+                             tau_Nm: np.ndarray | None, like: Observations) -> Observations:
+        """Noise-free observations at generic poses (the structural rank), shaped like
+        ``like`` (its target and camera for corners)."""
+
+    def view_terms(self, params: Parameters, obs: Observations, keep: np.ndarray,
+                   e: np.ndarray, J: np.ndarray, whitening) -> ViewTerms:
+        """Terms of the view-level outlier test (`rmc.robust`) at the fit ``(e, J)``."""
+
+    def row_scale(self, m: int) -> np.ndarray:
+        """Factor per row to mm and degrees (kappa comparable with the paper)."""
+
+
+class _PoseKind:
+    """What absolute and relative pose errors share: weights and the view test."""
+
+    def pair_indices(self, n_poses: int) -> np.ndarray | None:
+        return None if self.pairing is None else self.pairing.pairs(n_poses)
+
+    def whitening(self, obs: Observations, view_cov: np.ndarray | None = None) -> Whitening:
+        """``W`` with ``W C_e W^T = I`` from per-view noise covariances in noise coordinates
+        (default: the measured covariances, `rmc.weighting.error_noise_covariance`)."""
+        if view_cov is None:
+            if obs.covariance is None:
+                raise ValueError("identify.weighting=per_view needs pose covariances; the "
+                                 "measurements have none")
+            view_cov = error_noise_covariance(obs.T_cam_board, obs.covariance)
+        kind = "consecutive" if self.pairing is None else self.pairing.kind
+        return Whitening.build(view_cov, obs.T_cam_board, self.pair_indices(len(obs)), kind)
+
+    def view_terms(self, params, obs: Observations, keep: np.ndarray, e: np.ndarray,
+                   J: np.ndarray, whitening: Whitening) -> ViewTerms:
+        """Data snooping of each view through D and the whitening (`rmc.robust`)."""
+        Jk = J[:, keep]
+        Jw = whitening.apply(Jk)
+        delta = np.linalg.lstsq(Jw, whitening.apply(e), rcond=None)[0]
+        r = e - Jk @ delta
+        g = whitening.apply_Dt(whitening.solve(r))
+        G = whitening.apply_Dt(whitening.solve(Jk))
+        return ViewTerms(g, G, whitening.view_information(), Jw.T @ Jw)
+
+    def generic_observations(self, params, q_rad, tau_Nm, like=None) -> Observations:
+        return Observations(q_rad, board_pose(params, q_rad, tau_Nm), tau_Nm)
+
+    def row_scale(self, m: int) -> np.ndarray:
+        return np.tile(np.r_[np.full(3, 1e3), np.full(3, 180.0 / np.pi)], m // 6)
+
 
 @dataclass(frozen=True)
-class AbsolutePoses:
+class AbsolutePoses(_PoseKind):
     """Absolute pose errors, 6 rows per pose."""
 
     name = "absolute"
@@ -150,7 +232,7 @@ class AbsolutePoses:
 
 
 @dataclass(frozen=True)
-class RelativePoses:
+class RelativePoses(_PoseKind):
     """Relative pose errors, 6 rows per pair of ``pairing``."""
 
     pairing: Pairing = Pairing()
@@ -190,10 +272,24 @@ class RelativePoses:
 
 
 PoseResidual = AbsolutePoses | RelativePoses
+RESIDUALS: tuple[str, ...] = ("pose", "pixels")
 
 
-def residual_kind(mode: str, pairs: str = "consecutive") -> PoseResidual:
-    """The residual kind of the user's ``mode`` and ``pairs`` strings (parsed here only)."""
+def residual_kind(mode: str, pairs: str = "consecutive", residual: str = "pose",
+                  intrinsics: str = "fixed") -> PoseResidual | Pixels:
+    """The residual kind of the user's ``mode``, ``pairs``, ``identify.residual`` and
+    ``identify.intrinsics`` strings (parsed here only). ``pixels`` is absolute in structure
+    and ignores ``mode``."""
+    if residual not in RESIDUALS:
+        raise ValueError(f"identify.residual must be one of {', '.join(RESIDUALS)}, "
+                         f"got {residual!r}")
+    if residual == "pixels":
+        Pairing(pairs)
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        return Pixels(intrinsics)
+    if intrinsics != "fixed":
+        raise ValueError("identify.intrinsics=free needs identify.residual=pixels")
     if mode == "absolute":
         Pairing(pairs)  # the key is still checked
         return AbsolutePoses()
@@ -245,6 +341,7 @@ def identification_jacobian(dh: DHTable | Parameters, q_rad: np.ndarray,
 
 
 __all__ = ["Observations", "ResidualKind", "AbsolutePoses", "RelativePoses", "PoseResidual",
+           "Pixels", "CornerObservations", "RESIDUALS",
            "residual_kind", "Pairing", "PAIRINGS", "MODES", "Mode", "Pairs", "pair_indices",
            "pose_errors", "errors_and_jacobian", "identification_jacobian", "board_twists",
            "error_rms"]

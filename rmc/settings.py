@@ -17,7 +17,7 @@ from .camera import CameraIntrinsics
 from .dh import N_JOINTS
 from .exceptions import ConfigError
 from .geometry import invert, look_at
-from .identify import IdentifyOptions
+from .identify import INTRINSICS, RESIDUALS, WEIGHTINGS, IdentifyOptions
 from .residuals import MODES, PAIRINGS  # noqa: F401  (choices of the keys)
 from .robot import RobotSpec, robot_from_config
 from .targets import Target, target_from_mapping
@@ -160,4 +160,8 @@ def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:
                            sv_floor=i.float("sv_floor", min=0.0, max=0.5),
                            allow_rank_deficient=i.bool("allow_rank_deficient"),
                            structural_poses=i.int("structural_poses", min=2),
-                           seed=top.int("seed"))
+                           seed=top.int("seed"),
+                           weighting=i.str("weighting", "auto", choices=WEIGHTINGS),
+                           outlier_p=i.float("outlier_p", 1e-3, min=0.0, max=0.5),
+                           residual=i.str("residual", "pose", choices=RESIDUALS),
+                           intrinsics=i.str("intrinsics", "fixed", choices=INTRINSICS))

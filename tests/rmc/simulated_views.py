@@ -1,0 +1,36 @@
+"""Synthetic measured views with a known, heteroscedastic noise model (shared by tests)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rmc.geometry import pose_from_vector, pose_vector
+
+
+def view_covariances(rng: np.random.Generator, n: int, lateral_m: float = 5e-5,
+                     depth_factor: tuple[float, float] = (5.0, 10.0),
+                     rotation_rad: float = 1e-4, scale: tuple[float, float] = (0.5, 2.0)
+                     ) -> np.ndarray:
+    """Per-view covariances of ``[t (m), r (rad)]`` as at 2 m: depth (camera z) 5-10x less
+    certain than lateral position, tilts 3x less certain than the turn about the optical
+    axis, lateral position correlated with tilt, and every view at its own scale.
+
+    Returns
+    -------
+    cov : array, shape (n, 6, 6)
+    """
+    s = rng.uniform(*scale, n)
+    k = rng.uniform(*depth_factor, n)
+    sig = np.stack([s * lateral_m, s * lateral_m, s * k * lateral_m,
+                    s * rotation_rad, s * rotation_rad, s * rotation_rad / 3.0], axis=1)
+    P = np.eye(6)
+    P[0, 4] = P[4, 0] = 0.5      # x against a tilt about y
+    P[1, 3] = P[3, 1] = -0.5     # y against a tilt about x
+    return sig[:, :, None] * P * sig[:, None, :]
+
+
+def measured(rng: np.random.Generator, T_true: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Board poses measured with noise ``N(0, cov)`` on ``[t, r]``, shape (n, 4, 4)."""
+    L = np.linalg.cholesky(cov)
+    v = pose_vector(T_true) + np.einsum("nij,nj->ni", L, rng.standard_normal((len(cov), 6)))
+    return pose_from_vector(v)
