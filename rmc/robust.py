@@ -16,8 +16,8 @@ compute, without forming ``Z_i``, ``g_i = E_i^T D^T C_e^-1 r``, ``G_i = E_i^T D^
 and ``Z_i^T Z_i = (D^T C_e^-1 D)_ii`` (`rmc.weighting.Whitening.view_information`).
 
 Under the null hypothesis ``T_i ~ s^2 chi^2_6``. The variance factor is estimated robustly,
-``s^2 = median(T) / median(chi^2_6)``, so that neither a wrong noise level nor the outliers
-themselves move the threshold; a view is an outlier when ``T_i / s^2`` exceeds the
+``s^2 = max(median(T) / median(chi^2_6), 1e-6)``, so that neither a wrong noise level nor the outliers
+themselves move the threshold (refined by a trimmed mean, `robust_variance_factor`); a view is an outlier when ``T_i / s^2`` exceeds the
 ``1 - outlier_p`` quantile of ``chi^2_6``. The identifier removes the worst such view, refits
 from the nominal model without it, and tests again, until none remains (`rmc.identify`).
 """
@@ -29,6 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
+#: Floor of the robust variance factor: the noise is never taken to be below 1e-3 of its
+#: stated level (so that residuals at the level of rounding raise no alarm).
+VARIANCE_FLOOR = 1e-6
 #: Median of chi^2 with 6 degrees of freedom.
 CHI2_6_MEDIAN = float(chi2.median(6))
 
@@ -124,9 +127,28 @@ def view_statistics(terms: ViewTerms, outlier_p: float) -> ViewTest:
     c = np.einsum("nji,nj->ni", V, terms.g)
     T = np.sum(w_inv * c**2, axis=1)
     nabla = np.einsum("nij,nj->ni", V, w_inv * c)
-    s2 = float(np.median(T)) / CHI2_6_MEDIAN
-    s2 = s2 if s2 > 0 else 1.0
-    return ViewTest(T / s2, nabla, s2, float(chi2.isf(outlier_p, 6)))
+    threshold = float(chi2.isf(outlier_p, 6))
+    return ViewTest(T / (s2 := robust_variance_factor(T, threshold)), nabla, s2, threshold)
+
+
+def robust_variance_factor(T: np.ndarray, threshold: float, iterations: int = 10) -> float:
+    """``s^2`` of statistics ``T ~ s^2 chi^2_6`` contaminated by outliers.
+
+    Starts from the median, ``median(T) / median(chi^2_6)``, then refines it as the mean of
+    the statistics below the threshold over the mean of a chi^2_6 truncated there,
+    ``E[X | X < c] = 6 F_8(c) / F_6(c)`` (a trimmed mean: far less scattered than the median
+    with 40 views). Floored at `VARIANCE_FLOOR`.
+    """
+    s2 = max(float(np.median(T)) / CHI2_6_MEDIAN, VARIANCE_FLOOR)
+    for _ in range(iterations):
+        inside = T <= threshold * s2
+        if not inside.any():
+            break
+        c = threshold * s2
+        # E[T | T < c] for T = s2 X, X ~ chi^2_6
+        truncated_mean = 6.0 * chi2.cdf(c / s2, 8) / chi2.cdf(c / s2, 6)
+        s2 = max(float(np.mean(T[inside])) / truncated_mean, VARIANCE_FLOOR)
+    return s2
 
 
 def outlier_view(pose_id: int, test: ViewTest, k: int) -> OutlierView:
@@ -137,4 +159,4 @@ def outlier_view(pose_id: int, test: ViewTest, k: int) -> OutlierView:
 
 
 __all__ = ["OutlierView", "ViewTerms", "ViewTest", "view_statistics", "outlier_view",
-           "CHI2_6_MEDIAN"]
+           "CHI2_6_MEDIAN", "robust_variance_factor"]

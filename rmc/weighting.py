@@ -77,8 +77,9 @@ def error_noise_covariance(T_cam_board: np.ndarray, cov_t_r: np.ndarray) -> np.n
 def isotropic_noise_covariance(n: int, sigma_position_m: float, sigma_orientation_rad: float
                                ) -> np.ndarray:
     """``diag(s_p^2 I, s_r^2 I)`` for every view, shape (n, 6, 6) (the §6 noise model)."""
-    d = np.r_[np.full(3, max(sigma_position_m, 1e-12) ** 2),
-              np.full(3, max(sigma_orientation_rad, 1e-12) ** 2)]
+    # floored at 1 nm and 1 nrad: far below any measurement, above rounding
+    d = np.r_[np.full(3, max(sigma_position_m, 1e-9) ** 2),
+              np.full(3, max(sigma_orientation_rad, 1e-9) ** 2)]
     return np.broadcast_to(np.diag(d), (n, 6, 6)).copy()
 
 

@@ -29,8 +29,20 @@ def view_covariances(rng: np.random.Generator, n: int, lateral_m: float = 5e-5,
     return sig[:, :, None] * P * sig[:, None, :]
 
 
-def measured(rng: np.random.Generator, T_true: np.ndarray, cov: np.ndarray) -> np.ndarray:
+def standard_normal(rng: np.random.Generator, n: int, max_chi2: float | None = None
+                    ) -> np.ndarray:
+    """Standard normal 6-vectors, shape (n, 6); with ``max_chi2`` the rows whose squared norm
+    lies beyond it are drawn again (views that are clean by the outlier test's own measure)."""
+    xi = rng.standard_normal((n, 6))
+    if max_chi2 is not None:
+        while (far := np.sum(xi**2, axis=1) > max_chi2).any():
+            xi[far] = rng.standard_normal((int(far.sum()), 6))
+    return xi
+
+
+def measured(rng: np.random.Generator, T_true: np.ndarray, cov: np.ndarray,
+             max_chi2: float | None = None) -> np.ndarray:
     """Board poses measured with noise ``N(0, cov)`` on ``[t, r]``, shape (n, 4, 4)."""
     L = np.linalg.cholesky(cov)
-    v = pose_vector(T_true) + np.einsum("nij,nj->ni", L, rng.standard_normal((len(cov), 6)))
-    return pose_from_vector(v)
+    xi = standard_normal(rng, len(cov), max_chi2)
+    return pose_from_vector(pose_vector(T_true) + np.einsum("nij,nj->ni", L, xi))
