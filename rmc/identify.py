@@ -459,15 +459,16 @@ def identify_observations(nominal: DHTable | Parameters, obs: Observations,
     while True:
         sub = obs.subset(active)
         fit = _fit(params0, sub, kind, options, weighting, structural)
+        noise = _noise(fit, kind)
         if options.outlier_p == 0 or len(active) <= max(kind.min_poses(fit.rank) + 1, 3):
             break
-        test = view_statistics(_view_terms(fit, sub, kind, weighting), options.outlier_p)
+        test = view_statistics(_view_terms(fit, sub, kind, noise), options.outlier_p)
         worst = test.worst()
         if worst is None:
             break
         outliers.append(outlier_view(int(sub.pose_id[worst]), test, worst))
         active = np.delete(active, worst)
-    return _identification(fit, kind, options, weighting, tuple(outliers))
+    return _identification(fit, kind, options, weighting, tuple(outliers), noise)
 
 
 @dataclass(frozen=True)
@@ -565,39 +566,45 @@ def _pose_rms(kind, x: Parameters, obs: Observations, e: np.ndarray) -> tuple[fl
     return error_rms(e)
 
 
-def _view_terms(fit: _Fit, obs: Observations, kind, weighting: str):
+def _noise(fit: _Fit, kind) -> tuple[np.ndarray, float, float, float, float]:
+    """Covariance of the kept parameters, per-view noise levels (position m, orientation
+    rad), the variance factor of a weighted fit (NaN unweighted) and ``s^2 = |e_w|^2/(m-r)``.
+    """
+    m = fit.ew.size
+    dof = m - int(fit.keep.sum())
+    sigma_hat2 = float(fit.ew @ fit.ew) / dof if dof > 0 else float("nan")
+    if fit.whitening is None:
+        cov_k, sigma_p, sigma_r = kind.noise_covariance(fit.J[:, fit.keep], fit.e, fit.obs)
+        return cov_k, sigma_p, sigma_r, float("nan"), sigma_hat2
+    Jw = fit.Jw[:, fit.keep]
+    cov_k = sigma_hat2 * np.linalg.inv(Jw.T @ Jw)
+    # typical per-view noise the weights imply, scaled by the variance factor
+    C = error_noise_covariance(fit.obs.T_cam_board, fit.obs.covariance)
+    tr = np.einsum("nii->ni", C)
+    sigma_p = float(np.sqrt(sigma_hat2 * np.mean(tr[:, :3].sum(1)) / 3.0))
+    sigma_r = float(np.sqrt(sigma_hat2 * np.mean(tr[:, 3:].sum(1)) / 3.0))
+    return cov_k, sigma_p, sigma_r, sigma_hat2, sigma_hat2
+
+
+def _view_terms(fit: _Fit, obs: Observations, kind, noise):
     """The outlier test's terms: measured covariances (per_view), the §6 levels (none)."""
     if isinstance(kind, Pixels):
         return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J)
     W = fit.whitening
     if W is None:
-        _, sp, sr = kind.noise_covariance(fit.J[:, fit.keep], fit.e, obs)
-        W = kind.whitening(obs, isotropic_noise_covariance(len(obs), sp, sr))
+        W = kind.whitening(obs, isotropic_noise_covariance(len(obs), noise[1], noise[2]))
     return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, W)
 
 
 def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
-                    outliers: tuple[OutlierView, ...]) -> Identification:
+                    outliers: tuple[OutlierView, ...], noise) -> Identification:
     params0, x, keep = fit.params0, fit.x, fit.keep
     n_params = params0.size
     m = fit.ew.size
     Jw = fit.Jw[:, keep]
     s = np.linalg.svd(Jw, compute_uv=False)
     rank = int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0]))
-    cost = float(fit.ew @ fit.ew)
-    dof = m - rank
-    sigma_hat2 = cost / dof if dof > 0 else float("nan")
-    variance_factor = float("nan")
-    if fit.whitening is None:
-        cov_k, sigma_p, sigma_r = kind.noise_covariance(fit.J[:, keep], fit.e, fit.obs)
-    else:
-        variance_factor = sigma_hat2
-        cov_k = sigma_hat2 * np.linalg.inv(Jw.T @ Jw)
-        # typical per-view noise the weights imply, scaled by the variance factor
-        C = error_noise_covariance(fit.obs.T_cam_board, fit.obs.covariance)
-        tr = np.einsum("nii->ni", C)
-        sigma_p = float(np.sqrt(sigma_hat2 * np.mean(tr[:, :3].sum(1)) / 3.0))
-        sigma_r = float(np.sqrt(sigma_hat2 * np.mean(tr[:, 3:].sum(1)) / 3.0))
+    cov_k, sigma_p, sigma_r, variance_factor, sigma_hat2 = noise
     cov = np.full((n_params, n_params), np.nan)
     cov[np.ix_(keep, keep)] = cov_k
     std = np.full(n_params, np.nan)

@@ -15,16 +15,18 @@ with ``r_w`` the residual of the weighted least-squares fit of the linearised mo
 compute, without forming ``Z_i``, ``g_i = E_i^T D^T C_e^-1 r``, ``G_i = E_i^T D^T C_e^-1 J``
 and ``Z_i^T Z_i = (D^T C_e^-1 D)_ii`` (`rmc.weighting.Whitening.view_information`).
 
-Under the null hypothesis ``T_i ~ s^2 chi^2_6``. The variance factor is estimated robustly,
-``s^2 = max(median(T) / median(chi^2_6), 1e-6)``, so that neither a wrong noise level nor the outliers
-themselves move the threshold (refined by a trimmed mean, `robust_variance_factor`); a view is an outlier when ``T_i / s^2`` exceeds the
-``1 - outlier_p`` quantile of ``chi^2_6``. The identifier removes the worst such view, refits
-from the nominal model without it, and tests again, until none remains (`rmc.identify`).
+Under the null hypothesis ``T_i ~ s^2 chi^2_6``. The variance factor is estimated robustly:
+``s^2 = median(T) / median(chi^2_6)``, refined by a trimmed mean (`robust_variance_factor`)
+and floored at 1e-6, so that neither a wrong noise level nor the outliers themselves move the
+threshold. A view is an outlier when ``T_i / s^2`` exceeds the ``1 - outlier_p`` quantile of
+``chi^2_6``. The identifier removes the worst such view, refits from the nominal model
+without it, and tests again, until none remains (`rmc.identify`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.stats import chi2
@@ -117,7 +119,11 @@ def view_statistics(terms: ViewTerms, outlier_p: float) -> ViewTest:
     A view whose 6-vector is not estimable from the others (``N_i`` singular, e.g. a pose
     that alone fixes a parameter) gets statistic 0: it cannot be tested.
     """
-    inv_info = np.linalg.pinv(terms.information)
+    try:                       # the kept columns have full rank: Cholesky is enough
+        L = np.linalg.cholesky(terms.information)
+        inv_info = np.linalg.inv(L).T @ np.linalg.inv(L)
+    except np.linalg.LinAlgError:
+        inv_info = np.linalg.pinv(terms.information)
     N = terms.ZtZ - terms.G @ inv_info @ np.swapaxes(terms.G, 1, 2)
     N = 0.5 * (N + np.swapaxes(N, 1, 2))
     w, V = np.linalg.eigh(N)
@@ -127,8 +133,13 @@ def view_statistics(terms: ViewTerms, outlier_p: float) -> ViewTest:
     c = np.einsum("nji,nj->ni", V, terms.g)
     T = np.sum(w_inv * c**2, axis=1)
     nabla = np.einsum("nij,nj->ni", V, w_inv * c)
-    threshold = float(chi2.isf(outlier_p, 6))
+    threshold = _chi2_6_isf(outlier_p)
     return ViewTest(T / (s2 := robust_variance_factor(T, threshold)), nabla, s2, threshold)
+
+
+@lru_cache(maxsize=16)
+def _chi2_6_isf(p: float) -> float:
+    return float(chi2.isf(p, 6))
 
 
 def robust_variance_factor(T: np.ndarray, threshold: float, iterations: int = 10) -> float:
@@ -140,14 +151,19 @@ def robust_variance_factor(T: np.ndarray, threshold: float, iterations: int = 10
     with 40 views). Floored at `VARIANCE_FLOOR`.
     """
     s2 = max(float(np.median(T)) / CHI2_6_MEDIAN, VARIANCE_FLOOR)
+    # E[X | X < c] for X ~ chi^2_6; the CDFs of even degrees are closed forms:
+    # F_6(c) = 1 - exp(-c/2) (1 + c/2 + c^2/8), F_8(c) = F_6(c) - exp(-c/2) c^3/48
+    h = threshold / 2.0
+    f6 = 1.0 - np.exp(-h) * (1.0 + h + h * h / 2.0)
+    truncated_mean = 6.0 * (f6 - np.exp(-h) * h**3 / 6.0) / f6
     for _ in range(iterations):
         inside = T <= threshold * s2
         if not inside.any():
             break
-        c = threshold * s2
-        # E[T | T < c] for T = s2 X, X ~ chi^2_6
-        truncated_mean = 6.0 * chi2.cdf(c / s2, 8) / chi2.cdf(c / s2, 6)
-        s2 = max(float(np.mean(T[inside])) / truncated_mean, VARIANCE_FLOOR)
+        s2_new = max(float(np.mean(T[inside])) / truncated_mean, VARIANCE_FLOOR)
+        if abs(s2_new - s2) <= 1e-6 * s2:
+            return s2_new
+        s2 = s2_new
     return s2
 
 

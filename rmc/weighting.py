@@ -185,8 +185,13 @@ class Whitening:
             return Mb.copy()
         A = _pair_blocks(self.T_cam_board, self.ij)
         out = np.zeros((n,) + Mb.shape[1:])
-        np.add.at(out, self.ij[:, 1], Mb)
-        np.add.at(out, self.ij[:, 0], np.einsum("pji,pj...->pi...", A, Mb))
+        i, j = self.ij[:, 0], self.ij[:, 1]
+        out[j] += Mb                                   # every pose is some pair's j once
+        AtM = np.einsum("pji,pj...->pi...", A, Mb)
+        if np.unique(i).size == i.size:                # consecutive: fancy += is exact
+            out[i] += AtM
+        else:                                          # star: all on the reference
+            np.add.at(out, i, AtM)
         return out
 
     def view_information(self) -> np.ndarray:

@@ -46,3 +46,48 @@ def measured(rng: np.random.Generator, T_true: np.ndarray, cov: np.ndarray,
     L = np.linalg.cholesky(cov)
     xi = standard_normal(rng, len(cov), max_chi2)
     return pose_from_vector(pose_vector(T_true) + np.einsum("nij,nj->ni", L, xi))
+
+
+def corner_views(rng: np.random.Generator, robot, true_model, camera, target, n: int,
+                 noise_px: float = 0.0, true_camera=None):
+    """``n`` random poses whose whole board projects into the image, and its corners.
+
+    Parameters
+    ----------
+    robot : RobotSpec
+    true_model : DHTable
+        The robot that really stands there.
+    camera : CameraIntrinsics
+        Nominal camera (recorded in the observations).
+    target : BoardSpec
+    noise_px : float
+        Gaussian noise of each corner coordinate.
+    true_camera : CameraIntrinsics, optional
+        The camera that really projects (default ``camera``).
+
+    Returns
+    -------
+    q_rad : array, shape (n, 7)
+    T_true : array, shape (n, 4, 4)
+    corners : CornerObservations
+    """
+    from rmc.camera import project
+    from rmc.dh import forward_kinematics
+    from rmc.pixels import CornerObservations
+
+    cam = camera if true_camera is None else true_camera
+    X = target.object_points()
+    lo, hi = robot.joint_limits_rad.T
+    q_all = rng.uniform(lo, hi, size=(30 * n, lo.size))
+    T_all = forward_kinematics(true_model, q_all)
+    uv = project(cam, T_all, X)
+    inside = np.all(np.isfinite(uv), axis=(1, 2)) & np.all(
+        (uv[..., 0] > 10) & (uv[..., 0] < cam.width - 11) & (uv[..., 1] > 10)
+        & (uv[..., 1] < cam.height - 11), axis=1)
+    rows = np.flatnonzero(inside)[:n]
+    assert rows.size == n, "too few random poses see the whole board"
+    uv = uv[rows] + rng.normal(0.0, noise_px, uv[rows].shape) if noise_px else uv[rows]
+    k = X.shape[0]
+    corners = CornerObservations(np.repeat(np.arange(n), k), np.tile(np.arange(k), n),
+                                 uv.reshape(-1, 2), X, camera)
+    return q_all[rows], T_all[rows], corners

@@ -1,0 +1,178 @@
+"""Bundle adjustment from the raw corners (rmc.pixels): the analytic Jacobian against central
+differences, noise-free recovery, honest sigma over seeds, the view test, and pixels against
+PnP -> relative pose errors on the same noisy corners."""
+
+import cv2
+import numpy as np
+import pytest
+from simulated_views import corner_views
+
+from conftest import random_q
+from rmc.camera import CameraIntrinsics
+from rmc.dh import IS_ANGLE, N_PARAMS, forward_kinematics
+from rmc.geometry import pose_from_vector
+from rmc.identify import IdentifyOptions, identify, structural_identifiability
+from rmc.parameters import INTRINSICS_BLOCK, Parameters
+from rmc.pixels import Pixels, camera_values
+from rmc.residuals import Observations, error_rms, pose_errors
+from rmc.targets import BoardSpec
+
+BOARD = BoardSpec(9, 6, 0.035)
+PINHOLE = CameraIntrinsics.from_fovy(1280, 960, 30.0)
+DISTORTED = CameraIntrinsics(1280, 960, PINHOLE.K, [-0.12, 0.06, 8e-4, -5e-4, 0.02])
+
+
+def _errors(rng, keep=None):
+    d = np.where(IS_ANGLE, rng.normal(0, np.deg2rad(0.3), N_PARAMS),
+                 rng.normal(0, 0.003, N_PARAMS))
+    return d if keep is None else d * keep
+
+
+def _true_camera(camera, rng):
+    c = camera_values(camera) + np.r_[rng.normal(0, 5, 4), rng.normal(0, 0.01, 2),
+                                      rng.normal(0, 2e-4, 2), rng.normal(0, 0.005)]
+    K = np.array([[c[0], 0, c[2]], [0, c[1], c[3]], [0, 0, 1.0]])
+    return c, CameraIntrinsics(camera.width, camera.height, K, c[4:])
+
+
+@pytest.mark.parametrize("camera,free", [(PINHOLE, False), (DISTORTED, False),
+                                         (DISTORTED, True)])
+def test_jacobian_against_central_differences(nominal, wam, camera, free):
+    rng = np.random.default_rng(1)
+    q, _, corners = corner_views(rng, wam, nominal + _errors(rng), camera, BOARD, 6, 0.3)
+    obs = Observations(q, forward_kinematics(nominal, q), corners=corners)
+    kind = Pixels("free" if free else "fixed")
+    params = kind.parameters(Parameters.from_dh(nominal + _errors(rng)), corners)
+    if free:  # away from the camera's own values, so that the intrinsics columns matter
+        params = params + np.r_[np.zeros(N_PARAMS), 3.0, -2.0, 1.5, 1.0, 0.01, -0.01, 1e-4,
+                                -1e-4, 0.003]
+    e, J = kind.errors_and_jacobian(params, obs)
+    assert J.shape == (2 * len(corners), N_PARAMS + (9 if free else 0))
+    np.testing.assert_allclose(e, kind.errors(params, obs), atol=1e-12)
+    h = np.full(params.size, 1e-7)
+    if free:
+        h[N_PARAMS:N_PARAMS + 4] = 1e-4     # px
+    fd = np.empty_like(J)
+    for k in range(params.size):
+        step = np.zeros(params.size)
+        step[k] = h[k]
+        fd[:, k] = -(kind.errors(params + step, obs) - kind.errors(params + (-step), obs)) / (2 * h[k])
+    scale = np.abs(fd).max(axis=0) + 1e-9
+    assert np.max(np.abs(J - fd) / scale) < 1e-5
+
+
+def test_structure_is_absolute(nominal, wam):
+    rng = np.random.default_rng(2)
+    _, _, corners = corner_views(rng, wam, nominal, PINHOLE, BOARD, 2)
+    like = Observations(np.zeros((1, 7)), np.eye(4)[None], corners=corners.subset([0]))
+    keep, rank = structural_identifiability(nominal, wam.joint_limits_rad, Pixels(), like=like)
+    assert rank == 34
+    names = np.array(Parameters.from_dh(nominal).names)
+    assert sorted(names[~keep]) == ["n.d", "n.theta"]
+    kind = Pixels("free")
+    params = kind.parameters(Parameters.from_dh(nominal), corners)
+    keep, rank = structural_identifiability(params, wam.joint_limits_rad, kind, like=like)
+    assert rank == 34 + 9 and sorted(np.array(params.names)[~keep]) == ["n.d", "n.theta"]
+
+
+@pytest.mark.parametrize("free", [False, True])
+def test_noise_free_corners_recover_the_errors(nominal, wam, free):
+    rng = np.random.default_rng(3)
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
+    delta = _errors(rng, keep)
+    c_true, cam_true = _true_camera(DISTORTED, rng) if free else (None, DISTORTED)
+    q, _, corners = corner_views(rng, wam, nominal + delta, DISTORTED, BOARD, 40,
+                                 true_camera=cam_true)
+    opts = IdentifyOptions(mode="absolute", residual="pixels",
+                           intrinsics="free" if free else "fixed")
+    res = identify(nominal, q, forward_kinematics(nominal, q), opts, wam.joint_limits_rad,
+                   corners=corners)
+    assert res.converged and res.rank == (43 if free else 34) and res.mode == "pixels"
+    assert sorted(res.unidentified) == ["n.d", "n.theta"]
+    np.testing.assert_allclose(res.error[:N_PARAMS], delta, atol=1e-9)
+    if free:
+        got = res.calibrated_parameters.block("intrinsics")
+        assert np.all(np.abs(got - c_true) <= 1e-9 * np.maximum(1.0, np.abs(c_true)))
+    assert res.sigma_hat < 1e-6 and res.outlier_views == ()
+
+
+@pytest.mark.parametrize("free", [False, True])
+def test_pixel_sigma_is_honest(nominal, wam, free):
+    """0.1 px corner noise over 25 seeds: >= 95% of identified errors within 3 sigma and
+    normalised RMS in 0.8-1.25; the pixel noise is estimated from the residual."""
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
+    z = []
+    for seed in range(25):
+        rng = np.random.default_rng(700 + seed)
+        delta = _errors(rng, keep)
+        c_true, cam_true = _true_camera(DISTORTED, rng) if free else (None, DISTORTED)
+        q, _, corners = corner_views(rng, wam, nominal + delta, DISTORTED, BOARD, 20, 0.1,
+                                     true_camera=cam_true)
+        res = identify(nominal, q, forward_kinematics(nominal, q),
+                       IdentifyOptions(residual="pixels", intrinsics="free" if free else "fixed",
+                                       outlier_p=0.0), corners=corners)
+        assert res.sigma_hat == pytest.approx(0.1, rel=0.1)
+        truth = np.r_[delta, c_true - camera_values(DISTORTED)] if free else delta
+        z.append(((res.error - truth) / res.std)[res.identified])
+    z = np.concatenate(z)
+    assert np.mean(np.abs(z) < 3) >= 0.95
+    assert 0.8 < np.sqrt(np.mean(z**2)) < 1.25
+
+
+def test_a_view_shifted_in_the_image_is_an_outlier(nominal, wam):
+    rng = np.random.default_rng(4)
+    q, _, corners = corner_views(rng, wam, nominal + _errors(rng), PINHOLE, BOARD, 40, 0.1)
+    uv = corners.uv_px.copy()
+    uv[corners.view == 9] += [1.5, -1.0]        # the whole view moved by ~2 px
+    moved = type(corners)(corners.view, corners.corner_id, uv, corners.object_points_m,
+                          corners.camera)
+    res = identify(nominal, q, forward_kinematics(nominal, q), IdentifyOptions(residual="pixels"),
+                   wam.joint_limits_rad, corners=moved, pose_id=np.arange(40) + 1)
+    assert [o.pose_id for o in res.outlier_views] == [10]
+    clean = identify(nominal, np.delete(q, 9, 0), forward_kinematics(nominal, np.delete(q, 9, 0)),
+                     IdentifyOptions(residual="pixels"), wam.joint_limits_rad,
+                     corners=moved.subset(np.delete(np.arange(40), 9)))
+    np.testing.assert_allclose(res.error, clean.error, atol=1e-9)
+
+
+def _pnp(corners, n):
+    T = np.empty((n, 4, 4))
+    for i in range(n):          # a test's reference route: OpenCV's PnP, view by view
+        rows = corners.view == i
+        ok, r, t = cv2.solvePnP(corners.object_points_m[corners.corner_id[rows]],
+                                corners.uv_px[rows], corners.camera.K, corners.camera.dist,
+                                flags=cv2.SOLVEPNP_ITERATIVE)
+        assert ok
+        T[i] = pose_from_vector(np.r_[t.ravel(), r.ravel()])
+    return T
+
+
+def test_pixels_beat_pnp_then_relative(nominal, wam):
+    """Same noisy corners (0.15 px, distorted lens): bundle adjustment against PnP followed by
+    relative pose errors; held-out relative position error against the truth, median over 5
+    seeds."""
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
+    held = {"pixels": [], "pnp_relative": []}
+    for seed in range(5):
+        rng = np.random.default_rng(900 + seed)
+        true = nominal + _errors(rng, keep)
+        q, _, corners = corner_views(rng, wam, true, DISTORTED, BOARD, 40, 0.15)
+        T_pnp = _pnp(corners, 40)
+        px = identify(nominal, q, T_pnp, IdentifyOptions(residual="pixels"),
+                      wam.joint_limits_rad, corners=corners)
+        rel = identify(nominal, q, T_pnp, IdentifyOptions(mode="relative", weighting="none"),
+                       wam.joint_limits_rad)
+        q_val = random_q(wam, 60, rng)
+        T_val = forward_kinematics(true, q_val)
+        for name, r in (("pixels", px), ("pnp_relative", rel)):
+            held[name].append(error_rms(pose_errors(r.calibrated, q_val, T_val, "relative"))[0])
+    assert np.median(held["pixels"]) < 0.67 * np.median(held["pnp_relative"])
+
+
+def test_pixels_needs_corners_and_the_block_names(nominal):
+    with pytest.raises(ValueError, match="needs the detected corners"):
+        Pixels().errors(Parameters.from_dh(nominal), Observations(np.zeros((1, 7)),
+                                                                  np.eye(4)[None]))
+    assert INTRINSICS_BLOCK.names == ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+    with pytest.raises(ValueError, match="identify.intrinsics=free needs"):
+        IdentifyOptions(intrinsics="free")
