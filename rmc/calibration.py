@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .dataset import write_yaml
-from .identify import Identification
+from .identify import PAPER_CONDITION_NUMBER, Identification
 from .metrics import ErrorFigures, Validation, error_figures, validate
 
 
@@ -26,6 +26,12 @@ def calibration_record(ident: Identification, validation: Validation | None = No
         "rank": int(ident.rank),
         "condition_number": float(ident.condition_number),
         "condition_number_scaled": float(ident.condition_number_scaled),
+        "condition_number_mm_deg": float(ident.condition_number_mm_deg),
+        "condition_number_paper": PAPER_CONDITION_NUMBER,
+        "residual": ident.residual,
+        "weighting": ident.weighting,
+        "variance_factor": float(ident.variance_factor),
+        "outlier_views": [o.as_dict() for o in ident.outlier_views],
         "iterations": int(ident.iterations),
         "converged": bool(ident.converged),
         "stop_reason": ident.stop_reason,
@@ -66,7 +72,12 @@ def summary(ident: Identification, validation: Validation | None = None) -> str:
         f"mode {_mode_label(ident)}, {ident.n_rows} equations: rank "
         f"{ident.rank} of {len(ident.names)}, kappa {ident.condition_number:.4g} "
         f"(scaled {ident.condition_number_scaled:.4g})",
+        f"kappa in mm and deg {ident.condition_number_mm_deg:.4g} (the paper: "
+        f"{PAPER_CONDITION_NUMBER}); weighting {ident.weighting}",
         f"unidentified: {', '.join(ident.unidentified) or 'none'}",
+        "outlier views left out: " + (", ".join(
+            f"{o.pose_id} ({o.normalised_residual:.1f} sigma, {o.position_mm:.3f} mm, "
+            f"{o.orientation_deg:.4f} deg)" for o in ident.outlier_views) or "none"),
         f"stopped: {ident.stop_reason} after {ident.iterations} iterations",
         f"residual RMS ({ident.mode}): {ident.rms_before[0]:.4g} mm, {ident.rms_before[1]:.4g} deg"
         f" -> {ident.rms_after[0]:.4g} mm, {ident.rms_after[1]:.4g} deg",

@@ -12,7 +12,7 @@ import numpy as np
 
 from .dataset import atomic_write_text
 from .dh import COLS, IS_ANGLE, PARAMETER_NAMES, ROWS, DHTable, forward_kinematics
-from .identify import Identification, singular_threshold
+from .identify import PAPER_CONDITION_NUMBER, Identification, singular_threshold
 from .metrics import ErrorFigures, Validation
 from .parameters import DISPLAY_UNITS
 from .pose_errors import Pairing
@@ -301,13 +301,21 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
         f"{val.n_calibration} poses",
         f"- rank **{ident.rank}** of {len(ident.names)}; κ(J) = "
         f"{ident.condition_number:.2f} (m, rad columns), "
-        f"{ident.condition_number_scaled:.2f} with unit-norm columns",
+        f"{ident.condition_number_scaled:.2f} with unit-norm columns, "
+        f"{ident.condition_number_mm_deg:.2f} in mm and degrees on errors and parameters alike "
+        f"(the paper's κ = {PAPER_CONDITION_NUMBER}, units not stated; its tables use mm and "
+        "degrees)",
+        f"- residual **{ident.residual}**, weighting **{ident.weighting}**"
+        + (f", variance factor {ident.variance_factor:.3f}"
+           if np.isfinite(ident.variance_factor) else ""),
         f"- not identifiable: {', '.join(ident.unidentified) or 'none'}",
         f"- {ident.stop_reason} after {ident.iterations} iterations; residual RMS "
         f"{ident.rms_before[0]:.3f} mm, {ident.rms_before[1]:.4f}° → {ident.rms_after[0]:.4f} mm,"
         f" {ident.rms_after[1]:.5f}°",
-        f"- measurement noise estimated from the residual: {ident.sigma_position_m * 1e3:.4f} mm,"
-        f" {np.rad2deg(ident.sigma_orientation_rad):.5f}° per pose", "",
+        (f"- corner noise estimated from the residual: {ident.sigma_hat:.4f} px"
+         if ident.residual == "pixels" else
+         f"- measurement noise estimated from the residual: {ident.sigma_position_m * 1e3:.4f} mm,"
+         f" {np.rad2deg(ident.sigma_orientation_rad):.5f}° per pose"), "",
         "### Parameter errors (the paper's Table II)", "",
         ("Each cell: injected → identified ± σ. " if inp.injected is not None else
          "Each cell: identified ± σ. ") + "N.A.: not identifiable in this mode"
@@ -348,7 +356,18 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
                f"{a['median_position_mm']:.3f} mm (max {a['max_position_mm']:.3f}), orientation "
                f"median {a['median_orientation_deg']:.4f}° (max {a['max_orientation_deg']:.4f}).",
                ""]
-    md += ["## Rejected views", ""]
+    md += ["## Outlier views", "",
+           "Views left out by the view-level outlier test (identify.outlier_p): the "
+           "normalised residual is the test statistic in standard deviations, the position and "
+           "orientation the estimated displacement of the view's measurement.", ""]
+    if ident.outlier_views:
+        md += ["| pose_id | normalised residual | position [mm] | orientation [deg] |",
+               "|---|---|---|---|"]
+        md += [f"| {o.pose_id} | {o.normalised_residual:.1f} | {o.position_mm:.3f} | "
+               f"{o.orientation_deg:.4f} |" for o in ident.outlier_views]
+    else:
+        md += ["None."]
+    md += ["", "## Rejected views", ""]
     if inp.rejections:
         md += ["| pose_id | reason |", "|---|---|"]
         md += [f"| {pid} | {reason} |" for pid, reason in inp.rejections]

@@ -97,3 +97,41 @@ def test_noise_free_data_has_no_outliers(nominal, wam):
         res = identify(nominal, q, forward_kinematics(nominal + np.full(N_PARAMS, 1e-3), q),
                        IdentifyOptions(mode=mode), wam.joint_limits_rad)
         assert res.outlier_views == ()
+
+
+def test_outliers_and_kappa_reach_calibration_yaml_summary_and_report(nominal, wam, tmp_path):
+    import yaml
+
+    from rmc.calibration import summary, write_calibration
+    from rmc.identify import PAPER_CONDITION_NUMBER, condition_number_mm_deg
+    from rmc.metrics import validate
+    from rmc.report import ReportInputs, write_report
+
+    true, q, T, C, rng = _scene(nominal, wam, "relative", "none", seed=21)
+    T_bad = _displace(T, [5], [3e-3], rng)
+    res = identify(nominal, q, T_bad, IdentifyOptions(), wam.joint_limits_rad,
+                   pose_id=np.arange(40) + 7)
+    val = validate(nominal, res.calibrated, q, T_bad)
+    write_calibration(tmp_path / "calibration.yaml", res, val)
+    rec = yaml.safe_load((tmp_path / "calibration.yaml").read_text())
+    assert [o["pose_id"] for o in rec["outlier_views"]] == [12]
+    assert rec["outlier_views"][0]["position_mm"] == pytest.approx(3.0, abs=0.5)
+    assert rec["weighting"] == "none" and rec["residual"] == "pose"
+    assert rec["condition_number_paper"] == PAPER_CONDITION_NUMBER
+    # kappa in mm and degrees by hand: rows and columns rescaled by diagonal matrices
+    from rmc.residuals import errors_and_jacobian
+
+    _, J = errors_and_jacobian(res.calibrated, np.delete(q, 5, 0), np.delete(T_bad, 5, 0))
+    J = J[:, res.identified]
+    rows = np.diag(np.tile([1e3] * 3 + [np.degrees(1.0)] * 3, J.shape[0] // 6))
+    cols = np.diag(np.where(IS_ANGLE[res.identified], np.radians(1.0), 1e-3))
+    s = np.linalg.svd(rows @ J @ cols, compute_uv=False)
+    assert rec["condition_number_mm_deg"] == pytest.approx(s[0] / s[-1], rel=1e-6)
+    units = tuple("rad" if a else "m" for a in IS_ANGLE[res.identified])
+    assert condition_number_mm_deg(J, np.ones(J.shape[0]), ("1",) * J.shape[1]) == \
+        pytest.approx(rec["condition_number"], rel=1e-6)
+    assert condition_number_mm_deg(J, np.diag(rows), units) == pytest.approx(s[0] / s[-1])
+    text = summary(res, val)
+    assert "outlier views left out: 12 (" in text and "the paper: 208.88" in text
+    md = write_report(tmp_path, ReportInputs(res, val, q, T_bad)).read_text()
+    assert "## Outlier views" in md and "| 12 |" in md and "208.88" in md

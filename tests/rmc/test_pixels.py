@@ -56,7 +56,8 @@ def test_jacobian_against_central_differences(nominal, wam, camera, free):
     for k in range(params.size):
         step = np.zeros(params.size)
         step[k] = h[k]
-        fd[:, k] = -(kind.errors(params + step, obs) - kind.errors(params + (-step), obs)) / (2 * h[k])
+        fd[:, k] = (kind.errors(params + (-step), obs) - kind.errors(params + step, obs)) \
+            / (2 * h[k])
     scale = np.abs(fd).max(axis=0) + 1e-9
     assert np.max(np.abs(J - fd) / scale) < 1e-5
 
