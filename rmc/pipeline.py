@@ -202,7 +202,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     n_unmeasured = len(ds.poses) - len(pose_id)
     cal, val = ~held, held
     try:
-        ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad)
+        ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad,
+                         pose_id=pose_id[cal])
     except TooFewPosesError as exc:
         raise TooFewPosesError(
             f"{ds.root}: {int(cal.sum())} valid calibration poses remain ({n_unmeasured} of "

@@ -90,6 +90,26 @@ class CornerObservations:
                         ("object_points_m", X)):
             object.__setattr__(self, name, v)
 
+    @classmethod
+    def from_pose_ids(cls, view_pose_id: np.ndarray, pose_id: np.ndarray,
+                      corner_id: np.ndarray, uv_px: np.ndarray, object_points_m: np.ndarray,
+                      camera: CameraIntrinsics) -> CornerObservations:
+        """From corners.csv-like arrays: each corner's ``pose_id`` becomes the row of that id
+        in ``view_pose_id`` (the views being identified); corners of other poses are dropped.
+        Corner ids are rows of the target's ``object_points()`` (`rmc.targets`)."""
+        view_pose_id = np.asarray(view_pose_id, dtype=np.int64)
+        pose_id = np.asarray(pose_id, dtype=np.int64)
+        order = np.argsort(view_pose_id)
+        sorted_ids = view_pose_id[order]
+        if sorted_ids.size == 0:
+            order = sorted_ids = np.zeros(1, dtype=np.int64)
+            pose_id = pose_id[:0]
+        pos = np.minimum(np.searchsorted(sorted_ids, pose_id), sorted_ids.size - 1)
+        found = sorted_ids[pos] == pose_id
+        corner_id, uv_px = np.asarray(corner_id)[:pose_id.size], np.asarray(uv_px)[:pose_id.size]
+        return cls(order[pos][found], corner_id[found], np.asarray(uv_px, dtype=float)[found],
+                   object_points_m, camera)
+
     def __len__(self) -> int:
         return int(self.view.size)
 

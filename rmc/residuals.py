@@ -179,12 +179,13 @@ class _PoseKind:
                    J: np.ndarray, whitening: Whitening) -> ViewTerms:
         """Data snooping of each view through D and the whitening (`rmc.robust`)."""
         Jk = J[:, keep]
-        Jw = whitening.apply(Jk)
-        delta = np.linalg.lstsq(Jw, whitening.apply(e), rcond=None)[0]
+        CJ = whitening.solve(Jk)                       # C_e^-1 J
+        info = Jk.T @ CJ                               # Jw^T Jw (kept columns: full rank)
+        delta = np.linalg.solve(info, CJ.T @ e)        # the weighted step of the linear model
         r = e - Jk @ delta
         g = whitening.apply_Dt(whitening.solve(r))
-        G = whitening.apply_Dt(whitening.solve(Jk))
-        return ViewTerms(g, G, whitening.view_information(), Jw.T @ Jw)
+        G = whitening.apply_Dt(CJ)
+        return ViewTerms(g, G, whitening.view_information(), info)
 
     def generic_observations(self, params, q_rad, tau_Nm, like=None) -> Observations:
         return Observations(q_rad, board_pose(params, q_rad, tau_Nm), tau_Nm)

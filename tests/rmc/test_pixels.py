@@ -177,3 +177,16 @@ def test_pixels_needs_corners_and_the_block_names(nominal):
     assert INTRINSICS_BLOCK.names == ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
     with pytest.raises(ValueError, match="identify.intrinsics=free needs"):
         IdentifyOptions(intrinsics="free")
+
+
+def test_corners_from_pose_ids_and_subsets():
+    from rmc.pixels import CornerObservations
+
+    X = BOARD.object_points()
+    c = CornerObservations.from_pose_ids([30, 10, 20], [10, 10, 20, 99, 30],
+                                         [0, 5, 7, 1, 53], np.arange(10.0).reshape(5, 2),
+                                         X, PINHOLE)
+    assert c.view.tolist() == [1, 1, 2, 0] and c.corner_id.tolist() == [0, 5, 7, 53]
+    assert c.uv_px[:, 0].tolist() == [0.0, 2.0, 4.0, 8.0]       # pose 99 is not a view
+    s = c.subset(np.array([2, 0]))
+    assert s.view.tolist() == [0, 1] and s.corner_id.tolist() == [7, 53]
