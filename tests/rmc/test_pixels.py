@@ -190,3 +190,50 @@ def test_corners_from_pose_ids_and_subsets():
     assert c.uv_px[:, 0].tolist() == [0.0, 2.0, 4.0, 8.0]       # pose 99 is not a view
     s = c.subset(np.array([2, 0]))
     assert s.view.tolist() == [0, 1] and s.corner_id.tolist() == [7, 53]
+
+
+def _pnp_covariance(T, corners, sigma_px):
+    """Covariance of each PnP pose in measurements.csv's ``[t, r]``: ``s^2 (Z^T Z)^-1`` of
+    its corners' board-twist Jacobian, mapped from the left twist to the rotation vector by
+    ``Jl^-1(r)`` (what the measurement will attach to each view)."""
+    from rmc.geometry import skew, so3_left_jacobian_inv, so3_log
+    from rmc.pixels import project_corners
+
+    pr = project_corners(camera_values(corners.camera), 0.0, T, corners.view,
+                         corners.object_points_m[corners.corner_id])
+    Z = np.concatenate([pr.duv_dX, -pr.duv_dX @ skew(pr.X_rel)], axis=2)
+    info = np.zeros((len(T), 6, 6))
+    np.add.at(info, corners.view, np.einsum("kai,kaj->kij", Z, Z))
+    M = np.zeros((len(T), 6, 6))
+    M[:, :3, :3] = np.eye(3)
+    M[:, 3:, 3:] = so3_left_jacobian_inv(so3_log(T[:, :3, :3]))
+    return M @ (sigma_px**2 * np.linalg.inv(info)) @ np.swapaxes(M, 1, 2)
+
+
+def test_pnp_weighted_by_its_covariance_matches_pixels(nominal, wam):
+    """PnP poses weighted by their own covariance carry what the corners know to first order:
+    weighted absolute is as good as bundle adjustment (and its variance factor is 1), both far
+    better than unweighted absolute; median held-out absolute error over 5 seeds."""
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
+    held = {"pixels": [], "weighted": [], "unweighted": []}
+    for seed in range(5):
+        rng = np.random.default_rng(900 + seed)
+        true = nominal + _errors(rng, keep)
+        q, _, corners = corner_views(rng, wam, true, DISTORTED, BOARD, 40, 0.15)
+        T_pnp = _pnp(corners, 40)
+        runs = {"pixels": identify(nominal, q, T_pnp, IdentifyOptions(residual="pixels"),
+                                   wam.joint_limits_rad, corners=corners),
+                "weighted": identify(nominal, q, T_pnp, IdentifyOptions(mode="absolute"),
+                                     wam.joint_limits_rad,
+                                     covariance=_pnp_covariance(T_pnp, corners, 0.15)),
+                "unweighted": identify(nominal, q, T_pnp, IdentifyOptions(
+                    mode="absolute", weighting="none"), wam.joint_limits_rad)}
+        assert runs["weighted"].weighting == "per_view"
+        assert 0.6 < runs["weighted"].variance_factor < 1.5
+        q_val = random_q(wam, 60, rng)
+        T_val = forward_kinematics(true, q_val)
+        for name, r in runs.items():
+            held[name].append(error_rms(pose_errors(r.calibrated, q_val, T_val, "absolute"))[0])
+    med = {k: np.median(v) for k, v in held.items()}
+    assert med["pixels"] <= 1.02 * med["weighted"]
+    assert med["weighted"] < 0.3 * med["unweighted"]
