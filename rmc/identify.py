@@ -14,10 +14,10 @@ factor ``s^2 = |W e|^2 / (m - r)`` (1 when the covariances are right). With ``'n
 errors are unweighted and the covariance is that of §6 (`rmc.uncertainty`). With
 ``outlier_p > 0`` each fit is followed by the view-level test of `rmc.robust`: the worst view
 beyond the chi^2_6 quantile is left out, the fit is repeated from the nominal model without it,
-until no view fails; the result is the fit of the remaining views and the list of those left
-out. kappa is reported on the unweighted Jacobian of the kept columns: raw (m, rad), with
-unit-norm columns, and in mm and degrees on rows and columns alike (`condition_number_mm_deg`,
-the units of the paper's tables).
+until no view fails (a view whose removal would lose a parameter stays in); the result is the
+fit of the remaining views and the list of those left out. kappa is reported on the
+unweighted Jacobian of the kept columns: raw (m, rad), with unit-norm columns, and in mm and
+degrees on rows and columns alike (`condition_number_mm_deg`, the units of the paper's tables).
 """
 
 from __future__ import annotations
@@ -454,20 +454,23 @@ def identify_observations(nominal: DHTable | Parameters, obs: Observations,
                 f" equations; the {structural[1]} identifiable parameters of {kind.name} mode "
                 f"need at least {need} poses")
 
-    active = np.arange(len(obs))
+    sub = obs
+    fit = _fit(params0, sub, kind, options, weighting, structural)
+    noise = _noise(fit, kind)
     outliers: list[OutlierView] = []
-    while True:
-        sub = obs.subset(active)
-        fit = _fit(params0, sub, kind, options, weighting, structural)
-        noise = _noise(fit, kind)
-        if options.outlier_p == 0 or len(active) <= max(kind.min_poses(fit.rank) + 1, 3):
-            break
+    while options.outlier_p > 0 and len(sub) > max(kind.min_poses(fit.rank) + 1, 3):
         test = view_statistics(_view_terms(fit, sub, kind, noise), options.outlier_p)
         worst = test.worst()
         if worst is None:
             break
+        reduced = sub.subset(np.delete(np.arange(len(sub)), worst))
+        try:
+            fit_reduced = _fit(params0, reduced, kind, options, weighting, structural)
+        except RankDeficiencyError:
+            break              # without it a parameter is lost: the view stays in
         outliers.append(outlier_view(int(sub.pose_id[worst]), test, worst))
-        active = np.delete(active, worst)
+        sub, fit = reduced, fit_reduced
+        noise = _noise(fit, kind)
     return _identification(fit, kind, options, weighting, tuple(outliers), noise)
 
 
@@ -610,7 +613,7 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
     std = np.full(n_params, np.nan)
     std[keep] = np.sqrt(np.diag(cov_k))
     Jk = fit.J[:, keep]        # kappa of the geometry, unweighted (comparable across modes)
-    sk = np.linalg.svd(Jk, compute_uv=False)
+    sk = s if fit.whitening is None else np.linalg.svd(Jk, compute_uv=False)
     units = tuple(u for u, k in zip(params0.units, keep) if k)
     return Identification(
         mode=kind.name, pairs=options.pairs, nominal=params0.dh, calibrated=x.dh,
