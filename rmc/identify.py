@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .dh import IS_ANGLE, DHTable
-from .exceptions import RankDeficiencyError, TooFewPosesError
+from .exceptions import ConfigError, RankDeficiencyError, TooFewPosesError
 from .kinematics import board_pose
 from .metrics import error_rms
 from .parameters import JOINT_MODELS, Parameters, as_parameters, joint_block
@@ -145,7 +145,7 @@ def effective_weighting(options: IdentifyOptions, has_covariance: bool) -> str:
     if options.weighting == "auto":
         return "per_view" if has_covariance else "none"
     if options.weighting == "per_view" and not has_covariance:
-        raise ValueError("identify.weighting=per_view needs pose covariances in the "
+        raise ConfigError("identify.weighting=per_view needs pose covariances in the "
                          "measurements; these have none (use identify.weighting=none)")
     return options.weighting
 
@@ -434,6 +434,9 @@ def identify_observations(nominal: DHTable | Parameters, obs: Observations,
     """`identify` on an `Observations` (every field: torques, covariances, corners, ids)."""
     kind = options.kind
     params0 = options.parameters(nominal)
+    if isinstance(kind, Pixels) and obs.corners is None:
+        raise ConfigError("identify.residual=pixels needs the detected corners (corners.csv); "
+                          "these measurements have none (use identify.residual=pose)")
     if isinstance(kind, Pixels):
         params0 = kind.parameters(params0, obs.corners)
     if params0.has("joint") and any(n.endswith(".compliance") for n in params0.names) \

@@ -237,3 +237,14 @@ def test_pnp_weighted_by_its_covariance_matches_pixels(nominal, wam):
     med = {k: np.median(v) for k, v in held.items()}
     assert med["pixels"] <= 1.02 * med["weighted"]
     assert med["weighted"] < 0.3 * med["unweighted"]
+
+
+def test_user_mistakes_are_one_line_errors(nominal, wam):
+    from rmc.exceptions import ConfigError
+
+    q = random_q(wam, 40, np.random.default_rng(0))
+    T = forward_kinematics(nominal, q)
+    with pytest.raises(ConfigError, match="identify.residual=pixels needs the detected corners"):
+        identify(nominal, q, T, IdentifyOptions(residual="pixels"))
+    with pytest.raises(ConfigError, match="identify.weighting=per_view needs pose covariances"):
+        identify(nominal, q, T, IdentifyOptions(weighting="per_view"))

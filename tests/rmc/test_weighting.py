@@ -8,6 +8,7 @@ from simulated_views import measured, view_covariances
 
 from conftest import random_q
 from rmc.dh import IS_ANGLE, N_PARAMS, forward_kinematics
+from rmc.exceptions import ConfigError
 from rmc.geometry import so3_exp, so3_log, so3_right_jacobian, transform
 from rmc.identify import IdentifyOptions, effective_weighting, identify, structural_identifiability
 from rmc.pose_errors import Pairing
@@ -75,7 +76,7 @@ def test_effective_weighting():
     assert effective_weighting(IdentifyOptions(), True) == "per_view"
     assert effective_weighting(IdentifyOptions(), False) == "none"
     assert effective_weighting(IdentifyOptions(weighting="none"), True) == "none"
-    with pytest.raises(ValueError, match="per_view needs pose covariances"):
+    with pytest.raises(ConfigError, match="per_view needs pose covariances"):
         effective_weighting(IdentifyOptions(weighting="per_view"), False)
     with pytest.raises(ValueError, match="identify.weighting"):
         IdentifyOptions(weighting="heavy")
