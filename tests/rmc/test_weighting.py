@@ -82,8 +82,8 @@ def test_effective_weighting():
         IdentifyOptions(weighting="heavy")
 
 
-def _seeded_runs(nominal, wam, mode, weighting, seeds=40):
-    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, mode, "consecutive")
+def _seeded_runs(nominal, wam, mode, pairs, weighting, seeds=40):
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, mode, pairs)
     z, held = [], []
     for seed in range(seeds):
         rng = np.random.default_rng(500 + seed)
@@ -93,8 +93,9 @@ def _seeded_runs(nominal, wam, mode, weighting, seeds=40):
         q = random_q(wam, 40, rng)
         C = view_covariances(rng, 40)
         T = measured(rng, forward_kinematics(true, q), C)
-        res = identify(nominal, q, T, IdentifyOptions(mode=mode, weighting=weighting,
-                                                      outlier_p=0.0), covariance=C)
+        res = identify(nominal, q, T, IdentifyOptions(mode=mode, pairs=pairs,
+                                                      weighting=weighting, outlier_p=0.0),
+                       covariance=C)
         assert res.weighting == weighting
         z.append(((res.error - delta) / res.std)[res.identified])
         q_val = random_q(wam, 50, rng)
@@ -103,14 +104,15 @@ def _seeded_runs(nominal, wam, mode, weighting, seeds=40):
     return np.concatenate(z), np.array(held)
 
 
-@pytest.mark.parametrize("mode", ["absolute", "relative"])
-def test_sigma_is_honest_and_weighting_wins(nominal, wam, mode):
+@pytest.mark.parametrize("mode,pairs", [("absolute", "consecutive"),
+                                        ("relative", "consecutive"), ("relative", "star")])
+def test_sigma_is_honest_and_weighting_wins(nominal, wam, mode, pairs):
     """40 seeds, per-view noise as at 2 m (depth 5-10x lateral, each view its own scale):
     >= 95% of identified errors within 3 sigma, normalised RMS in 0.8-1.25, weighted and
     unweighted alike; weighted has the lower held-out error against the truth."""
     held = {}
     for weighting in ("none", "per_view"):
-        z, held[weighting] = _seeded_runs(nominal, wam, mode, weighting)
+        z, held[weighting] = _seeded_runs(nominal, wam, mode, pairs, weighting)
         assert np.mean(np.abs(z) < 3) >= 0.95, weighting
         assert 0.8 < np.sqrt(np.mean(z**2)) < 1.25, weighting
     assert np.median(held["per_view"]) < 0.7 * np.median(held["none"])
