@@ -135,14 +135,13 @@ class Whitening:
             p = len(ij)
             # pair p+1's pose i is pair p's pose j: Cov(e_{p+1}, e_p) = A_{p+1} C_{p+1} I
             off = A[1:] @ C[i[1:]]                                    # (p-1, 6, 6)
-            dense_band = np.zeros((_BAND + 1, 6 * p))
-            for k in range(6):                                        # within diagonal blocks
-                for r in range(k, 6):
-                    dense_band[r - k, np.arange(p) * 6 + k] = diag[:, r, k]
-            for k in range(6):                                        # below: next block row
-                for r in range(6):
-                    dense_band[6 + r - k, np.arange(p - 1) * 6 + k] = off[:, r, k]
-            Lb = cholesky_banded(dense_band, lower=True)
+            # lower band storage: ab[i - j, j] = C_e[i, j]
+            band = np.zeros((_BAND + 1, 6 * p))
+            r, k = np.tril_indices(6)                                 # within diagonal blocks
+            band[(r - k)[None, :], 6 * np.arange(p)[:, None] + k] = diag[:, r, k]
+            r, k = (a.ravel() for a in np.indices((6, 6)))            # below: next block row
+            band[(6 + r - k)[None, :], 6 * np.arange(p - 1)[:, None] + k] = off[:, r, k]
+            Lb = cholesky_banded(band, lower=True)
             return cls("consecutive", C, T_cam_board, ij, (Lb,))
         # star: C_e = B + G C_0 G^T with B = blockdiag(C_j), G_p = A_p (all on the reference)
         ref = int(i[0])
