@@ -32,11 +32,16 @@ def _apply_Dt(M: np.ndarray, n_poses: int, ij: np.ndarray | None, Q: np.ndarray 
     out_p = np.zeros((k, n_poses, 3))
     out_r = np.zeros((k, n_poses, 3))
     i, j = ij[:, 0], ij[:, 1]
-    np.add.at(out_p, (slice(None), j), blocks[:, :, :3])
-    np.add.at(out_p, (slice(None), i), -blocks[:, :, :3])
-    np.add.at(out_r, (slice(None), j), blocks[:, :, 3:])
     # row vector times -Q^T: (k, P, 3) @ (P, 3, 3)^T
-    np.add.at(out_r, (slice(None), i), -np.einsum("kpa,pba->kpb", blocks[:, :, 3:], Q))
+    rot_i = -np.einsum("kpa,pba->kpb", blocks[:, :, 3:], Q)
+    out_p[:, j] += blocks[:, :, :3]            # every pose is some pair's j at most once
+    out_r[:, j] += blocks[:, :, 3:]
+    if np.unique(i).size == i.size:            # consecutive pairs: fancy += is exact
+        out_p[:, i] -= blocks[:, :, :3]
+        out_r[:, i] += rot_i
+    else:                                      # star: every pair on the reference
+        np.add.at(out_p, (slice(None), i), -blocks[:, :, :3])
+        np.add.at(out_r, (slice(None), i), rot_i)
     return out_p, out_r
 
 
@@ -48,7 +53,8 @@ def _pair_rotations(T_cam_board: np.ndarray, ij: np.ndarray | None) -> np.ndarra
 
 
 def noise_moment_equations(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
-                           ij: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+                           ij: np.ndarray | None, svd: tuple | None = None
+                           ) -> tuple[np.ndarray, np.ndarray]:
     """The moment equations ``A [s_p^2, s_r^2] = b`` of the per-pose noise levels.
 
     ``A[y, x] = |P_y (I - H) D_x|_F^2`` and ``b[y] = |P_y (I - H) e|^2`` with the hat matrix
@@ -61,7 +67,7 @@ def noise_moment_equations(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray
     """
     n_poses = T_cam_board.shape[0]
     m, r = J.shape
-    U = np.linalg.svd(J, full_matrices=False)[0]
+    U = (np.linalg.svd(J, full_matrices=False) if svd is None else svd)[0]
     Q = _pair_rotations(T_cam_board, ij)
     pos_rows = np.zeros(m, dtype=bool)
     pos_rows.reshape(-1, 6)[:, :3] = True
@@ -84,11 +90,12 @@ def noise_moment_equations(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray
 
 
 def pose_covariance(J: np.ndarray, var_position_m2: float, var_orientation_rad2: float,
-                    T_cam_board: np.ndarray, ij: np.ndarray | None) -> np.ndarray:
+                    T_cam_board: np.ndarray, ij: np.ndarray | None, svd: tuple | None = None
+                    ) -> np.ndarray:
     """``J^+ D Cov(n) D^T J^+T`` for given per-pose noise variances, shape (r, r)."""
     n_poses = T_cam_board.shape[0]
     r = J.shape[1]
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    U, s, Vt = np.linalg.svd(J, full_matrices=False) if svd is None else svd
     pinv = (Vt.T / s) @ U.T                                   # (r, m)
     Gp, Gr = _apply_Dt(pinv, n_poses, ij, _pair_rotations(T_cam_board, ij))
     Gp, Gr = Gp.reshape(r, -1), Gr.reshape(r, -1)
@@ -118,11 +125,12 @@ def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
     sigma_position_m, sigma_orientation_rad : float
         Estimated per-pose noise of the measurements.
     """
-    A, b = noise_moment_equations(J, e, T_cam_board, ij)
+    svd = np.linalg.svd(J, full_matrices=False)         # shared by both steps
+    A, b = noise_moment_equations(J, e, T_cam_board, ij, svd)
     try:
         var = np.linalg.solve(A, b)
     except np.linalg.LinAlgError:
         var = b / np.maximum(np.diag(A), 1e-300)
     var = np.maximum(var, 0.0)
-    cov = pose_covariance(J, var[0], var[1], T_cam_board, ij)
+    cov = pose_covariance(J, var[0], var[1], T_cam_board, ij, svd)
     return cov, float(np.sqrt(var[0])), float(np.sqrt(var[1]))
