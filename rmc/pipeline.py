@@ -244,7 +244,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     cal, val = ~held, held
     try:
         ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad,
-                         None if tau is None else tau[cal])
+                         None if tau is None else tau[cal], pose_id=pose_id[cal])
     except TooFewPosesError as exc:
         raise TooFewPosesError(
             f"{ds.root}: {int(cal.sum())} valid calibration poses remain ({n_unmeasured} of "
@@ -326,6 +326,9 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         "mode": ident.mode, "pairs": ident.pairs, "seed": options.seed, "rank": ident.rank,
         "condition_number": ident.condition_number,
         "condition_number_scaled": ident.condition_number_scaled,
+        "condition_number_mm_deg": ident.condition_number_mm_deg,
+        "residual": ident.residual, "weighting": ident.weighting,
+        "outlier_views": [o.as_dict() for o in ident.outlier_views],
         "converged": ident.converged, "iterations": ident.iterations,
         "n_calibration": int(cal.sum()), "n_validation": int(val.sum()),
         "n_rejected": len(inp.rejections),

@@ -17,7 +17,7 @@ from .bag import BagTopics
 from .camera import CameraIntrinsics
 from .dh import N_JOINTS
 from .exceptions import ConfigError
-from .identify import IdentifyOptions
+from .identify import INTRINSICS, RESIDUALS, WEIGHTINGS, IdentifyOptions
 from .nominal import RigPlacement
 from .parameters import JOINT_MODELS
 from .plan import PlanSettings
@@ -177,7 +177,11 @@ def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:
                            allow_rank_deficient=i.bool("allow_rank_deficient"),
                            structural_poses=i.int("structural_poses", min=2),
                            seed=top.int("seed"),
-                           joint_model=i.str("joint_model", "geometric", choices=JOINT_MODELS))
+                           joint_model=i.str("joint_model", "geometric", choices=JOINT_MODELS),
+                           weighting=i.str("weighting", "auto", choices=WEIGHTINGS),
+                           outlier_p=i.float("outlier_p", 1e-3, min=0.0, max=0.5),
+                           residual=i.str("residual", "pose", choices=RESIDUALS),
+                           intrinsics=i.str("intrinsics", "fixed", choices=INTRINSICS))
 
 
 # ----------------------------------------------------------------------------- a real rig
