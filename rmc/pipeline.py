@@ -37,6 +37,7 @@ from .export import write_dh_yaml, write_urdf
 from .geometry import so3_log
 from .identify import Identification, IdentifyOptions, identify
 from .metrics import TruthComparison, Validation, truth_comparison, validate
+from .pixels import CornerObservations
 from .pose_errors import Pairing
 from .report import MeasurementAccuracy, ReportInputs, write_report
 
@@ -214,6 +215,27 @@ def _paired_torques(ds: Dataset, pose_id: np.ndarray) -> np.ndarray | None:
     return np.asarray(tau)[[row[int(p)] for p in pose_id]]
 
 
+def _paired_covariance(ds: Dataset, pose_id: np.ndarray) -> np.ndarray | None:
+    """The measured poses' 6x6 covariances in the order of ``pose_id`` (None without)."""
+    m = ds.measurements
+    if m.covariance is None:
+        return None
+    row = {int(p): k for k, p in enumerate(m.pose_id)}
+    return np.asarray(m.covariance)[[row[int(p)] for p in pose_id]]
+
+
+def _corner_observations(ds: Dataset, pose_id: np.ndarray) -> CornerObservations:
+    """The detected corners of the identification views (``identify.residual=pixels``)."""
+    m = ds.measurements
+    if m.corners is None or ds.camera is None or ds.board is None:
+        raise DatasetError(f"{ds.root}: identify.residual=pixels needs the detected corners "
+                           "(corners.csv beside measurements.csv, or the images), the camera and "
+                           "the board of dataset.yaml")
+    c = m.corners
+    return CornerObservations.from_pose_ids(pose_id, c.pose_id, c.corner_id, c.uv_px,
+                                            ds.board.object_points(), ds.camera)
+
+
 def _listed_validation(ds: Dataset) -> list | None:
     listed = (ds.meta or {}).get("validation_pose_ids")
     if listed is not None and not isinstance(listed, list):
@@ -242,9 +264,13 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     held = holdout_mask(pose_id, inp.holdout_every, _listed_validation(ds))
     n_unmeasured = len(ds.poses) - len(pose_id)
     cal, val = ~held, held
+    cov, corners = _paired_covariance(ds, pose_id), None
+    if options.residual == "pixels":
+        corners = _corner_observations(ds, pose_id[cal])
     try:
         ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad,
-                         None if tau is None else tau[cal], pose_id=pose_id[cal])
+                         None if tau is None else tau[cal], pose_id=pose_id[cal],
+                         covariance=None if cov is None else cov[cal], corners=corners)
     except TooFewPosesError as exc:
         raise TooFewPosesError(
             f"{ds.root}: {int(cal.sum())} valid calibration poses remain ({n_unmeasured} of "
