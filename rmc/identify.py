@@ -222,7 +222,8 @@ _GENERIC_TAU_NM = 20.0
 
 def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: np.ndarray,
                                mode: Mode | PoseResidual, pairs: Pairs = "consecutive",
-                               n_poses: int = 60, seed: int = 0, sv_floor: float = 1e-10
+                               n_poses: int = 60, seed: int = 0, sv_floor: float = 1e-10,
+                               loaded_joints: np.ndarray | None = None
                                ) -> tuple[np.ndarray, int]:
     """What the model can identify at all: `identifiable_columns` at generic random poses.
 
@@ -232,6 +233,10 @@ def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: 
     joint_limits_rad : array, shape (7, 2)
     mode : str or residual kind
         ``'relative'``/``'absolute'`` (with ``pairs``), or a residual kind.
+    loaded_joints : array of bool, shape (7,), optional
+        Joints that carry a torque (`loaded_joints`); the generic torques of the others are
+        zero, so that their compliances count as not identifiable (joint 1 of an upright arm
+        never holds a gravity torque). Default: all joints.
 
     Returns
     -------
@@ -241,15 +246,17 @@ def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: 
     params = as_parameters(nominal)
     kind = residual_kind(mode, pairs) if isinstance(mode, str) else mode
     lo, hi = np.asarray(joint_limits_rad, dtype=float).T
+    loaded = (np.ones(lo.size, dtype=bool) if loaded_joints is None
+              else np.asarray(loaded_joints, dtype=bool).reshape(lo.size))
     key = b"".join([params.values.tobytes(), "|".join(params.names).encode(), lo.tobytes(),
-                    hi.tobytes(), repr(kind).encode(),
+                    hi.tobytes(), repr(kind).encode(), loaded.tobytes(),
                     np.array([n_poses, seed, sv_floor]).tobytes()])
     if key not in _STRUCTURAL_CACHE:
         rng = np.random.default_rng(seed)
         q = rng.uniform(lo, hi, size=(n_poses, lo.size))
         tau = None
         if params.has("joint"):
-            tau = rng.normal(0.0, _GENERIC_TAU_NM, size=q.shape)
+            tau = rng.normal(0.0, _GENERIC_TAU_NM, size=q.shape) * loaded
         obs = Observations(q, board_pose(params, q, tau), tau)
         _, J = kind.errors_and_jacobian(params, obs)
         if len(_STRUCTURAL_CACHE) > 64:
@@ -257,6 +264,18 @@ def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: 
         _STRUCTURAL_CACHE[key] = identifiable_columns(J, sv_floor)
     keep, rank = _STRUCTURAL_CACHE[key]
     return keep.copy(), rank
+
+
+def loaded_joints(tau_Nm: np.ndarray | None, rel_tol: float = 1e-9) -> np.ndarray | None:
+    """Joints whose torque is not zero at some pose, shape (7,) of bool (None without torques).
+
+    A torque counts as zero below ``rel_tol`` of the largest one: a joint whose axis is along
+    gravity (joint 1 of an upright arm) holds nothing, and its compliance moves no pose.
+    """
+    if tau_Nm is None:
+        return None
+    peak = np.abs(np.asarray(tau_Nm, dtype=float)).max(axis=0)
+    return peak > rel_tol * max(float(peak.max()), np.finfo(float).tiny)
 
 
 def _scaled_condition(J: np.ndarray) -> float:
@@ -323,7 +342,7 @@ def identify(nominal: DHTable | Parameters, q_rad: np.ndarray, T_cam_board: np.n
     if joint_limits_rad is not None:
         structural_keep, structural_rank = structural_identifiability(
             params0, joint_limits_rad, kind, n_poses=options.structural_poses,
-            seed=options.seed, sv_floor=options.sv_floor)
+            seed=options.seed, sv_floor=options.sv_floor, loaded_joints=loaded_joints(tau_Nm))
         need = kind.min_poses(structural_rank)
         if len(obs) < need and not options.allow_rank_deficient:
             raise TooFewPosesError(
@@ -411,5 +430,5 @@ def validation_rms(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray, mode
 
 
 __all__ = ["IdentifyOptions", "Identification", "identify", "identifiable_columns",
-           "structural_identifiability", "validation_rms", "min_poses", "IS_ANGLE",
+           "structural_identifiability", "loaded_joints", "validation_rms", "min_poses", "IS_ANGLE",
            "JOINT_MODELS", "MODES"]
