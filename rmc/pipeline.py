@@ -301,7 +301,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         injected_extra=None if inp.truth is None else (inp.truth.injected_extra or None),
         settings=dict(inp.settings), warnings=warnings,
         estimated_camera=inp.record.get("estimated_camera"),
-        dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera)),
+        dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera),
+        tau_cal_Nm=tau_cal),
         options.sv_floor)
     timings["report (markdown, html, figures)"] = time.perf_counter() - t
 

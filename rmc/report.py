@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import atomic_write_text
-from .dh import COLS, IS_ANGLE, PARAMETER_NAMES, ROWS, DHTable, forward_kinematics
+from .dh import COLS, IS_ANGLE, PARAMETER_NAMES, ROWS, DHTable
 from .identify import Identification, singular_threshold
+from .kinematics import board_pose
 from .metrics import ErrorFigures, TruthComparison, Validation
 from .parameters import DISPLAY_UNITS
 from .pose_errors import Pairing
@@ -58,6 +59,8 @@ class ReportInputs:
         The run's settings, shown at the top (seed, errors, noise, camera, board, poses, ...).
     warnings : list of str
         Verdicts that make the result doubtful, shown first.
+    tau_cal_Nm : array, shape (n, 7), optional
+        Joint torques of the identification poses (a joint model's effective angles).
     estimated_camera, dataset_camera : dict, optional
         Intrinsics estimated from the views and the dataset's own (``width, height, K,
         dist``), when the measurement estimated them.
@@ -83,6 +86,7 @@ class ReportInputs:
     warnings: list[str] = field(default_factory=list)
     estimated_camera: dict | None = None
     dataset_camera: dict | None = None
+    tau_cal_Nm: np.ndarray | None = None
 
 
 _PNG = {"compress_level": 1}  # fast to write; the figures are small anyway
@@ -201,14 +205,16 @@ def _figures_row(label: str, f: ErrorFigures | None) -> str:
             f"{f.absolute_position_mm:.4f} | {f.absolute_orientation_deg:.5f} |")
 
 
-def figure_relative_positions(path: Path, nominal: DHTable, calibrated: DHTable,
-                              q_rad: np.ndarray, T_meas: np.ndarray) -> None:
+def figure_relative_positions(path: Path, nominal: DHTable, calibrated,
+                              q_rad: np.ndarray, T_meas: np.ndarray,
+                              tau_Nm: np.ndarray | None = None) -> None:
     """The paper's Figs. 7 and 8: measured and model relative positions, before and after.
 
     The board's motion between consecutive identification poses as measured (dots, seen along
     the camera's z-axis: x right, y down as in the image) with the model's error as arrows, each
     panel at the magnification that makes its largest error 15% of the motion span (stated in
-    the legend), and the error per pair on a log scale. Every pair is drawn.
+    the legend), and the error per pair on a log scale. Every pair is drawn. ``calibrated``
+    is a DH table or the whole calibrated parameter set (a joint model needs ``tau_Nm``).
     """
     from matplotlib.figure import Figure
 
@@ -217,8 +223,8 @@ def figure_relative_positions(path: Path, nominal: DHTable, calibrated: DHTable,
     fig = Figure(figsize=(14, 4.6))
     axes = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1, 1, 1.3]})
     models = []
-    for dh in (nominal, calibrated):
-        T = forward_kinematics(dh, q_rad)
+    for model in (nominal, calibrated):
+        T = board_pose(model, q_rad, tau_Nm)
         models.append((T[ij[:, 1], :3, 3] - T[ij[:, 0], :3, 3]) * 1e3)
     errs = [np.linalg.norm(meas - m, axis=1) for m in models]
     span = float(np.ptp(meas[:, :2], axis=0).max()) or 1.0
@@ -289,6 +295,45 @@ def figure_parameters(path: Path, ident: Identification, injected: np.ndarray | 
     fig.savefig(path, dpi=90, pil_kwargs=_PNG)
 
 
+def figure_joint_parameters(path: Path, ident: Identification,
+                            injected: dict[str, float] | None) -> bool:
+    """The joint block's identified values with 1-sigma bars against the injected ones: ratio
+    errors [ppm] and compliances [µrad/(N·m)], one panel each. False (nothing written) when
+    the model has no joint block."""
+    from matplotlib.figure import Figure
+
+    p = ident.nominal_parameters
+    if p is None or not p.has("joint"):
+        return False
+    s = p.slice("joint")
+    names = p.names[s]
+    kinds = [k for k in ("ratio", "compliance") if any(n.endswith(k) for n in names)]
+    fig = Figure(figsize=(8, 2.8 * len(kinds)))
+    axes = np.atleast_1d(fig.subplots(len(kinds), 1))
+    for ax, kind in zip(axes, kinds):
+        idx = [s.start + j for j, n in enumerate(names) if n.endswith(kind)]
+        scale, unit = DISPLAY_UNITS[p.units[idx[0]]]
+        x = np.arange(len(idx))
+        ok = ident.identified[idx]
+        ax.errorbar(x[ok] + 0.1, scale * ident.error[idx][ok], yerr=scale * ident.std[idx][ok],
+                    fmt="o", color="tab:blue", ms=4, capsize=3, label="identified ± σ")
+        if injected is not None:
+            ax.plot(x - 0.1, [scale * injected.get(p.names[k], 0.0) for k in idx], "x",
+                    color="k", ms=6, label="injected")
+        for xi in x[~ok]:
+            ax.axvspan(xi - 0.45, xi + 0.45, color="0.9")
+            ax.text(xi, 0, "N.A.", ha="center", va="center", fontsize=7, rotation=90)
+        ax.axhline(0, color="0.6", lw=0.6)
+        ax.set_xticks(x)
+        ax.set_xticklabels([p.names[k] for k in idx], fontsize=8)
+        ax.set_ylabel(f"{kind} [{unit}]")
+        ax.legend(fontsize=8, loc="best")
+    axes[0].set_title("joint model: identified vs injected (grey: not identifiable)")
+    fig.subplots_adjust(left=0.12, right=0.98, bottom=0.1, top=0.9, hspace=0.45)
+    fig.savefig(path, dpi=90, pil_kwargs=_PNG)
+    return True
+
+
 def figure_singular_values(path: Path, ident: Identification, sv_floor: float = 1e-10) -> None:
     from matplotlib.figure import Figure
 
@@ -317,8 +362,11 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ident, val = inp.identification, inp.validation
+    calibrated = ident.calibrated_parameters or ident.calibrated  # with its joint model
     figure_relative_positions(folder / "fig_relative_positions.png", ident.nominal,
-                              ident.calibrated, inp.q_cal_rad, inp.T_cal_meas)
+                              calibrated, inp.q_cal_rad, inp.T_cal_meas, inp.tau_cal_Nm)
+    joint_fig = figure_joint_parameters(folder / "fig_joint_parameters.png", ident,
+                                        inp.injected_extra)
     figure_parameters(folder / "fig_parameters.png", ident, inp.injected)
     figure_singular_values(folder / "fig_singular_values.png", ident, sv_floor)
     md = [f"# {inp.title}", ""]
@@ -363,6 +411,7 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
            " (7.theta, 7.d)." if inp.injected is not None else "."), "",
         table_ii(inp), "",
         *([further_parameters(inp), ""] if further_parameters(inp) else []),
+        *(["![joint model](fig_joint_parameters.png)", ""] if joint_fig else []),
         "![parameters](fig_parameters.png)", "",
         "![singular values](fig_singular_values.png)", "",
         "## Accuracy before and after", "",

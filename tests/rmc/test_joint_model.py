@@ -123,3 +123,21 @@ def test_compliance_without_torques_is_refused(nominal, wam):
     params = _params(nominal, "compliance", compliance)
     with pytest.raises(ValueError, match="tau1..tau7"):
         residual_kind("absolute").errors_and_jacobian(params, Observations(q, T))
+
+
+def test_a_joint_without_torque_loses_its_compliance_to_the_rank_rule(nominal, wam):
+    # joint 1 of an upright arm holds no gravity torque: its compliance moves no pose, so the
+    # structural rank (checked with joint limits) must not demand it
+    from rmc.identify import IdentifyOptions, identify, loaded_joints
+
+    q, tau, ratio, compliance, _ = _case(nominal, wam, 5, n=30)
+    tau[:, 0] = 0.0
+    T = forward_kinematics(nominal, effective_angles(q, tau, ratio, compliance))
+    assert loaded_joints(tau).tolist() == [False] + [True] * 6
+    assert loaded_joints(None) is None
+    ident = identify(nominal, q, T, IdentifyOptions(mode="absolute",
+                                                    joint_model="compliance_ratio"),
+                     wam.joint_limits_rad, tau)
+    assert ident.unidentified == ["n.theta", "n.d", "1.compliance"]
+    k = ident.names.index("2.compliance")
+    assert abs(ident.error[k] - compliance[1]) < 1e-9
