@@ -313,6 +313,9 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         p = ident.calibrated_parameters
         dh_extra["joint_model"] = {n: float(v) for n, v in
                                    zip(p.blocks[1].names, p.block("joint"))}
+        # a removed joint term stays at its nominal 0; say so rather than let 0 look measured
+        dh_extra["joint_model_unidentified"] = [n for n in ident.unidentified
+                                                if n in p.blocks[1].names]
     write_dh_yaml(cal_dir / "dh.yaml", ident.calibrated, ds.joint_limits_rad, dh_extra)
     write_urdf(cal_dir / "robot.urdf", ident.calibrated, ds.joint_limits_rad,
                f"{inp.robot_name}_calibrated")
