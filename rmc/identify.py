@@ -303,7 +303,9 @@ _GENERIC_TAU_NM = 20.0
 def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: np.ndarray,
                                mode: Mode | PoseResidual | Pixels, pairs: Pairs = "consecutive",
                                n_poses: int = 60, seed: int = 0, sv_floor: float = 1e-10,
-                               like: Observations | None = None) -> tuple[np.ndarray, int]:
+                               like: Observations | None = None,
+                               loaded_joints: np.ndarray | None = None
+                               ) -> tuple[np.ndarray, int]:
     """What the model can identify at all: `identifiable_columns` at generic random poses.
 
     Parameters
@@ -314,6 +316,10 @@ def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: 
         ``'relative'``/``'absolute'`` (with ``pairs``), or a residual kind.
     like : Observations, optional
         Observations whose target and camera a pixel residual's generic views use.
+    loaded_joints : array of bool, shape (7,), optional
+        Joints that carry a torque (`loaded_joints`); the generic torques of the others are
+        zero, so that their compliances count as not identifiable (joint 1 of an upright arm
+        never holds a gravity torque). Default: all joints.
 
     Returns
     -------
@@ -323,8 +329,10 @@ def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: 
     params = as_parameters(nominal)
     kind = residual_kind(mode, pairs) if isinstance(mode, str) else mode
     lo, hi = np.asarray(joint_limits_rad, dtype=float).T
+    loaded = (np.ones(lo.size, dtype=bool) if loaded_joints is None
+              else np.asarray(loaded_joints, dtype=bool).reshape(lo.size))
     key = b"".join([params.values.tobytes(), "|".join(params.names).encode(), lo.tobytes(),
-                    hi.tobytes(), repr(kind).encode(),
+                    hi.tobytes(), repr(kind).encode(), loaded.tobytes(),
                     np.array([n_poses, seed, sv_floor]).tobytes(),
                     b"" if like is None or like.corners is None else like.corners.fingerprint()])
     if key not in _STRUCTURAL_CACHE:
@@ -332,7 +340,7 @@ def structural_identifiability(nominal: DHTable | Parameters, joint_limits_rad: 
         q = rng.uniform(lo, hi, size=(n_poses, lo.size))
         tau = None
         if params.has("joint"):
-            tau = rng.normal(0.0, _GENERIC_TAU_NM, size=q.shape)
+            tau = rng.normal(0.0, _GENERIC_TAU_NM, size=q.shape) * loaded
         obs = kind.generic_observations(params, q, tau, like)
         _, J = kind.errors_and_jacobian(params, obs)
         if len(_STRUCTURAL_CACHE) > 64:
@@ -363,6 +371,18 @@ def condition_number_mm_deg(J: np.ndarray, row_scale: np.ndarray, units: tuple[s
     col = np.array([1e3 if u == "m" else 180.0 / np.pi if u == "rad" else 1.0 for u in units])
     s = np.linalg.svd(row_scale[:, None] * J / col, compute_uv=False)
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def loaded_joints(tau_Nm: np.ndarray | None, rel_tol: float = 1e-9) -> np.ndarray | None:
+    """Joints whose torque is not zero at some pose, shape (7,) of bool (None without torques).
+
+    A torque counts as zero below ``rel_tol`` of the largest one: a joint whose axis is along
+    gravity (joint 1 of an upright arm) holds nothing, and its compliance moves no pose.
+    """
+    if tau_Nm is None:
+        return None
+    peak = np.abs(np.asarray(tau_Nm, dtype=float)).max(axis=0)
+    return peak > rel_tol * max(float(peak.max()), np.finfo(float).tiny)
 
 
 def _scaled_condition(J: np.ndarray) -> float:
@@ -449,7 +469,8 @@ def identify_observations(nominal: DHTable | Parameters, obs: Observations,
     if joint_limits_rad is not None:
         structural = structural_identifiability(
             params0, joint_limits_rad, kind, n_poses=options.structural_poses,
-            seed=options.seed, sv_floor=options.sv_floor, like=obs)
+            seed=options.seed, sv_floor=options.sv_floor, like=obs,
+            loaded_joints=loaded_joints(obs.tau_Nm))
         need = kind.min_poses(structural[1])
         if len(obs) < need and not options.allow_rank_deficient:
             raise TooFewPosesError(
@@ -642,5 +663,5 @@ def validation_rms(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray, mode
 __all__ = ["IdentifyOptions", "Identification", "identify", "identify_observations",
            "identifiable_columns", "effective_weighting", "condition_number_mm_deg",
            "PAPER_CONDITION_NUMBER", "WEIGHTINGS", "RESIDUALS", "INTRINSICS",
-           "structural_identifiability", "validation_rms", "min_poses", "IS_ANGLE",
+           "structural_identifiability", "loaded_joints", "validation_rms", "min_poses", "IS_ANGLE",
            "JOINT_MODELS", "MODES"]

@@ -328,7 +328,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         settings=dict(inp.settings), warnings=warnings,
         estimated_camera=inp.record.get("estimated_camera"),
         board_phase=inp.record.get("board_phase"),
-        dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera)),
+        dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera),
+        tau_cal_Nm=tau_cal),
         options.sv_floor)
     timings["report (markdown, html, figures)"] = time.perf_counter() - t
 
@@ -339,6 +340,9 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         p = ident.calibrated_parameters
         dh_extra["joint_model"] = {n: float(v) for n, v in
                                    zip(p.blocks[1].names, p.block("joint"))}
+        # a removed joint term stays at its nominal 0; say so rather than let 0 look measured
+        dh_extra["joint_model_unidentified"] = [n for n in ident.unidentified
+                                                if n in p.blocks[1].names]
     write_dh_yaml(cal_dir / "dh.yaml", ident.calibrated, ds.joint_limits_rad, dh_extra)
     write_urdf(cal_dir / "robot.urdf", ident.calibrated, ds.joint_limits_rad,
                f"{inp.robot_name}_calibrated")
