@@ -434,7 +434,7 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> None:
         hint = f"; did you mean {near[0]}?" if near else ""
         _fail(prog, f"unknown config key '{key}' in '{o.input_line}': no config defines "
                     f"it{hint} (`{prog} --help` lists the keys)")
-    for key in OmegaConf.missing_keys(cfg):
+    for key in sorted(OmegaConf.missing_keys(cfg)):  # a set: name the same one every time
         if key not in given and not key.startswith("hydra."):
             _fail(prog, f"missing value for '{key}': give {key}=... on the command line "
                         f"(`{prog} --help` says what it is)")

@@ -40,7 +40,7 @@ def test_nominal_writes_dataset_yaml_from_a_placement(tmp_path, wam):
 
 
 @pytest.mark.parametrize("args,message", [
-    ((), "missing value for 'camera.position': give camera.position=..."),
+    ((), "missing value for 'camera.look_at': give camera.look_at=..."),
     (("camera.position=[0,0,2]", "camera.look_at=[0,0,0]", "camera.up=[1,0,0]"),
      "the camera z-axis and the joint-1 axis are parallel"),
     (("camera.position=[2,0,1]", "camera.look_at=[0,0,1]", "board.mount=[1,2]"),
