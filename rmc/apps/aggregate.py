@@ -285,10 +285,17 @@ def summary_markdown(jobs: list[Job]) -> str:
         for col, _, digits in TABLE_COLUMNS:
             v = np.array([j.figures[col] for j in groups[point] if j.figures[col] is not None],
                          dtype=float)
-            cells.append("–" if v.size == 0 else
-                         f"{v.mean():.{digits}f} ± {v.std(ddof=1) if v.size > 1 else 0:.{digits}f}")
+            if v.size == 0:
+                cells.append("–")
+            elif v.size == 1:  # one seed: no spread to report
+                cells.append(f"{v[0]:.{digits}f}")
+            else:
+                cells.append(f"{v.mean():.{digits}f} ± {v.std(ddof=1):.{digits}f}")
         lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    return ("Each cell: mean ± sample standard deviation over the seeds of the sweep point "
+            "(one seed: its value alone). Errors are held-out relative RMS, against the truth "
+            "or against the measurements as the column says.\n\n"
+            + "\n".join(lines) + "\n")
 
 
 def failed_jobs_markdown(jobs: list[Job], root: Path) -> str:
@@ -328,7 +335,9 @@ def aggregate(root: Path) -> Aggregated:
     col = "truth_rel_position_after_mm" if any(
         j.figures["truth_rel_position_after_mm"] is not None for j in ok) \
         else "val_rel_position_after_mm"
-    _plot_against_poses(ok, col, "held-out relative position error [mm]", plots[0], True)
+    against = "against the truth" if col.startswith("truth") else "against the measurements"
+    _plot_against_poses(ok, col, f"held-out relative position error {against} [mm]", plots[0],
+                        True)
     _plot_against_poses(ok, "condition_number_scaled", "κ (unit-norm columns)", plots[1])
     if _plot_relative_vs_absolute(ok, root / "relative_vs_absolute.png"):
         plots.append(root / "relative_vs_absolute.png")
