@@ -26,6 +26,7 @@ import yaml
 from rmc.camera import CameraIntrinsics
 from rmc.dataset import (
     Measurements,
+    atomic_write_bytes,
     atomic_write_text,
     camera_to_yaml,
     read_dataset,
@@ -47,9 +48,10 @@ from .noise import NoiseSpec
 from .occlusion import OcclusionSpec
 from .poses import ViewLimits
 from .scene import PlateSpec, RenderSpec, asset_files
-from .simulate import simulate_dataset
+from .simulate import image_streams, simulate_dataset
+from .stream import SceneSource, ViewJob, stream_views
 from .truth import CameraPlacement, ErrorModel
-from .writer import write_simulated_dataset
+from .writer import encode_png, write_simulated_dataset
 
 
 @dataclass(frozen=True)
@@ -191,33 +193,49 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     threading.Thread(target=_import_matplotlib, daemon=True).start()
     n_total = s.n_calibration + s.n_validation
     sim = simulate_dataset(s.robot, s.placement, s.camera, s.board, s.plate, s.noise, s.errors,
-                           s.seed, n_total, view_limits=s.view_limits, progress=s.progress,
+                           s.seed, n_total, view_limits=s.view_limits, render=False,
                            q_commanded_rad=s.q_commanded_rad, occlusion=s.occlusion,
                            render_spec=s.render)
-    timings["simulate (poses + render)"] = time.perf_counter() - t
+    timings["simulate poses"] = time.perf_counter() - t
     ids = np.arange(sim.n_poses)
     is_val = ids >= s.n_calibration
     t = time.perf_counter()
     if dataset_dir.exists():  # an unfinished earlier run's files must not be read back
         shutil.rmtree(dataset_dir)
     write_simulated_dataset(dataset_dir, sim, robot=s.robot, placement=s.placement,
-                            pose_ids=ids, validation_pose_ids=ids[is_val].tolist())
-    timings["write dataset"] = time.perf_counter() - t
+                            pose_ids=ids, validation_pose_ids=ids[is_val].tolist(),
+                            preview=False, streamed=True)
+    # The views are rendered, written and measured one by one in worker processes (memory
+    # flat in their number), each measured from its file as rmc-identify measures a dataset
+    # folder; estimated intrinsics need every view first, so they measure the folder after.
+    ds = read_dataset(dataset_dir)
+    streams = image_streams(s.seed, sim.n_poses, s.noise, (s.camera.height, s.camera.width))
+    jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k])
+            for k, (light, rng) in enumerate(streams))
+    streamed = stream_views(dataset_dir, SceneSource(sim.true_dh, s.robot, s.camera, s.board,
+                                                     s.plate, s.render),
+                            s.noise, jobs, sim.n_poses,
+                            measure=ds if s.intrinsics == "dataset" else None,
+                            max_reproj_px=s.max_reproj_px, workers=s.workers,
+                            progress=s.progress)
+    atomic_write_bytes(dataset_dir / "preview.png", encode_png(streamed.preview))
+    timings["render + write + measure (streamed)"] = time.perf_counter() - t
 
-    # Measure as a real rig would, and as rmc-identify does: from the dataset folder (images,
-    # dataset.yaml's intrinsics or ones estimated from the views, the nominal prediction).
     t = time.perf_counter()
-    measured = measure_dataset(read_dataset(dataset_dir), workers=s.workers,
-                               max_reproj_px=s.max_reproj_px, progress=s.progress,
-                               intrinsics=s.intrinsics)
-    measurements = measured.dataset.measurements
-    write_measurements(dataset_dir / "measurements.csv", measurements)
     estimated = None
-    if measured.estimated_camera is not None:
-        estimated = camera_to_yaml(measured.estimated_camera)
-        write_yaml(dataset_dir / "estimated_camera.yaml", estimated)
-    timings["measure (corners + PnP)"] = time.perf_counter() - t
-    rejections = measured.rejections
+    if streamed.measurements is not None:
+        measurements, rejections = streamed.measurements, streamed.rejections
+    else:  # measure as a real rig would, and as rmc-identify does: from the dataset folder
+        measured = measure_dataset(read_dataset(dataset_dir), workers=s.workers,
+                                   max_reproj_px=s.max_reproj_px, progress=s.progress,
+                                   intrinsics=s.intrinsics)
+        measurements, rejections = measured.dataset.measurements, measured.rejections
+        if measured.estimated_camera is not None:
+            estimated = camera_to_yaml(measured.estimated_camera)
+            write_yaml(dataset_dir / "estimated_camera.yaml", estimated)
+    write_measurements(dataset_dir / "measurements.csv", measurements)
+    timings["measure (corners + PnP)" if streamed.measurements is None
+            else "write measurements"] = time.perf_counter() - t
     if cache is not None:
         cache.store("views", key, dataset_dir, {"rejections.yaml": yaml.safe_dump(
             [{"pose_id": p, "reason": r} for p, r in rejections])})

@@ -8,6 +8,8 @@ poses or the noise settings, and the poses do not change with the noise.
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -19,7 +21,7 @@ from rmc.robot import RobotSpec
 from rmc.targets import Target
 
 from .gravity import GravityModel, joint_equilibrium, joint_torques_at_rest
-from .noise import NoiseSpec, actual_joints
+from .noise import NoiseSpec, actual_joints, corrupt_image, light_scales
 from .occlusion import OcclusionSpec, hidden_corners
 from .poses import ViewLimits, sample_visible_configurations
 from .render import BoardRenderer
@@ -136,8 +138,8 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
     -------
     dataset : SimulatedDataset
     """
-    rng_truth, rng_poses, rng_joints, rng_images = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
+    rng_truth, rng_poses, rng_joints = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)[:3])
     occ = occlusion if isinstance(occlusion, OcclusionSpec) else OcclusionSpec(occlusion)
     render_spec = render_spec or RenderSpec()
     truth = true_robot(robot, placement, errors, rng_truth)
@@ -160,8 +162,14 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         q_cmd, actual_joints(q_cmd, noise, rng_joints))
     images = None
     if render:
+        shape = (scene.camera.height, scene.camera.width) + (() if grayscale else (3,))
+        streams = image_streams(seed, len(q_act), noise, shape)
+        if progress:
+            from tqdm import tqdm
+            streams = tqdm(streams, total=len(q_act), desc="render", unit="view")
         with BoardRenderer(scene, grayscale=grayscale) as renderer:
-            images = tuple(renderer.render_batch(q_act, noise, rng_images, progress=progress))
+            images = tuple(corrupt_image(renderer.render(q, light), noise, rng)
+                           for q, (light, rng) in zip(q_act, streams))
     hidden = hidden_corners(scene, q_act)
     hidden.setflags(write=False)
     for a in (q_cmd, q_act, tau_true, tau_nominal):
@@ -175,6 +183,36 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         hidden_corners=hidden, occlusion=occ, render=render_spec,
         tau_true_Nm=tau_true, tau_nominal_Nm=tau_nominal,
         T_cam_board_commanded=_commanded_truth(truth, scene, q_cmd))
+
+
+def image_streams(seed: int, n_views: int, noise: NoiseSpec, image_shape: tuple
+                  ) -> Iterator[tuple[float, np.random.Generator]]:
+    """The light scale and the image-noise generator of each view, in view order.
+
+    One generator (the seed's fourth child) draws every view's light scale first, then each
+    view's grey-level noise in turn; each yielded generator is a copy positioned where its
+    view's draws start, so views can be rendered in any order or process (`sim.stream`).
+
+    Parameters
+    ----------
+    seed : int
+    n_views : int
+    noise : NoiseSpec
+    image_shape : tuple
+        (H, W) or (H, W, 3) of the rendered views (what `corrupt_image` draws noise for).
+
+    Yields
+    ------
+    light_scale : float
+    rng : numpy.random.Generator
+        For `corrupt_image` of that view.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[3])
+    scales = light_scales(n_views, noise, rng)
+    for k in range(n_views):
+        yield float(scales[k]), copy.deepcopy(rng)
+        if noise.pixel_sigma > 0:  # the draw corrupt_image makes
+            rng.normal(0.0, noise.pixel_sigma, image_shape)
 
 
 def _commanded_truth(truth, scene, q_cmd_rad: np.ndarray) -> np.ndarray:
@@ -219,6 +257,52 @@ def _shaped_occlusion(scene, robot: RobotSpec, n: int, rng: np.random.Generator,
                        "poses.occluded_share")
 
 
+def thumbnail(image: np.ndarray, thumb_width_px: int = 320) -> np.ndarray:
+    """A view shrunk to ``thumb_width_px`` wide (area averaging), aspect kept, uint8."""
+    h0, w0 = image.shape[:2]
+    tw = int(thumb_width_px)
+    return cv2.resize(image, (tw, max(1, round(h0 * tw / w0))), interpolation=cv2.INTER_AREA)
+
+
+class ContactSheet:
+    """Thumbnails of ``n`` views in a grid, filled in any order (a dataset's preview.png).
+
+    Parameters
+    ----------
+    n : int
+        Number of views.
+    image_shape : tuple
+        (H, W) or (H, W, 3) of the full-size views.
+    columns, thumb_width_px, gap_px : int
+        Grid columns, thumbnail width and the dark gap between thumbnails, px.
+
+    Attributes
+    ----------
+    image : array of uint8, shape (rows*(h+gap)+gap, columns*(w+gap)+gap[, 3])
+    """
+
+    def __init__(self, n: int, image_shape: tuple, columns: int = 4,
+                 thumb_width_px: int = 320, gap_px: int = 4) -> None:
+        if n < 1:
+            raise ValueError("contact_sheet needs at least one image")
+        h0, w0 = image_shape[:2]
+        self.thumb_width_px = int(thumb_width_px)
+        self._th = max(1, round(h0 * self.thumb_width_px / w0))
+        self._cols = min(int(columns), n)
+        self._gap = gap_px
+        rows = -(-n // self._cols)
+        self.image = np.full((rows * (self._th + gap_px) + gap_px,
+                              self._cols * (self.thumb_width_px + gap_px) + gap_px)
+                             + tuple(image_shape[2:]), 32, dtype=np.uint8)
+
+    def add(self, k: int, thumb: np.ndarray) -> None:
+        """Place view ``k``'s `thumbnail`."""
+        r, c = divmod(int(k), self._cols)
+        y = self._gap + r * (self._th + self._gap)
+        x = self._gap + c * (self.thumb_width_px + self._gap)
+        self.image[y:y + self._th, x:x + self.thumb_width_px] = thumb
+
+
 def contact_sheet(images: list[np.ndarray] | tuple[np.ndarray, ...], columns: int = 4,
                   thumb_width_px: int = 320, gap_px: int = 4) -> np.ndarray:
     """Thumbnails of views in a grid (for a dataset's preview.png).
@@ -237,16 +321,7 @@ def contact_sheet(images: list[np.ndarray] | tuple[np.ndarray, ...], columns: in
     """
     if len(images) == 0:
         raise ValueError("contact_sheet needs at least one image")
-    h0, w0 = images[0].shape[:2]
-    tw = int(thumb_width_px)
-    th = max(1, round(h0 * tw / w0))
-    cols = min(int(columns), len(images))
-    rows = -(-len(images) // cols)
-    extra = images[0].shape[2:]
-    sheet = np.full((rows * (th + gap_px) + gap_px, cols * (tw + gap_px) + gap_px) + extra,
-                    32, dtype=np.uint8)
+    sheet = ContactSheet(len(images), images[0].shape, columns, thumb_width_px, gap_px)
     for k, img in enumerate(images):
-        r, c = divmod(k, cols)
-        y, x = gap_px + r * (th + gap_px), gap_px + c * (tw + gap_px)
-        sheet[y:y + th, x:x + tw] = cv2.resize(img, (tw, th), interpolation=cv2.INTER_AREA)
-    return sheet
+        sheet.add(k, thumbnail(img, thumb_width_px))
+    return sheet.image

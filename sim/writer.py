@@ -24,6 +24,11 @@ def encode_png(image: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
+def image_files(pose_ids: np.ndarray) -> tuple[str, ...]:
+    """poses.csv's ``image`` of each pose: ``images/NNNN.png`` under the dataset folder."""
+    return tuple(f"images/{int(i):04d}.png" for i in pose_ids)
+
+
 def _rendering_truth(sim: SimulatedDataset, ids: np.ndarray) -> dict:
     """truth.yaml keys of what was rendered: the printed phase, the occlusion per pose."""
     out: dict = {"occlusion": dataclasses.asdict(sim.occlusion),
@@ -42,7 +47,7 @@ def _rendering_truth(sim: SimulatedDataset, ids: np.ndarray) -> dict:
 def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpec,
                             placement: CameraPlacement, pose_ids: np.ndarray | None = None,
                             validation_pose_ids: list[int] | None = None,
-                            preview: bool = True) -> Path:
+                            preview: bool = True, streamed: bool = False) -> Path:
     """dataset.yaml, poses.csv (with images), images/, truth.yaml and preview.png.
 
     Parameters
@@ -57,13 +62,17 @@ def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot:
         Default ``0..n-1``.
     validation_pose_ids : list of int, optional
         Poses held out of the identification (``rmc-identify`` honours the list).
+    preview : bool
+        Write preview.png (a contact sheet of ``sim.images``).
+    streamed : bool
+        ``sim.images`` is None because the caller renders and writes the views itself
+        (`sim.stream`, into `image_files`): poses.csv lists them all the same.
     """
     root = Path(folder)
     n = sim.n_poses
     ids = np.arange(n) if pose_ids is None else np.asarray(pose_ids)
-    images = None
+    images = image_files(ids) if sim.images is not None or streamed else None
     if sim.images is not None:
-        images = tuple(f"images/{int(i):04d}.png" for i in ids)
         for name, img in zip(images, sim.images):
             atomic_write_bytes(root / name, encode_png(img))
     extra = {"robot": robot.name, "source": "rmc-simulate",

@@ -1,0 +1,262 @@
+"""Views rendered, written and measured as a stream, in worker processes: memory flat in the
+number of views.
+
+Each worker compiles the scene from its inputs (the MJCF is regenerated from the same
+frozen values, so every process renders the same model), opens its own EGL context and
+`BoardRenderer`, and for each view it is given renders it at the actual joint angles,
+corrupts it with that view's own noise generator (`sim.simulate.image_streams`), writes the
+PNG, measures the file exactly as `rmc.measure_dataset.measure_dataset` measures a dataset
+folder (`rmc-identify`'s path: one view of the dataset at a time) and returns a thumbnail for
+the contact sheet and the measurement. The parent holds only thumbnails and measurements:
+no view outlives its worker's task. The order of completion does not matter: every random
+draw of a view comes with its job.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import os
+from collections.abc import Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rmc.camera import CameraIntrinsics
+from rmc.dataset import Dataset, Measurements, atomic_write_bytes
+from rmc.dh import DHTable
+from rmc.measure_dataset import measure_dataset
+from rmc.robot import RobotSpec
+from rmc.targets import Target
+
+from .noise import NoiseSpec, corrupt_image
+from .render import BoardRenderer
+from .scene import PlateSpec, RenderSpec, build_scene
+from .simulate import ContactSheet, thumbnail
+from .writer import encode_png
+
+#: Fewer views than this per worker are rendered in this process (a pool costs ~0.5 s).
+MIN_VIEWS_PER_WORKER = 4
+
+
+@dataclass(frozen=True)
+class SceneSource:
+    """What a worker compiles its scene from (`sim.scene.build_scene`'s arguments)."""
+
+    dh: DHTable
+    robot: RobotSpec
+    camera: CameraIntrinsics
+    board: Target
+    plate: PlateSpec
+    render: RenderSpec = RenderSpec()
+    grayscale: bool = True
+
+
+@dataclass(frozen=True)
+class ViewJob:
+    """One view to render, write and measure.
+
+    Attributes
+    ----------
+    index : int
+        Row of the view in poses.csv (and its place in the contact sheet).
+    q_rad : array, shape (7,)
+        Actual joint angles.
+    light_scale : float
+    rng : numpy.random.Generator
+        The view's image-noise generator, positioned at its first draw.
+    image : str
+        Path of its PNG under the dataset folder.
+    """
+
+    index: int
+    q_rad: np.ndarray
+    light_scale: float
+    rng: np.random.Generator
+    image: str
+
+
+@dataclass(frozen=True)
+class StreamedViews:
+    """What the parent keeps of the views.
+
+    Attributes
+    ----------
+    preview : array of uint8
+        Contact sheet of every view (`sim.simulate.contact_sheet`'s).
+    measurements : Measurements or None
+        Of the measured views, in poses.csv order; None when not measured here.
+    rejections : list of (pose_id, reason)
+    """
+
+    preview: np.ndarray
+    measurements: Measurements | None
+    rejections: list[tuple[int, str]]
+
+
+class _Worker:
+    """A process's scene, renderer and the dataset its views are measured in."""
+
+    def __init__(self, source: SceneSource, noise: NoiseSpec, root: Path,
+                 measure: Dataset | None, max_reproj_px: float) -> None:
+        scene = build_scene(source.dh, source.robot, source.camera, source.board, source.plate,
+                            source.render)
+        self.renderer = BoardRenderer(scene, grayscale=source.grayscale)
+        self.noise, self.root = noise, Path(root)
+        self.measure, self.max_reproj_px = measure, max_reproj_px
+
+    def run(self, job: ViewJob) -> tuple[int, np.ndarray, Measurements | None, list]:
+        image = corrupt_image(self.renderer.render(job.q_rad, job.light_scale), self.noise,
+                              job.rng)
+        atomic_write_bytes(self.root / job.image, encode_png(image))
+        thumb = thumbnail(image)
+        del image  # measured from its file, as rmc-identify would
+        if self.measure is None:
+            return job.index, thumb, None, []
+        one = dataclasses.replace(self.measure, poses=_rows(self.measure.poses, [job.index]))
+        res = measure_dataset(one, workers=1, max_reproj_px=self.max_reproj_px,
+                              progress=False, intrinsics="dataset")
+        return job.index, thumb, res.dataset.measurements, list(res.rejections)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+_WORKER: _Worker | None = None
+
+
+def _init_worker(*args) -> None:
+    global _WORKER
+    cv2.setNumThreads(1)  # the processes already fill the cores
+    _WORKER = _Worker(*args)
+
+
+def _run(job: ViewJob):
+    return _WORKER.run(job)
+
+
+def _pool_context() -> multiprocessing.context.BaseContext:
+    # forkserver (or spawn), not fork: neither OpenCV's thread pool nor a GL context survives
+    # a fork. The server imports this module once; its children start in ~0.1 s.
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload([__name__])
+    return ctx
+
+
+def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
+                 jobs: Iterable[ViewJob], n_views: int, *, measure: Dataset | None = None,
+                 max_reproj_px: float = 1.0, workers: int | None = None,
+                 progress: bool = False) -> StreamedViews:
+    """Render, write (and measure) ``n_views`` views into the dataset folder ``root``.
+
+    Parameters
+    ----------
+    root : path
+        The dataset folder; each job's PNG goes to ``root / job.image``.
+    source : SceneSource
+    noise : NoiseSpec
+    jobs : iterable of ViewJob, length n_views
+        Consumed while the workers render (their generators may be made lazily).
+    n_views : int
+    measure : Dataset, optional
+        The dataset (poses.csv already written, listing the images): each view is measured
+        as `measure_dataset` measures it with the dataset's intrinsics. None: not measured.
+    max_reproj_px : float
+    workers : int, optional
+        Processes; default all cores. One, fewer than `MIN_VIEWS_PER_WORKER` views per worker,
+        or a caller that is itself a pool's worker (a sweep job): in this process.
+    progress : bool
+
+    Returns
+    -------
+    StreamedViews
+    """
+    root = Path(root)
+    (root / "images").mkdir(parents=True, exist_ok=True)
+    workers = max(1, min(int(workers or os.cpu_count() or 1),
+                         n_views // MIN_VIEWS_PER_WORKER))
+    nested = multiprocessing.current_process().name != "MainProcess"
+    args = (source, noise, root, measure, max_reproj_px)
+    sheet: ContactSheet | None = None
+    parts: list[tuple[int, Measurements]] = []
+    rejections: list[tuple[int, int, str]] = []
+    from tqdm import tqdm
+
+    def collect(index, thumb, meas, rej) -> None:
+        nonlocal sheet
+        if sheet is None:
+            sheet = ContactSheet(n_views, (source.camera.height, source.camera.width)
+                                 + thumb.shape[2:])
+        sheet.add(index, thumb)
+        if meas is not None and len(meas):
+            parts.append((index, meas))
+        rejections.extend((index, int(p), r) for p, r in rej)
+        bar.update()
+
+    with tqdm(total=n_views, desc="render + measure", unit="view",
+              disable=not progress) as bar:
+        if workers == 1 or nested:
+            worker = _Worker(*args)
+            try:
+                for job in jobs:
+                    collect(*worker.run(job))
+            finally:
+                worker.close()
+        else:
+            with ProcessPoolExecutor(workers, mp_context=_pool_context(),
+                                     initializer=_init_worker, initargs=args) as pool:
+                # a few views in flight per worker: results are collected (and dropped) as
+                # they come, jobs made as they are needed
+                pending: set = set()
+                for job in jobs:
+                    pending.add(pool.submit(_run, job))
+                    if len(pending) >= 3 * workers:
+                        done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                        for fut in done:
+                            collect(*fut.result())
+                for fut in as_completed(pending):
+                    collect(*fut.result())
+    if sheet is None:
+        raise ValueError("stream_views needs at least one view")
+    measurements = None
+    if measure is not None:
+        parts.sort(key=lambda p: p[0])
+        measurements = _concat([m for _, m in parts]) if parts else \
+            Measurements(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0))
+    return StreamedViews(sheet.image, measurements,
+                         [(p, r) for _, p, r in sorted(rejections)])
+
+
+def _rows(obj, idx: list[int]):
+    """A dataclass of per-row fields (arrays and tuples of length n) restricted to ``idx``."""
+    n = len(obj)
+    out = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if isinstance(v, np.ndarray) and v.shape[:1] == (n,):
+            v = v[idx]
+        elif isinstance(v, tuple) and len(v) == n:
+            v = tuple(v[i] for i in idx)
+        out[f.name] = v
+    return type(obj)(**out)
+
+
+def _concat(items: list):
+    """Dataclasses of per-row fields (as `_rows` takes them) joined row-wise, in order."""
+    out = {}
+    for f in dataclasses.fields(items[0]):
+        vals = [getattr(x, f.name) for x in items]
+        if all(v is None for v in vals):
+            out[f.name] = None
+        elif isinstance(vals[0], np.ndarray):
+            out[f.name] = np.concatenate(vals)
+        elif isinstance(vals[0], tuple):
+            out[f.name] = tuple(x for v in vals for x in v)
+        else:
+            out[f.name] = vals[0]
+    return type(items[0])(**out)
