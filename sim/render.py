@@ -39,6 +39,10 @@ class BoardRenderer:
                                        .height) != (cam.width, cam.height):
             raise ValueError("the scene's render camera is not its lens's (build_scene with "
                              "the same RenderSpec)")
+        if not scene.model.light_castshadow.any():
+            # MuJoCo allocates the shadow map (4096^2 floats, 64 MB a renderer) even when no
+            # light casts a shadow; without one the pixels are the same
+            scene.model.vis.quality.shadowsize = 0
         self._renderer = mj.mujoco.Renderer(scene.model, height=cam.height, width=cam.width)
         model = scene.model
         self._light_diffuse = model.light_diffuse.copy()

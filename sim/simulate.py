@@ -264,6 +264,16 @@ def thumbnail(image: np.ndarray, thumb_width_px: int = 320) -> np.ndarray:
     return cv2.resize(image, (tw, max(1, round(h0 * tw / w0))), interpolation=cv2.INTER_AREA)
 
 
+def sheet_layout(n_views: int, max_full_size: int = 64) -> tuple[int, int]:
+    """(columns, thumbnail width px) of a contact sheet of ``n_views``: 4 columns of 320 px
+    up to ``max_full_size`` views, then more and smaller thumbnails, so that the sheet keeps
+    the area of ``max_full_size`` thumbnails (a 1000-view preview stays a few MB)."""
+    if n_views <= max_full_size:
+        return 4, 320
+    columns = int(np.ceil(4 * np.sqrt(n_views / max_full_size)))
+    return columns, max(32, int(4 * 320 / columns))
+
+
 class ContactSheet:
     """Thumbnails of ``n`` views in a grid, filled in any order (a dataset's preview.png).
 

@@ -35,7 +35,7 @@ from rmc.targets import Target
 from .noise import NoiseSpec, corrupt_image
 from .render import BoardRenderer
 from .scene import PlateSpec, RenderSpec, build_scene
-from .simulate import ContactSheet, thumbnail
+from .simulate import ContactSheet, sheet_layout, thumbnail
 from .writer import encode_png
 
 #: Fewer views than this per worker are rendered in this process (a pool costs ~0.5 s).
@@ -86,7 +86,8 @@ class StreamedViews:
     Attributes
     ----------
     preview : array of uint8
-        Contact sheet of every view (`sim.simulate.contact_sheet`'s).
+        Contact sheet of every view (`sim.simulate.contact_sheet`'s, laid out by
+        `sim.simulate.sheet_layout`).
     measurements : Measurements or None
         Of the measured views, in poses.csv order; None when not measured here.
     rejections : list of (pose_id, reason)
@@ -101,18 +102,19 @@ class _Worker:
     """A process's scene, renderer and the dataset its views are measured in."""
 
     def __init__(self, source: SceneSource, noise: NoiseSpec, root: Path,
-                 measure: Dataset | None, max_reproj_px: float) -> None:
+                 measure: Dataset | None, max_reproj_px: float, thumb_width_px: int) -> None:
         scene = build_scene(source.dh, source.robot, source.camera, source.board, source.plate,
                             source.render)
         self.renderer = BoardRenderer(scene, grayscale=source.grayscale)
         self.noise, self.root = noise, Path(root)
         self.measure, self.max_reproj_px = measure, max_reproj_px
+        self.thumb_width_px = thumb_width_px
 
     def run(self, job: ViewJob) -> tuple[int, np.ndarray, Measurements | None, list]:
         image = corrupt_image(self.renderer.render(job.q_rad, job.light_scale), self.noise,
                               job.rng)
         atomic_write_bytes(self.root / job.image, encode_png(image))
-        thumb = thumbnail(image)
+        thumb = thumbnail(image, self.thumb_width_px)
         del image  # measured from its file, as rmc-identify would
         if self.measure is None:
             return job.index, thumb, None, []
@@ -181,7 +183,8 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
     workers = max(1, min(int(workers or os.cpu_count() or 1),
                          n_views // MIN_VIEWS_PER_WORKER))
     nested = multiprocessing.current_process().name != "MainProcess"
-    args = (source, noise, root, measure, max_reproj_px)
+    columns, thumb_width_px = sheet_layout(n_views)
+    args = (source, noise, root, measure, max_reproj_px, thumb_width_px)
     sheet: ContactSheet | None = None
     parts: list[tuple[int, Measurements]] = []
     rejections: list[tuple[int, int, str]] = []
@@ -191,7 +194,7 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
         nonlocal sheet
         if sheet is None:
             sheet = ContactSheet(n_views, (source.camera.height, source.camera.width)
-                                 + thumb.shape[2:])
+                                 + thumb.shape[2:], columns, thumb_width_px)
         sheet.add(index, thumb)
         if meas is not None and len(meas):
             parts.append((index, meas))

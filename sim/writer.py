@@ -11,7 +11,7 @@ import numpy as np
 from rmc.dataset import Poses, Truth, atomic_write_bytes, write_dataset, write_truth
 from rmc.robot import RobotSpec
 
-from .simulate import SimulatedDataset, contact_sheet
+from .simulate import SimulatedDataset, contact_sheet, sheet_layout
 from .truth import CameraPlacement
 
 
@@ -102,7 +102,8 @@ def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot:
                             np.array(sim.tau_true_Nm)),
                 extra=truth_extra)
     if preview and sim.images:
-        atomic_write_bytes(root / "preview.png", encode_png(contact_sheet(sim.images)))
+        atomic_write_bytes(root / "preview.png", encode_png(contact_sheet(
+            sim.images, *sheet_layout(len(sim.images)))))
     return root
 
 
