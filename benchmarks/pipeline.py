@@ -2,16 +2,22 @@
 
     .venv/bin/python benchmarks/pipeline.py [experiment=smoke] [poses.count=N] ...
 
-Overrides are those of rmc-calibrate. Prints one JSON line per stage (``stage``, ``total_s``,
+Overrides are those of rmc-calibrate. Prints one line for an end-to-end `run_experiment`
+without cache, with its own stage timings and ``share_identify_report`` (identification,
+calibration.yaml and the report over the total); then the overhead of a job beyond its
+stages, from a sweep of two jobs run by ``rmc-calibrate -m`` one after the other (Hydra's
+basic launcher, no cache): ``first_job_s`` for the first (interpreter, imports, Hydra
+composition, lock, fingerprint, configs, gates and outcome) and ``sweep_job_s`` for the second
+(the time a further sweep job costs beyond its stages: the end of one job to the end of the
+next, less its stage total); then one JSON line per stage (``stage``, ``total_s``,
 ``ms_per_pose``), timed stage by stage in this process (detection and PnP on one core, one
-view at a time), then one line for an end-to-end `run_experiment` without cache, with its own
-stage timings and ``share_identify_report`` (identification, calibration.yaml and the
-report over the total).
+view at a time).
 """
 
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 import tempfile
 import time
@@ -56,7 +62,7 @@ def main(overrides: list[str]) -> None:
                       "total_s": round(tm["total"], 2), "poses": n,
                       "stages_s": {k: round(x, 3) for k, x in tm.items()},
                       "share_identify_report": round(share, 4)}), flush=True)
-
+    overhead(overrides, s.seed)
 
     rng = np.random.default_rng(s.seed)
 
@@ -95,6 +101,24 @@ def main(overrides: list[str]) -> None:
                                        injected=truth.injected_errors))
         line("report", time.perf_counter() - t, n)
 
+
+def overhead(overrides: list[str], seed: int) -> None:
+    """Print a job's overhead beyond its stages (see the module docstring)."""
+    exe = Path(sys.executable).with_name("rmc-calibrate")
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.time()
+        subprocess.run([str(exe), "-m", "hydra/launcher=basic", f"hydra.sweep.dir={tmp}",
+                        "progress=false", "cache.enabled=false", *overrides,
+                        f"seed={seed},{seed + 1}"], check=True, capture_output=True)
+        wall = time.time() - t0
+        end = [(Path(tmp) / str(j) / "metrics.json").stat().st_mtime for j in (0, 1)]
+        total = [json.loads((Path(tmp) / str(j) / "metrics.json").read_text())["timings_s"]
+                 ["total"] for j in (0, 1)]
+    print(json.dumps({"stage": "overhead beyond the stages (sweep of 2 jobs, basic launcher)",
+                      "first_job_s": round(end[0] - t0 - total[0], 3),
+                      "sweep_job_s": round(end[1] - end[0] - total[1], 3),
+                      "stages_s": [round(x, 3) for x in total],
+                      "wall_s": round(wall, 3)}), flush=True)
 
 
 if __name__ == "__main__":

@@ -49,7 +49,7 @@ from .occlusion import OcclusionSpec
 from .poses import ViewLimits
 from .scene import PlateSpec, RenderSpec, asset_files
 from .simulate import image_streams, simulate_dataset
-from .stream import SceneSource, ViewJob, stream_views
+from .stream import SceneSource, ViewJob, prestart, stream_views
 from .truth import CameraPlacement, ErrorModel
 from .writer import encode_png, write_simulated_dataset
 
@@ -192,10 +192,11 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     # measurement (which runs in worker processes).
     threading.Thread(target=_import_matplotlib, daemon=True).start()
     n_total = s.n_calibration + s.n_validation
+    prestart(n_total, s.workers)  # the render processes' imports overlap drawing the poses
     sim = simulate_dataset(s.robot, s.placement, s.camera, s.board, s.plate, s.noise, s.errors,
                            s.seed, n_total, view_limits=s.view_limits, render=False,
                            q_commanded_rad=s.q_commanded_rad, occlusion=s.occlusion,
-                           render_spec=s.render)
+                           render_spec=s.render, n_validation=s.n_validation)
     timings["simulate poses"] = time.perf_counter() - t
     ids = np.arange(sim.n_poses)
     is_val = ids >= s.n_calibration
@@ -209,7 +210,7 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     # flat in their number), each measured from its file as rmc-identify measures a dataset
     # folder; estimated intrinsics need every view first, so they measure the folder after.
     ds = read_dataset(dataset_dir)
-    streams = image_streams(s.seed, sim.n_poses, s.noise, (s.camera.height, s.camera.width))
+    streams = image_streams(s.seed, sim.n_poses, s.noise, s.n_validation)
     jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k])
             for k, (light, rng) in enumerate(streams))
     streamed = stream_views(dataset_dir, SceneSource(sim.true_dh, s.robot, s.camera, s.board,

@@ -1,14 +1,19 @@
 """Everything a simulated dataset holds, from typed configuration values and a seed.
 
-The seed feeds one `numpy.random.SeedSequence` whose four children drive, in this order, the
-truth (camera placement and parameter errors), the joint configurations, the joint
-repeatability and the images. So the true robot of a seed does not change with the number of
-poses or the noise settings, and the poses do not change with the noise.
+Seeded streams (`numpy.random.SeedSequence` spawn keys): ``(0,)`` draws the truth (camera
+placement and parameter errors); every view has its own three streams, ``(1, k, j)`` for
+calibration view ``k`` and ``(2, k, j)`` for validation (held-out) view ``k``, with ``j`` = 0
+its random joint configuration (candidates until one gives a usable view), 1 its joint
+repeatability and 2 its light scale and image noise. So the true robot of a seed does not
+change with the number of poses or the noise settings, the poses not with the noise, the
+held-out views not with the number of calibration poses, and the first N calibration views
+(poses, joint noise and images) of a larger count are those of count N: curves of an error
+against the pose count are nested. Views with shaped occlusion (`OcclusionSpec.shaped`) are
+drawn as a set, one stream per role (``(1,)``, ``(2,)``): not nested.
 """
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -99,7 +104,8 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
                      render: bool = True, grayscale: bool = True, progress: bool = False,
                      q_commanded_rad: np.ndarray | None = None,
                      occlusion: str | OcclusionSpec = "reject",
-                     render_spec: RenderSpec | None = None) -> SimulatedDataset:
+                     render_spec: RenderSpec | None = None,
+                     n_validation: int = 0) -> SimulatedDataset:
     """Draw a true robot, usable poses and their views.
 
     Parameters
@@ -133,37 +139,49 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         (`OcclusionSpec`: at most so many hidden corners, in a given share of the views).
     render_spec : RenderSpec, optional
         Multisampling, supersampling of a distorted lens, lights; default ``RenderSpec()``.
+    n_validation : int
+        The last ``n_validation`` of the ``n_poses`` views are held-out ones, drawn from
+        their own streams (see the module docstring): the same for every ``n_poses``.
 
     Returns
     -------
     dataset : SimulatedDataset
     """
-    rng_truth, rng_poses, rng_joints = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)[:3])
+    rng_truth = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
     occ = occlusion if isinstance(occlusion, OcclusionSpec) else OcclusionSpec(occlusion)
     render_spec = render_spec or RenderSpec()
     truth = true_robot(robot, placement, errors, rng_truth)
     scene = build_scene(truth.true, robot, camera, board, plate, render_spec)
     given = np.zeros((0, N_JOINTS)) if q_commanded_rad is None else \
         np.array(q_commanded_rad, dtype=float).reshape(-1, N_JOINTS)
+    n_views = max(int(n_poses), len(given))
+    n_validation = min(int(n_validation), n_views)
+    limits = view_limits or ViewLimits()
+    keys = view_keys(n_views, n_validation)
+    random_keys = keys[len(given):]
     q_cmd = given
-    if n_poses > len(given):
-        limits = view_limits or ViewLimits()
-        if occ.shaped:
-            q_rand = _shaped_occlusion(scene, robot, n_poses - len(given), rng_poses, limits,
-                                       occ)
-        else:
-            q_rand = sample_visible_configurations(scene, robot.joint_limits_rad,
-                                                   robot.link_radius_m, n_poses - len(given),
-                                                   rng_poses, limits, occlusion=occ.mode)
-        q_cmd = np.concatenate([given, q_rand])
+    if occ.shaped and random_keys:
+        parts = []
+        for role in (1, 2):
+            n = sum(k[0] == role for k in random_keys)
+            if n:
+                rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(role,)))
+                parts.append(_shaped_occlusion(scene, robot, n, rng, limits, occ))
+        q_cmd = np.concatenate([given, *parts])
+    elif random_keys:
+        q_cmd = np.concatenate([given] + [
+            sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m,
+                                          1, view_rng(seed, key, POSE), limits,
+                                          occlusion=occ.mode)
+            for key in random_keys])
+    q_noisy = np.array([actual_joints(q[None], noise, view_rng(seed, key, JOINTS))[0]
+                        for q, key in zip(q_cmd, keys)]).reshape(-1, N_JOINTS)
     q_act, tau_true, tau_nominal = joint_torques_at_rest(
         scene, build_scene(truth.nominal, robot, camera, board, plate), truth,
-        q_cmd, actual_joints(q_cmd, noise, rng_joints))
+        q_cmd, q_noisy)
     images = None
     if render:
-        shape = (scene.camera.height, scene.camera.width) + (() if grayscale else (3,))
-        streams = image_streams(seed, len(q_act), noise, shape)
+        streams = image_streams(seed, len(q_act), noise, n_validation)
         if progress:
             from tqdm import tqdm
             streams = tqdm(streams, total=len(q_act), desc="render", unit="view")
@@ -185,21 +203,36 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         T_cam_board_commanded=_commanded_truth(truth, scene, q_cmd))
 
 
-def image_streams(seed: int, n_views: int, noise: NoiseSpec, image_shape: tuple
+#: The streams of a view (the last element of its spawn key).
+POSE, JOINTS, IMAGE = 0, 1, 2
+
+
+def view_keys(n_views: int, n_validation: int = 0) -> list[tuple[int, int]]:
+    """(role, index) of each view: ``(1, k)`` for the k-th calibration view, ``(2, k)`` for
+    the k-th of the last ``n_validation`` views (held out)."""
+    n_cal = n_views - n_validation
+    return [(1, k) for k in range(n_cal)] + [(2, k) for k in range(n_validation)]
+
+
+def view_rng(seed: int, key: tuple[int, int], stream: int) -> np.random.Generator:
+    """A view's own generator: `POSE`, `JOINTS` or `IMAGE` of the view ``key`` (`view_keys`)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(*key, stream)))
+
+
+def image_streams(seed: int, n_views: int, noise: NoiseSpec, n_validation: int = 0
                   ) -> Iterator[tuple[float, np.random.Generator]]:
     """The light scale and the image-noise generator of each view, in view order.
 
-    One generator (the seed's fourth child) draws every view's light scale first, then each
-    view's grey-level noise in turn; each yielded generator is a copy positioned where its
-    view's draws start, so views can be rendered in any order or process (`sim.stream`).
+    Each view's `IMAGE` stream draws its light scale, then (in `corrupt_image`) its
+    grey-level noise; so views can be rendered in any order or process (`sim.stream`).
 
     Parameters
     ----------
     seed : int
     n_views : int
     noise : NoiseSpec
-    image_shape : tuple
-        (H, W) or (H, W, 3) of the rendered views (what `corrupt_image` draws noise for).
+    n_validation : int
+        The last ``n_validation`` views are held-out ones (`view_keys`).
 
     Yields
     ------
@@ -207,12 +240,9 @@ def image_streams(seed: int, n_views: int, noise: NoiseSpec, image_shape: tuple
     rng : numpy.random.Generator
         For `corrupt_image` of that view.
     """
-    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[3])
-    scales = light_scales(n_views, noise, rng)
-    for k in range(n_views):
-        yield float(scales[k]), copy.deepcopy(rng)
-        if noise.pixel_sigma > 0:  # the draw corrupt_image makes
-            rng.normal(0.0, noise.pixel_sigma, image_shape)
+    for key in view_keys(n_views, n_validation):
+        rng = view_rng(seed, key, IMAGE)
+        yield float(light_scales(1, noise, rng)[0]), rng
 
 
 def _commanded_truth(truth, scene, q_cmd_rad: np.ndarray) -> np.ndarray:

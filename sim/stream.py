@@ -150,6 +150,24 @@ def _pool_context() -> multiprocessing.context.BaseContext:
     return ctx
 
 
+def use_pool(n_views: int, workers: int | None = None) -> int:
+    """Worker processes `stream_views` starts for ``n_views`` (0: renders in this process)."""
+    workers = max(1, min(int(workers or os.cpu_count() or 1), n_views // MIN_VIEWS_PER_WORKER))
+    nested = multiprocessing.current_process().name != "MainProcess"
+    return 0 if workers == 1 or nested else workers
+
+
+def prestart(n_views: int, workers: int | None = None) -> None:
+    """Start the fork server (it imports this module, ~0.5 s) while the caller prepares the
+    views, when `stream_views` will use worker processes."""
+    if use_pool(n_views, workers):
+        ctx = _pool_context()
+        if ctx.get_start_method() == "forkserver":
+            from multiprocessing import forkserver
+
+            forkserver.ensure_running()
+
+
 def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
                  jobs: Iterable[ViewJob], n_views: int, *, measure: Dataset | None = None,
                  max_reproj_px: float = 1.0, workers: int | None = None,
@@ -180,9 +198,7 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
     """
     root = Path(root)
     (root / "images").mkdir(parents=True, exist_ok=True)
-    workers = max(1, min(int(workers or os.cpu_count() or 1),
-                         n_views // MIN_VIEWS_PER_WORKER))
-    nested = multiprocessing.current_process().name != "MainProcess"
+    workers = use_pool(n_views, workers)
     columns, thumb_width_px = sheet_layout(n_views)
     args = (source, noise, root, measure, max_reproj_px, thumb_width_px)
     sheet: ContactSheet | None = None
@@ -203,7 +219,7 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
 
     with tqdm(total=n_views, desc="render + measure", unit="view",
               disable=not progress) as bar:
-        if workers == 1 or nested:
+        if not workers:
             worker = _Worker(*args)
             try:
                 for job in jobs:
