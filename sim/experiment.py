@@ -26,7 +26,6 @@ import yaml
 from rmc.camera import CameraIntrinsics
 from rmc.dataset import (
     Measurements,
-    atomic_write_bytes,
     atomic_write_text,
     camera_to_yaml,
     read_dataset,
@@ -48,10 +47,9 @@ from .noise import NoiseSpec
 from .occlusion import OcclusionSpec
 from .poses import ViewLimits
 from .scene import PlateSpec, RenderSpec, asset_files
-from .simulate import image_streams, simulate_dataset
-from .stream import SceneSource, ViewJob, prestart, stream_views
+from .simulate import simulate_dataset
+from .stream import prestart, render_dataset
 from .truth import CameraPlacement, ErrorModel
-from .writer import encode_png, write_simulated_dataset
 
 
 @dataclass(frozen=True)
@@ -72,7 +70,7 @@ class ExperimentSettings:
     intrinsics : {'dataset', 'estimate'}
         Measure with the camera's known intrinsics, or with ones estimated from the views.
     workers : int or None
-        Processes for the measurement (None: all cores).
+        Processes that render, write and measure the views (None: all cores; `sim.stream`).
     q_commanded_rad : array, shape (n, 7), optional
         Given poses (planned) instead of random ones: the first ``n_calibration`` identify,
         the rest validate.
@@ -188,9 +186,6 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
         return _read_back(dataset_dir, rejections), True
 
     t = time.perf_counter()
-    # Importing matplotlib and its first drawing (0.5 s) overlap the rendering and the
-    # measurement (which runs in worker processes).
-    threading.Thread(target=_import_matplotlib, daemon=True).start()
     n_total = s.n_calibration + s.n_validation
     prestart(n_total, s.workers)  # the render processes' imports overlap drawing the poses
     sim = simulate_dataset(s.robot, s.placement, s.camera, s.board, s.plate, s.noise, s.errors,
@@ -203,23 +198,17 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     t = time.perf_counter()
     if dataset_dir.exists():  # an unfinished earlier run's files must not be read back
         shutil.rmtree(dataset_dir)
-    write_simulated_dataset(dataset_dir, sim, robot=s.robot, placement=s.placement,
-                            pose_ids=ids, validation_pose_ids=ids[is_val].tolist(),
-                            preview=False, streamed=True)
     # The views are rendered, written and measured one by one in worker processes (memory
     # flat in their number), each measured from its file as rmc-identify measures a dataset
     # folder; estimated intrinsics need every view first, so they measure the folder after.
-    ds = read_dataset(dataset_dir)
-    streams = image_streams(s.seed, sim.n_poses, s.noise, s.n_validation)
-    jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k])
-            for k, (light, rng) in enumerate(streams))
-    streamed = stream_views(dataset_dir, SceneSource(sim.true_dh, s.robot, s.camera, s.board,
-                                                     s.plate, s.render),
-                            s.noise, jobs, sim.n_poses,
-                            measure=ds if s.intrinsics == "dataset" else None,
-                            max_reproj_px=s.max_reproj_px, workers=s.workers,
-                            progress=s.progress)
-    atomic_write_bytes(dataset_dir / "preview.png", encode_png(streamed.preview))
+    streamed = render_dataset(dataset_dir, sim, robot=s.robot, placement=s.placement,
+                              validation_pose_ids=ids[is_val].tolist(),
+                              measure=s.intrinsics == "dataset", max_reproj_px=s.max_reproj_px,
+                              workers=s.workers, progress=s.progress,
+                              # importing matplotlib and its first drawing (0.5 s) overlap
+                              # the last views (its 30 MB are not held while streaming)
+                              on_tail=lambda: threading.Thread(target=_import_matplotlib,
+                                                               daemon=True).start())
     timings["render + write + measure (streamed)"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -66,5 +66,16 @@ def corrupt_image(image: np.ndarray, noise: NoiseSpec, rng: np.random.Generator)
     if noise.blur_sigma_px > 0:
         out = cv2.GaussianBlur(out, (0, 0), noise.blur_sigma_px)
     if noise.pixel_sigma > 0:
-        out += rng.normal(0.0, noise.pixel_sigma, out.shape).astype(np.float32)
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+        # drawn in blocks of rows (the generator fills them in the same order as one draw of
+        # the whole image: the same values), so no full-size float64 array is held
+        rows = max(1, _NOISE_BLOCK // max(1, out[0].size))
+        for r in range(0, out.shape[0], rows):
+            block = out[r:r + rows]
+            block += rng.normal(0.0, noise.pixel_sigma, block.shape).astype(np.float32)
+    np.rint(out, out=out)
+    np.clip(out, 0, 255, out=out)
+    return out.astype(np.uint8)
+
+
+#: Grey-level noise values drawn at a time by `corrupt_image`.
+_NOISE_BLOCK = 1 << 16

@@ -72,6 +72,10 @@ class SimulatedDataset:
     T_cam_board_commanded : array, shape (n_poses, 4, 4)
         The true robot's board pose at the commanded joints without joint noise (at its
         gravity equilibrium when it has joint errors): what a calibrated model should predict.
+    n_validation : int
+        The last ``n_validation`` views are held-out ones (their own streams, `view_keys`).
+    plate : PlateSpec or None
+        The board's plate the views show (what `sim.stream` renders them with).
     """
 
     nominal_dh: DHTable
@@ -92,6 +96,8 @@ class SimulatedDataset:
     tau_true_Nm: np.ndarray | None = None
     tau_nominal_Nm: np.ndarray | None = None
     T_cam_board_commanded: np.ndarray | None = None
+    n_validation: int = 0
+    plate: PlateSpec | None = None
 
     @property
     def n_poses(self) -> int:
@@ -200,7 +206,8 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         q_commanded_rad=q_cmd, q_actual_rad=q_act, T_cam_board=T_cam_board, images=images,
         hidden_corners=hidden, occlusion=occ, render=render_spec,
         tau_true_Nm=tau_true, tau_nominal_Nm=tau_nominal,
-        T_cam_board_commanded=_commanded_truth(truth, scene, q_cmd))
+        T_cam_board_commanded=_commanded_truth(truth, scene, q_cmd),
+        n_validation=n_validation, plate=plate)
 
 
 #: The streams of a view (the last element of its spawn key).

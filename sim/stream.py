@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from rmc.camera import CameraIntrinsics
-from rmc.dataset import Dataset, Measurements, atomic_write_bytes
+from rmc.dataset import Dataset, Measurements, atomic_write_bytes, read_dataset
 from rmc.dh import DHTable
 from rmc.measure_dataset import measure_dataset
 from rmc.robot import RobotSpec
@@ -35,8 +35,9 @@ from rmc.targets import Target
 from .noise import NoiseSpec, corrupt_image
 from .render import BoardRenderer
 from .scene import PlateSpec, RenderSpec, build_scene
-from .simulate import ContactSheet, sheet_layout, thumbnail
-from .writer import encode_png
+from .simulate import ContactSheet, SimulatedDataset, image_streams, sheet_layout, thumbnail
+from .truth import CameraPlacement
+from .writer import encode_png, write_simulated_dataset
 
 #: Fewer views than this per worker are rendered in this process (a pool costs ~0.5 s).
 MIN_VIEWS_PER_WORKER = 4
@@ -171,7 +172,8 @@ def prestart(n_views: int, workers: int | None = None) -> None:
 def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
                  jobs: Iterable[ViewJob], n_views: int, *, measure: Dataset | None = None,
                  max_reproj_px: float = 1.0, workers: int | None = None,
-                 progress: bool = False) -> StreamedViews:
+                 progress: bool = False, on_tail: Callable[[], None] | None = None
+                 ) -> StreamedViews:
     """Render, write (and measure) ``n_views`` views into the dataset folder ``root``.
 
     Parameters
@@ -191,6 +193,10 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
         Processes; default all cores. One, fewer than `MIN_VIEWS_PER_WORKER` views per worker,
         or a caller that is itself a pool's worker (a sweep job): in this process.
     progress : bool
+    on_tail : callable, optional
+        Called once every job is handed out (the last views are in flight): work to start
+        while the cores finish them (e.g. the report's imports), not earlier, which would
+        hold its memory through the whole stream.
 
     Returns
     -------
@@ -224,6 +230,8 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
             try:
                 for job in jobs:
                     collect(*worker.run(job))
+                if on_tail is not None:
+                    on_tail()
             finally:
                 worker.close()
         else:
@@ -238,6 +246,8 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
                         done, pending = wait(pending, return_when=FIRST_COMPLETED)
                         for fut in done:
                             collect(*fut.result())
+                if on_tail is not None:
+                    on_tail()
                 for fut in as_completed(pending):
                     collect(*fut.result())
     if sheet is None:
@@ -249,6 +259,47 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
             Measurements(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0))
     return StreamedViews(sheet.image, measurements,
                          [(p, r) for _, p, r in sorted(rejections)])
+
+
+def render_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpec,
+                   placement: CameraPlacement, validation_pose_ids: list[int] | None = None,
+                   measure: bool = False, max_reproj_px: float = 1.0,
+                   workers: int | None = None, progress: bool = False,
+                   on_tail: Callable[[], None] | None = None) -> StreamedViews:
+    """Write a simulated dataset drawn without images (``simulate_dataset(render=False)``)
+    with its views: dataset.yaml, poses.csv, truth.yaml, then the images streamed
+    (`stream_views`, each measured when ``measure``) and preview.png.
+
+    Parameters
+    ----------
+    folder : path
+    sim : SimulatedDataset
+        With ``images`` None; pose ids ``0..n-1``.
+    robot, placement, validation_pose_ids
+        As for `sim.writer.write_simulated_dataset`.
+    measure : bool
+        Measure each view with the dataset's intrinsics (`stream_views`).
+    max_reproj_px, workers, progress, on_tail
+        As for `stream_views`.
+
+    Returns
+    -------
+    StreamedViews
+    """
+    root = Path(folder)
+    write_simulated_dataset(root, sim, robot=robot, placement=placement,
+                            validation_pose_ids=validation_pose_ids, preview=False,
+                            streamed=True)
+    ds = read_dataset(root)
+    streams = image_streams(sim.seed, sim.n_poses, sim.noise, sim.n_validation)
+    jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k])
+            for k, (light, rng) in enumerate(streams))
+    out = stream_views(root, SceneSource(sim.true_dh, robot, sim.camera, sim.board, sim.plate,
+                                         sim.render), sim.noise, jobs, sim.n_poses,
+                       measure=ds if measure else None, max_reproj_px=max_reproj_px,
+                       workers=workers, progress=progress, on_tail=on_tail)
+    atomic_write_bytes(root / "preview.png", encode_png(out.preview))
+    return out
 
 
 def _rows(obj, idx: list[int]):

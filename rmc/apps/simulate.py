@@ -13,7 +13,7 @@ def main(cfg: DictConfig) -> None:
     with user_errors("rmc-simulate"):
         from sim import config as sc
         from sim.simulate import simulate_dataset
-        from sim.writer import write_simulated_dataset
+        from sim.stream import render_dataset
 
         c = OmegaConf.to_container(cfg, resolve=True)
         robot = sc.robot_spec(c["robot"])
@@ -25,11 +25,12 @@ def main(cfg: DictConfig) -> None:
                                Section(c).int("seed"),
                                pose_count(c["poses"], q_given, "simulated"),
                                view_limits=view_limits(c["poses"]),
-                               progress=bool(c["progress"]), q_commanded_rad=q_given,
+                               render=False, q_commanded_rad=q_given,
                                occlusion=sc.occlusion_spec(c["poses"]),
                                render_spec=sc.render_spec(c["camera"]))
-        out = write_simulated_dataset(run_dir() / "dataset", sim, robot=robot,
-                                      placement=placement)
+        out = run_dir() / "dataset"  # the views rendered and written in worker processes
+        render_dataset(out, sim, robot=robot, placement=placement,
+                       progress=bool(c["progress"]))
         print(f"wrote {sim.n_poses} views to {out}")
 
 
