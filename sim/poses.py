@@ -135,8 +135,8 @@ def occluded(scene: Scene, data, q_rad: np.ndarray, points_board: np.ndarray | N
 def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
                                   link_radius_m: np.ndarray, n: int,
                                   rng: np.random.Generator, limits: ViewLimits = ViewLimits(),
-                                  max_candidates: int = 200_000, occlusion: str = "reject"
-                                  ) -> np.ndarray:
+                                  max_candidates: int = 200_000, occlusion: str = "reject",
+                                  batch: int | None = None) -> np.ndarray:
     """Draw ``n`` joint configurations whose view of the board is usable in ``scene``.
 
     Parameters
@@ -152,6 +152,9 @@ def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
         Give up (RuntimeError) after drawing this many candidates.
     occlusion : {'reject', 'keep'}
         ``keep`` skips the occlusion test (views where the arm hides part of the board stay).
+    batch : int, optional
+        Candidates drawn at a time; default ``max(256, 8 n)``. Only the speed depends on it:
+        the candidates are the same sequence and are kept in the order drawn.
 
     Returns
     -------
@@ -160,7 +163,7 @@ def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
     data = mj.mujoco.MjData(scene.model)
     accepted: list[np.ndarray] = []
     drawn = 0
-    batch = max(256, 8 * n)
+    batch = int(batch or max(256, 8 * n))
     while len(accepted) < n:
         if drawn >= max_candidates:
             raise RuntimeError(f"only {len(accepted)} of {n} usable views in {drawn} random "

@@ -178,7 +178,7 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         q_cmd = np.concatenate([given] + [
             sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m,
                                           1, view_rng(seed, key, POSE), limits,
-                                          occlusion=occ.mode)
+                                          occlusion=occ.mode, batch=POSE_BATCH)
             for key in random_keys])
     q_noisy = np.array([actual_joints(q[None], noise, view_rng(seed, key, JOINTS))[0]
                         for q, key in zip(q_cmd, keys)]).reshape(-1, N_JOINTS)
@@ -212,6 +212,9 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
 
 #: The streams of a view (the last element of its spawn key).
 POSE, JOINTS, IMAGE = 0, 1, 2
+
+#: Candidate configurations a view draws at a time (about 4% of random ones are usable).
+POSE_BATCH = 64
 
 
 def view_keys(n_views: int, n_validation: int = 0) -> list[tuple[int, int]]:
