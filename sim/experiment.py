@@ -48,8 +48,8 @@ from .occlusion import OcclusionSpec
 from .poses import ViewLimits
 from .scene import PlateSpec, RenderSpec, asset_files
 from .simulate import simulate_dataset
+from .stream import prestart, render_dataset
 from .truth import CameraPlacement, ErrorModel
-from .writer import write_simulated_dataset
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ class ExperimentSettings:
     min_corners : int
         ChArUco: fewest corners a view must show (``measure.min_corners``).
     workers : int or None
-        Processes for the measurement (None: all cores).
+        Processes that render, write and measure the views (None: all cores; `sim.stream`).
     q_commanded_rad : array, shape (n, 7), optional
         Given poses (planned) instead of random ones: the first ``n_calibration`` identify,
         the rest validate.
@@ -192,26 +192,30 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
         return _read_back(dataset_dir, rejections), True
 
     t = time.perf_counter()
-    # Importing matplotlib and its first drawing (0.5 s) overlap the rendering and the
-    # measurement (which runs in worker processes).
-    threading.Thread(target=_import_matplotlib, daemon=True).start()
     n_total = s.n_calibration + s.n_validation
+    prestart(n_total, s.workers)  # the render processes' imports overlap drawing the poses
     sim = simulate_dataset(s.robot, s.placement, s.camera, s.board, s.plate, s.noise, s.errors,
-                           s.seed, n_total, view_limits=s.view_limits, progress=s.progress,
+                           s.seed, n_total, view_limits=s.view_limits, render=False,
                            q_commanded_rad=s.q_commanded_rad, occlusion=s.occlusion,
-                           render_spec=s.render)
-    timings["simulate (poses + render)"] = time.perf_counter() - t
+                           render_spec=s.render, n_validation=s.n_validation)
+    timings["simulate poses"] = time.perf_counter() - t
     ids = np.arange(sim.n_poses)
     is_val = ids >= s.n_calibration
     t = time.perf_counter()
     if dataset_dir.exists():  # an unfinished earlier run's files must not be read back
         shutil.rmtree(dataset_dir)
-    write_simulated_dataset(dataset_dir, sim, robot=s.robot, placement=s.placement,
-                            pose_ids=ids, validation_pose_ids=ids[is_val].tolist())
-    timings["write dataset"] = time.perf_counter() - t
+    # The views are rendered and written one by one in worker processes (memory flat in
+    # their number); the folder is then measured as rmc-identify measures it, because the
+    # board's phase is decided once per dataset (and estimated intrinsics need every view).
+    render_dataset(dataset_dir, sim, robot=s.robot, placement=s.placement,
+                   validation_pose_ids=ids[is_val].tolist(), workers=s.workers,
+                   progress=s.progress,
+                   # importing matplotlib and its first drawing (0.5 s) overlap the last
+                   # views (its 30 MB are not held while streaming)
+                   on_tail=lambda: threading.Thread(target=_import_matplotlib,
+                                                    daemon=True).start())
+    timings["render + write (streamed)"] = time.perf_counter() - t
 
-    # Measure as a real rig would, and as rmc-identify does: from the dataset folder (images,
-    # dataset.yaml's intrinsics or ones estimated from the views, the nominal prediction).
     t = time.perf_counter()
     measured = measure_dataset(read_dataset(dataset_dir), workers=s.workers,
                                max_reproj_px=s.max_reproj_px, progress=s.progress,

@@ -122,8 +122,8 @@ def scene_occlusion(scene: Scene, link_radius_m: np.ndarray, floor_clearance_m: 
 def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
                                   link_radius_m: np.ndarray, n: int,
                                   rng: np.random.Generator, limits: ViewLimits | None = None,
-                                  max_candidates: int = 200_000, occlusion: str = "reject"
-                                  ) -> np.ndarray:
+                                  max_candidates: int = 200_000, occlusion: str = "reject",
+                                  batch: int | None = None) -> np.ndarray:
     """Draw ``n`` joint configurations whose view of the board is usable in ``scene``.
 
     `rmc.plan.candidates.sample_candidates` on the scene's model, camera and board, in batches
@@ -145,6 +145,9 @@ def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
     occlusion : {'reject', 'keep'}
         ``keep`` skips the ray test (views where the arm hides part of the board stay); the
         floor test stays.
+    batch : int, optional
+        Candidates drawn at a time; default ``max(256, 8 n)``. Only the speed depends on it:
+        the candidates are the same sequence and are kept in the order drawn.
 
     Returns
     -------
@@ -155,7 +158,8 @@ def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
                              limits, occluded=scene_occlusion(scene, link_radius_m,
                                                               limits.floor_clearance_m,
                                                               rays=occlusion != "keep"),
-                             max_draws=max_candidates, batch=max(256, 8 * n))
+                             max_draws=max_candidates,
+                             batch=int(batch or max(256, 8 * n)))
 
 
 __all__ = ["ViewLimits", "above_floor", "occluded", "random_configurations",

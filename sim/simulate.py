@@ -1,13 +1,20 @@
 """Everything a simulated dataset holds, from typed configuration values and a seed.
 
-The seed feeds one `numpy.random.SeedSequence` whose four children drive, in this order, the
-truth (camera placement and parameter errors), the joint configurations, the joint
-repeatability and the images. So the true robot of a seed does not change with the number of
-poses or the noise settings, and the poses do not change with the noise.
+Seeded streams (`numpy.random.SeedSequence` spawn keys): ``(0,)`` draws the truth (camera
+placement and parameter errors); every view has its own three streams, ``(1, k, j)`` for
+calibration view ``k`` and ``(2, k, j)`` for validation (held-out) view ``k``, with ``j`` = 0
+its random joint configuration (candidates until one gives a usable view), 1 its joint
+repeatability and 2 its light scale and image noise. So the true robot of a seed does not
+change with the number of poses or the noise settings, the poses not with the noise, the
+held-out views not with the number of calibration poses, and the first N calibration views
+(poses, joint noise and images) of a larger count are those of count N: curves of an error
+against the pose count are nested. Views with shaped occlusion (`OcclusionSpec.shaped`) are
+drawn as a set, one stream per role (``(1,)``, ``(2,)``): not nested.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -19,7 +26,7 @@ from rmc.robot import RobotSpec
 from rmc.targets import Target
 
 from .gravity import GravityModel, joint_equilibrium, joint_torques_at_rest
-from .noise import NoiseSpec, actual_joints
+from .noise import NoiseSpec, actual_joints, corrupt_image, light_scales
 from .occlusion import OcclusionSpec, hidden_corners
 from .poses import ViewLimits, sample_visible_configurations
 from .render import BoardRenderer
@@ -65,6 +72,10 @@ class SimulatedDataset:
     T_cam_board_commanded : array, shape (n_poses, 4, 4)
         The true robot's board pose at the commanded joints without joint noise (at its
         gravity equilibrium when it has joint errors): what a calibrated model should predict.
+    n_validation : int
+        The last ``n_validation`` views are held-out ones (their own streams, `view_keys`).
+    plate : PlateSpec or None
+        The board's plate the views show (what `sim.stream` renders them with).
     """
 
     nominal_dh: DHTable
@@ -85,6 +96,8 @@ class SimulatedDataset:
     tau_true_Nm: np.ndarray | None = None
     tau_nominal_Nm: np.ndarray | None = None
     T_cam_board_commanded: np.ndarray | None = None
+    n_validation: int = 0
+    plate: PlateSpec | None = None
 
     @property
     def n_poses(self) -> int:
@@ -97,7 +110,8 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
                      render: bool = True, grayscale: bool = True, progress: bool = False,
                      q_commanded_rad: np.ndarray | None = None,
                      occlusion: str | OcclusionSpec = "reject",
-                     render_spec: RenderSpec | None = None) -> SimulatedDataset:
+                     render_spec: RenderSpec | None = None,
+                     n_validation: int = 0) -> SimulatedDataset:
     """Draw a true robot, usable poses and their views.
 
     Parameters
@@ -131,37 +145,55 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         (`OcclusionSpec`: at most so many hidden corners, in a given share of the views).
     render_spec : RenderSpec, optional
         Multisampling, supersampling of a distorted lens, lights; default ``RenderSpec()``.
+    n_validation : int
+        The last ``n_validation`` of the ``n_poses`` views are held-out ones, drawn from
+        their own streams (see the module docstring): the same for every ``n_poses``.
 
     Returns
     -------
     dataset : SimulatedDataset
     """
-    rng_truth, rng_poses, rng_joints, rng_images = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
+    rng_truth = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
     occ = occlusion if isinstance(occlusion, OcclusionSpec) else OcclusionSpec(occlusion)
     render_spec = render_spec or RenderSpec()
     truth = true_robot(robot, placement, errors, rng_truth)
     scene = build_scene(truth.true, robot, camera, board, plate, render_spec)
     given = np.zeros((0, N_JOINTS)) if q_commanded_rad is None else \
         np.array(q_commanded_rad, dtype=float).reshape(-1, N_JOINTS)
+    n_views = max(int(n_poses), len(given))
+    n_validation = min(int(n_validation), n_views)
+    limits = view_limits or ViewLimits()
+    keys = view_keys(n_views, n_validation)
+    random_keys = keys[len(given):]
     q_cmd = given
-    if n_poses > len(given):
-        limits = view_limits or ViewLimits()
-        if occ.shaped:
-            q_rand = _shaped_occlusion(scene, robot, n_poses - len(given), rng_poses, limits,
-                                       occ)
-        else:
-            q_rand = sample_visible_configurations(scene, robot.joint_limits_rad,
-                                                   robot.link_radius_m, n_poses - len(given),
-                                                   rng_poses, limits, occlusion=occ.mode)
-        q_cmd = np.concatenate([given, q_rand])
+    if occ.shaped and random_keys:
+        parts = []
+        for role in (1, 2):
+            n = sum(k[0] == role for k in random_keys)
+            if n:
+                rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(role,)))
+                parts.append(_shaped_occlusion(scene, robot, n, rng, limits, occ))
+        q_cmd = np.concatenate([given, *parts])
+    elif random_keys:
+        q_cmd = np.concatenate([given] + [
+            sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m,
+                                          1, view_rng(seed, key, POSE), limits,
+                                          occlusion=occ.mode, batch=POSE_BATCH)
+            for key in random_keys])
+    q_noisy = np.array([actual_joints(q[None], noise, view_rng(seed, key, JOINTS))[0]
+                        for q, key in zip(q_cmd, keys)]).reshape(-1, N_JOINTS)
     q_act, tau_true, tau_nominal = joint_torques_at_rest(
         scene, build_scene(truth.nominal, robot, camera, board, plate), truth,
-        q_cmd, actual_joints(q_cmd, noise, rng_joints))
+        q_cmd, q_noisy)
     images = None
     if render:
+        streams = image_streams(seed, len(q_act), noise, n_validation)
+        if progress:
+            from tqdm import tqdm
+            streams = tqdm(streams, total=len(q_act), desc="render", unit="view")
         with BoardRenderer(scene, grayscale=grayscale) as renderer:
-            images = tuple(renderer.render_batch(q_act, noise, rng_images, progress=progress))
+            images = tuple(corrupt_image(renderer.render(q, light), noise, rng)
+                           for q, (light, rng) in zip(q_act, streams))
     hidden = hidden_corners(scene, q_act)
     hidden.setflags(write=False)
     for a in (q_cmd, q_act, tau_true, tau_nominal):
@@ -174,7 +206,53 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         q_commanded_rad=q_cmd, q_actual_rad=q_act, T_cam_board=T_cam_board, images=images,
         hidden_corners=hidden, occlusion=occ, render=render_spec,
         tau_true_Nm=tau_true, tau_nominal_Nm=tau_nominal,
-        T_cam_board_commanded=_commanded_truth(truth, scene, q_cmd))
+        T_cam_board_commanded=_commanded_truth(truth, scene, q_cmd),
+        n_validation=n_validation, plate=plate)
+
+
+#: The streams of a view (the last element of its spawn key).
+POSE, JOINTS, IMAGE = 0, 1, 2
+
+#: Candidate configurations a view draws at a time (about 4% of random ones are usable).
+POSE_BATCH = 64
+
+
+def view_keys(n_views: int, n_validation: int = 0) -> list[tuple[int, int]]:
+    """(role, index) of each view: ``(1, k)`` for the k-th calibration view, ``(2, k)`` for
+    the k-th of the last ``n_validation`` views (held out)."""
+    n_cal = n_views - n_validation
+    return [(1, k) for k in range(n_cal)] + [(2, k) for k in range(n_validation)]
+
+
+def view_rng(seed: int, key: tuple[int, int], stream: int) -> np.random.Generator:
+    """A view's own generator: `POSE`, `JOINTS` or `IMAGE` of the view ``key`` (`view_keys`)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(*key, stream)))
+
+
+def image_streams(seed: int, n_views: int, noise: NoiseSpec, n_validation: int = 0
+                  ) -> Iterator[tuple[float, np.random.Generator]]:
+    """The light scale and the image-noise generator of each view, in view order.
+
+    Each view's `IMAGE` stream draws its light scale, then (in `corrupt_image`) its
+    grey-level noise; so views can be rendered in any order or process (`sim.stream`).
+
+    Parameters
+    ----------
+    seed : int
+    n_views : int
+    noise : NoiseSpec
+    n_validation : int
+        The last ``n_validation`` views are held-out ones (`view_keys`).
+
+    Yields
+    ------
+    light_scale : float
+    rng : numpy.random.Generator
+        For `corrupt_image` of that view.
+    """
+    for key in view_keys(n_views, n_validation):
+        rng = view_rng(seed, key, IMAGE)
+        yield float(light_scales(1, noise, rng)[0]), rng
 
 
 def _commanded_truth(truth, scene, q_cmd_rad: np.ndarray) -> np.ndarray:
@@ -219,6 +297,62 @@ def _shaped_occlusion(scene, robot: RobotSpec, n: int, rng: np.random.Generator,
                        "poses.occluded_share")
 
 
+def thumbnail(image: np.ndarray, thumb_width_px: int = 320) -> np.ndarray:
+    """A view shrunk to ``thumb_width_px`` wide (area averaging), aspect kept, uint8."""
+    h0, w0 = image.shape[:2]
+    tw = int(thumb_width_px)
+    return cv2.resize(image, (tw, max(1, round(h0 * tw / w0))), interpolation=cv2.INTER_AREA)
+
+
+def sheet_layout(n_views: int, max_full_size: int = 64) -> tuple[int, int]:
+    """(columns, thumbnail width px) of a contact sheet of ``n_views``: 4 columns of 320 px
+    up to ``max_full_size`` views, then more and smaller thumbnails, so that the sheet keeps
+    the area of ``max_full_size`` thumbnails (a 1000-view preview stays a few MB)."""
+    if n_views <= max_full_size:
+        return 4, 320
+    columns = int(np.ceil(4 * np.sqrt(n_views / max_full_size)))
+    return columns, max(32, int(4 * 320 / columns))
+
+
+class ContactSheet:
+    """Thumbnails of ``n`` views in a grid, filled in any order (a dataset's preview.png).
+
+    Parameters
+    ----------
+    n : int
+        Number of views.
+    image_shape : tuple
+        (H, W) or (H, W, 3) of the full-size views.
+    columns, thumb_width_px, gap_px : int
+        Grid columns, thumbnail width and the dark gap between thumbnails, px.
+
+    Attributes
+    ----------
+    image : array of uint8, shape (rows*(h+gap)+gap, columns*(w+gap)+gap[, 3])
+    """
+
+    def __init__(self, n: int, image_shape: tuple, columns: int = 4,
+                 thumb_width_px: int = 320, gap_px: int = 4) -> None:
+        if n < 1:
+            raise ValueError("contact_sheet needs at least one image")
+        h0, w0 = image_shape[:2]
+        self.thumb_width_px = int(thumb_width_px)
+        self._th = max(1, round(h0 * self.thumb_width_px / w0))
+        self._cols = min(int(columns), n)
+        self._gap = gap_px
+        rows = -(-n // self._cols)
+        self.image = np.full((rows * (self._th + gap_px) + gap_px,
+                              self._cols * (self.thumb_width_px + gap_px) + gap_px)
+                             + tuple(image_shape[2:]), 32, dtype=np.uint8)
+
+    def add(self, k: int, thumb: np.ndarray) -> None:
+        """Place view ``k``'s `thumbnail`."""
+        r, c = divmod(int(k), self._cols)
+        y = self._gap + r * (self._th + self._gap)
+        x = self._gap + c * (self.thumb_width_px + self._gap)
+        self.image[y:y + self._th, x:x + self.thumb_width_px] = thumb
+
+
 def contact_sheet(images: list[np.ndarray] | tuple[np.ndarray, ...], columns: int = 4,
                   thumb_width_px: int = 320, gap_px: int = 4) -> np.ndarray:
     """Thumbnails of views in a grid (for a dataset's preview.png).
@@ -237,16 +371,7 @@ def contact_sheet(images: list[np.ndarray] | tuple[np.ndarray, ...], columns: in
     """
     if len(images) == 0:
         raise ValueError("contact_sheet needs at least one image")
-    h0, w0 = images[0].shape[:2]
-    tw = int(thumb_width_px)
-    th = max(1, round(h0 * tw / w0))
-    cols = min(int(columns), len(images))
-    rows = -(-len(images) // cols)
-    extra = images[0].shape[2:]
-    sheet = np.full((rows * (th + gap_px) + gap_px, cols * (tw + gap_px) + gap_px) + extra,
-                    32, dtype=np.uint8)
+    sheet = ContactSheet(len(images), images[0].shape, columns, thumb_width_px, gap_px)
     for k, img in enumerate(images):
-        r, c = divmod(k, cols)
-        y, x = gap_px + r * (th + gap_px), gap_px + c * (tw + gap_px)
-        sheet[y:y + th, x:x + tw] = cv2.resize(img, (tw, th), interpolation=cv2.INTER_AREA)
-    return sheet
+        sheet.add(k, thumbnail(img, thumb_width_px))
+    return sheet.image

@@ -11,7 +11,7 @@ import numpy as np
 from rmc.dataset import Poses, Truth, atomic_write_bytes, write_dataset, write_truth
 from rmc.robot import RobotSpec
 
-from .simulate import SimulatedDataset, contact_sheet
+from .simulate import SimulatedDataset, contact_sheet, sheet_layout
 from .truth import CameraPlacement
 
 
@@ -22,6 +22,11 @@ def encode_png(image: np.ndarray) -> bytes:
     if not ok:
         raise RuntimeError("PNG encoding failed")
     return buf.tobytes()
+
+
+def image_files(pose_ids: np.ndarray) -> tuple[str, ...]:
+    """poses.csv's ``image`` of each pose: ``images/NNNN.png`` under the dataset folder."""
+    return tuple(f"images/{int(i):04d}.png" for i in pose_ids)
 
 
 def _rendering_truth(sim: SimulatedDataset, ids: np.ndarray) -> dict:
@@ -42,7 +47,7 @@ def _rendering_truth(sim: SimulatedDataset, ids: np.ndarray) -> dict:
 def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpec,
                             placement: CameraPlacement, pose_ids: np.ndarray | None = None,
                             validation_pose_ids: list[int] | None = None,
-                            preview: bool = True) -> Path:
+                            preview: bool = True, streamed: bool = False) -> Path:
     """dataset.yaml, poses.csv (with images), images/, truth.yaml and preview.png.
 
     Parameters
@@ -57,13 +62,17 @@ def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot:
         Default ``0..n-1``.
     validation_pose_ids : list of int, optional
         Poses held out of the identification (``rmc-identify`` honours the list).
+    preview : bool
+        Write preview.png (a contact sheet of ``sim.images``).
+    streamed : bool
+        ``sim.images`` is None because the caller renders and writes the views itself
+        (`sim.stream`, into `image_files`): poses.csv lists them all the same.
     """
     root = Path(folder)
     n = sim.n_poses
     ids = np.arange(n) if pose_ids is None else np.asarray(pose_ids)
-    images = None
+    images = image_files(ids) if sim.images is not None or streamed else None
     if sim.images is not None:
-        images = tuple(f"images/{int(i):04d}.png" for i in ids)
         for name, img in zip(images, sim.images):
             atomic_write_bytes(root / name, encode_png(img))
     extra = {"robot": robot.name, "source": "rmc-simulate",
@@ -93,7 +102,8 @@ def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot:
                             np.array(sim.tau_true_Nm)),
                 extra=truth_extra)
     if preview and sim.images:
-        atomic_write_bytes(root / "preview.png", encode_png(contact_sheet(sim.images)))
+        atomic_write_bytes(root / "preview.png", encode_png(contact_sheet(
+            sim.images, *sheet_layout(len(sim.images)))))
     return root
 
 
