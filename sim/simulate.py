@@ -194,7 +194,7 @@ def _shaped_occlusion(scene, robot: RobotSpec, n: int, rng: np.random.Generator,
                       limits: ViewLimits, occ: OcclusionSpec, max_rounds: int = 200
                       ) -> np.ndarray:
     """``n`` random usable views, ``round(occluded_share * n)`` of them hiding 1 to
-    ``max_hidden_corners`` corners (at the commanded angles) and the rest none; in draw order.
+    ``max_hidden_corners`` corners (at the commanded angles) and the rest none; in random order.
     """
     limit = occ.max_hidden_corners if occ.max_hidden_corners is not None else np.inf
     n_occ = n if occ.occluded_share is None else int(round(occ.occluded_share * n))
@@ -212,7 +212,9 @@ def _shaped_occlusion(scene, robot: RobotSpec, n: int, rng: np.random.Generator,
             got[kind] += 1
             kept.append(qi)
             if len(kept) == n:
-                return np.array(kept)
+                # clear views come first in the draws: mix them, so that the held-out poses
+                # (the last ones) hide corners in the same share
+                return np.array(kept)[rng.permutation(n)]
     raise RuntimeError(f"only {got['occluded']} of {want['occluded']} views hiding 1 to "
                        f"{limit} corners and {got['clear']} of {want['clear']} clear ones in "
                        f"{max_rounds} rounds: relax poses.max_hidden_corners or "

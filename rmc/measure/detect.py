@@ -2,11 +2,20 @@
 
 Chessboard (`locate_chessboard`, `detect_corners`): full-resolution
 ``findChessboardCornersSB`` with its accuracy flag is slow (0.5-0.8 s a 1280x960 view on one
-core here) and, on tilted boards, no more accurate, so by default the board is located on an
-image downscaled by ``coarse_scale`` (``findChessboardCornersSB``, falling back to the classic
-``findChessboardCorners``, then to the SB detector at full resolution) and each corner is
-refined at full resolution with ``cornerSubPix`` in a window sized from the local spacing of
-the grid (40 % of the distance to the nearest neighbouring corner, diagonals included).
+core here) and, on tilted boards, no more accurate. With a predicted pose (the nominal model's)
+the board is first located on a fronto-parallel canvas of the predicted region: the image
+warped by the homography ``H`` from the board plane (``p`` = 16..32 px a square, two squares
+of margin around the inner corners) to the predicted corners, ``u = H [x/s + 2, y/s + 2, 1]^T
+p``; the SB detector finds the grid there in a few milliseconds even when the view is so steep
+that the squares are a few pixels across in the image, and ``H`` maps its corners back. If the
+canvas shows only part of the grid, on the predicted lattice (within a quarter square), the
+view is rejected at once as ``INCOMPLETE_CORNERS``: the missing corners are where the board
+must be and nothing found them. Otherwise (no prediction, or one off by about a square) the
+board is located on an image downscaled by ``coarse_scale`` (``findChessboardCornersSB``,
+falling back to the classic ``findChessboardCorners``, then to the SB detector at full
+resolution). Each corner is then refined at full resolution with ``cornerSubPix`` in a
+window sized from the local spacing of the grid (40 % of the distance to the nearest
+neighbouring corner, diagonals included).
 
 Every chessboard corner is then checked to be a real X-junction of the expected orientation
 (`junction_check`): with the grid's local axes ``e_c``, ``e_r`` (half the vectors between the
@@ -21,7 +30,8 @@ fails, and the view is rejected as ``CORNERS HIDDEN`` (a chessboard's pose is
 only taken from the whole board). The corners are then put in
 `BoardSpec.object_points` order (`rmc.measure.order`).
 
-ChArUco (`detect_charuco`): ``cv2.aruco.CharucoDetector``; the markers give every corner its
+ChArUco (`detect_charuco`): ``cv2.aruco.CharucoDetector``; its corners are refined again in
+the window the markers leave clean (`refine_charuco`); the markers give every corner its
 id, so the order needs no rule, and a partly hidden board gives the corners it shows; a view is
 measured when at least ``min_corners`` remain and they are not all on one line (their board
 points spread by at least half a square across their main direction).
@@ -123,6 +133,70 @@ def _find_sb(gray: np.ndarray, board: BoardSpec, flags: int) -> np.ndarray | Non
 def _find_classic(gray: np.ndarray, board: BoardSpec) -> np.ndarray | None:
     ok, c = cv2.findChessboardCorners(gray, (board.cols, board.rows), flags=_CLASSIC_FLAGS)
     return c.reshape(-1, 2).astype(np.float64) if ok else None
+
+
+_RECTIFIED_MARGIN_SQUARES = 2   # canvas around the inner corners: the outer squares, the
+                                # plate's border and some slack for the prediction's error
+
+
+def _find_rectified(gray: np.ndarray, board: BoardSpec, uv_pred: np.ndarray | None
+                    ) -> np.ndarray | None:
+    """The whole grid found on a fronto-parallel canvas of the predicted board region.
+
+    The image is warped by the homography from the canvas (the board plane, ``p`` px a square,
+    ``p`` the predicted spacing clipped to 16..32) to the predicted corners, the SB detector runs
+    on the canvas and its corners are mapped back, px in the full image, shape (n, 2) in the
+    detector's order. A steep view that defeats the detector on the image (squares sheared to
+    a few pixels across) is square here; a prediction off by more than about a square, or a
+    board partly hidden, gives None.
+    """
+    if uv_pred is None or not np.all(np.isfinite(uv_pred)):
+        return None
+    spacing = float(np.median(_neighbour_distance_px(uv_pred.reshape(board.rows, board.cols,
+                                                                        2))))
+    p = float(np.clip(np.round(spacing), 16, 32))
+    m = _RECTIFIED_MARGIN_SQUARES
+    X_canvas = (board.object_points()[:, :2] / board.square_m + m) * p
+    H_img_canvas, _ = cv2.findHomography(X_canvas.astype(np.float32),
+                                         uv_pred.astype(np.float32), 0)
+    if H_img_canvas is None:
+        return None
+    size = (int((board.cols - 1 + 2 * m) * p), int((board.rows - 1 + 2 * m) * p))
+    canvas = cv2.warpPerspective(gray, H_img_canvas, size,
+                                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                 borderMode=cv2.BORDER_REPLICATE)
+    c = _find_sb(canvas, board, _SB_FLAGS)
+    if c is not None:
+        return cv2.perspectiveTransform(c.reshape(-1, 1, 2), H_img_canvas).reshape(-1, 2)
+    _reject_partial_on_canvas(canvas, board, p)
+    return None
+
+
+def _reject_partial_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float) -> None:
+    """Reject a board the canvas shows only in part, before the costly whole-image passes.
+
+    SB with ``CALIB_CB_LARGER`` returns any grid of at least 3x3 corners. When its corners lie
+    on the predicted lattice (within a quarter square: the prediction is right) and it has
+    fewer corners than the board, the missing ones lie inside the canvas, where nothing
+    found them: the board is partly hidden.
+
+    Raises
+    ------
+    ViewRejected
+        ``INCOMPLETE_CORNERS``.
+    """
+    ok, c, meta = cv2.findChessboardCornersSBWithMeta(
+        canvas, (3, 3), flags=_SB_FLAGS | cv2.CALIB_CB_LARGER)
+    if not ok or c is None or len(c) >= board.n_corners:
+        return
+    lattice = c.reshape(-1, 2) / p - _RECTIFIED_MARGIN_SQUARES  # board squares, 0..cols-1
+    on_lattice = np.abs(lattice - np.round(lattice)).max() < 0.25
+    inside = (np.round(lattice).min(axis=0) >= 0).all() and \
+        (np.round(lattice).max(axis=0) <= (board.cols - 1, board.rows - 1)).all()
+    if on_lattice and inside:
+        raise ViewRejected(RejectReason.INCOMPLETE_CORNERS,
+                           f"{len(c)} of {board.n_corners} corners found where the nominal "
+                           "prediction puts the board (occluded?)")
 
 
 def _neighbour_distance_px(grid: np.ndarray) -> np.ndarray:
@@ -283,7 +357,8 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
     if method == "sb_accuracy":
         corners, tag = _find_sb(gray, board, sb_flags | cv2.CALIB_CB_ACCURACY), "sb-accuracy"
     else:
-        for tag, img, find in (
+        corners, tag = _find_rectified(gray, board, uv_pred), "rectified"
+        for tag, img, find in () if corners is not None else (
                 (f"sb@{coarse_scale:g}", small, lambda im: _find_sb(im, board, sb_flags)),
                 (f"classic@{coarse_scale:g}", small, lambda im: _find_classic(im, board)),
                 ("sb@1", gray if coarse_scale < 1 else None,
@@ -328,6 +403,55 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
     return GridCandidate(grid, tag, order_evidence(gray, grid, board, uv_pred, order_ratio_max))
 
 
+_CHARUCO_MIN_WINDOW_PX = 2      # a smaller clean zone: OpenCV's own corner is as good
+
+
+def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
+                   corners_px: np.ndarray) -> np.ndarray:
+    """ChArUco corners refined by ``cornerSubPix`` in a window the markers leave clean.
+
+    Around a ChArUco corner only the square ``|x|, |y| <= g``, ``g = (square_m - marker_m) / 2``
+    on the board, is free of marker edges. With the view's homography ``H`` (board to image,
+    RANSAC over the corners given) and its Jacobian columns ``a = g dH/dx``, ``b = g dH/dy`` at
+    the corner, the largest axis-aligned square window inside the parallelogram ``{s a + t b :
+    |s|, |t| <= 1}`` has the half size ``w = 1 / max_i (|M_i1| + |M_i2|)``, ``M = [a b]^-1``.
+    Corners whose ``floor(w)`` is at least 2 px are refined in it; smaller ones keep OpenCV's
+    position. On 60 rendered views at 1.6-2.6 m (k1 = -0.2, blur 0.6 px, noise 1.5) this took
+    the corners' p95 error from 0.089 to 0.078 px and the worst pose from 0.78 to 0.61 mm
+    (40 mm squares, 28 mm markers); from 0.22 to 0.11 px and 5.1 to 1.7 mm with 30/22 mm.
+
+    Parameters
+    ----------
+    gray : array, shape (H, W), uint8
+    board : CharucoSpec
+    ids : array of int, shape (k,)
+    corners_px : array, shape (k, 2)
+        OpenCV's corners of those ids, px.
+
+    Returns
+    -------
+    corners_px : array, shape (k, 2)
+    """
+    X = board.object_points()[ids, :2]
+    H, _ = cv2.findHomography(X.astype(np.float32), corners_px.astype(np.float32),
+                              cv2.RANSAC, 3.0)
+    if H is None:
+        return corners_px
+    g = (board.square_m - board.marker_m) / 2
+    ph = np.c_[X, np.ones(len(X))] @ H.T
+    uv, w = ph[:, :2] / ph[:, 2:], ph[:, 2:]
+    a = g * (H[:2, 0] - uv * H[2, 0]) / w  # (k, 2): image step of g along the board x
+    b = g * (H[:2, 1] - uv * H[2, 1]) / w
+    M = np.linalg.inv(np.stack([a, b], axis=2))
+    half = np.floor(1.0 / np.abs(M).sum(axis=2).max(axis=1))
+    half = np.where(np.isfinite(half), half, 0).astype(int)
+    out = corners_px.astype(np.float64).copy()
+    sel = half >= _CHARUCO_MIN_WINDOW_PX
+    if sel.any():
+        out[sel] = _refine_subpix(gray, out[sel], np.minimum(half[sel], 30))
+    return out
+
+
 @functools.lru_cache(maxsize=8)
 def _charuco_detector(board: CharucoSpec):
     return board.cv_board(), cv2.aruco.CharucoDetector(board.cv_board())
@@ -360,7 +484,8 @@ def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
                            f"the {n} corners seen lie on one line (spread {spread * 1e3:.1f} mm "
                            f"across it, a square is {board.square_m * 1e3:.1f} mm)")
     corners_px = np.full((board.n_corners, 2), np.nan)
-    corners_px[ids] = np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2)
+    corners_px[ids] = refine_charuco(gray, board, ids,
+                                     np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2))
     corners_px.setflags(write=False)
     return CornerDetection(corners_px, "charuco", "ids", float("inf"), None)
 
