@@ -16,13 +16,17 @@ Prints one JSON object per line:
   (median, p95, max, mm and deg), the share of accepted views within 3 sigma of their own
   covariance (``e^T C^-1 e <= chi2_6(0.9973) = 20.06``), wall-clock and CPU ms per view (one
   process, one OpenCV thread, image array to pose; on a shared machine the CPU time is the
-  cost).
+  cost);
+* ``rendered`` (``--rendered``): the same figures for views that ``sim`` renders (MuJoCo) of a
+  rig config: the default, or a hard scenario of ``configs/experiment`` (docs/measurement.md),
+  with the nominal model's predictions, and how many views hiding corners were measured.
 
 Per-view timings use one OpenCV thread (``--threads``), i.e. the cost on one core. Views are
 rendered exactly by ``tests/rmc/synthetic_chessboard.py`` (board 9x6 corners, 35 mm squares,
 1.5-2.5 m away, tilts up to 40 deg, grey-level noise sigma 1).
 
     .venv/bin/python benchmarks/measure.py [--views 12] [--threads 1] [--conditions [NAME ...]]
+        [--rendered [default|hard_sharp|hard_lens|hard_charuco ...]]
 """
 
 from __future__ import annotations
@@ -143,6 +147,13 @@ def run_condition(cond: Condition, n_views: int, seed: int = 0, synth=None) -> d
                         workers=1, progress=False)
     ms = 1e3 * (time.perf_counter() - t0) / n_views
     cpu_ms = 1e3 * (time.process_time() - c0) / n_views
+    return {"bench": "condition", "condition": cond.name,
+            **_figures(res, truth, camera, X, n_views, ms, cpu_ms)}
+
+
+def _figures(res, truth: np.ndarray, camera: CameraIntrinsics, X: np.ndarray, n_views: int,
+             ms: float, cpu_ms: float) -> dict:
+    """The per-condition figures of a `measure_views` result against the true poses."""
     corner_err, dp, da, within = [], [], [], []
     for k, pid in enumerate(res.pose_id):
         T = truth[pid]
@@ -157,13 +168,53 @@ def run_condition(cond: Condition, n_views: int, seed: int = 0, synth=None) -> d
     reasons: dict[str, int] = {}
     for r in res.rejections:
         reasons[r.reason.value] = reasons.get(r.reason.value, 0) + 1
-    return {"bench": "condition", "condition": cond.name, "views": n_views,
+    return {"views": n_views,
             "accepted_share": round(len(res.pose_id) / n_views, 3), "rejected": reasons,
             "corner_err_px": _quantiles(corner_err), "pose_err_mm": _quantiles(dp, 1e3, 3),
             "pose_err_deg": _quantiles(da, 1.0, 4),
             "within_3sigma": round(float(np.mean(within)), 3) if within else None,
             "ms_per_view": round(ms, 1), "cpu_ms_per_view": round(cpu_ms, 1),
             "phase": None if res.phase is None else res.phase.to_mapping()}
+
+
+RENDERED = ("default", "hard_sharp", "hard_lens", "hard_charuco")
+
+
+def run_rendered(scenario: str, n_views: int, seed: int = 0) -> dict:
+    """``n_views`` views of a rig config (``default`` or ``configs/experiment/<scenario>``)
+    rendered by ``sim`` (MuJoCo), measured with the nominal model's predictions as
+    ``rmc-calibrate`` does, and compared with the true poses."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from hydra import compose, initialize_config_dir
+
+    from rmc.apps.calibrate import settings_from_config
+    from rmc.dh import forward_kinematics
+    from sim.config import CONFIG_DIR
+    from sim.simulate import simulate_dataset
+
+    overrides = [f"poses.count={n_views}", "poses.validation_count=0", f"seed={seed}",
+                 "progress=false"] + ([] if scenario == "default" else
+                                      [f"experiment={scenario}"])
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
+        s = settings_from_config(compose("rmc_calibrate", overrides=overrides))
+    sim = simulate_dataset(s.robot, s.placement, s.camera, s.board, s.plate, s.noise, s.errors,
+                           s.seed, n_views, view_limits=s.view_limits, occlusion=s.occlusion,
+                           render_spec=s.render)
+    pred = forward_kinematics(sim.nominal_dh, sim.q_commanded_rad)
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = measure_views(list(sim.images), s.board, s.camera, T_cam_board_pred=pred, workers=1,
+                        progress=False, min_corners=s.min_corners)
+    ms = 1e3 * (time.perf_counter() - t0) / n_views
+    cpu_ms = 1e3 * (time.process_time() - c0) / n_views
+    hidden = np.asarray(sim.hidden_corners).sum(axis=1)
+    measured = set(int(p) for p in res.pose_id)
+    return {"bench": "rendered", "scenario": scenario,
+            "views_hiding_corners": int((hidden > 0).sum()),
+            "measured_of_views_hiding_corners": int(sum(hidden[p] > 0 for p in measured)),
+            **_figures(res, np.asarray(sim.T_cam_board), s.camera, s.board.object_points(),
+                       n_views, ms, cpu_ms)}
 
 
 def main() -> None:
@@ -173,7 +224,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--conditions", nargs="*", default=None,
                     help="run the condition grid (all, or the names given) instead")
+    ap.add_argument("--rendered", nargs="*", default=None,
+                    help=f"views rendered by sim for rig configs ({', '.join(RENDERED)}; all "
+                    "when none is named) instead")
     args = ap.parse_args()
+    if args.rendered is not None:
+        cv2.setNumThreads(args.threads)
+        for name in args.rendered or RENDERED:
+            print(json.dumps(run_rendered(name, args.views, args.seed)), flush=True)
+        return
     synth = _synth()
     if args.conditions is not None:
         cv2.setNumThreads(args.threads)
