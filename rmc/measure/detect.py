@@ -147,11 +147,14 @@ def _find_rectified(gray: np.ndarray, board: BoardSpec, uv_pred: np.ndarray | No
     ``p`` the predicted spacing clipped to 16..32) to the predicted corners, the SB detector runs
     on the canvas and its corners are mapped back, px in the full image, shape (n, 2) in the
     detector's order. A steep view that defeats the detector on the image (squares sheared to
-    a few pixels across) is square here; a prediction off by more than about a square, or a
-    board partly hidden, gives None.
+    a few pixels across) is square here; a prediction off by more than about a square or
+    partly outside the image, or a board partly hidden, gives None.
     """
     if uv_pred is None or not np.all(np.isfinite(uv_pred)):
         return None
+    H, W = gray.shape
+    if (uv_pred.min(axis=0) < 0).any() or (uv_pred.max(axis=0) > (W - 1, H - 1)).any():
+        return None  # a board predicted partly outside the frame: the other passes say so
     spacing = float(np.median(_neighbour_distance_px(uv_pred.reshape(board.rows, board.cols,
                                                                         2))))
     p = float(np.clip(np.round(spacing), 16, 32))

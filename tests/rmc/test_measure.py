@@ -129,11 +129,12 @@ def test_corners_accurate_and_in_object_point_order(views):
         pred = _perturbed(T, 0.01, 1.0, seed=k)  # a nominal model off by 1 cm and 1 deg
         with_pred = detect_corners(img, BOARD, camera=CAMERA, T_cam_board_pred=pred)
         by_colour = detect_corners(img, BOARD)
-        for det in (with_pred, by_colour):
+        # with a prediction the board is found on the rectified canvas, without on the image
+        for det, method in ((with_pred, "rectified+subpix"), (by_colour, "sb@0.5+subpix")):
             # the coarse pass alone is 0.1-0.4 px off; a flipped order is 100s of px off
             assert _rms_px(det.corners_px, truth) <= 0.1
             assert np.abs(det.corners_px - truth).max() < 0.35
-            assert det.method == "sb@0.5+subpix"
+            assert det.method == method
         # the board's own colours decide; the prediction agrees
         assert with_pred.order_source == "colour" and with_pred.colour_agrees is True
         assert by_colour.order_source == "colour"
