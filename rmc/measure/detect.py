@@ -181,7 +181,8 @@ def _reject_partial_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float) ->
     """Reject a board the canvas shows only in part, before the costly whole-image passes.
 
     SB with ``CALIB_CB_LARGER`` returns any grid of at least 3x3 corners. When its corners lie
-    on the predicted lattice (within a quarter square: the prediction is right) and it has
+    on the predicted lattice (within a quarter square after their common offset, less than
+    half a square, is taken out: the prediction is right) and it has
     fewer corners than the board, the missing ones lie inside the canvas, where nothing
     found them: the board is partly hidden.
 
@@ -195,6 +196,9 @@ def _reject_partial_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float) ->
     if not ok or c is None or len(c) >= board.n_corners:
         return
     lattice = c.reshape(-1, 2) / p - _RECTIFIED_MARGIN_SQUARES  # board squares, 0..cols-1
+    # the prediction may be off by a fraction of a square as a whole: take that out first
+    offset = np.median(lattice - np.round(lattice), axis=0)
+    lattice = lattice - offset
     on_lattice = np.abs(lattice - np.round(lattice)).max() < 0.25
     inside = (np.round(lattice).min(axis=0) >= 0).all() and \
         (np.round(lattice).max(axis=0) <= (board.cols - 1, board.rows - 1)).all()
