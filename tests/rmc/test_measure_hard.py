@@ -1,0 +1,87 @@
+"""The measurement's answers to issue 11's hard views, on exact synthetic renders: the
+rectified search, the quick rejection of a partly hidden board, the ChArUco refinement in the
+markers' clean window and the smoothed cornerSubPix."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from rmc.camera import BoardSpec, CameraIntrinsics, project
+from rmc.measure import RejectReason, ViewRejected, detect_corners
+from rmc.measure.detect import _charuco_detector, refine_charuco, subpix_smoothing_px
+from rmc.targets import CharucoSpec
+
+
+def _load_synth():
+    path = Path(__file__).with_name("synthetic_chessboard.py")
+    spec = importlib.util.spec_from_file_location("synthetic_chessboard", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("synthetic_chessboard", mod)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+synth = _load_synth()
+CAMERA = CameraIntrinsics.from_fovy(1280, 960, 24.0)
+BOARD = BoardSpec(9, 6, 0.04, "white")
+
+
+def _shifted(T: np.ndarray, dx_m: float) -> np.ndarray:
+    T = T.copy()
+    T[0, 3] += dx_m
+    return T
+
+
+@pytest.mark.parametrize("tilt_deg", [20.0, 68.0])
+def test_rectified_search_with_a_prediction_and_the_image_search_without(tilt_deg):
+    T = synth.board_pose(2.0, tilt_deg, -10.0, 5.0, (0.02, -0.03), BOARD)
+    img = synth.render_view(CAMERA, BOARD, T, noise_sigma=1.0, supersample=4)
+    truth = project(CAMERA, T, BOARD.object_points())
+    near = detect_corners(img, BOARD, camera=CAMERA, T_cam_board_pred=_shifted(T, 0.008))
+    assert near.method == "rectified+subpix"
+    # a prediction three squares off: the canvas misses the board, the image search finds it
+    far = detect_corners(img, BOARD, camera=CAMERA, T_cam_board_pred=_shifted(T, 0.12))
+    assert far.method.split("+")[0] in ("sb@0.5", "classic@0.5", "sb@1")
+    for det in (near, far):
+        assert np.abs(det.corners_px - truth).max() < 0.2
+
+
+def test_partly_hidden_board_is_rejected_on_the_canvas():
+    T = synth.board_pose(2.0, 15.0, -10.0, 5.0, (0.0, 0.0), BOARD)
+    c = project(CAMERA, T, BOARD.object_points()[[22]])[0]  # a bar over an inner corner
+    bar = [np.array([c + (-30, -400), c + (30, -400), c + (30, 400), c + (-30, 400)])]
+    img = synth.render_view(CAMERA, BOARD, T, noise_sigma=1.0, supersample=4, occluders=bar)
+    with pytest.raises(ViewRejected) as e:
+        detect_corners(img, BOARD, camera=CAMERA, T_cam_board_pred=_shifted(T, 0.006))
+    assert e.value.reason is RejectReason.INCOMPLETE_CORNERS
+    assert "where the nominal prediction puts the board" in e.value.detail
+
+
+def test_smoothing_is_a_quarter_of_the_half_window_in_half_pixels():
+    assert subpix_smoothing_px(np.array([1, 2, 3, 4, 5, 6, 20])).tolist() == \
+        [0.0, 0.5, 0.5, 1.0, 1.0, 1.5, 1.5]
+
+
+def test_charuco_corners_refined_in_the_clean_window_are_closer_to_the_truth():
+    board = CharucoSpec((10, 7), 0.04, 0.028, "DICT_5X5_100")
+    _, detector = _charuco_detector(board)
+    raw, refined = [], []
+    for k, (tx, ty) in enumerate([(30, -20), (-40, 15), (10, 45), (-25, -35)]):
+        T = synth.board_pose(2.0, tx, ty, 10.0 + 40 * k, (0.0, 0.0))
+        img = synth.render_view(CAMERA, board, T, noise_sigma=1.5, blur_sigma_px=0.6,
+                                supersample=4, seed=k)
+        uv, ids, _, _ = detector.detectBoard(img)
+        ids = ids.reshape(-1)
+        uv = uv.reshape(-1, 2).astype(float)
+        truth = project(CAMERA, T, board.object_points()[ids])
+        raw += np.linalg.norm(uv - truth, axis=1).tolist()
+        refined += np.linalg.norm(refine_charuco(img, board, ids, uv) - truth, axis=1).tolist()
+    assert len(raw) >= 150
+    assert np.quantile(refined, 0.95) < 0.8 * np.quantile(raw, 0.95)
+    assert np.quantile(refined, 0.95) <= 0.1
