@@ -39,7 +39,7 @@ from ..geometry import pose_vector
 from ..targets import CharucoSpec, Target
 from .detect import MIN_CORNERS, CornerDetection, GridCandidate, detect_charuco, locate_chessboard
 from .images import _blank_std, _to_gray_u8, load_image
-from .pose import SIGMA_FLOOR_PX, PoseFit, fit_pose
+from .pose import _OUTLIER_MIN_PX, SIGMA_FLOOR_PX, PoseFit, fit_pose
 from .rejections import Rejection, RejectReason, ViewRejected
 
 log = logging.getLogger(__name__)
@@ -187,11 +187,13 @@ def _pose_of(det: CornerDetection, board: Target, camera: CameraIntrinsics,
                    else _CHESSBOARD_OUTLIER_SHARE,
                    sigma_floor_px=_CHARUCO_SIGMA_FLOOR_PX if charuco else SIGMA_FLOOR_PX)
     if not fit.robust_ok:
-        off = fit.residual_px > max(0.5, 6 * 1.4826 * float(np.median(fit.residual_px)))
+        off = fit.residual_px > max(_OUTLIER_MIN_PX,
+                                    6 * 1.4826 * float(np.median(fit.residual_px)))
         raise ViewRejected(RejectReason.CORNERS_HIDDEN if not charuco else
                            RejectReason.TOO_FEW_CORNERS,
                            f"{int(off.sum())} of {len(fit.used)} corners off the fitted pose by "
-                           f"more than 0.5 px and 6 robust sigmas (hidden or pulled off)")
+                           f"more than {_OUTLIER_MIN_PX} px and 6 robust sigmas (hidden or "
+                           "pulled off)")
     if charuco and int(fit.used.sum()) < min_corners:
         raise ViewRejected(RejectReason.TOO_FEW_CORNERS,
                            f"{int(fit.used.sum())} corners fit the pose (at least {min_corners} "

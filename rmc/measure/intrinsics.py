@@ -11,7 +11,9 @@ import numpy as np
 from ..camera import CameraIntrinsics
 from ..exceptions import RmcError
 from ..targets import Target
-from .pose import _OUTLIER_MADS, _OUTLIER_MIN_PX
+from .pose import _OUTLIER_MADS
+
+_OUTLIER_MIN_PX = 0.5  # the intrinsics' first fit is rougher than a pose's
 
 log = logging.getLogger(__name__)
 

@@ -5,7 +5,7 @@ With corners ``u_k`` (px) of object points ``X_k`` (corner ids carried, so any s
 ``sum_k |pi(K, d; R(r) X_k + t) - u_k|^2`` over ``(r, t)``.
 
 Robust refit: with ``e_k = |pi(...) - u_k|`` of the fit, a corner is *used* when
-``e_k <= max(0.5 px, 6 * 1.4826 * median_used(e))``; the fit is redone on the used corners
+``e_k <= max(0.25 px, 6 * 1.4826 * median_used(e))``; the fit is redone on the used corners
 (re-admitting any that now fit) until the used set no longer changes (at most 10 rounds), so
 no used corner is off the final pose by more than that bound. More left out than
 ``max_outlier_share`` of the corners: the fit keeps every corner (its large RMS then rejects
@@ -36,7 +36,9 @@ from .rejections import RejectReason, ViewRejected
 log = logging.getLogger(__name__)
 
 _LM_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-12)
-_OUTLIER_MIN_PX = 0.5        # a corner this far off its fit may be an outlier ...
+# a corner this far off its fit may be an outlier ... (the corners are good to ~0.02 px on
+# sharp views: a 0.43 px corner of a clear view moved its pose by 0.5 mm with 0.5 px here)
+_OUTLIER_MIN_PX = 0.25
 _OUTLIER_MADS = 6.0          # ... if it is also this many robust sigmas off
 _MAX_OUTLIER_SHARE = 0.1     # more outliers than this: the view keeps its (large) RMS
 _MAX_ROUNDS = 10
