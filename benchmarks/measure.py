@@ -65,7 +65,8 @@ class Condition:
     """One cell of the benchmark grid.
 
     ``target``: ``white`` / ``black`` (chessboard phase, measured with ``origin_square:
-    auto``) or ``charuco``; ``dist``: k1 = -0.2 lens; ``blur_px``: Gaussian blur sigma;
+    auto``), ``charuco`` (35 mm squares, 26 mm markers) or ``charuco40`` (40 / 28 mm);
+    ``dist``: k1 = -0.2 lens; ``blur_px``: Gaussian blur sigma;
     ``noise``: grey-level noise sigma; ``light``: per-view gain jitter (uniform +-);
     ``occluded``: an arm (a 50-90 px bar) across the board in every view.
     """
@@ -93,9 +94,14 @@ CONDITIONS = (
     Condition("charuco_occluded", "charuco", occluded=True),
     Condition("black_dist_blur0.6_noise1.5_light", "black", dist=True, blur_px=0.6, noise=1.5,
               light=0.2),
+    Condition("charuco40", "charuco40"),
+    Condition("charuco40_dist_blur0.6_noise1.5_light_occluded", "charuco40", dist=True,
+              blur_px=0.6, noise=1.5, light=0.2, occluded=True),
 )
 CHESSBOARD = BoardSpec(9, 6, 0.035)
 CHARUCO = CharucoSpec((10, 7), 0.035, 0.026, "DICT_5X5_100")
+# the board scenario (c) prints for 2 m (docs/measurement.md): 6 mm of paper around a corner
+CHARUCO_2M = CharucoSpec((10, 7), 0.040, 0.028, "DICT_5X5_100")
 CHI2_6_3SIGMA = 20.06  # chi-square quantile, 6 dof, 0.9973
 
 
@@ -113,8 +119,9 @@ def run_condition(cond: Condition, n_views: int, seed: int = 0, synth=None) -> d
     rng = np.random.default_rng([seed, sum(map(ord, cond.name))])
     K = CameraIntrinsics.from_fovy(1280, 960, 30.0).K
     camera = CameraIntrinsics(1280, 960, K, [-0.2, 0.05, 0.0, 0.0, 0.0] if cond.dist else [])
-    board = CHARUCO if cond.target == "charuco" else CHESSBOARD.with_origin_square(cond.target)
-    measured_board = board if cond.target == "charuco" else board.with_origin_square("auto")
+    charuco = {"charuco": CHARUCO, "charuco40": CHARUCO_2M}.get(cond.target)
+    board = charuco or CHESSBOARD.with_origin_square(cond.target)
+    measured_board = board if charuco else board.with_origin_square("auto")
     X = board.object_points()
     centre = X.mean(axis=0)
     views, truth, pred = [], [], []
