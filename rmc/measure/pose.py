@@ -42,7 +42,7 @@ _OUTLIER_MIN_PX = 0.25
 _OUTLIER_MADS = 6.0          # ... if it is also this many robust sigmas off
 _MAX_OUTLIER_SHARE = 0.1     # more outliers than this: the view keeps its (large) RMS
 _MAX_ROUNDS = 10
-SIGMA_FLOOR_PX = 0.05        # corner noise is never taken as smaller than this
+SIGMA_FLOOR_PX = 0.02        # corner noise is never taken as smaller than this
 
 
 def _dist_or_none(camera: CameraIntrinsics) -> np.ndarray | None:

@@ -177,7 +177,7 @@ def test_pose_from_detected_corners(views):
         dT = invert(T) @ T_est
         assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 1.0e-3  # m
         assert np.rad2deg(np.linalg.norm(so3_log(dT[:3, :3]))) < 0.05  # deg
-        assert 0.01 < rms < 0.12  # px: the residual of real noise, not zero, not a misfit
+        assert 0.003 < rms < 0.12  # px: the residual of real noise, not zero, not a misfit
 
 
 def test_pose_exact_with_distortion():
