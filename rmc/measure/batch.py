@@ -47,10 +47,10 @@ log = logging.getLogger(__name__)
 _CHESSBOARD_OUTLIER_SHARE = 0.1   # more corners off the fit: hidden or pulled off
 _CHARUCO_OUTLIER_SHARE = 0.5
 _VOTE_MARGIN = 2.0                # the winning phase needs this many times the other's votes
-# OpenCV's ChArUco corners (refined in the few pixels between a corner and its markers) err
-# by 0.05 px median, 0.14 px p95 on sharp synthetic views, against 0.04 / 0.09 px for the
-# chessboard's: a larger floor keeps their covariance honest (benchmarks/measure.py)
-_CHARUCO_SIGMA_FLOOR_PX = 0.1
+# ChArUco corners refined along their edges (rmc.measure.detect.refine_charuco) err by
+# 0.015 px median, 0.05 px p95 on synthetic views, but by up to 0.2 px next to an occluder:
+# 0.05 px keeps every benchmark view within 3 sigma (0.03 left 1 of 12 occluded ones out)
+_CHARUCO_SIGMA_FLOOR_PX = 0.05
 
 
 class PhaseUndecided(RmcError):

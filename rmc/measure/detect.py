@@ -439,7 +439,7 @@ _CHARUCO_MIN_WINDOW_PX = 2      # a smaller clean zone: OpenCV's own corner is a
 
 def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
                    corners_px: np.ndarray) -> np.ndarray:
-    """ChArUco corners refined by ``cornerSubPix`` in a window the markers leave clean.
+    """ChArUco corners refined in the window the markers leave clean, then along their edges.
 
     Around a ChArUco corner only the square ``|x|, |y| <= g``, ``g = (square_m - marker_m) / 2``
     on the board, is free of marker edges. With the view's homography ``H`` (board to image,
@@ -447,9 +447,14 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     the corner, the largest axis-aligned square window inside the parallelogram ``{s a + t b :
     |s|, |t| <= 1}`` has the half size ``w = 1 / max_i (|M_i1| + |M_i2|)``, ``M = [a b]^-1``.
     Corners whose ``floor(w)`` is at least 2 px are refined in it; smaller ones keep OpenCV's
-    position. On 60 rendered views at 1.6-2.6 m (k1 = -0.2, blur 0.6 px, noise 1.5) this took
-    the corners' p95 error from 0.089 to 0.078 px and the worst pose from 0.78 to 0.61 mm
-    (40 mm squares, 28 mm markers); from 0.22 to 0.11 px and 5.1 to 1.7 mm with 30/22 mm.
+    position. Then each corner is fitted to the two square edges through it with the markers
+    masked out (`_masked_corner_fit`: the edges' whole length instead of the few clean pixels
+    around the corner), and takes that fit when it lies within 0.15 px of the first (farther:
+    the arm or an edge of the plate is in the larger window). On scenario (c)'s 60 views the
+    two steps took the corners' p95 error from 0.089 (OpenCV) to 0.073 and 0.027 px, the
+    worst pose from 0.78 to 0.59 and 0.30 mm (40 mm squares, 28 mm markers; 1.6-2.6 m,
+    k1 = -0.2, blur 0.6 px, noise 1.5); the first step alone took 30/22 mm boards there from
+    0.22 to 0.11 px and the worst pose from 5.1 to 1.7 mm.
 
     Parameters
     ----------
@@ -480,7 +485,59 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     sel = half >= _CHARUCO_MIN_WINDOW_PX
     if sel.any():
         out[sel] = _refine_subpix(gray, out[sel], np.minimum(half[sel], 30))
+    fitted = _masked_corner_fit(gray, board, X, out, H)
+    agree = np.linalg.norm(fitted - out, axis=1) <= _CHARUCO_FIT_AGREE_PX
+    out[agree] = fitted[agree]
     return out
+
+
+_CHARUCO_FIT_SIGMA_PX = 0.7     # smoothing of the image for the masked fit
+_CHARUCO_FIT_STRIP = 0.6        # of the clean half-width g: the strip along each edge used
+_CHARUCO_FIT_REACH = 0.8        # of a square: how far along the edges from the corner
+_CHARUCO_FIT_AGREE_PX = 0.15    # farther from the clean-window corner: something else in view
+
+
+def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
+                       corners_px: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """ChArUco corners from the two square edges through each, with the markers masked out.
+
+    cornerSubPix's equations, ``sum_i g_i g_i^T (q - p_i) = 0`` over pixels ``p_i`` with
+    gradients ``g_i`` (of the image smoothed by 0.7 px), solved over the pixels whose board
+    point (through ``H^-1``) lies within ``0.6 g`` of one of the two edges through the corner
+    and within 0.8 of a square of it: the edges' whole length, no marker edge (markers start
+    ``g`` from the square edges). Vectorised over the corners; shape (k, 2) px. A corner whose
+    normal equations are singular, or that moves by more than 2 px, keeps its position.
+    """
+    s, g = board.square_m, (board.square_m - board.marker_m) / 2
+    ph = np.c_[X, np.ones(len(X))] @ H.T
+    uv, w = ph[:, :2] / ph[:, 2:], ph[:, 2:]
+    step = np.abs(np.concatenate([(H[:2, 0] - uv * H[2, 0]) / w,
+                                  (H[:2, 1] - uv * H[2, 1]) / w], axis=1)) * s
+    R = int(min(np.ceil(_CHARUCO_FIT_REACH * step.max()), 40))
+    img = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), _CHARUCO_FIT_SIGMA_PX)
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
+    d = np.arange(-R, R + 1)
+    du, dv = (a.reshape(1, -1) for a in np.meshgrid(d, d))
+    base = np.rint(corners_px).astype(int)
+    pu, pv = base[:, :1] + du, base[:, 1:] + dv                   # (k, P) pixels
+    rows, cols = gray.shape
+    inside = (pu >= 1) & (pu < cols - 1) & (pv >= 1) & (pv < rows - 1)
+    pu_c, pv_c = np.clip(pu, 0, cols - 1), np.clip(pv, 0, rows - 1)
+    Gx, Gy = gx[pv_c, pu_c].astype(np.float64), gy[pv_c, pu_c].astype(np.float64)
+    P = np.stack([pu, pv, np.ones_like(pu)], axis=-1).astype(np.float64) @ np.linalg.inv(H).T
+    B = np.abs(P[..., :2] / P[..., 2:] - X[:, None, :])           # board offsets, m
+    m = ((B.min(axis=-1) <= _CHARUCO_FIT_STRIP * g) & (B.max(axis=-1) <= _CHARUCO_FIT_REACH * s)
+         & inside).astype(np.float64)
+    a11, a12, a22 = (m * Gx * Gx).sum(1), (m * Gx * Gy).sum(1), (m * Gy * Gy).sum(1)
+    b1 = (m * (Gx * Gx * pu + Gx * Gy * pv)).sum(1)
+    b2 = (m * (Gx * Gy * pu + Gy * Gy * pv)).sum(1)
+    det = a11 * a22 - a12 ** 2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=1)
+    keep = ~np.isfinite(q).all(axis=1) | (np.linalg.norm(q - corners_px, axis=1) > 2.0)
+    q[keep] = corners_px[keep]
+    return q
 
 
 @functools.lru_cache(maxsize=8)
