@@ -108,12 +108,7 @@ def test_hard_scenario_meets_its_targets(scenario, scenario_run):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", [
-    "hard_sharp", "hard_lens",
-    pytest.param("hard_charuco", marks=pytest.mark.xfail(strict=True, reason=(
-        "a ChArUco view showing 20-30 corners in one part of the board at 2 m is uncertain "
-        "by about 0.5 mm along the ray (its own covariance); measured 0.59 mm, 0.9 sigma "
-        "(docs/measurement.md)")))])
+@pytest.mark.parametrize("scenario", sorted(TARGETS))
 def test_hard_scenario_no_view_half_a_millimetre_off(scenario, scenario_run):
     _, m = scenario_run(scenario)
     assert m["measurement_accuracy"]["max_position_mm"] <= 0.5
