@@ -4,7 +4,7 @@
 # hiding corners is measured from the corners that are seen. The board is the one a user
 # would print for 2 m: scenario (a)'s outline (10 x 7 squares of 40 mm) with 28 mm markers,
 # so that 6 mm of clean paper around each corner is ~7 px at 2 m (configs/board/charuco.yaml's
-# 4 mm, made for the default camera's 1.5 m, leave 4 px and corners good to 0.2 px p95 only).
+# 4 mm, made for the default camera's 1.5 m, leave 4 px: OpenCV's corners err by 0.22 px p95).
 # Targets: calibrated vs truth <= 0.15 mm, <= 0.02 deg; >= 90 % of the views that show >= 12
 # corners measured; no measured view > 0.5 mm off.
 defaults:
