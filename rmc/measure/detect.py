@@ -2,11 +2,22 @@
 
 Chessboard (`locate_chessboard`, `detect_corners`): full-resolution
 ``findChessboardCornersSB`` with its accuracy flag is slow (0.5-0.8 s a 1280x960 view on one
-core here) and, on tilted boards, no more accurate, so by default the board is located on an
-image downscaled by ``coarse_scale`` (``findChessboardCornersSB``, falling back to the classic
-``findChessboardCorners``, then to the SB detector at full resolution) and each corner is
-refined at full resolution with ``cornerSubPix`` in a window sized from the local spacing of
-the grid (40 % of the distance to the nearest neighbouring corner, diagonals included).
+core here) and, on tilted boards, no more accurate. With a predicted pose (the nominal model's)
+the board is first located on a fronto-parallel canvas of the predicted region: the image
+warped by the homography ``H`` from the board plane (``p`` = 16..32 px a square, two squares
+of margin around the inner corners) to the predicted corners, ``u = H [x/s + 2, y/s + 2, 1]^T
+p``; the SB detector finds the grid there in a few milliseconds even when the view is so steep
+that the squares are a few pixels across in the image, and ``H`` maps its corners back. If the
+canvas shows only part of the grid, on the predicted lattice (within a quarter square), the
+view is rejected at once as ``INCOMPLETE_CORNERS``: the missing corners are where the board
+must be and nothing found them. Otherwise (no prediction, or one off by about a square) the
+board is located on an image downscaled by ``coarse_scale`` (``findChessboardCornersSB``,
+falling back to the classic ``findChessboardCorners``, then to the SB detector at full
+resolution). Each corner is then refined at full resolution with ``cornerSubPix`` in a
+window sized from the local spacing of the grid (40 % of the distance to the nearest
+neighbouring corner, diagonals included), on the image smoothed by a Gaussian of a quarter
+of the half window, at most 1.5 px (`subpix_smoothing_px`: the blurred X-junction keeps its
+centre, and cornerSubPix no longer locks to pixels).
 
 Every chessboard corner is then checked to be a real X-junction of the expected orientation
 (`junction_check`): with the grid's local axes ``e_c``, ``e_r`` (half the vectors between the
@@ -21,7 +32,8 @@ fails, and the view is rejected as ``CORNERS HIDDEN`` (a chessboard's pose is
 only taken from the whole board). The corners are then put in
 `BoardSpec.object_points` order (`rmc.measure.order`).
 
-ChArUco (`detect_charuco`): ``cv2.aruco.CharucoDetector``; the markers give every corner its
+ChArUco (`detect_charuco`): ``cv2.aruco.CharucoDetector``; its corners are refined again in
+the window the markers leave clean (`refine_charuco`); the markers give every corner its
 id, so the order needs no rule, and a partly hidden board gives the corners it shows; a view is
 measured when at least ``min_corners`` remain and they are not all on one line (their board
 points spread by at least half a square across their main direction).
@@ -125,6 +137,77 @@ def _find_classic(gray: np.ndarray, board: BoardSpec) -> np.ndarray | None:
     return c.reshape(-1, 2).astype(np.float64) if ok else None
 
 
+_RECTIFIED_MARGIN_SQUARES = 2   # canvas around the inner corners: the outer squares, the
+                                # plate's border and some slack for the prediction's error
+
+
+def _find_rectified(gray: np.ndarray, board: BoardSpec, uv_pred: np.ndarray | None
+                    ) -> np.ndarray | None:
+    """The whole grid found on a fronto-parallel canvas of the predicted board region.
+
+    The image is warped by the homography from the canvas (the board plane, ``p`` px a square,
+    ``p`` the predicted spacing clipped to 16..32) to the predicted corners, the SB detector runs
+    on the canvas and its corners are mapped back, px in the full image, shape (n, 2) in the
+    detector's order. A steep view that defeats the detector on the image (squares sheared to
+    a few pixels across) is square here; a prediction off by more than about a square or
+    partly outside the image, or a board partly hidden, gives None.
+    """
+    if uv_pred is None or not np.all(np.isfinite(uv_pred)):
+        return None
+    H, W = gray.shape
+    if (uv_pred.min(axis=0) < 0).any() or (uv_pred.max(axis=0) > (W - 1, H - 1)).any():
+        return None  # a board predicted partly outside the frame: the other passes say so
+    spacing = float(np.median(_neighbour_distance_px(uv_pred.reshape(board.rows, board.cols,
+                                                                        2))))
+    p = float(np.clip(np.round(spacing), 16, 32))
+    m = _RECTIFIED_MARGIN_SQUARES
+    X_canvas = (board.object_points()[:, :2] / board.square_m + m) * p
+    H_img_canvas, _ = cv2.findHomography(X_canvas.astype(np.float32),
+                                         uv_pred.astype(np.float32), 0)
+    if H_img_canvas is None:
+        return None
+    size = (int((board.cols - 1 + 2 * m) * p), int((board.rows - 1 + 2 * m) * p))
+    canvas = cv2.warpPerspective(gray, H_img_canvas, size,
+                                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                 borderMode=cv2.BORDER_REPLICATE)
+    c = _find_sb(canvas, board, _SB_FLAGS)
+    if c is not None:
+        return cv2.perspectiveTransform(c.reshape(-1, 1, 2), H_img_canvas).reshape(-1, 2)
+    _reject_partial_on_canvas(canvas, board, p)
+    return None
+
+
+def _reject_partial_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float) -> None:
+    """Reject a board the canvas shows only in part, before the costly whole-image passes.
+
+    SB with ``CALIB_CB_LARGER`` returns any grid of at least 3x3 corners. When its corners lie
+    on the predicted lattice (within a quarter square after their common offset, less than
+    half a square, is taken out: the prediction is right) and it has
+    fewer corners than the board, the missing ones lie inside the canvas, where nothing
+    found them: the board is partly hidden.
+
+    Raises
+    ------
+    ViewRejected
+        ``INCOMPLETE_CORNERS``.
+    """
+    ok, c, meta = cv2.findChessboardCornersSBWithMeta(
+        canvas, (3, 3), flags=_SB_FLAGS | cv2.CALIB_CB_LARGER)
+    if not ok or c is None or len(c) >= board.n_corners:
+        return
+    lattice = c.reshape(-1, 2) / p - _RECTIFIED_MARGIN_SQUARES  # board squares, 0..cols-1
+    # the prediction may be off by a fraction of a square as a whole: take that out first
+    offset = np.median(lattice - np.round(lattice), axis=0)
+    lattice = lattice - offset
+    on_lattice = np.abs(lattice - np.round(lattice)).max() < 0.25
+    inside = (np.round(lattice).min(axis=0) >= 0).all() and \
+        (np.round(lattice).max(axis=0) <= (board.cols - 1, board.rows - 1)).all()
+    if on_lattice and inside:
+        raise ViewRejected(RejectReason.INCOMPLETE_CORNERS,
+                           f"{len(c)} of {board.n_corners} corners found where the nominal "
+                           "prediction puts the board (occluded?)")
+
+
 def _neighbour_distance_px(grid: np.ndarray) -> np.ndarray:
     """Per corner of a (rows, cols, 2) grid, the distance to the nearest of its 8 neighbours."""
     rows, cols = grid.shape[:2]
@@ -146,12 +229,34 @@ def _subpix_windows(grid: np.ndarray, max_half_px: int) -> np.ndarray:
     return np.clip(np.floor(0.4 * d), 2, max_half_px).astype(int).reshape(-1)
 
 
+SUBPIX_SMOOTH_MAX_PX = 1.5   # Gaussian sigma of the image cornerSubPix refines on, at most
+
+
+def subpix_smoothing_px(half_win: np.ndarray) -> np.ndarray:
+    """The Gaussian sigma the image is smoothed with before ``cornerSubPix`` in a window of
+    half size ``half_win`` (px): a quarter of it, in steps of 0.5 px, at most 1.5 px.
+
+    An X-junction of two straight edges is point-symmetric about the junction, so is its
+    Gaussian blur, and the blurred saddle stays on the junction; but the smoothed gradients
+    spread over several pixels instead of one or two, which removes most of cornerSubPix's
+    pixel locking and averages the noise. On 30 views of the default run the corners' median
+    error against the true projection went from 0.037 to 0.010 px and the worst pose from
+    0.23 to 0.04 mm (sigma 1.5); on sharp views without MSAA at 2 m from 0.038 to 0.011 px.
+    """
+    return np.minimum(np.floor(np.asarray(half_win) / 2) / 2, SUBPIX_SMOOTH_MAX_PX)
+
+
 def _refine_subpix(gray: np.ndarray, corners_px: np.ndarray, half_win: np.ndarray) -> np.ndarray:
     out = corners_px.astype(np.float32).copy()
+    sigma = subpix_smoothing_px(half_win)
+    smoothed: dict[float, np.ndarray] = {}
     for w in np.unique(half_win):
         sel = half_win == w
+        s = float(sigma[sel][0])
+        if s not in smoothed:
+            smoothed[s] = gray if s == 0 else cv2.GaussianBlur(gray, (0, 0), s)
         pts = out[sel].reshape(-1, 1, 2)
-        out[sel] = cv2.cornerSubPix(gray, pts, (int(w), int(w)), (-1, -1),
+        out[sel] = cv2.cornerSubPix(smoothed[s], pts, (int(w), int(w)), (-1, -1),
                                     _SUBPIX_CRITERIA).reshape(-1, 2)
     return out.astype(np.float64)
 
@@ -283,7 +388,8 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
     if method == "sb_accuracy":
         corners, tag = _find_sb(gray, board, sb_flags | cv2.CALIB_CB_ACCURACY), "sb-accuracy"
     else:
-        for tag, img, find in (
+        corners, tag = _find_rectified(gray, board, uv_pred), "rectified"
+        for tag, img, find in () if corners is not None else (
                 (f"sb@{coarse_scale:g}", small, lambda im: _find_sb(im, board, sb_flags)),
                 (f"classic@{coarse_scale:g}", small, lambda im: _find_classic(im, board)),
                 ("sb@1", gray if coarse_scale < 1 else None,
@@ -328,6 +434,112 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
     return GridCandidate(grid, tag, order_evidence(gray, grid, board, uv_pred, order_ratio_max))
 
 
+_CHARUCO_MIN_WINDOW_PX = 2      # a smaller clean zone: OpenCV's own corner is as good
+
+
+def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
+                   corners_px: np.ndarray) -> np.ndarray:
+    """ChArUco corners refined in the window the markers leave clean, then along their edges.
+
+    Around a ChArUco corner only the square ``|x|, |y| <= g``, ``g = (square_m - marker_m) / 2``
+    on the board, is free of marker edges. With the view's homography ``H`` (board to image,
+    RANSAC over the corners given) and its Jacobian columns ``a = g dH/dx``, ``b = g dH/dy`` at
+    the corner, the largest axis-aligned square window inside the parallelogram ``{s a + t b :
+    |s|, |t| <= 1}`` has the half size ``w = 1 / max_i (|M_i1| + |M_i2|)``, ``M = [a b]^-1``.
+    Corners whose ``floor(w)`` is at least 2 px are refined in it; smaller ones keep OpenCV's
+    position. Then each corner is fitted to the two square edges through it with the markers
+    masked out (`_masked_corner_fit`: the edges' whole length instead of the few clean pixels
+    around the corner), and takes that fit when it lies within 0.15 px of the first (farther:
+    the arm or an edge of the plate is in the larger window). On scenario (c)'s 60 views the
+    two steps took the corners' p95 error from 0.089 (OpenCV) to 0.073 and 0.027 px, the
+    worst pose from 0.78 to 0.59 and 0.30 mm (40 mm squares, 28 mm markers; 1.6-2.6 m,
+    k1 = -0.2, blur 0.6 px, noise 1.5); the first step alone took 30/22 mm boards there from
+    0.22 to 0.11 px and the worst pose from 5.1 to 1.7 mm.
+
+    Parameters
+    ----------
+    gray : array, shape (H, W), uint8
+    board : CharucoSpec
+    ids : array of int, shape (k,)
+    corners_px : array, shape (k, 2)
+        OpenCV's corners of those ids, px.
+
+    Returns
+    -------
+    corners_px : array, shape (k, 2)
+    """
+    X = board.object_points()[ids, :2]
+    H, _ = cv2.findHomography(X.astype(np.float32), corners_px.astype(np.float32),
+                              cv2.RANSAC, 3.0)
+    if H is None:
+        return corners_px
+    g = (board.square_m - board.marker_m) / 2
+    ph = np.c_[X, np.ones(len(X))] @ H.T
+    uv, w = ph[:, :2] / ph[:, 2:], ph[:, 2:]
+    a = g * (H[:2, 0] - uv * H[2, 0]) / w  # (k, 2): image step of g along the board x
+    b = g * (H[:2, 1] - uv * H[2, 1]) / w
+    M = np.linalg.inv(np.stack([a, b], axis=2))
+    half = np.floor(1.0 / np.abs(M).sum(axis=2).max(axis=1))
+    half = np.where(np.isfinite(half), half, 0).astype(int)
+    out = corners_px.astype(np.float64).copy()
+    sel = half >= _CHARUCO_MIN_WINDOW_PX
+    if sel.any():
+        out[sel] = _refine_subpix(gray, out[sel], np.minimum(half[sel], 30))
+    fitted = _masked_corner_fit(gray, board, X, out, H)
+    agree = np.linalg.norm(fitted - out, axis=1) <= _CHARUCO_FIT_AGREE_PX
+    out[agree] = fitted[agree]
+    return out
+
+
+_CHARUCO_FIT_SIGMA_PX = 0.7     # smoothing of the image for the masked fit
+_CHARUCO_FIT_STRIP = 0.6        # of the clean half-width g: the strip along each edge used
+_CHARUCO_FIT_REACH = 0.8        # of a square: how far along the edges from the corner
+_CHARUCO_FIT_AGREE_PX = 0.15    # farther from the clean-window corner: something else in view
+
+
+def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
+                       corners_px: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """ChArUco corners from the two square edges through each, with the markers masked out.
+
+    cornerSubPix's equations, ``sum_i g_i g_i^T (q - p_i) = 0`` over pixels ``p_i`` with
+    gradients ``g_i`` (of the image smoothed by 0.7 px), solved over the pixels whose board
+    point (through ``H^-1``) lies within ``0.6 g`` of one of the two edges through the corner
+    and within 0.8 of a square of it: the edges' whole length, no marker edge (markers start
+    ``g`` from the square edges). Vectorised over the corners; shape (k, 2) px. A corner whose
+    normal equations are singular, or that moves by more than 2 px, keeps its position.
+    """
+    s, g = board.square_m, (board.square_m - board.marker_m) / 2
+    ph = np.c_[X, np.ones(len(X))] @ H.T
+    uv, w = ph[:, :2] / ph[:, 2:], ph[:, 2:]
+    step = np.abs(np.concatenate([(H[:2, 0] - uv * H[2, 0]) / w,
+                                  (H[:2, 1] - uv * H[2, 1]) / w], axis=1)) * s
+    R = int(min(np.ceil(_CHARUCO_FIT_REACH * step.max()), 40))
+    img = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), _CHARUCO_FIT_SIGMA_PX)
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
+    d = np.arange(-R, R + 1)
+    du, dv = (a.reshape(1, -1) for a in np.meshgrid(d, d))
+    base = np.rint(corners_px).astype(int)
+    pu, pv = base[:, :1] + du, base[:, 1:] + dv                   # (k, P) pixels
+    rows, cols = gray.shape
+    inside = (pu >= 1) & (pu < cols - 1) & (pv >= 1) & (pv < rows - 1)
+    pu_c, pv_c = np.clip(pu, 0, cols - 1), np.clip(pv, 0, rows - 1)
+    Gx, Gy = gx[pv_c, pu_c].astype(np.float64), gy[pv_c, pu_c].astype(np.float64)
+    P = np.stack([pu, pv, np.ones_like(pu)], axis=-1).astype(np.float64) @ np.linalg.inv(H).T
+    B = np.abs(P[..., :2] / P[..., 2:] - X[:, None, :])           # board offsets, m
+    m = ((B.min(axis=-1) <= _CHARUCO_FIT_STRIP * g) & (B.max(axis=-1) <= _CHARUCO_FIT_REACH * s)
+         & inside).astype(np.float64)
+    a11, a12, a22 = (m * Gx * Gx).sum(1), (m * Gx * Gy).sum(1), (m * Gy * Gy).sum(1)
+    b1 = (m * (Gx * Gx * pu + Gx * Gy * pv)).sum(1)
+    b2 = (m * (Gx * Gy * pu + Gy * Gy * pv)).sum(1)
+    det = a11 * a22 - a12 ** 2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=1)
+    keep = ~np.isfinite(q).all(axis=1) | (np.linalg.norm(q - corners_px, axis=1) > 2.0)
+    q[keep] = corners_px[keep]
+    return q
+
+
 @functools.lru_cache(maxsize=8)
 def _charuco_detector(board: CharucoSpec):
     return board.cv_board(), cv2.aruco.CharucoDetector(board.cv_board())
@@ -360,7 +572,8 @@ def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
                            f"the {n} corners seen lie on one line (spread {spread * 1e3:.1f} mm "
                            f"across it, a square is {board.square_m * 1e3:.1f} mm)")
     corners_px = np.full((board.n_corners, 2), np.nan)
-    corners_px[ids] = np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2)
+    corners_px[ids] = refine_charuco(gray, board, ids,
+                                     np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2))
     corners_px.setflags(write=False)
     return CornerDetection(corners_px, "charuco", "ids", float("inf"), None)
 

@@ -129,11 +129,12 @@ def test_corners_accurate_and_in_object_point_order(views):
         pred = _perturbed(T, 0.01, 1.0, seed=k)  # a nominal model off by 1 cm and 1 deg
         with_pred = detect_corners(img, BOARD, camera=CAMERA, T_cam_board_pred=pred)
         by_colour = detect_corners(img, BOARD)
-        for det in (with_pred, by_colour):
+        # with a prediction the board is found on the rectified canvas, without on the image
+        for det, method in ((with_pred, "rectified+subpix"), (by_colour, "sb@0.5+subpix")):
             # the coarse pass alone is 0.1-0.4 px off; a flipped order is 100s of px off
             assert _rms_px(det.corners_px, truth) <= 0.1
             assert np.abs(det.corners_px - truth).max() < 0.35
-            assert det.method == "sb@0.5+subpix"
+            assert det.method == method
         # the board's own colours decide; the prediction agrees
         assert with_pred.order_source == "colour" and with_pred.colour_agrees is True
         assert by_colour.order_source == "colour"
@@ -176,7 +177,7 @@ def test_pose_from_detected_corners(views):
         dT = invert(T) @ T_est
         assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 1.0e-3  # m
         assert np.rad2deg(np.linalg.norm(so3_log(dT[:3, :3]))) < 0.05  # deg
-        assert 0.01 < rms < 0.12  # px: the residual of real noise, not zero, not a misfit
+        assert 0.003 < rms < 0.12  # px: the residual of real noise, not zero, not a misfit
 
 
 def test_pose_exact_with_distortion():
