@@ -44,7 +44,7 @@ from .residuals import (
     residual_kind,
 )
 from .robust import OutlierView, outlier_view, view_statistics
-from .weighting import error_noise_covariance, isotropic_noise_covariance
+from .weighting import estimate_components, isotropic_noise_covariance
 
 WEIGHTINGS: tuple[str, ...] = ("auto", "none", "per_view")
 #: kappa quoted by Lu & Hayes for their 40 poses (units not stated; their tables: mm, deg).
@@ -200,6 +200,10 @@ class Identification:
         Views left out by the outlier test, in the order they were found.
     condition_number_mm_deg : float
         kappa with rows and columns in mm and degrees (px and unit-1 columns as they are).
+    measurement_scale, joint_sigma_rad : float
+        The variance components of a weighted fit (`rmc.weighting.estimate_components`):
+        the factor ``a`` on the measured pose covariances (1 when the camera's covariances
+        are right) and the joint noise ``sqrt(b)`` (rad); NaN unweighted.
     """
 
     mode: str
@@ -231,6 +235,8 @@ class Identification:
     variance_factor: float = float("nan")
     outlier_views: tuple[OutlierView, ...] = ()
     condition_number_mm_deg: float = float("nan")
+    measurement_scale: float = float("nan")
+    joint_sigma_rad: float = float("nan")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -517,25 +523,19 @@ class _Fit:
     history: list
     rms_before: tuple[float, float]
     obs: Observations
+    components: np.ndarray | None = None   # (a, b) of a weighted fit
 
 
 def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
          weighting: str, structural: tuple[np.ndarray, int] | None) -> _Fit:
-    """Gauss-Newton with the SVD on (whitened) errors of ``obs``."""
+    """Gauss-Newton with the SVD on the errors of ``obs``; weighted: then the variance
+    components at that fit (`rmc.weighting.estimate_components`) and Gauss-Newton on the
+    whitened errors from there."""
     names = params0.names
     n_params = params0.size
-    W = kind.whitening(obs) if weighting == "per_view" else None
-
-    def evaluate(x: Parameters) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        e, J = kind.errors_and_jacobian(x, obs)
-        if W is None:
-            return e, J, e, J
-        return e, J, W.apply(e), W.apply(J)
-
-    x = params0
-    e0, J0, e, J = evaluate(x)
-    keep, rank = identifiable_columns(J, options.sv_floor)
-    singular_values = np.linalg.svd(J, compute_uv=False)
+    e0, J0 = kind.errors_and_jacobian(params0, obs)
+    keep, rank = identifiable_columns(J0, options.sv_floor)
+    singular_values = np.linalg.svd(J0, compute_uv=False)
     if structural is not None and rank < structural[1] and not options.allow_rank_deficient:
         affected = [n for n, s, k in zip(names, structural[0], keep) if s and not k]
         raise RankDeficiencyError(
@@ -545,8 +545,48 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     if rank == 0:
         raise RankDeficiencyError("rank deficient pose set: the Jacobian is zero", 0,
                                   n_params, list(names))
+    rms_before = _pose_rms(kind, params0, obs, e0)
+    # unweighted first: the components are estimated at a fit, and the weighted fit
+    # starts there (one or two steps)
+    x, (e0, J0, e, J), history, iterations, stop_reason = _gauss_newton(
+        params0, (e0, J0, e0, J0), _evaluator(kind, obs, None), keep, options)
+    W, theta = None, None
+    if weighting == "per_view":
+        S = kind.noise_components(params0, obs)
+        # start: the camera's covariance as stated, the joints at the WAM's repeatability
+        comp = estimate_components(J0[:, keep], e0, S, lambda C: kind.whitening(obs, C),
+                                   np.array([1.0, _JOINT_SIGMA0_RAD**2]))
+        W, theta = comp.whitening, comp.theta
+        evaluate = _evaluator(kind, obs, W)
+        x, (e0, J0, e, J), history_w, it_w, stop_reason = _gauss_newton(
+            x, evaluate(x), evaluate, keep, options)
+        history, iterations = history + history_w, iterations + it_w
+    return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
+                stop_reason, history, rms_before, obs, theta)
 
-    rms_before = _pose_rms(kind, x, obs, e0)
+
+#: Start of the joint-noise component: the WAM's repeatability (docs/method.md §10).
+_JOINT_SIGMA0_RAD = 1e-4
+
+
+def _evaluator(kind, obs: Observations, W):
+    """``x -> (e, J, W e, W J)`` (unweighted twice without ``W``)."""
+    def evaluate(x: Parameters) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        e, J = kind.errors_and_jacobian(x, obs)
+        if W is None:
+            return e, J, e, J
+        return e, J, W.apply(e), W.apply(J)
+    return evaluate
+
+
+def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
+                  options: IdentifyOptions) -> tuple:
+    """Gauss-Newton steps on the kept columns from ``x`` (``state = evaluate(x)``).
+
+    Returns ``(x, state, cost_history, iterations, stop_reason)``.
+    """
+    n_params = keep.size
+    e, J = state[2], state[3]
     cost = float(e @ e)
     history = [cost]
     stop_reason, iterations = "max_iterations", 0
@@ -576,13 +616,13 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
         if cost_trial > cost:
             stop_reason = "diverging"
             break
-        x, (e0, J0, e, J), cost = trial, ev_trial, cost_trial
+        x, state, cost = trial, ev_trial, cost_trial
+        e, J = state[2], state[3]
         history.append(cost)
         if t * np.abs(step).max() < options.step_tol:
             stop_reason = "converged"
             break
-    return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
-                stop_reason, history, rms_before, obs)
+    return x, state, history, iterations, stop_reason
 
 
 def _pose_rms(kind, x: Parameters, obs: Observations, e: np.ndarray) -> tuple[float, float]:
@@ -605,8 +645,8 @@ def _noise(fit: _Fit, kind) -> tuple[np.ndarray, float, float, float, float]:
         return cov_k, sigma_p, sigma_r, float("nan"), sigma_hat2
     Jw = fit.Jw[:, fit.keep]
     cov_k = sigma_hat2 * np.linalg.inv(Jw.T @ Jw)
-    # typical per-view noise the weights imply, scaled by the variance factor
-    C = error_noise_covariance(fit.obs.T_cam_board, fit.obs.covariance)
+    # typical per-view noise the weights imply (both components), scaled by the variance factor
+    C = fit.whitening.view_cov
     tr = np.einsum("nii->ni", C)
     sigma_p = float(np.sqrt(sigma_hat2 * np.mean(tr[:, :3].sum(1)) / 3.0))
     sigma_r = float(np.sqrt(sigma_hat2 * np.mean(tr[:, 3:].sum(1)) / 3.0))
@@ -651,6 +691,9 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
         covariance=cov, nominal_parameters=params0, calibrated_parameters=x,
         weighting=weighting, residual=options.residual, variance_factor=variance_factor,
         outlier_views=outliers,
+        measurement_scale=float("nan") if fit.components is None else float(fit.components[0]),
+        joint_sigma_rad=float("nan") if fit.components is None
+        else float(np.sqrt(fit.components[1])),
         condition_number_mm_deg=condition_number_mm_deg(Jk, kind.row_scale(Jk.shape[0]), units))
 
 

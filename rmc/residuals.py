@@ -27,8 +27,8 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from .dh import DHTable
-from .kinematics import board_motion, board_pose, board_twists
+from .dh import THETA, DHTable
+from .kinematics import JOINT_ROWS, board_motion, board_pose, board_twists
 from .metrics import error_rms
 from .parameters import Parameters, as_parameters
 from .pixels import CornerObservations, Pixels
@@ -41,7 +41,7 @@ from .pose_errors import (
     relative_jacobian,
 )
 from .robust import ViewTerms
-from .weighting import Whitening, error_noise_covariance
+from .weighting import Whitening, error_noise_covariance, joint_noise_covariance
 
 Mode = Literal["relative", "absolute"]
 Pairs = Literal["consecutive", "star"]
@@ -174,6 +174,19 @@ class _PoseKind:
             view_cov = error_noise_covariance(obs.T_cam_board, obs.covariance)
         kind = "consecutive" if self.pairing is None else self.pairing.kind
         return Whitening.build(view_cov, obs.T_cam_board, self.pair_indices(len(obs)), kind)
+
+    def noise_components(self, params, obs: Observations) -> np.ndarray:
+        """The two noises of a measured pose in noise coordinates, shape (2, n_poses, 6, 6):
+        the measured covariance ``C'_i`` and ``A_i A_i^T`` per rad^2 of joint noise, with
+        ``A_i`` the board twist per joint angle at ``params`` (`rmc.weighting`)."""
+        if obs.covariance is None:
+            raise ValueError("identify.weighting=per_view needs pose covariances; the "
+                             "measurements have none")
+        m = board_motion(params, obs.q_rad, obs.tau_Nm)
+        cols = JOINT_ROWS * 4 + THETA
+        return np.stack([error_noise_covariance(obs.T_cam_board, obs.covariance),
+                         joint_noise_covariance(obs.T_cam_board, m.dp[:, cols],
+                                                m.dphi[:, cols])])
 
     def view_terms(self, params, obs: Observations, keep: np.ndarray, e: np.ndarray,
                    J: np.ndarray, whitening: Whitening) -> ViewTerms:

@@ -33,6 +33,28 @@ full row rank and its null space is spanned by the noise of one rigid motion of 
     D^T C_e^-1 D = C'^-1 - C'^-1 N (N^T C'^-1 N)^-1 N^T C'^-1,
 
 which is O(n) (for absolute errors ``D = I`` and it is ``C'^-1``).
+
+Variance components (docs/method.md §11). A measured pose is not only as uncertain as the
+camera says: the joints land where the commanded angles plus their repeatability put them, and
+that noise moves the board by the joint twists ``A_i`` (6x7: the ``theta`` columns of rows
+1..7 of `rmc.kinematics.board_motion`, in noise coordinates ``[dp ; R_i^T dphi]``). Each view's
+noise is modelled as
+
+    C_i = a C'_i + b A_i A_i^T,
+
+the measured covariance at an unknown scale ``a`` and independent joint noise of an unknown
+variance ``b`` (rad^2). With ``V_k = D blockdiag(S_k,i) D^T`` (``S_1 = C'``, ``S_2 = A A^T``)
+and ``P = C_e^-1 - C_e^-1 J (J^T C_e^-1 J)^-1 J^T C_e^-1`` at the current ``C_e``, the MINQUE
+equations
+
+    sum_l tr(P V_k P V_l) theta_l = e^T P V_k P e
+
+are unbiased for any ``C_e``; iterated (refit, components, weights) they reach the REML
+estimate (`estimate_components`). In noise coordinates ``P e = C_e^-1 r`` with ``r`` the
+residual of the weighted linear fit, so the right side is ``sum_i u_i^T S_k,i u_i`` with
+``u = D^T C_e^-1 r``, and ``D^T P D = B - L L^T`` with ``B = blockdiag(C_i^-1)`` and a low-rank
+``L`` (the null-space term above and ``D^T C_e^-1 J`` times the inverse Cholesky factor of
+``J^T C_e^-1 J``), so every trace is a sum over views: O(n).
 """
 
 from __future__ import annotations
@@ -193,6 +215,21 @@ class Whitening:
             np.add.at(out, i, AtM)
         return out
 
+    def information_factors(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """``B`` (n, 6, 6) and ``L_N`` (n, 6, 6) or None with ``D^T C_e^-1 D = B - L_N L_N^T``.
+
+        ``B = blockdiag(C_i^-1)``; ``L_N = C^-1 N (N^T C^-1 N)^-1/2`` for pairs (module docstring).
+        """
+        Cinv = np.linalg.inv(self.view_cov)
+        if self.ij is None:
+            return Cinv, None
+        N = np.zeros_like(Cinv)
+        N[:, :3, :3] = np.eye(3)
+        N[:, 3:, 3:] = np.swapaxes(self.T_cam_board[:, :3, :3], 1, 2)
+        CN = Cinv @ N
+        S = np.einsum("nji,njk->ik", N, CN)
+        return Cinv, CN @ np.linalg.inv(np.linalg.cholesky(S)).T
+
     def view_information(self) -> np.ndarray:
         """Diagonal blocks of ``D^T C_e^-1 D``, shape (n_views, 6, 6)."""
         Cinv = np.linalg.inv(self.view_cov)
@@ -206,4 +243,125 @@ class Whitening:
         return Cinv - CN @ np.linalg.inv(S) @ np.swapaxes(CN, 1, 2)
 
 
-__all__ = ["Whitening", "error_noise_covariance", "isotropic_noise_covariance"]
+def joint_noise_covariance(T_cam_board: np.ndarray, dp_joint: np.ndarray,
+                           dphi_joint: np.ndarray) -> np.ndarray:
+    """``A_i A_i^T``: the noise of one rad^2 of independent noise on every joint angle.
+
+    Parameters
+    ----------
+    T_cam_board : array, shape (n, 4, 4)
+        Measured board poses (the body frame of the rotation noise).
+    dp_joint, dphi_joint : array, shape (n, 7, 3)
+        Board twist per joint angle (camera frame): m/rad and rad/rad.
+
+    Returns
+    -------
+    cov : array, shape (n, 6, 6)
+        Noise coordinates ``[n_p (m), n_r (body frame, rad)]``, per rad^2 of joint variance.
+    """
+    R = T_cam_board[:, :3, :3]
+    A = np.concatenate([np.swapaxes(dp_joint, 1, 2),
+                        np.swapaxes(R, 1, 2) @ np.swapaxes(dphi_joint, 1, 2)], axis=1)
+    return A @ np.swapaxes(A, 1, 2)
+
+
+@dataclass(frozen=True)
+class VarianceComponents:
+    """Result of `estimate_components`.
+
+    Attributes
+    ----------
+    theta : array, shape (k,)
+        The component variances (``a``, unit 1, and ``b``, rad^2, for measurement and joints).
+    whitening : Whitening
+        Of ``sum_k theta_k S_k``.
+    iterations : int
+    """
+
+    theta: np.ndarray
+    whitening: Whitening
+    iterations: int
+
+
+#: Smallest scale of the measured covariance (the camera is never believed 100x better).
+MEASUREMENT_SCALE_FLOOR = 1e-4
+
+
+def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
+                        build, theta0: np.ndarray, max_iterations: int = 8,
+                        rtol: float = 1e-3) -> VarianceComponents:
+    """Iterated MINQUE (REML) of ``C_i = sum_k theta_k S_k,i`` on the linearised model.
+
+    Parameters
+    ----------
+    J : array, shape (m, r)
+        Jacobian of the identified parameters at the fit (full column rank).
+    e : array, shape (m,)
+        Errors at the fit (the linear model ``e - J dx`` is refitted with each weight).
+    components : array, shape (k, n_views, 6, 6)
+        ``S_k,i`` in noise coordinates; the first is the measured covariance.
+    build : callable
+        ``build(view_cov) -> Whitening`` of per-view covariances (n_views, 6, 6).
+    theta0 : array, shape (k,)
+        Start (any positive values: each step is unbiased whatever the weights).
+    max_iterations : int
+    rtol : float
+        Stop when no component changes by more than this fraction of the larger one's share.
+
+    Returns
+    -------
+    VarianceComponents
+    """
+    S = np.asarray(components, dtype=float)
+    theta = np.asarray(theta0, dtype=float).copy()
+    # a component's size: the mean trace of its share, to compare changes across units
+    size = np.einsum("knii->k", S) / S.shape[1]
+    for it in range(1, max_iterations + 1):
+        W = build(np.einsum("k,knij->nij", theta, S))
+        CJ = W.solve(J)
+        Lc = np.linalg.cholesky(J.T @ CJ)
+        delta = np.linalg.solve(Lc.T, np.linalg.solve(Lc, CJ.T @ e))
+        u = W.apply_Dt(W.solve(e - J @ delta))                        # (n, 6)
+        G = W.apply_Dt(CJ)                                            # (n, 6, r)
+        B, LN = W.information_factors()
+        L = G @ np.linalg.inv(Lc).T                                   # G Lc^-T: (n, 6, r)
+        if LN is not None:
+            L = np.concatenate([LN, L], axis=2)
+        BS = B[None] @ S                                              # (k, n, 6, 6)
+        SL = S @ L[None]                                              # (k, n, 6, q)
+        Tk = np.einsum("iaq,kiap->kqp", L, SL)                        # L^T S_k L
+        F = (np.einsum("kiab,liba->kl", BS, BS)
+             - 2.0 * np.einsum("liaq,iab,kibq->kl", SL, B, SL)
+             + np.einsum("kqp,lpq->kl", Tk, Tk))
+        rhs = np.einsum("ia,kiab,ib->k", u, S, u)
+        new = _nonnegative_solve(F, rhs)
+        new[0] = max(new[0], MEASUREMENT_SCALE_FLOOR)
+        share = new * size
+        done = np.max(np.abs(new - theta) * size) <= rtol * share.max()
+        theta = new
+        if done:
+            break
+    return VarianceComponents(theta, build(np.einsum("k,knij->nij", theta, S)), it)
+
+
+def _nonnegative_solve(F: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``F theta = rhs`` with ``theta >= 0``: a negative component is set to zero and the rest
+    solved again (the variance of a noise that is not there is 0, not below)."""
+    active = np.ones(rhs.size, dtype=bool)
+    theta = np.zeros(rhs.size)
+    for _ in range(rhs.size):
+        sub = np.ix_(active, active)
+        try:
+            theta[active] = np.linalg.solve(F[sub], rhs[active])
+        except np.linalg.LinAlgError:
+            theta[active] = rhs[active] / np.maximum(np.diag(F)[active], 1e-300)
+        if (theta >= 0).all():
+            return theta
+        active &= theta > 0
+        theta[~active] = 0.0
+    return np.maximum(theta, 0.0)
+
+
+__all__ = ["Whitening", "VarianceComponents", "error_noise_covariance",
+           "isotropic_noise_covariance", "joint_noise_covariance", "estimate_components",
+           "MEASUREMENT_SCALE_FLOOR"]
