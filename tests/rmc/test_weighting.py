@@ -116,3 +116,49 @@ def test_sigma_is_honest_and_weighting_wins(nominal, wam, mode, pairs):
         assert np.mean(np.abs(z) < 3) >= 0.95, weighting
         assert 0.8 < np.sqrt(np.mean(z**2)) < 1.25, weighting
     assert np.median(held["per_view"]) < 0.7 * np.median(held["none"])
+
+
+@pytest.mark.parametrize("mode", ["absolute", "relative"])
+def test_joint_noise_is_estimated_and_sigma_stays_honest(nominal, wam, mode):
+    """The joints' repeatability (1e-4 rad, 0.1 mm at the board) dominating a camera 3x better
+    and depth-heavy, as in the default scenario: the weighted fit estimates the joint noise
+    and the camera's scale, keeps sigma honest, and is no worse than unweighted (12 seeds)."""
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, mode)
+    z = {"none": [], "per_view": []}
+    held = {"none": [], "per_view": []}
+    components = []
+    for seed in range(12):
+        rng = np.random.default_rng(700 + seed)
+        delta = np.where(IS_ANGLE, rng.normal(0, np.deg2rad(0.3), N_PARAMS),
+                         rng.normal(0, 0.003, N_PARAMS)) * keep
+        true = nominal + delta
+        q = random_q(wam, 40, rng)
+        q_actual = q + rng.normal(0, 1e-4, q.shape)
+        C = view_covariances(rng, 40, lateral_m=1.3e-5, rotation_rad=2e-5)
+        T = measured(rng, forward_kinematics(true, q_actual), C)
+        q_val = random_q(wam, 50, rng)
+        for weighting in z:
+            res = identify(nominal, q, T, IdentifyOptions(mode=mode, weighting=weighting,
+                                                          outlier_p=0.0), covariance=C)
+            z[weighting].append(((res.error - delta) / res.std)[res.identified])
+            held[weighting].append(error_rms(pose_errors(
+                res.calibrated, q_val, forward_kinematics(true, q_val), mode))[0])
+            if weighting == "per_view":
+                components.append((res.measurement_scale, res.joint_sigma_rad))
+    for weighting, zs in z.items():
+        zs = np.concatenate(zs)
+        assert np.mean(np.abs(zs) < 3) >= 0.95, weighting
+        assert 0.8 < np.sqrt(np.mean(zs**2)) < 1.25, weighting
+    scale, joint = np.median(components, axis=0)
+    assert joint == pytest.approx(1e-4, rel=0.1) and scale == pytest.approx(1.0, abs=0.3)
+    assert np.median(held["per_view"]) <= np.median(held["none"])
+
+
+def test_components_without_joint_noise_leave_the_camera_alone(nominal, wam):
+    """No joint noise: the joint component is (near) zero and the camera's scale 1."""
+    rng = np.random.default_rng(9)
+    q = random_q(wam, 40, rng)
+    C = view_covariances(rng, 40)
+    T = measured(rng, forward_kinematics(nominal, q), C)
+    res = identify(nominal, q, T, IdentifyOptions(mode="absolute", outlier_p=0.0), covariance=C)
+    assert res.joint_sigma_rad < 2e-5 and res.measurement_scale == pytest.approx(1.0, abs=0.25)
