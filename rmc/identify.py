@@ -269,20 +269,26 @@ def identifiable_columns(J: np.ndarray, sv_floor: float = 1e-10) -> tuple[np.nda
     keep : array of bool, shape (n,)
     rank : int
     """
+    keep, rank, _ = _identifiable_columns(J, sv_floor)
+    return keep, rank
+
+
+def _identifiable_columns(J: np.ndarray, sv_floor: float) -> tuple[np.ndarray, int, np.ndarray]:
+    """`identifiable_columns` and the singular values of J (descending)."""
     n = J.shape[1]
     if J.shape[0] > n:
         J = np.linalg.qr(J, mode="r")  # same singular values, n x n
     s = np.linalg.svd(J, compute_uv=False)
     if s.size == 0 or s[0] == 0:
-        return np.zeros(n, dtype=bool), 0
+        return np.zeros(n, dtype=bool), 0, s
     tol = singular_threshold(n, sv_floor) * s[0]
     rank = int(np.sum(s > tol))
     # Fast path: in QR without pivoting |R_kk| is what column k adds to the span of the
     # columns before it, so the columns with a non-negligible |R_kk| are the earliest basis.
-    R = np.linalg.qr(J, mode="r")
+    R = J if J.shape[0] == n and not np.tril(J, -1).any() else np.linalg.qr(J, mode="r")
     keep = np.abs(np.diag(R)) > tol
-    if keep.sum() == rank and _rank(J[:, keep], tol) == rank:
-        return keep, rank
+    if keep.sum() == rank and _rank(R[:, keep], tol) == rank:
+        return keep, rank, s
     # Borderline numerics: remove from the end while the rank stays.
     keep = np.ones(n, dtype=bool)
     removed = 0
@@ -294,7 +300,7 @@ def identifiable_columns(J: np.ndarray, sv_floor: float = 1e-10) -> tuple[np.nda
             removed += 1
         else:
             keep[p] = True
-    return keep, rank
+    return keep, rank, s
 
 
 def _rank(J: np.ndarray, tol: float) -> int:
@@ -524,6 +530,7 @@ class _Fit:
     rms_before: tuple[float, float]
     obs: Observations
     components: np.ndarray | None = None   # (a, b) of a weighted fit
+    svd: tuple | None = None               # of Jw[:, keep] at x, when the fit has it
 
 
 def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
@@ -534,8 +541,7 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     names = params0.names
     n_params = params0.size
     e0, J0 = kind.errors_and_jacobian(params0, obs)
-    keep, rank = identifiable_columns(J0, options.sv_floor)
-    singular_values = np.linalg.svd(J0, compute_uv=False)
+    keep, rank, singular_values = _identifiable_columns(J0, options.sv_floor)
     if structural is not None and rank < structural[1] and not options.allow_rank_deficient:
         affected = [n for n, s, k in zip(names, structural[0], keep) if s and not k]
         raise RankDeficiencyError(
@@ -548,8 +554,10 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     rms_before = _pose_rms(kind, params0, obs, e0)
     # unweighted first: the components are estimated at a fit, and the weighted fit
     # starts there (one or two steps)
-    x, (e0, J0, e, J), history, iterations, stop_reason = _gauss_newton(
-        params0, (e0, J0, e0, J0), _evaluator(kind, obs, None), keep, options)
+    x, (e0, J0, e, J), history, iterations, stop_reason, svd = _gauss_newton(
+        params0, (e0, J0, e0, J0), _evaluator(kind, obs, None), keep, options,
+        # the weighted fit goes on from here: near the minimum is enough
+        _STATIONARY if weighting != "per_view" else _STAGE_STATIONARY)
     W, theta = None, None
     if weighting == "per_view":
         S = kind.noise_components(params0, obs)
@@ -557,14 +565,15 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
         comp = estimate_components(J0[:, keep], e0, S, lambda C: kind.whitening(obs, C),
                                    np.array([1.0, _JOINT_SIGMA0_RAD**2]))
         W, theta = comp.whitening, comp.theta
-        evaluate = _evaluator(kind, obs, W)
-        x, (e0, J0, e, J), history_w, it_w, stop_reason = _gauss_newton(
-            x, evaluate(x), evaluate, keep, options)
+        x, (e0, J0, e, J), history_w, it_w, stop_reason, svd = _gauss_newton(
+            x, (e0, J0, W.apply(e0), W.apply(J0)), _evaluator(kind, obs, W), keep, options)
         history, iterations = history + history_w, iterations + it_w
     return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
-                stop_reason, history, rms_before, obs, theta)
+                stop_reason, history, rms_before, obs, theta, svd)
 
 
+#: The unweighted fit before a weighted one stops at this predicted decrease (of the cost).
+_STAGE_STATIONARY = 1e-6
 #: Start of the joint-noise component: the WAM's repeatability (docs/method.md §10).
 _JOINT_SIGMA0_RAD = 1e-4
 
@@ -580,19 +589,21 @@ def _evaluator(kind, obs: Observations, W):
 
 
 def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
-                  options: IdentifyOptions) -> tuple:
+                  options: IdentifyOptions, stationary: float = _STATIONARY) -> tuple:
     """Gauss-Newton steps on the kept columns from ``x`` (``state = evaluate(x)``).
 
-    Returns ``(x, state, cost_history, iterations, stop_reason)``.
+    Returns ``(x, state, cost_history, iterations, stop_reason, svd)``, ``svd`` the thin SVD
+    of the final (weighted) Jacobian's kept columns when the last iteration computed it, else
+    None.
     """
     n_params = keep.size
     e, J = state[2], state[3]
     cost = float(e @ e)
     history = [cost]
-    stop_reason, iterations = "max_iterations", 0
+    stop_reason, iterations, svd = "max_iterations", 0, None
     for iterations in range(1, options.max_iterations + 1):
         Jk = J[:, keep]
-        U, s, Vt = np.linalg.svd(Jk, full_matrices=False)
+        U, s, Vt = svd = np.linalg.svd(Jk, full_matrices=False)
         tol = singular_threshold(Jk.shape[1], options.sv_floor) * s[0]
         s_inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)  # Eqs. 11-13
         Ue = U.T @ e
@@ -601,9 +612,10 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
         # Gauss-Newton's predicted decrease |U^T e|^2 vanishes at the least-squares minimum;
         # near it, rounding keeps the step from reaching step_tol when J is ill-conditioned.
         predicted = float(np.sum(Ue[s > tol] ** 2))
-        if np.abs(step).max() < options.step_tol or predicted <= _STATIONARY * cost:
+        if np.abs(step).max() < options.step_tol or predicted <= stationary * cost:
             stop_reason = "converged"
             break
+        svd = None             # of the Jacobian before the step
         # Backtracking keeps Gauss-Newton monotone from far starts (7.theta ~ 60 deg).
         t = 1.0
         for _ in range(20):
@@ -622,7 +634,7 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
         if t * np.abs(step).max() < options.step_tol:
             stop_reason = "converged"
             break
-    return x, state, history, iterations, stop_reason
+    return x, state, history, iterations, stop_reason, svd
 
 
 def _pose_rms(kind, x: Parameters, obs: Observations, e: np.ndarray) -> tuple[float, float]:
@@ -641,7 +653,8 @@ def _noise(fit: _Fit, kind) -> tuple[np.ndarray, float, float, float, float]:
     dof = m - int(fit.keep.sum())
     sigma_hat2 = float(fit.ew @ fit.ew) / dof if dof > 0 else float("nan")
     if fit.whitening is None:
-        cov_k, sigma_p, sigma_r = kind.noise_covariance(fit.J[:, fit.keep], fit.e, fit.obs)
+        cov_k, sigma_p, sigma_r = kind.noise_covariance(fit.J[:, fit.keep], fit.e, fit.obs,
+                                                        svd=fit.svd)
         return cov_k, sigma_p, sigma_r, float("nan"), sigma_hat2
     Jw = fit.Jw[:, fit.keep]
     cov_k = sigma_hat2 * np.linalg.inv(Jw.T @ Jw)
@@ -669,7 +682,7 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
     n_params = params0.size
     m = fit.ew.size
     Jw = fit.Jw[:, keep]
-    s = np.linalg.svd(Jw, compute_uv=False)
+    s = np.linalg.svd(Jw, compute_uv=False) if fit.svd is None else fit.svd[1]
     rank = int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0]))
     cov_k, sigma_p, sigma_r, variance_factor, sigma_hat2 = noise
     cov = np.full((n_params, n_params), np.nan)

@@ -282,7 +282,7 @@ class Pixels:
             J[:, :, params.slice("intrinsics")] = pr.duv_dc
         return (c.uv_px - pr.uv).reshape(-1), J.reshape(-1, J.shape[2])
 
-    def noise_covariance(self, J, e, obs):
+    def noise_covariance(self, J, e, obs, svd=None):
         """``s^2 (J^T J)^-1`` with the per-corner pixel variance ``s^2 = |e|^2/(m - r)``;
         the pose noise levels do not apply (NaN)."""
         dof = J.shape[0] - J.shape[1]

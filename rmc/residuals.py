@@ -140,10 +140,11 @@ class ResidualKind(Protocol):
                             ) -> tuple[np.ndarray, np.ndarray]:
         """Stacked errors (m,) and the identification Jacobian (m, n_params)."""
 
-    def noise_covariance(self, J: np.ndarray, e: np.ndarray, obs: Observations
-                         ) -> tuple[np.ndarray, float, float]:
+    def noise_covariance(self, J: np.ndarray, e: np.ndarray, obs: Observations,
+                         svd: tuple | None = None) -> tuple[np.ndarray, float, float]:
         """Covariance of the estimate ``J^+ e`` under the kind's noise model, and the noise
-        levels (position m, orientation rad) estimated from the residual."""
+        levels (position m, orientation rad) estimated from the residual (``svd``: J's thin
+        SVD when the caller has it)."""
 
     def generic_observations(self, params: Parameters, q_rad: np.ndarray,
                              tau_Nm: np.ndarray | None, like: Observations) -> Observations:
@@ -239,10 +240,10 @@ class AbsolutePoses(_PoseKind):
         J = absolute_jacobian(m.T_cam_board, m.dp, m.dphi, e)
         return e.reshape(-1), J.reshape(-1, J.shape[2])
 
-    def noise_covariance(self, J, e, obs):
+    def noise_covariance(self, J, e, obs, svd=None):
         from .uncertainty import pose_noise_covariance
 
-        return pose_noise_covariance(J, e, obs.T_cam_board, None)
+        return pose_noise_covariance(J, e, obs.T_cam_board, None, svd)
 
 
 @dataclass(frozen=True)
@@ -279,10 +280,10 @@ class RelativePoses(_PoseKind):
         J = relative_jacobian(m.T_cam_board, m.dp, m.dphi, e, ij)
         return e.reshape(-1), J.reshape(-1, J.shape[2])
 
-    def noise_covariance(self, J, e, obs):
+    def noise_covariance(self, J, e, obs, svd=None):
         from .uncertainty import pose_noise_covariance
 
-        return pose_noise_covariance(J, e, obs.T_cam_board, self.pairing.pairs(len(obs)))
+        return pose_noise_covariance(J, e, obs.T_cam_board, self.pairing.pairs(len(obs)), svd)
 
 
 PoseResidual = AbsolutePoses | RelativePoses

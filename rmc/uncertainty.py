@@ -34,6 +34,12 @@ def _apply_Dt(M: np.ndarray, n_poses: int, ij: np.ndarray | None, Q: np.ndarray 
     i, j = ij[:, 0], ij[:, 1]
     # row vector times -Q^T: (k, P, 3) @ (P, 3, 3)^T
     rot_i = -np.einsum("kpa,pba->kpb", blocks[:, :, 3:], Q)
+    if _consecutive(ij):                       # slices: pair p is (p, p+1)
+        out_p[:, 1:] = blocks[:, :, :3]
+        out_r[:, 1:] = blocks[:, :, 3:]
+        out_p[:, :-1] -= blocks[:, :, :3]
+        out_r[:, :-1] += rot_i
+        return out_p, out_r
     out_p[:, j] += blocks[:, :, :3]            # every pose is some pair's j at most once
     out_r[:, j] += blocks[:, :, 3:]
     if np.unique(i).size == i.size:            # consecutive pairs: fancy += is exact
@@ -43,6 +49,12 @@ def _apply_Dt(M: np.ndarray, n_poses: int, ij: np.ndarray | None, Q: np.ndarray 
         np.add.at(out_p, (slice(None), i), -blocks[:, :, :3])
         np.add.at(out_r, (slice(None), i), rot_i)
     return out_p, out_r
+
+
+def _consecutive(ij: np.ndarray) -> bool:
+    """Pairs (0, 1), (1, 2), ... in order."""
+    return bool(ij[0, 0] == 0 and np.all(ij[:, 0] == np.arange(len(ij)))
+                and np.all(ij[:, 1] == ij[:, 0] + 1))
 
 
 def _pair_rotations(T_cam_board: np.ndarray, ij: np.ndarray | None) -> np.ndarray | None:
@@ -103,7 +115,8 @@ def pose_covariance(J: np.ndarray, var_position_m2: float, var_orientation_rad2:
 
 
 def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
-                          ij: np.ndarray | None) -> tuple[np.ndarray, float, float]:
+                          ij: np.ndarray | None, svd: tuple | None = None
+                          ) -> tuple[np.ndarray, float, float]:
     """Covariance of the least-squares estimate ``J^+ e`` under per-pose measurement noise
     whose two levels are estimated from the residual (`noise_moment_equations`).
 
@@ -118,6 +131,9 @@ def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
     ij : array of int, shape (n_pairs, 2), or None
         The pairs of relative errors; None for absolute errors (one per pose).
 
+    svd : tuple, optional
+        ``np.linalg.svd(J, full_matrices=False)`` when the caller has it.
+
     Returns
     -------
     cov : array, shape (r, r)
@@ -125,7 +141,8 @@ def pose_noise_covariance(J: np.ndarray, e: np.ndarray, T_cam_board: np.ndarray,
     sigma_position_m, sigma_orientation_rad : float
         Estimated per-pose noise of the measurements.
     """
-    svd = np.linalg.svd(J, full_matrices=False)         # shared by both steps
+    if svd is None:                                       # shared by both steps
+        svd = np.linalg.svd(J, full_matrices=False)
     A, b = noise_moment_equations(J, e, T_cam_board, ij, svd)
     try:
         var = np.linalg.solve(A, b)

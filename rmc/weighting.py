@@ -59,7 +59,7 @@ residual of the weighted linear fit, so the right side is ``sum_i u_i^T S_k,i u_
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded, solve_banded
@@ -140,6 +140,7 @@ class Whitening:
     T_cam_board: np.ndarray
     ij: np.ndarray | None
     _factors: tuple = ()
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def build(cls, view_cov: np.ndarray, T_cam_board: np.ndarray, ij: np.ndarray | None,
@@ -164,7 +165,7 @@ class Whitening:
             r, k = (a.ravel() for a in np.indices((6, 6)))            # below: next block row
             band[(6 + r - k)[None, :], 6 * np.arange(p - 1)[:, None] + k] = off[:, r, k]
             Lb = cholesky_banded(band, lower=True)
-            return cls("consecutive", C, T_cam_board, ij, (Lb,))
+            return cls("consecutive", C, T_cam_board, ij, (Lb,), {"pair_blocks": A})
         # star: C_e = B + G C_0 G^T with B = blockdiag(C_j), G_p = A_p (all on the reference)
         ref = int(i[0])
         LB = np.linalg.cholesky(C[j])
@@ -172,7 +173,7 @@ class Whitening:
         L0 = np.linalg.cholesky(C[ref])
         V = np.einsum("pij,pjk,kl->pil", LBinv, A, L0).reshape(-1, 6)
         Uv, s, _ = np.linalg.svd(V, full_matrices=False)
-        return cls("star", C, T_cam_board, ij, (LBinv, Uv, s))
+        return cls("star", C, T_cam_board, ij, (LBinv, Uv, s), {"pair_blocks": A})
 
     # ------------------------------------------------------------------------- operators
     def apply(self, M: np.ndarray) -> np.ndarray:
@@ -185,6 +186,12 @@ class Whitening:
         Y = _blocks_apply(LBinv, M)
         f = (1.0 / np.sqrt(1.0 + s**2) - 1.0).reshape((-1,) + (1,) * (Y.ndim - 1))
         return Y + Uv @ (f * (Uv.T @ Y))
+
+    def _pair_blocks(self) -> np.ndarray:
+        """``A_i`` of every pair, computed once per whitening."""
+        if "pair_blocks" not in self._cache:
+            self._cache["pair_blocks"] = _pair_blocks(self.T_cam_board, self.ij)
+        return self._cache["pair_blocks"]
 
     def solve(self, M: np.ndarray) -> np.ndarray:
         """``C_e^-1 M`` for M of shape (m,) or (m, k)."""
@@ -204,11 +211,19 @@ class Whitening:
         Mb = M.reshape(-1, 6, *M.shape[1:])
         if self.ij is None:
             return Mb.copy()
-        A = _pair_blocks(self.T_cam_board, self.ij)
+        A = self._pair_blocks()
         out = np.zeros((n,) + Mb.shape[1:])
         i, j = self.ij[:, 0], self.ij[:, 1]
+        # A = -blockdiag(I, Q^T): A^T M by halves, without a general einsum
+        AtM = np.concatenate([-Mb[:, :3], np.swapaxes(A[:, 3:, 3:], 1, 2) @ Mb[:, 3:]
+                              if Mb.ndim == 3 else
+                              (np.swapaxes(A[:, 3:, 3:], 1, 2) @ Mb[:, 3:, None])[..., 0]],
+                             axis=1)
+        if self.structure == "consecutive":            # pair p is (p, p+1): slices
+            out[1:] = Mb
+            out[:-1] += AtM
+            return out
         out[j] += Mb                                   # every pose is some pair's j once
-        AtM = np.einsum("pji,pj...->pi...", A, Mb)
         if np.unique(i).size == i.size:                # consecutive: fancy += is exact
             out[i] += AtM
         else:                                          # star: all on the reference
@@ -317,7 +332,7 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
     # a component's size: the mean trace of its share, to compare changes across units
     size = np.einsum("knii->k", S) / S.shape[1]
     for it in range(1, max_iterations + 1):
-        W = build(np.einsum("k,knij->nij", theta, S))
+        W = build(np.tensordot(theta, S, 1))
         CJ = W.solve(J)
         Lc = np.linalg.cholesky(J.T @ CJ)
         delta = np.linalg.solve(Lc.T, np.linalg.solve(Lc, CJ.T @ e))
@@ -327,13 +342,16 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
         L = G @ np.linalg.inv(Lc).T                                   # G Lc^-T: (n, 6, r)
         if LN is not None:
             L = np.concatenate([LN, L], axis=2)
+        k, n, q = S.shape[0], S.shape[1], L.shape[2]
+        # every trace as one product of flattened arrays (no Python loop over views)
         BS = B[None] @ S                                              # (k, n, 6, 6)
         SL = S @ L[None]                                              # (k, n, 6, q)
-        Tk = np.einsum("iaq,kiap->kqp", L, SL)                        # L^T S_k L
-        F = (np.einsum("kiab,liba->kl", BS, BS)
-             - 2.0 * np.einsum("liaq,iab,kibq->kl", SL, B, SL)
-             + np.einsum("kqp,lpq->kl", Tk, Tk))
-        rhs = np.einsum("ia,kiab,ib->k", u, S, u)
+        BSL = B[None] @ SL
+        Tk = L.reshape(1, n * 6, q).swapaxes(1, 2) @ SL.reshape(k, n * 6, q)  # L^T S_k L
+        F = (BS.reshape(k, -1) @ BS.swapaxes(2, 3).reshape(k, -1).T
+             - 2.0 * SL.reshape(k, -1) @ BSL.reshape(k, -1).T
+             + Tk.reshape(k, -1) @ Tk.swapaxes(1, 2).reshape(k, -1).T)
+        rhs = np.sum((S @ u[None, :, :, None])[..., 0] * u[None], axis=(1, 2))
         new = _nonnegative_solve(F, rhs)
         new[0] = max(new[0], MEASUREMENT_SCALE_FLOOR)
         share = new * size
@@ -341,7 +359,7 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
         theta = new
         if done:
             break
-    return VarianceComponents(theta, build(np.einsum("k,knij->nij", theta, S)), it)
+    return VarianceComponents(theta, build(np.tensordot(theta, S, 1)), it)
 
 
 def _nonnegative_solve(F: np.ndarray, rhs: np.ndarray) -> np.ndarray:
