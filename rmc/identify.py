@@ -573,7 +573,7 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
 
 
 #: The unweighted fit before a weighted one stops at this predicted decrease (of the cost).
-_STAGE_STATIONARY = 1e-6
+_STAGE_STATIONARY = 1e-4
 #: Start of the joint-noise component: the WAM's repeatability (docs/method.md §10).
 _JOINT_SIGMA0_RAD = 1e-4
 

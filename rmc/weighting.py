@@ -304,7 +304,7 @@ MEASUREMENT_SCALE_FLOOR = 1e-4
 
 def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
                         build, theta0: np.ndarray, max_iterations: int = 8,
-                        rtol: float = 1e-3) -> VarianceComponents:
+                        rtol: float = 1e-2) -> VarianceComponents:
     """Iterated MINQUE (REML) of ``C_i = sum_k theta_k S_k,i`` on the linearised model.
 
     Parameters
@@ -321,7 +321,10 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
         Start (any positive values: each step is unbiased whatever the weights).
     max_iterations : int
     rtol : float
-        Stop when no component changes by more than this fraction of the larger one's share.
+        Stop when an update changes no component by more than this fraction of the larger
+        one's share (of the mean trace); the weights then are those of the last step, and
+        ``theta`` what they were built from (weights within 1% change an estimate by far
+        less than its sigma).
 
     Returns
     -------
@@ -356,10 +359,11 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
         new[0] = max(new[0], MEASUREMENT_SCALE_FLOOR)
         share = new * size
         done = np.max(np.abs(new - theta) * size) <= rtol * share.max()
-        theta = new
         if done:
-            break
-    return VarianceComponents(theta, build(np.tensordot(theta, S, 1)), it)
+            # converged: keep the weights just used (the update is within rtol of them)
+            return VarianceComponents(theta, W, it)
+        theta = new
+    return VarianceComponents(theta, build(np.tensordot(theta, S, 1)), max_iterations)
 
 
 def _nonnegative_solve(F: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -82,7 +82,8 @@ def test_noise_free_corners_recover_the_errors(nominal, wam, free):
     keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
     delta = _errors(rng, keep)
     c_true, cam_true = _true_camera(DISTORTED, rng) if free else (None, DISTORTED)
-    q, _, corners = corner_views(rng, wam, nominal + delta, DISTORTED, BOARD, 40,
+    # 16 views: full rank with room to spare (43 parameters, 1728 rows), a third of the time
+    q, _, corners = corner_views(rng, wam, nominal + delta, DISTORTED, BOARD, 16,
                                  true_camera=cam_true)
     opts = IdentifyOptions(mode="absolute", residual="pixels",
                            intrinsics="free" if free else "fixed")
@@ -98,16 +99,19 @@ def test_noise_free_corners_recover_the_errors(nominal, wam, free):
 
 
 @pytest.mark.parametrize("free", [False, True])
-def test_pixel_sigma_is_honest(nominal, wam, free):
-    """0.1 px corner noise over 25 seeds: >= 95% of identified errors within 3 sigma and
-    normalised RMS in 0.8-1.25; the pixel noise is estimated from the residual."""
+@pytest.mark.parametrize("seeds,views", [(8, 12), pytest.param(25, 20, marks=pytest.mark.slow)])
+def test_pixel_sigma_is_honest(nominal, wam, free, seeds, views):
+    """0.1 px corner noise over seeded simulations: >= 95% of identified errors within 3
+    sigma and normalised RMS in 0.8-1.25; the pixel noise is estimated from the residual.
+    The fast variant (8 seeds x 12 views: about 300 normalised errors, the RMS known to
+    +-5%) catches a sigma wrong by a third; the slow one has the full statistics."""
     keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
     z = []
-    for seed in range(25):
+    for seed in range(seeds):
         rng = np.random.default_rng(700 + seed)
         delta = _errors(rng, keep)
         c_true, cam_true = _true_camera(DISTORTED, rng) if free else (None, DISTORTED)
-        q, _, corners = corner_views(rng, wam, nominal + delta, DISTORTED, BOARD, 20, 0.1,
+        q, _, corners = corner_views(rng, wam, nominal + delta, DISTORTED, BOARD, views, 0.1,
                                      true_camera=cam_true)
         res = identify(nominal, q, forward_kinematics(nominal, q),
                        IdentifyOptions(residual="pixels", intrinsics="free" if free else "fixed",
