@@ -31,6 +31,8 @@ def calibration_record(ident: Identification, validation: Validation | None = No
         "residual": ident.residual,
         "weighting": ident.weighting,
         "variance_factor": float(ident.variance_factor),
+        "measurement_scale": float(ident.measurement_scale),
+        "joint_sigma_rad": float(ident.joint_sigma_rad),
         "outlier_views": [o.as_dict() for o in ident.outlier_views],
         "iterations": int(ident.iterations),
         "converged": bool(ident.converged),
