@@ -44,7 +44,7 @@ from .residuals import (
     residual_kind,
 )
 from .robust import OutlierView, outlier_view, view_statistics
-from .weighting import estimate_components, isotropic_noise_covariance
+from .weighting import isotropic_noise_covariance
 
 WEIGHTINGS: tuple[str, ...] = ("auto", "none", "per_view")
 #: kappa quoted by Lu & Hayes for their 40 poses (units not stated; their tables: mm, deg).
@@ -84,7 +84,8 @@ class IdentifyOptions:
     weighting : {'auto', 'none', 'per_view'}
         ``per_view``: whitened errors from the measured pose covariances; ``none``: unweighted
         (§6 noise model); ``auto``: ``per_view`` when the observations carry covariances
-        (`effective_weighting`). Pose residuals only; pixels weigh every corner alike.
+        (`effective_weighting`). Pixels: ``per_view`` (and ``auto``) weigh each view's
+        corner rows by pixel noise plus joint noise, both estimated (`rmc.pixels`).
     outlier_p : float
         False-alarm probability of the view-level outlier test (chi^2, 6 dof); 0 turns it off.
     residual : {'pose', 'pixels'}
@@ -137,11 +138,11 @@ def effective_weighting(options: IdentifyOptions, has_covariance: bool) -> str:
     """``'none'`` or ``'per_view'``: what ``options.weighting`` means for these measurements.
 
     ``auto`` is ``per_view`` exactly when the measurements carry pose covariances; an explicit
-    ``per_view`` without them is an error; the pixel residual weighs corners, not views, and
-    is always ``none``.
+    ``per_view`` without them is an error; the pixel residual's weights need no covariances
+    (pixel and joint noise, both estimated), so it is ``per_view`` unless ``none``.
     """
-    if options.residual == "pixels":
-        return "none"
+    if options.residual == "pixels":        # corner weights need no covariances
+        return "none" if options.weighting == "none" else "per_view"
     if options.weighting == "auto":
         return "per_view" if has_covariance else "none"
     if options.weighting == "per_view" and not has_covariance:
@@ -560,11 +561,7 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
         _STATIONARY if weighting != "per_view" else _STAGE_STATIONARY)
     W, theta = None, None
     if weighting == "per_view":
-        S = kind.noise_components(params0, obs)
-        # start: the camera's covariance as stated, the joints at the WAM's repeatability
-        comp = estimate_components(J0[:, keep], e0, S, lambda C: kind.whitening(obs, C),
-                                   np.array([1.0, _JOINT_SIGMA0_RAD**2]))
-        W, theta = comp.whitening, comp.theta
+        W, theta = kind.variance_components(params0, obs, J0, e0, keep)
         x, (e0, J0, e, J), history_w, it_w, stop_reason, svd = _gauss_newton(
             x, (e0, J0, W.apply(e0), W.apply(J0)), _evaluator(kind, obs, W), keep, options)
         history, iterations = history + history_w, iterations + it_w
@@ -574,10 +571,6 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
 
 #: The unweighted fit before a weighted one stops at this predicted decrease (of the cost).
 _STAGE_STATIONARY = 1e-4
-#: Start of the joint-noise component: the WAM's repeatability (docs/method.md §10).
-_JOINT_SIGMA0_RAD = 1e-4
-
-
 def _evaluator(kind, obs: Observations, W):
     """``x -> (e, J, W e, W J)`` (unweighted twice without ``W``)."""
     def evaluate(x: Parameters) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -658,6 +651,8 @@ def _noise(fit: _Fit, kind) -> tuple[np.ndarray, float, float, float, float]:
         return cov_k, sigma_p, sigma_r, float("nan"), sigma_hat2
     Jw = fit.Jw[:, fit.keep]
     cov_k = sigma_hat2 * np.linalg.inv(Jw.T @ Jw)
+    if isinstance(kind, Pixels):   # corner rows: no pose noise levels
+        return cov_k, float("nan"), float("nan"), sigma_hat2, sigma_hat2
     # typical per-view noise the weights imply (both components), scaled by the variance factor
     C = fit.whitening.view_cov
     tr = np.einsum("nii->ni", C)
@@ -669,7 +664,7 @@ def _noise(fit: _Fit, kind) -> tuple[np.ndarray, float, float, float, float]:
 def _view_terms(fit: _Fit, obs: Observations, kind, noise):
     """The outlier test's terms: measured covariances (per_view), the §6 levels (none)."""
     if isinstance(kind, Pixels):
-        return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J)
+        return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, fit.whitening)
     W = fit.whitening
     if W is None:
         W = kind.whitening(obs, isotropic_noise_covariance(len(obs), noise[1], noise[2]))
@@ -698,7 +693,10 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
         condition_number=float(sk[0] / sk[-1]), condition_number_scaled=_scaled_condition(Jk),
         singular_values=fit.singular_values, iterations=fit.iterations,
         converged=fit.stop_reason == "converged", stop_reason=fit.stop_reason, n_rows=m,
-        sigma_hat=float(np.sqrt(sigma_hat2)), sigma_position_m=sigma_p,
+        # a weighted pixel fit: the corner noise in px (its variance component, scaled)
+        sigma_hat=float(np.sqrt(sigma_hat2 * (fit.components[0] if isinstance(kind, Pixels)
+                                              and fit.components is not None else 1.0))),
+        sigma_position_m=sigma_p,
         sigma_orientation_rad=sigma_r, cost_history=np.array(fit.history),
         rms_before=fit.rms_before, rms_after=_pose_rms(kind, x, fit.obs, fit.e),
         covariance=cov, nominal_parameters=params0, calibrated_parameters=x,

@@ -25,10 +25,26 @@ columns are ``[[fx, s], [0, fy]]`` times ``d(x_d, y_d)/d k``: ``(x, y) r^2``, ``
 ``(x, y) r^6`` for k1, k2, k3, ``(2 x y, r^2 + 2 y^2)`` for p1, ``(r^2 + 2 x^2, 2 x y)`` for p2.
 All of it is vectorised over the corners.
 
-Noise: independent corners with one pixel variance, ``s^2 = |e|^2 / (m - r)``, and the
-covariance of the estimate ``s^2 (J^T J)^-1``. The view-level outlier test (`rmc.robust`)
-frees a rigid displacement of view i's board: ``Z_i`` is its corner rows' derivative with
-respect to the board twist, ``d pi / d X_cam [I, -[X_cam - p_i]x]``.
+Noise (``identify.weighting: none``): independent corners with one pixel variance,
+``s^2 = |e|^2 / (m - r)``, and the covariance of the estimate ``s^2 (J^T J)^-1``. Weighted
+(``per_view``, the default; docs/method.md §11): the joints' repeatability moves all of a
+view's corners together, so view v's rows have the covariance
+
+    C_v = s I + b B_v B_v^T,       B_v = the rows' columns of J for the joint angles
+                                   (the theta columns of rows 1..7; rank <= 6),
+
+and ``(s, b)`` (px^2, rad^2) are estimated by the MINQUE equations of `rmc.weighting`, in
+whitened form: with ``W C W = I`` (``W_v = s^-1/2 (I + U_v ((1 + (b/s) L_v)^-1/2 - 1) U_v^T)``
+from the eigen-decomposition ``B_v^T B_v = V L V^T``, ``U_v = B_v V L^-1/2``), ``Q`` an
+orthonormal basis of ``W J``, ``r~ = (I - Q Q^T) W e`` and ``V~_k = W V_k W``,
+
+    sum_l [tr(V~_k V~_l) - 2 tr(Q^T V~_k V~_l Q) + tr(Q^T V~_k Q Q^T V~_l Q)] theta_l
+        = r~^T V~_k r~,
+
+every term a sum over views (block-sparse ``U`` and ``W B``). The view-level outlier test
+(`rmc.robust`) frees a rigid displacement of view i's board: ``Z_i`` is its corner rows'
+derivative with respect to the board twist, ``d pi / d X_cam [I, -[X_cam - p_i]x]`` (through
+the weights when weighted).
 """
 
 from __future__ import annotations
@@ -36,8 +52,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from .camera import CameraIntrinsics
+from .dh import THETA
 from .geometry import skew
 from .kinematics import board_motion, board_pose
 from .parameters import INTRINSICS_BLOCK, Parameters
@@ -305,13 +323,35 @@ class Pixels:
                             corners=CornerObservations(view[ok], cid[ok], uv[ok],
                                                        c.object_points_m, c.camera))
 
+    def variance_components(self, params, obs, J: np.ndarray, e: np.ndarray,
+                            keep: np.ndarray) -> tuple[CornerWhitening, np.ndarray]:
+        """Weights of the corner rows from the two components at a fit (module docstring):
+        ``(whitening, (s px^2, b rad^2))``."""
+        c = self._corners(obs)
+        Jk = J[:, keep]
+        dof = max(Jk.shape[0] - Jk.shape[1], 1)
+        r = e - Jk @ np.linalg.lstsq(Jk, e, rcond=None)[0]
+        theta, W, _ = estimate_corner_components(
+            Jk, e, np.repeat(c.view, 2), J[:, _JOINT_THETA_COLUMNS], len(obs),
+            np.array([max(float(r @ r) / dof, PIXEL_VARIANCE_FLOOR), 1e-8]))
+        return W, theta
+
     def view_terms(self, params, obs, keep: np.ndarray, e: np.ndarray, J: np.ndarray,
                    whitening=None) -> ViewTerms:
-        """Data-snooping terms of every view: ``Z_i`` frees a rigid motion of its board."""
+        """Data-snooping terms of every view: ``Z_i`` frees a rigid motion of its board
+        (through the corner weights when ``whitening`` is given)."""
         c, m, pr = self._projection(params, obs)
         n = len(obs)
         # Z per corner: duv/dX [I, -[X_rel]x]   (k, 2, 6)
         Z = np.concatenate([pr.duv_dX, -pr.duv_dX @ skew(pr.X_rel)], axis=2)
+        if whitening is not None:
+            Zw = whitening.apply(Z.reshape(-1, 6))
+            Jw = whitening.apply(J[:, keep])
+            ew = whitening.apply(e)
+            r = ew - Jw @ np.linalg.lstsq(Jw, ew, rcond=None)[0]
+            return ViewTerms(whitening.view_sum(Zw * r[:, None]),
+                             whitening.view_sum(Zw[:, :, None] * Jw[:, None, :]),
+                             whitening.view_sum(Zw[:, :, None] * Zw[:, None, :]), Jw.T @ Jw)
         Jk = J[:, keep]
         Jk3 = Jk.reshape(-1, 2, Jk.shape[1])
         info = Jk.T @ Jk
@@ -329,4 +369,145 @@ class Pixels:
         return np.ones(m)
 
 
-__all__ = ["CornerObservations", "Pixels", "INTRINSICS", "camera_values", "project_corners"]
+def _view_sum(row_view: np.ndarray, n_views: int, M: np.ndarray) -> np.ndarray:
+    """Rows of M summed per view, ``(n_views,) + M.shape[1:]`` (a sparse indicator product)."""
+    S = sp.csr_matrix((np.ones(row_view.size), (row_view, np.arange(row_view.size))),
+                      shape=(n_views, row_view.size))
+    return np.asarray(S @ M.reshape(M.shape[0], -1)).reshape((n_views,) + M.shape[1:])
+
+
+#: Smallest corner variance (px^2): corners are never believed better than 1/1000 px, so
+#: that noise-free corners (rounding) raise no outlier alarm.
+PIXEL_VARIANCE_FLOOR = 1e-6
+#: DH columns of the joint angles (theta of rows 1..7): the joint-noise directions.
+_JOINT_THETA_COLUMNS = np.arange(1, 8) * 4 + THETA
+
+
+@dataclass(frozen=True)
+class CornerWhitening:
+    """``W`` (symmetric, per view) with ``W C W = I`` for ``C_v = s I + b B_v B_v^T``.
+
+    Attributes
+    ----------
+    row_view : array of int, shape (m,)
+        View of every row.
+    B : array, shape (m, 7)
+        The joint-angle columns of J (px/rad).
+    theta : array, shape (2,)
+        ``(s, b)``: pixel variance (px^2) and joint variance (rad^2).
+    """
+
+    row_view: np.ndarray
+    B: np.ndarray
+    theta: np.ndarray
+    n_views: int
+    _U: sp.csr_matrix = None          # (m, 7 n) block-sparse eigenvectors
+    _f: np.ndarray = None             # (7 n,) W's factors on them
+    _g: np.ndarray = None             # (7 n,) C^-1's
+
+    @classmethod
+    def build(cls, row_view: np.ndarray, B: np.ndarray, theta: np.ndarray, n_views: int
+              ) -> CornerWhitening:
+        s, b = float(theta[0]), float(theta[1])
+        Gram = _view_sum(row_view, n_views, B[:, :, None] * B[:, None, :])
+        lam, V = np.linalg.eigh(Gram)
+        lam = np.maximum(lam, 0.0)
+        ok = lam > 1e-12 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
+        scale = np.where(ok, 1.0 / np.sqrt(np.where(ok, lam, 1.0)), 0.0)
+        Urows = np.einsum("mj,mjk->mk", B, V[row_view]) * scale[row_view]   # (m, 7)
+        cols = 7 * row_view[:, None] + np.arange(7)[None, :]
+        U = sp.csr_matrix((Urows.ravel(), (np.repeat(np.arange(B.shape[0]), 7), cols.ravel())),
+                          shape=(B.shape[0], 7 * n_views))
+        ratio = b / s
+        f = np.where(ok, 1.0 / np.sqrt(1.0 + ratio * lam) - 1.0, 0.0).ravel()
+        g = np.where(ok, 1.0 / (1.0 + ratio * lam) - 1.0, 0.0).ravel()
+        return cls(row_view, B, np.array([s, b]), n_views, U, f, g)
+
+    def _op(self, M: np.ndarray, h: np.ndarray, power: float) -> np.ndarray:
+        UtM = self._U.T @ M
+        UtM = UtM * (h if M.ndim == 1 else h[:, None])
+        return self.theta[0] ** power * (M + self._U @ UtM)
+
+    def apply(self, M: np.ndarray) -> np.ndarray:
+        """``W M`` for M (m,) or (m, k)."""
+        return self._op(M, self._f, -0.5)
+
+    def solve(self, M: np.ndarray) -> np.ndarray:
+        """``C^-1 M``."""
+        return self._op(M, self._g, -1.0)
+
+    def view_sum(self, M: np.ndarray) -> np.ndarray:
+        """Row blocks summed per view: ``(n_views,) + M.shape[1:]``."""
+        return _view_sum(self.row_view, self.n_views, M)
+
+
+def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarray,
+                               B: np.ndarray, n_views: int, theta0: np.ndarray,
+                               max_iterations: int = 8, rtol: float = 1e-2
+                               ) -> tuple[np.ndarray, CornerWhitening, int]:
+    """Iterated MINQUE of ``(s, b)`` for corner rows (module docstring).
+
+    Parameters
+    ----------
+    J : array, shape (m, r)
+        Jacobian of the identified parameters at the fit.
+    e : array, shape (m,)
+    row_view : array of int, shape (m,)
+    B : array, shape (m, 7)
+        Joint-angle columns of the full Jacobian.
+    n_views : int
+    theta0 : array, shape (2,)
+        Start ``(s, b)``, positive.
+
+    Returns
+    -------
+    theta : array, shape (2,)
+    whitening : CornerWhitening
+        Built from ``theta``.
+    iterations : int
+    """
+    theta = np.asarray(theta0, dtype=float).copy()
+    m = J.shape[0]
+    rows_per_view = np.bincount(row_view, minlength=n_views)
+    for it in range(1, max_iterations + 1):
+        W = CornerWhitening.build(row_view, B, theta, n_views)
+        Jw = W.apply(J)
+        Q, _ = np.linalg.qr(Jw)
+        ew = W.apply(e)
+        r = ew - Q @ (Q.T @ ew)
+        Bw = W.apply(B)                                   # W B, rows of each view
+        # V~_1 = C^-1 = W W, V~_2 = (W B)(W B)^T per view; products with Q and r
+        A1Q = W.solve(Q)
+        BtQ = W.view_sum(Bw[:, :, None] * Q[:, None, :])          # (n, 7, r)
+        A2Q = np.einsum("mj,mjr->mr", Bw, BtQ[row_view])
+        Btr = W.view_sum(Bw * r[:, None])                          # (n, 7)
+        rhs = np.array([r @ W.solve(r), float(np.sum(Btr**2))])
+        # tr(V~_k V~_l): C^-2, (W B)^T C^-1 (W B), |(W B)^T (W B)|_F^2, per view
+        g = W._g.reshape(n_views, 7)
+        t11 = float(np.sum(rows_per_view + np.sum((1.0 + g) ** 2 - 1.0, axis=1))) / theta[0]**2
+        t12 = float(np.sum(Bw * W.solve(Bw)))
+        BtB = W.view_sum(Bw[:, :, None] * Bw[:, None, :])
+        t22 = float(np.sum(BtB**2))
+        AQ = (A1Q, A2Q)
+        QAQ = [Q.T @ a for a in AQ]
+        F = np.empty((2, 2))
+        T = ((t11, t12), (t12, t22))
+        for k in range(2):
+            for l in range(2):
+                # tr(Q^T V_k V_l Q) = <V_k Q, V_l Q> (both symmetric)
+                F[k, l] = T[k][l] - 2.0 * float(np.sum(AQ[k] * AQ[l])) \
+                    + float(np.sum(QAQ[k] * QAQ[l]))
+        from .weighting import _nonnegative_solve
+
+        new = _nonnegative_solve(F, rhs)
+        new[0] = max(new[0], PIXEL_VARIANCE_FLOOR)
+        size = np.array([m, float(np.sum(B**2))])
+        done = np.max(np.abs(new - theta) * size) <= rtol * np.max(new * size)
+        if done:
+            return theta, W, it
+        theta = new
+    return theta, CornerWhitening.build(row_view, B, theta, n_views), max_iterations
+
+
+__all__ = ["CornerObservations", "Pixels", "INTRINSICS", "camera_values", "project_corners",
+           "CornerWhitening", "estimate_corner_components"]

@@ -41,7 +41,15 @@ from .pose_errors import (
     relative_jacobian,
 )
 from .robust import ViewTerms
-from .weighting import Whitening, error_noise_covariance, joint_noise_covariance
+from .weighting import (
+    Whitening,
+    error_noise_covariance,
+    estimate_components,
+    joint_noise_covariance,
+)
+
+#: Start of the joint-noise component: the WAM's repeatability (docs/method.md §10).
+JOINT_SIGMA0_RAD = 1e-4
 
 Mode = Literal["relative", "absolute"]
 Pairs = Literal["consecutive", "star"]
@@ -188,6 +196,16 @@ class _PoseKind:
         return np.stack([error_noise_covariance(obs.T_cam_board, obs.covariance),
                          joint_noise_covariance(obs.T_cam_board, m.dp[:, cols],
                                                 m.dphi[:, cols])])
+
+    def variance_components(self, params, obs: Observations, J: np.ndarray, e: np.ndarray,
+                            keep: np.ndarray) -> tuple[Whitening, np.ndarray]:
+        """Weights from the measured covariance at a scale plus joint noise, both estimated at
+        the fit ``(e, J)`` (`rmc.weighting.estimate_components`): ``(whitening, (a, b))``."""
+        S = self.noise_components(params, obs)
+        # start: the camera's covariance as stated, the joints at the WAM's repeatability
+        comp = estimate_components(J[:, keep], e, S, lambda C: self.whitening(obs, C),
+                                   np.array([1.0, JOINT_SIGMA0_RAD**2]))
+        return comp.whitening, comp.theta
 
     def view_terms(self, params, obs: Observations, keep: np.ndarray, e: np.ndarray,
                    J: np.ndarray, whitening: Whitening) -> ViewTerms:

@@ -225,7 +225,10 @@ def test_pnp_weighted_by_its_covariance_matches_pixels(nominal, wam):
         true = nominal + _errors(rng, keep)
         q, _, corners = corner_views(rng, wam, true, DISTORTED, BOARD, 40, 0.15)
         T_pnp = _pnp(corners, 40)
-        runs = {"pixels": identify(nominal, q, T_pnp, IdentifyOptions(residual="pixels"),
+        # independent corners (no joint noise here): the bundle adjustment PnP's covariance
+        # linearises
+        runs = {"pixels": identify(nominal, q, T_pnp, IdentifyOptions(residual="pixels",
+                                                                      weighting="none"),
                                    wam.joint_limits_rad, corners=corners),
                 "weighted": identify(nominal, q, T_pnp, IdentifyOptions(mode="absolute"),
                                      wam.joint_limits_rad,
@@ -241,6 +244,38 @@ def test_pnp_weighted_by_its_covariance_matches_pixels(nominal, wam):
     med = {k: np.median(v) for k, v in held.items()}
     assert med["pixels"] <= 1.02 * med["weighted"]
     assert med["weighted"] < 0.3 * med["unweighted"]
+
+
+def test_joint_noise_weighted_corners_keep_sigma_honest(nominal, wam):
+    """Joint noise of 1e-4 rad moves all corners of a view together: unweighted, sigma is
+    three times too small; weighted (the view's rows share ``b B_v B_v^T``) the components
+    come out (0.1 px, 1e-4 rad), sigma is honest and the held-out error lower (5 seeds)."""
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
+    z = {"none": [], "per_view": []}
+    held = {"none": [], "per_view": []}
+    comps = []
+    for seed in range(5):
+        rng = np.random.default_rng(900 + seed)
+        delta = _errors(rng, keep)
+        true = nominal + delta
+        q, _, corners = corner_views(rng, wam, true, PINHOLE, BOARD, 24, 0.1)
+        q_reported = q - rng.normal(0, 1e-4, q.shape)
+        q_val = random_q(wam, 50, rng)
+        for w in z:
+            res = identify(nominal, q_reported, forward_kinematics(nominal, q_reported),
+                           IdentifyOptions(residual="pixels", weighting=w, outlier_p=0.0),
+                           corners=corners)
+            z[w].append(((res.error - delta) / res.std)[res.identified])
+            held[w].append(error_rms(pose_errors(res.calibrated, q_val,
+                                                 forward_kinematics(true, q_val)))[0])
+            if w == "per_view":
+                comps.append((res.sigma_hat, res.joint_sigma_rad))
+    zw, zn = np.concatenate(z["per_view"]), np.concatenate(z["none"])
+    assert np.mean(np.abs(zw) < 3) >= 0.95 and 0.8 < np.sqrt(np.mean(zw**2)) < 1.25
+    assert np.sqrt(np.mean(zn**2)) > 2.0          # what the unweighted fit claims
+    px, joint = np.median(comps, axis=0)
+    assert px == pytest.approx(0.1, rel=0.1) and joint == pytest.approx(1e-4, rel=0.15)
+    assert np.median(held["per_view"]) < np.median(held["none"])
 
 
 def test_user_mistakes_are_one_line_errors(nominal, wam):
