@@ -204,7 +204,8 @@ class Identification:
     measurement_scale, joint_sigma_rad : float
         The variance components of a weighted fit (`rmc.weighting.estimate_components`):
         the factor ``a`` on the measured pose covariances (1 when the camera's covariances
-        are right) and the joint noise ``sqrt(b)`` (rad); NaN unweighted.
+        are right; for pixels the corner variance in px^2) and the joint noise ``sqrt(b)``
+        (rad); NaN unweighted.
     """
 
     mode: str

@@ -1,7 +1,8 @@
 # @package _global_
-# The study's method (docs/study.md): bundle adjustment of the raw corners with fx, fy, cx, cy and the distortion free.
+# The study's method (docs/study.md): bundle adjustment of the raw corners (weighted) with
+# fx, fy, cx, cy and the distortion free.
 mode: absolute
 identify:
   residual: pixels
-  weighting: none
+  weighting: per_view
   intrinsics: free

@@ -1,10 +1,13 @@
 """The methods study's table and figure (docs/study.md) from its five sweeps.
 
-    .venv/bin/python docs/figures/make_study_methods.py outputs/study_methods
+    .venv/bin/python docs/figures/make_study_methods.py outputs/study_methods [PIXELS_DIR]
 
 ``outputs/study_methods/<scenario>/`` are the multirun folders of docs/study.md's commands
-(one job per seed and ``+method``). From every job's ``metrics.json`` and
-``.hydra/overrides.yaml`` it takes the held-out relative error of the calibrated model against
+(one job per seed and ``+method``). ``PIXELS_DIR/<scenario>/<seed>_<fixed|free>/`` (optional)
+are ``rmc-identify`` runs of the same datasets with ``identify.residual=pixels`` by newer code
+(weighted corners); with it, they are the ``pixels`` rows and the sweep's own pixel jobs are
+listed as ``... corners independent``. From every job's ``metrics.json`` (and
+``.hydra/overrides.yaml``) it takes the held-out relative error of the calibrated model against
 the true robot (position mm, orientation deg), the rank and the time of "identify +
 validate", and writes, beside this script, ``study_methods_summary.csv`` (one row a job),
 ``study_methods.png`` (median and spread over seeds per scenario and method) and prints the
@@ -31,9 +34,12 @@ LABELS = {"default": "default", "distorted": "distorted lens",
           "charuco_occluded": "ChArUco, distorted,\narm hiding corners",
           "near": "0.5x distance", "far": "2x distance"}
 METHODS = ("pnp_relative", "pnp_absolute", "weighted_absolute", "pixels", "pixels_free")
+TABLE_METHODS = METHODS[:3] + ("pixels_independent", "pixels_free_independent") + METHODS[3:]
 METHOD_LABELS = {"pnp_relative": "PnP→relative", "pnp_absolute": "PnP→absolute",
                  "weighted_absolute": "weighted absolute", "pixels": "pixels",
-                 "pixels_free": "pixels + free intrinsics"}
+                 "pixels_free": "pixels + free intrinsics",
+                 "pixels_independent": "pixels, corners independent",
+                 "pixels_free_independent": "pixels + free, corners independent"}
 COLUMNS = ("scenario", "method", "seed", "status", "rank", "truth_mm", "truth_deg",
            "identify_s", "rejected")
 
@@ -46,19 +52,40 @@ def read_jobs(root: Path) -> list[dict]:
                         yaml.safe_load((job / ".hydra/overrides.yaml").read_text()))
             m_path = job / "metrics.json"
             m = json.loads(m_path.read_text()) if m_path.is_file() else {"status": "failed"}
-            truth = (m.get("validation_against_truth") or {}).get("calibrated_vs_truth") or {}
-            rows.append({"scenario": scenario, "method": over["+method"],
-                         "seed": int(over["seed"]), "status": m.get("status", "failed"),
-                         "rank": m.get("rank"), "truth_mm": truth.get("relative_position_mm"),
-                         "truth_deg": truth.get("relative_orientation_deg"),
-                         "identify_s": (m.get("timings_s") or {}).get("identify + validate"),
-                         "rejected": m.get("n_rejected")})
+            rows.append(_row(scenario, over["+method"], int(over["seed"]), m))
+    return rows
+
+
+def _row(scenario: str, method: str, seed: int, m: dict) -> dict:
+    truth = (m.get("validation_against_truth") or {}).get("calibrated_vs_truth") or {}
+    return {"scenario": scenario, "method": method, "seed": seed,
+            "status": m.get("status", "failed"), "rank": m.get("rank"),
+            "truth_mm": truth.get("relative_position_mm"),
+            "truth_deg": truth.get("relative_orientation_deg"),
+            "identify_s": (m.get("timings_s") or {}).get("identify + validate"),
+            "rejected": m.get("n_rejected")}
+
+
+def read_pixels(root: Path) -> list[dict]:
+    rows = []
+    for scenario in SCENARIOS:
+        for run in sorted((root / scenario).glob("*_*")):
+            seed, intr = run.name.split("_")
+            m_path = run / "metrics.json"
+            m = json.loads(m_path.read_text()) if m_path.is_file() else {"status": "failed"}
+            rows.append(_row(scenario, "pixels" if intr == "fixed" else "pixels_free",
+                             int(seed), m))
     return rows
 
 
 def main() -> None:
     root = Path(sys.argv[1] if len(sys.argv) > 1 else "outputs/study_methods")
     rows = read_jobs(root)
+    if len(sys.argv) > 2:
+        for r in rows:
+            if r["method"] in ("pixels", "pixels_free"):
+                r["method"] += "_independent"
+        rows += read_pixels(Path(sys.argv[2]))
     lines = [",".join(COLUMNS)] + [",".join("" if r[k] is None else str(r[k]) for k in COLUMNS)
                                    for r in rows]
     (HERE / "study_methods_summary.csv").write_text("\n".join(lines) + "\n")
@@ -74,7 +101,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     for s in scen:
         ref = np.median(values(s, "pnp_relative", "truth_mm"))
-        for m in METHODS:
+        for m in TABLE_METHODS:
             mm = values(s, m, "truth_mm")
             if mm.size == 0:
                 continue
