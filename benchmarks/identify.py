@@ -5,8 +5,9 @@
 Each case identifies the WAM from N poses of a truth with Table II-sized random errors and
 small measurement noise, as `rmc-identify` does (including the structural-rank check and the
 view-level outlier test at its default). Pose cases run unweighted and, with per-view pose
-covariances, weighted; pixel cases bundle-adjust 40 views x 54 corners (0.1 px noise) with
-the intrinsics fixed and free.
+covariances, weighted (two variance components estimated); pixel cases bundle-adjust 40 views
+x 54 corners (0.1 px noise), weighted (pixel and joint noise estimated), with the intrinsics
+fixed and free. Wall-clock medians: on a loaded machine compare runs made together.
 """
 
 from __future__ import annotations
@@ -58,6 +59,9 @@ def main() -> None:
         print(json.dumps({**label, "identify_ms": round(1e3 * float(np.median(times)), 2),
                           "iterations": res.iterations, "rank": res.rank,
                           "outliers": len(res.outlier_views),
+                          "outlier_sigmas": [round(o.normalised_residual, 2)
+                                             for o in res.outlier_views],
+                          "joint_sigma_rad": res.joint_sigma_rad,
                           "peak_mb": round(peak / 2**20, 2)}), flush=True)
 
     for mode in ("relative", "absolute"):
