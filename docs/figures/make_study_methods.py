@@ -142,7 +142,8 @@ def main() -> None:
         ax.set_ylabel(f"held-out error vs truth, {unit}")
         ax.grid(axis="y", alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("Five methods on the same images: median over seeds, bars from best to worst")
+    fig.suptitle("Five methods on the same images: median over 5 seeds, whiskers from the "
+                 "best to the worst seed")
     fig.tight_layout()
     fig.savefig(HERE / "study_methods.png", dpi=120)
 
