@@ -44,7 +44,7 @@ from .residuals import (
     residual_kind,
 )
 from .robust import OutlierView, outlier_view, view_statistics
-from .weighting import error_noise_covariance, isotropic_noise_covariance
+from .weighting import isotropic_noise_covariance
 
 WEIGHTINGS: tuple[str, ...] = ("auto", "none", "per_view")
 #: kappa quoted by Lu & Hayes for their 40 poses (units not stated; their tables: mm, deg).
@@ -84,7 +84,8 @@ class IdentifyOptions:
     weighting : {'auto', 'none', 'per_view'}
         ``per_view``: whitened errors from the measured pose covariances; ``none``: unweighted
         (§6 noise model); ``auto``: ``per_view`` when the observations carry covariances
-        (`effective_weighting`). Pose residuals only; pixels weigh every corner alike.
+        (`effective_weighting`). Pixels: ``per_view`` (and ``auto``) weigh each view's
+        corner rows by pixel noise plus joint noise, both estimated (`rmc.pixels`).
     outlier_p : float
         False-alarm probability of the view-level outlier test (chi^2, 6 dof); 0 turns it off.
     residual : {'pose', 'pixels'}
@@ -137,11 +138,11 @@ def effective_weighting(options: IdentifyOptions, has_covariance: bool) -> str:
     """``'none'`` or ``'per_view'``: what ``options.weighting`` means for these measurements.
 
     ``auto`` is ``per_view`` exactly when the measurements carry pose covariances; an explicit
-    ``per_view`` without them is an error; the pixel residual weighs corners, not views, and
-    is always ``none``.
+    ``per_view`` without them is an error; the pixel residual's weights need no covariances
+    (pixel and joint noise, both estimated), so it is ``per_view`` unless ``none``.
     """
-    if options.residual == "pixels":
-        return "none"
+    if options.residual == "pixels":        # corner weights need no covariances
+        return "none" if options.weighting == "none" else "per_view"
     if options.weighting == "auto":
         return "per_view" if has_covariance else "none"
     if options.weighting == "per_view" and not has_covariance:
@@ -200,6 +201,11 @@ class Identification:
         Views left out by the outlier test, in the order they were found.
     condition_number_mm_deg : float
         kappa with rows and columns in mm and degrees (px and unit-1 columns as they are).
+    measurement_scale, joint_sigma_rad : float
+        The variance components of a weighted fit (`rmc.weighting.estimate_components`):
+        the factor ``a`` on the measured pose covariances (1 when the camera's covariances
+        are right; for pixels the corner variance in px^2) and the joint noise ``sqrt(b)``
+        (rad); NaN unweighted.
     """
 
     mode: str
@@ -231,6 +237,8 @@ class Identification:
     variance_factor: float = float("nan")
     outlier_views: tuple[OutlierView, ...] = ()
     condition_number_mm_deg: float = float("nan")
+    measurement_scale: float = float("nan")
+    joint_sigma_rad: float = float("nan")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -263,20 +271,26 @@ def identifiable_columns(J: np.ndarray, sv_floor: float = 1e-10) -> tuple[np.nda
     keep : array of bool, shape (n,)
     rank : int
     """
+    keep, rank, _ = _identifiable_columns(J, sv_floor)
+    return keep, rank
+
+
+def _identifiable_columns(J: np.ndarray, sv_floor: float) -> tuple[np.ndarray, int, np.ndarray]:
+    """`identifiable_columns` and the singular values of J (descending)."""
     n = J.shape[1]
     if J.shape[0] > n:
         J = np.linalg.qr(J, mode="r")  # same singular values, n x n
     s = np.linalg.svd(J, compute_uv=False)
     if s.size == 0 or s[0] == 0:
-        return np.zeros(n, dtype=bool), 0
+        return np.zeros(n, dtype=bool), 0, s
     tol = singular_threshold(n, sv_floor) * s[0]
     rank = int(np.sum(s > tol))
     # Fast path: in QR without pivoting |R_kk| is what column k adds to the span of the
     # columns before it, so the columns with a non-negligible |R_kk| are the earliest basis.
-    R = np.linalg.qr(J, mode="r")
+    R = J if J.shape[0] == n and not np.tril(J, -1).any() else np.linalg.qr(J, mode="r")
     keep = np.abs(np.diag(R)) > tol
-    if keep.sum() == rank and _rank(J[:, keep], tol) == rank:
-        return keep, rank
+    if keep.sum() == rank and _rank(R[:, keep], tol) == rank:
+        return keep, rank, s
     # Borderline numerics: remove from the end while the rank stays.
     keep = np.ones(n, dtype=bool)
     removed = 0
@@ -288,7 +302,7 @@ def identifiable_columns(J: np.ndarray, sv_floor: float = 1e-10) -> tuple[np.nda
             removed += 1
         else:
             keep[p] = True
-    return keep, rank
+    return keep, rank, s
 
 
 def _rank(J: np.ndarray, tol: float) -> int:
@@ -517,25 +531,19 @@ class _Fit:
     history: list
     rms_before: tuple[float, float]
     obs: Observations
+    components: np.ndarray | None = None   # (a, b) of a weighted fit
+    svd: tuple | None = None               # of Jw[:, keep] at x, when the fit has it
 
 
 def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
          weighting: str, structural: tuple[np.ndarray, int] | None) -> _Fit:
-    """Gauss-Newton with the SVD on (whitened) errors of ``obs``."""
+    """Gauss-Newton with the SVD on the errors of ``obs``; weighted: then the variance
+    components at that fit (`rmc.weighting.estimate_components`) and Gauss-Newton on the
+    whitened errors from there."""
     names = params0.names
     n_params = params0.size
-    W = kind.whitening(obs) if weighting == "per_view" else None
-
-    def evaluate(x: Parameters) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        e, J = kind.errors_and_jacobian(x, obs)
-        if W is None:
-            return e, J, e, J
-        return e, J, W.apply(e), W.apply(J)
-
-    x = params0
-    e0, J0, e, J = evaluate(x)
-    keep, rank = identifiable_columns(J, options.sv_floor)
-    singular_values = np.linalg.svd(J, compute_uv=False)
+    e0, J0 = kind.errors_and_jacobian(params0, obs)
+    keep, rank, singular_values = _identifiable_columns(J0, options.sv_floor)
     if structural is not None and rank < structural[1] and not options.allow_rank_deficient:
         affected = [n for n, s, k in zip(names, structural[0], keep) if s and not k]
         raise RankDeficiencyError(
@@ -545,14 +553,51 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     if rank == 0:
         raise RankDeficiencyError("rank deficient pose set: the Jacobian is zero", 0,
                                   n_params, list(names))
+    rms_before = _pose_rms(kind, params0, obs, e0)
+    # unweighted first: the components are estimated at a fit, and the weighted fit
+    # starts there (one or two steps)
+    x, (e0, J0, e, J), history, iterations, stop_reason, svd = _gauss_newton(
+        params0, (e0, J0, e0, J0), _evaluator(kind, obs, None), keep, options,
+        # the weighted fit goes on from here: near the minimum is enough
+        _STATIONARY if weighting != "per_view" else _STAGE_STATIONARY)
+    W, theta = None, None
+    if weighting == "per_view":
+        W, theta = kind.variance_components(params0, obs, J0, e0, keep)
+        x, (e0, J0, e, J), history_w, it_w, stop_reason, svd = _gauss_newton(
+            x, (e0, J0, W.apply(e0), W.apply(J0)), _evaluator(kind, obs, W), keep, options)
+        history, iterations = history + history_w, iterations + it_w
+    return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
+                stop_reason, history, rms_before, obs, theta, svd)
 
-    rms_before = _pose_rms(kind, x, obs, e0)
+
+#: The unweighted fit before a weighted one stops at this predicted decrease (of the cost).
+_STAGE_STATIONARY = 1e-4
+def _evaluator(kind, obs: Observations, W):
+    """``x -> (e, J, W e, W J)`` (unweighted twice without ``W``)."""
+    def evaluate(x: Parameters) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        e, J = kind.errors_and_jacobian(x, obs)
+        if W is None:
+            return e, J, e, J
+        return e, J, W.apply(e), W.apply(J)
+    return evaluate
+
+
+def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
+                  options: IdentifyOptions, stationary: float = _STATIONARY) -> tuple:
+    """Gauss-Newton steps on the kept columns from ``x`` (``state = evaluate(x)``).
+
+    Returns ``(x, state, cost_history, iterations, stop_reason, svd)``, ``svd`` the thin SVD
+    of the final (weighted) Jacobian's kept columns when the last iteration computed it, else
+    None.
+    """
+    n_params = keep.size
+    e, J = state[2], state[3]
     cost = float(e @ e)
     history = [cost]
-    stop_reason, iterations = "max_iterations", 0
+    stop_reason, iterations, svd = "max_iterations", 0, None
     for iterations in range(1, options.max_iterations + 1):
         Jk = J[:, keep]
-        U, s, Vt = np.linalg.svd(Jk, full_matrices=False)
+        U, s, Vt = svd = np.linalg.svd(Jk, full_matrices=False)
         tol = singular_threshold(Jk.shape[1], options.sv_floor) * s[0]
         s_inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)  # Eqs. 11-13
         Ue = U.T @ e
@@ -561,9 +606,10 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
         # Gauss-Newton's predicted decrease |U^T e|^2 vanishes at the least-squares minimum;
         # near it, rounding keeps the step from reaching step_tol when J is ill-conditioned.
         predicted = float(np.sum(Ue[s > tol] ** 2))
-        if np.abs(step).max() < options.step_tol or predicted <= _STATIONARY * cost:
+        if np.abs(step).max() < options.step_tol or predicted <= stationary * cost:
             stop_reason = "converged"
             break
+        svd = None             # of the Jacobian before the step
         # Backtracking keeps Gauss-Newton monotone from far starts (7.theta ~ 60 deg).
         t = 1.0
         for _ in range(20):
@@ -576,13 +622,13 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
         if cost_trial > cost:
             stop_reason = "diverging"
             break
-        x, (e0, J0, e, J), cost = trial, ev_trial, cost_trial
+        x, state, cost = trial, ev_trial, cost_trial
+        e, J = state[2], state[3]
         history.append(cost)
         if t * np.abs(step).max() < options.step_tol:
             stop_reason = "converged"
             break
-    return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
-                stop_reason, history, rms_before, obs)
+    return x, state, history, iterations, stop_reason, svd
 
 
 def _pose_rms(kind, x: Parameters, obs: Observations, e: np.ndarray) -> tuple[float, float]:
@@ -601,12 +647,15 @@ def _noise(fit: _Fit, kind) -> tuple[np.ndarray, float, float, float, float]:
     dof = m - int(fit.keep.sum())
     sigma_hat2 = float(fit.ew @ fit.ew) / dof if dof > 0 else float("nan")
     if fit.whitening is None:
-        cov_k, sigma_p, sigma_r = kind.noise_covariance(fit.J[:, fit.keep], fit.e, fit.obs)
+        cov_k, sigma_p, sigma_r = kind.noise_covariance(fit.J[:, fit.keep], fit.e, fit.obs,
+                                                        svd=fit.svd)
         return cov_k, sigma_p, sigma_r, float("nan"), sigma_hat2
     Jw = fit.Jw[:, fit.keep]
     cov_k = sigma_hat2 * np.linalg.inv(Jw.T @ Jw)
-    # typical per-view noise the weights imply, scaled by the variance factor
-    C = error_noise_covariance(fit.obs.T_cam_board, fit.obs.covariance)
+    if isinstance(kind, Pixels):   # corner rows: no pose noise levels
+        return cov_k, float("nan"), float("nan"), sigma_hat2, sigma_hat2
+    # typical per-view noise the weights imply (both components), scaled by the variance factor
+    C = fit.whitening.view_cov
     tr = np.einsum("nii->ni", C)
     sigma_p = float(np.sqrt(sigma_hat2 * np.mean(tr[:, :3].sum(1)) / 3.0))
     sigma_r = float(np.sqrt(sigma_hat2 * np.mean(tr[:, 3:].sum(1)) / 3.0))
@@ -616,7 +665,7 @@ def _noise(fit: _Fit, kind) -> tuple[np.ndarray, float, float, float, float]:
 def _view_terms(fit: _Fit, obs: Observations, kind, noise):
     """The outlier test's terms: measured covariances (per_view), the §6 levels (none)."""
     if isinstance(kind, Pixels):
-        return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J)
+        return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, fit.whitening)
     W = fit.whitening
     if W is None:
         W = kind.whitening(obs, isotropic_noise_covariance(len(obs), noise[1], noise[2]))
@@ -629,7 +678,7 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
     n_params = params0.size
     m = fit.ew.size
     Jw = fit.Jw[:, keep]
-    s = np.linalg.svd(Jw, compute_uv=False)
+    s = np.linalg.svd(Jw, compute_uv=False) if fit.svd is None else fit.svd[1]
     rank = int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0]))
     cov_k, sigma_p, sigma_r, variance_factor, sigma_hat2 = noise
     cov = np.full((n_params, n_params), np.nan)
@@ -645,12 +694,18 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
         condition_number=float(sk[0] / sk[-1]), condition_number_scaled=_scaled_condition(Jk),
         singular_values=fit.singular_values, iterations=fit.iterations,
         converged=fit.stop_reason == "converged", stop_reason=fit.stop_reason, n_rows=m,
-        sigma_hat=float(np.sqrt(sigma_hat2)), sigma_position_m=sigma_p,
+        # a weighted pixel fit: the corner noise in px (its variance component, scaled)
+        sigma_hat=float(np.sqrt(sigma_hat2 * (fit.components[0] if isinstance(kind, Pixels)
+                                              and fit.components is not None else 1.0))),
+        sigma_position_m=sigma_p,
         sigma_orientation_rad=sigma_r, cost_history=np.array(fit.history),
         rms_before=fit.rms_before, rms_after=_pose_rms(kind, x, fit.obs, fit.e),
         covariance=cov, nominal_parameters=params0, calibrated_parameters=x,
         weighting=weighting, residual=options.residual, variance_factor=variance_factor,
         outlier_views=outliers,
+        measurement_scale=float("nan") if fit.components is None else float(fit.components[0]),
+        joint_sigma_rad=float("nan") if fit.components is None
+        else float(np.sqrt(fit.components[1])),
         condition_number_mm_deg=condition_number_mm_deg(Jk, kind.row_scale(Jk.shape[0]), units))
 
 

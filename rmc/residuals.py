@@ -27,8 +27,8 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from .dh import DHTable
-from .kinematics import board_motion, board_pose, board_twists
+from .dh import THETA, DHTable
+from .kinematics import JOINT_ROWS, board_motion, board_pose, board_twists
 from .metrics import error_rms
 from .parameters import Parameters, as_parameters
 from .pixels import CornerObservations, Pixels
@@ -41,7 +41,15 @@ from .pose_errors import (
     relative_jacobian,
 )
 from .robust import ViewTerms
-from .weighting import Whitening, error_noise_covariance
+from .weighting import (
+    Whitening,
+    error_noise_covariance,
+    estimate_components,
+    joint_noise_covariance,
+)
+
+#: Start of the joint-noise component: the WAM's repeatability (docs/method.md §10).
+JOINT_SIGMA0_RAD = 1e-4
 
 Mode = Literal["relative", "absolute"]
 Pairs = Literal["consecutive", "star"]
@@ -140,10 +148,11 @@ class ResidualKind(Protocol):
                             ) -> tuple[np.ndarray, np.ndarray]:
         """Stacked errors (m,) and the identification Jacobian (m, n_params)."""
 
-    def noise_covariance(self, J: np.ndarray, e: np.ndarray, obs: Observations
-                         ) -> tuple[np.ndarray, float, float]:
+    def noise_covariance(self, J: np.ndarray, e: np.ndarray, obs: Observations,
+                         svd: tuple | None = None) -> tuple[np.ndarray, float, float]:
         """Covariance of the estimate ``J^+ e`` under the kind's noise model, and the noise
-        levels (position m, orientation rad) estimated from the residual."""
+        levels (position m, orientation rad) estimated from the residual (``svd``: J's thin
+        SVD when the caller has it)."""
 
     def generic_observations(self, params: Parameters, q_rad: np.ndarray,
                              tau_Nm: np.ndarray | None, like: Observations) -> Observations:
@@ -174,6 +183,29 @@ class _PoseKind:
             view_cov = error_noise_covariance(obs.T_cam_board, obs.covariance)
         kind = "consecutive" if self.pairing is None else self.pairing.kind
         return Whitening.build(view_cov, obs.T_cam_board, self.pair_indices(len(obs)), kind)
+
+    def noise_components(self, params, obs: Observations) -> np.ndarray:
+        """The two noises of a measured pose in noise coordinates, shape (2, n_poses, 6, 6):
+        the measured covariance ``C'_i`` and ``A_i A_i^T`` per rad^2 of joint noise, with
+        ``A_i`` the board twist per joint angle at ``params`` (`rmc.weighting`)."""
+        if obs.covariance is None:
+            raise ValueError("identify.weighting=per_view needs pose covariances; the "
+                             "measurements have none")
+        m = board_motion(params, obs.q_rad, obs.tau_Nm)
+        cols = JOINT_ROWS * 4 + THETA
+        return np.stack([error_noise_covariance(obs.T_cam_board, obs.covariance),
+                         joint_noise_covariance(obs.T_cam_board, m.dp[:, cols],
+                                                m.dphi[:, cols])])
+
+    def variance_components(self, params, obs: Observations, J: np.ndarray, e: np.ndarray,
+                            keep: np.ndarray) -> tuple[Whitening, np.ndarray]:
+        """Weights from the measured covariance at a scale plus joint noise, both estimated at
+        the fit ``(e, J)`` (`rmc.weighting.estimate_components`): ``(whitening, (a, b))``."""
+        S = self.noise_components(params, obs)
+        # start: the camera's covariance as stated, the joints at the WAM's repeatability
+        comp = estimate_components(J[:, keep], e, S, lambda C: self.whitening(obs, C),
+                                   np.array([1.0, JOINT_SIGMA0_RAD**2]))
+        return comp.whitening, comp.theta
 
     def view_terms(self, params, obs: Observations, keep: np.ndarray, e: np.ndarray,
                    J: np.ndarray, whitening: Whitening) -> ViewTerms:
@@ -226,10 +258,10 @@ class AbsolutePoses(_PoseKind):
         J = absolute_jacobian(m.T_cam_board, m.dp, m.dphi, e)
         return e.reshape(-1), J.reshape(-1, J.shape[2])
 
-    def noise_covariance(self, J, e, obs):
+    def noise_covariance(self, J, e, obs, svd=None):
         from .uncertainty import pose_noise_covariance
 
-        return pose_noise_covariance(J, e, obs.T_cam_board, None)
+        return pose_noise_covariance(J, e, obs.T_cam_board, None, svd)
 
 
 @dataclass(frozen=True)
@@ -266,10 +298,10 @@ class RelativePoses(_PoseKind):
         J = relative_jacobian(m.T_cam_board, m.dp, m.dphi, e, ij)
         return e.reshape(-1), J.reshape(-1, J.shape[2])
 
-    def noise_covariance(self, J, e, obs):
+    def noise_covariance(self, J, e, obs, svd=None):
         from .uncertainty import pose_noise_covariance
 
-        return pose_noise_covariance(J, e, obs.T_cam_board, self.pairing.pairs(len(obs)))
+        return pose_noise_covariance(J, e, obs.T_cam_board, self.pairing.pairs(len(obs)), svd)
 
 
 PoseResidual = AbsolutePoses | RelativePoses

@@ -33,11 +33,33 @@ full row rank and its null space is spanned by the noise of one rigid motion of 
     D^T C_e^-1 D = C'^-1 - C'^-1 N (N^T C'^-1 N)^-1 N^T C'^-1,
 
 which is O(n) (for absolute errors ``D = I`` and it is ``C'^-1``).
+
+Variance components (docs/method.md §11). A measured pose is not only as uncertain as the
+camera says: the joints land where the commanded angles plus their repeatability put them, and
+that noise moves the board by the joint twists ``A_i`` (6x7: the ``theta`` columns of rows
+1..7 of `rmc.kinematics.board_motion`, in noise coordinates ``[dp ; R_i^T dphi]``). Each view's
+noise is modelled as
+
+    C_i = a C'_i + b A_i A_i^T,
+
+the measured covariance at an unknown scale ``a`` and independent joint noise of an unknown
+variance ``b`` (rad^2). With ``V_k = D blockdiag(S_k,i) D^T`` (``S_1 = C'``, ``S_2 = A A^T``)
+and ``P = C_e^-1 - C_e^-1 J (J^T C_e^-1 J)^-1 J^T C_e^-1`` at the current ``C_e``, the MINQUE
+equations
+
+    sum_l tr(P V_k P V_l) theta_l = e^T P V_k P e
+
+are unbiased for any ``C_e``; iterated (refit, components, weights) they reach the REML
+estimate (`estimate_components`). In noise coordinates ``P e = C_e^-1 r`` with ``r`` the
+residual of the weighted linear fit, so the right side is ``sum_i u_i^T S_k,i u_i`` with
+``u = D^T C_e^-1 r``, and ``D^T P D = B - L L^T`` with ``B = blockdiag(C_i^-1)`` and a low-rank
+``L`` (the null-space term above and ``D^T C_e^-1 J`` times the inverse Cholesky factor of
+``J^T C_e^-1 J``), so every trace is a sum over views: O(n).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded, solve_banded
@@ -118,6 +140,7 @@ class Whitening:
     T_cam_board: np.ndarray
     ij: np.ndarray | None
     _factors: tuple = ()
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def build(cls, view_cov: np.ndarray, T_cam_board: np.ndarray, ij: np.ndarray | None,
@@ -142,7 +165,7 @@ class Whitening:
             r, k = (a.ravel() for a in np.indices((6, 6)))            # below: next block row
             band[(6 + r - k)[None, :], 6 * np.arange(p - 1)[:, None] + k] = off[:, r, k]
             Lb = cholesky_banded(band, lower=True)
-            return cls("consecutive", C, T_cam_board, ij, (Lb,))
+            return cls("consecutive", C, T_cam_board, ij, (Lb,), {"pair_blocks": A})
         # star: C_e = B + G C_0 G^T with B = blockdiag(C_j), G_p = A_p (all on the reference)
         ref = int(i[0])
         LB = np.linalg.cholesky(C[j])
@@ -150,7 +173,7 @@ class Whitening:
         L0 = np.linalg.cholesky(C[ref])
         V = np.einsum("pij,pjk,kl->pil", LBinv, A, L0).reshape(-1, 6)
         Uv, s, _ = np.linalg.svd(V, full_matrices=False)
-        return cls("star", C, T_cam_board, ij, (LBinv, Uv, s))
+        return cls("star", C, T_cam_board, ij, (LBinv, Uv, s), {"pair_blocks": A})
 
     # ------------------------------------------------------------------------- operators
     def apply(self, M: np.ndarray) -> np.ndarray:
@@ -163,6 +186,12 @@ class Whitening:
         Y = _blocks_apply(LBinv, M)
         f = (1.0 / np.sqrt(1.0 + s**2) - 1.0).reshape((-1,) + (1,) * (Y.ndim - 1))
         return Y + Uv @ (f * (Uv.T @ Y))
+
+    def _pair_blocks(self) -> np.ndarray:
+        """``A_i`` of every pair, computed once per whitening."""
+        if "pair_blocks" not in self._cache:
+            self._cache["pair_blocks"] = _pair_blocks(self.T_cam_board, self.ij)
+        return self._cache["pair_blocks"]
 
     def solve(self, M: np.ndarray) -> np.ndarray:
         """``C_e^-1 M`` for M of shape (m,) or (m, k)."""
@@ -182,16 +211,39 @@ class Whitening:
         Mb = M.reshape(-1, 6, *M.shape[1:])
         if self.ij is None:
             return Mb.copy()
-        A = _pair_blocks(self.T_cam_board, self.ij)
+        A = self._pair_blocks()
         out = np.zeros((n,) + Mb.shape[1:])
         i, j = self.ij[:, 0], self.ij[:, 1]
+        # A = -blockdiag(I, Q^T): A^T M by halves, without a general einsum
+        AtM = np.concatenate([-Mb[:, :3], np.swapaxes(A[:, 3:, 3:], 1, 2) @ Mb[:, 3:]
+                              if Mb.ndim == 3 else
+                              (np.swapaxes(A[:, 3:, 3:], 1, 2) @ Mb[:, 3:, None])[..., 0]],
+                             axis=1)
+        if self.structure == "consecutive":            # pair p is (p, p+1): slices
+            out[1:] = Mb
+            out[:-1] += AtM
+            return out
         out[j] += Mb                                   # every pose is some pair's j once
-        AtM = np.einsum("pji,pj...->pi...", A, Mb)
         if np.unique(i).size == i.size:                # consecutive: fancy += is exact
             out[i] += AtM
         else:                                          # star: all on the reference
             np.add.at(out, i, AtM)
         return out
+
+    def information_factors(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """``B`` (n, 6, 6) and ``L_N`` (n, 6, 6) or None with ``D^T C_e^-1 D = B - L_N L_N^T``.
+
+        ``B = blockdiag(C_i^-1)``; ``L_N = C^-1 N (N^T C^-1 N)^-1/2`` for pairs (module docstring).
+        """
+        Cinv = np.linalg.inv(self.view_cov)
+        if self.ij is None:
+            return Cinv, None
+        N = np.zeros_like(Cinv)
+        N[:, :3, :3] = np.eye(3)
+        N[:, 3:, 3:] = np.swapaxes(self.T_cam_board[:, :3, :3], 1, 2)
+        CN = Cinv @ N
+        S = np.einsum("nji,njk->ik", N, CN)
+        return Cinv, CN @ np.linalg.inv(np.linalg.cholesky(S)).T
 
     def view_information(self) -> np.ndarray:
         """Diagonal blocks of ``D^T C_e^-1 D``, shape (n_views, 6, 6)."""
@@ -206,4 +258,132 @@ class Whitening:
         return Cinv - CN @ np.linalg.inv(S) @ np.swapaxes(CN, 1, 2)
 
 
-__all__ = ["Whitening", "error_noise_covariance", "isotropic_noise_covariance"]
+def joint_noise_covariance(T_cam_board: np.ndarray, dp_joint: np.ndarray,
+                           dphi_joint: np.ndarray) -> np.ndarray:
+    """``A_i A_i^T``: the noise of one rad^2 of independent noise on every joint angle.
+
+    Parameters
+    ----------
+    T_cam_board : array, shape (n, 4, 4)
+        Measured board poses (the body frame of the rotation noise).
+    dp_joint, dphi_joint : array, shape (n, 7, 3)
+        Board twist per joint angle (camera frame): m/rad and rad/rad.
+
+    Returns
+    -------
+    cov : array, shape (n, 6, 6)
+        Noise coordinates ``[n_p (m), n_r (body frame, rad)]``, per rad^2 of joint variance.
+    """
+    R = T_cam_board[:, :3, :3]
+    A = np.concatenate([np.swapaxes(dp_joint, 1, 2),
+                        np.swapaxes(R, 1, 2) @ np.swapaxes(dphi_joint, 1, 2)], axis=1)
+    return A @ np.swapaxes(A, 1, 2)
+
+
+@dataclass(frozen=True)
+class VarianceComponents:
+    """Result of `estimate_components`.
+
+    Attributes
+    ----------
+    theta : array, shape (k,)
+        The component variances (``a``, unit 1, and ``b``, rad^2, for measurement and joints).
+    whitening : Whitening
+        Of ``sum_k theta_k S_k``.
+    iterations : int
+    """
+
+    theta: np.ndarray
+    whitening: Whitening
+    iterations: int
+
+
+#: Smallest scale of the measured covariance (the camera is never believed 100x better).
+MEASUREMENT_SCALE_FLOOR = 1e-4
+
+
+def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
+                        build, theta0: np.ndarray, max_iterations: int = 8,
+                        rtol: float = 1e-2) -> VarianceComponents:
+    """Iterated MINQUE (REML) of ``C_i = sum_k theta_k S_k,i`` on the linearised model.
+
+    Parameters
+    ----------
+    J : array, shape (m, r)
+        Jacobian of the identified parameters at the fit (full column rank).
+    e : array, shape (m,)
+        Errors at the fit (the linear model ``e - J dx`` is refitted with each weight).
+    components : array, shape (k, n_views, 6, 6)
+        ``S_k,i`` in noise coordinates; the first is the measured covariance.
+    build : callable
+        ``build(view_cov) -> Whitening`` of per-view covariances (n_views, 6, 6).
+    theta0 : array, shape (k,)
+        Start (any positive values: each step is unbiased whatever the weights).
+    max_iterations : int
+    rtol : float
+        Stop when an update changes no component by more than this fraction of the larger
+        one's share (of the mean trace); the weights then are those of the last step, and
+        ``theta`` what they were built from (weights within 1% change an estimate by far
+        less than its sigma).
+
+    Returns
+    -------
+    VarianceComponents
+    """
+    S = np.asarray(components, dtype=float)
+    theta = np.asarray(theta0, dtype=float).copy()
+    # a component's size: the mean trace of its share, to compare changes across units
+    size = np.einsum("knii->k", S) / S.shape[1]
+    for it in range(1, max_iterations + 1):
+        W = build(np.tensordot(theta, S, 1))
+        CJ = W.solve(J)
+        Lc = np.linalg.cholesky(J.T @ CJ)
+        delta = np.linalg.solve(Lc.T, np.linalg.solve(Lc, CJ.T @ e))
+        u = W.apply_Dt(W.solve(e - J @ delta))                        # (n, 6)
+        G = W.apply_Dt(CJ)                                            # (n, 6, r)
+        B, LN = W.information_factors()
+        L = G @ np.linalg.inv(Lc).T                                   # G Lc^-T: (n, 6, r)
+        if LN is not None:
+            L = np.concatenate([LN, L], axis=2)
+        k, n, q = S.shape[0], S.shape[1], L.shape[2]
+        # every trace as one product of flattened arrays (no Python loop over views)
+        BS = B[None] @ S                                              # (k, n, 6, 6)
+        SL = S @ L[None]                                              # (k, n, 6, q)
+        BSL = B[None] @ SL
+        Tk = L.reshape(1, n * 6, q).swapaxes(1, 2) @ SL.reshape(k, n * 6, q)  # L^T S_k L
+        F = (BS.reshape(k, -1) @ BS.swapaxes(2, 3).reshape(k, -1).T
+             - 2.0 * SL.reshape(k, -1) @ BSL.reshape(k, -1).T
+             + Tk.reshape(k, -1) @ Tk.swapaxes(1, 2).reshape(k, -1).T)
+        rhs = np.sum((S @ u[None, :, :, None])[..., 0] * u[None], axis=(1, 2))
+        new = _nonnegative_solve(F, rhs)
+        new[0] = max(new[0], MEASUREMENT_SCALE_FLOOR)
+        share = new * size
+        done = np.max(np.abs(new - theta) * size) <= rtol * share.max()
+        if done:
+            # converged: keep the weights just used (the update is within rtol of them)
+            return VarianceComponents(theta, W, it)
+        theta = new
+    return VarianceComponents(theta, build(np.tensordot(theta, S, 1)), max_iterations)
+
+
+def _nonnegative_solve(F: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``F theta = rhs`` with ``theta >= 0``: a negative component is set to zero and the rest
+    solved again (the variance of a noise that is not there is 0, not below)."""
+    active = np.ones(rhs.size, dtype=bool)
+    theta = np.zeros(rhs.size)
+    for _ in range(rhs.size):
+        sub = np.ix_(active, active)
+        try:
+            theta[active] = np.linalg.solve(F[sub], rhs[active])
+        except np.linalg.LinAlgError:
+            theta[active] = rhs[active] / np.maximum(np.diag(F)[active], 1e-300)
+        if (theta >= 0).all():
+            return theta
+        active &= theta > 0
+        theta[~active] = 0.0
+    return np.maximum(theta, 0.0)
+
+
+__all__ = ["Whitening", "VarianceComponents", "error_noise_covariance",
+           "isotropic_noise_covariance", "joint_noise_covariance", "estimate_components",
+           "MEASUREMENT_SCALE_FLOOR"]
