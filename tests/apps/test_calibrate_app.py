@@ -204,3 +204,19 @@ def test_identify_with_intrinsics_estimated_from_the_views(smoke, tmp_path):
     v = cal["validation"]
     assert v["validation_after"]["relative_position_mm"] < \
         v["validation_before"]["relative_position_mm"] / 5
+
+
+def test_estimated_intrinsics_are_recorded_and_shown(tmp_path):
+    out = tmp_path / "est"
+    p = run("rmc-calibrate", "experiment=smoke", "measure.intrinsics=estimate",
+            f"hydra.run.dir={out}", "allow_warnings=true")
+    assert p.returncode == 0, p.stderr
+    assert "estimated intrinsics: fx" in p.stdout
+    cal = yaml.safe_load((out / "calibration.yaml").read_text())
+    m = json.loads((out / "metrics.json").read_text())
+    K_true = np.array(read_dataset(out / "dataset").camera.K)
+    for K in (np.array(cal["estimated_camera"]["K"]), np.array(m["estimated_camera"]["K"])):
+        assert abs(K[0, 0] / K_true[0, 0] - 1) < 0.01
+    report = (out / "report.md").read_text()
+    assert "## Intrinsics estimated from the views" in report
+    assert "The focal lengths differ by" in report and "| dataset.yaml |" in report

@@ -61,3 +61,18 @@ def test_table_ii_errors_are_worded_as_the_papers_identified_values(nominal, wam
     injected[PARAMETER_NAMES.index("7.theta")] = 1.080340  # the paper's 61.9 deg
     write_report(tmp_path, ReportInputs(ident, val, q, T, injected=injected))
     assert "the paper's *identified* Table II values" in (tmp_path / "report.md").read_text()
+
+
+def test_verdicts_name_each_doubtful_result(nominal, wam):
+    from dataclasses import replace
+
+    from rmc.metrics import ErrorFigures
+
+    ident, val, *_ = _fit(nominal, wam, "relative", "consecutive")
+    assert verdicts(ident, val) == []  # 90 equations, converged, held-out error down
+    stopped = replace(ident, stop_reason="max_iterations", converged=False)
+    assert "stopped on max_iterations" in verdicts(stopped, val)[0]
+    worse = replace(val, validation_after=ErrorFigures(
+        val.validation_before.relative_position_mm * 2, 1.0, 1.0, 1.0))
+    (w,) = verdicts(ident, worse)
+    assert "held-out relative error rose" in w
