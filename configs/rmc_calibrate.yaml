@@ -13,6 +13,8 @@ defaults:
   - identify: default
   - measure: default
   - gate: default
+  - setup: eye_to_hand     # eye_to_hand | eye_in_hand (a camera on the flange; after
+                            # camera and board, whose keys it sets)
   - _self_
   - experiment: null
   - override hydra/launcher: local

@@ -6,6 +6,7 @@ defaults:
   - board: default
   - plan: default
   - poses: planned
+  - setup: eye_to_hand     # eye_to_hand | eye_in_hand (a camera on the flange)
   - _self_
 
 mode: relative             # relative | absolute

@@ -6,6 +6,8 @@ defaults:
   - noise: default
   - errors: random
   - poses: random
+  - setup: eye_to_hand     # eye_to_hand | eye_in_hand (a camera on the flange; after
+                            # camera and board, whose keys it sets)
   - _self_
 
 seed: 0

@@ -2,7 +2,8 @@
 
 ::
 
-    dataset.yaml       nominal_dh (9x4), joint_limits (7x2), camera, board
+    dataset.yaml       nominal_dh (9x4), joint_limits (7x2), camera, board,
+                       setup: eye_to_hand (default) | eye_in_hand (`rmc.setup`)
     poses.csv          pose_id,q1..q7[,image][,tau1..tau7]    (rad; N m)
     images/            one PNG per pose                        (optional)
     measurements.csv   pose_id,tx,ty,tz,rx,ry,rz[,reproj_rms_px]   (m, rotation vector)
@@ -29,6 +30,7 @@ from .camera import CameraIntrinsics
 from .dh import N_JOINTS, N_ROWS, PARAMETER_NAMES, DHTable
 from .exceptions import DatasetError
 from .geometry import pose_from_vector, pose_vector
+from .setup import DEFAULT_SETUP, SETUPS, chain_pose
 from .targets import Target, target_from_mapping
 
 POSE_COLUMNS = ("pose_id",) + tuple(f"q{k}" for k in range(1, N_JOINTS + 1))
@@ -85,7 +87,12 @@ class Measurements:
 
 @dataclass(frozen=True)
 class Dataset:
-    """A dataset folder, read and validated."""
+    """A dataset folder, read and validated.
+
+    ``setup`` (dataset.yaml, default ``eye_to_hand``) says which frame ``nominal_dh`` is
+    written in and what its chain ends at (`rmc.setup`); `observations` gives the measurements
+    in the chain's convention.
+    """
 
     root: Path
     nominal_dh: DHTable
@@ -95,6 +102,7 @@ class Dataset:
     board: Target | None = None
     measurements: Measurements | None = None
     meta: dict | None = None
+    setup: str = DEFAULT_SETUP
 
     def paired(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Poses that have a measurement, in the order of poses.csv.
@@ -112,6 +120,21 @@ class Dataset:
         rows = [row_of[int(self.poses.pose_id[k])] for k in sel]
         return (self.poses.pose_id[sel], self.poses.q_rad[sel],
                 self.measurements.T_cam_board[rows])
+
+    def observations(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`paired` with the measurements as the chain sees them: the one place where a
+        measurement enters the identification (`rmc.setup.chain_pose`).
+
+        Returns
+        -------
+        pose_id : array of int, shape (k,)
+        q_rad : array, shape (k, 7)
+        T_ref_end : array, shape (k, 4, 4)
+            The board in the camera frame (eye-to-hand) or the camera in the board frame
+            (eye-in-hand, the inverse of the PnP pose).
+        """
+        pose_id, q, T_cam_board = self.paired()
+        return pose_id, q, chain_pose(self.setup, T_cam_board)
 
     def unmeasured(self) -> list[int]:
         """pose_ids of poses without a measurement (rejected or missing views)."""
@@ -422,6 +445,10 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
         except ValueError as exc:  # "board.key: what" or "board: what"
             key, _, what = str(exc).partition(": ")
             raise DatasetError(f"{ypath}: field '{key}': {what}") from None
+    setup = meta.get("setup", DEFAULT_SETUP)
+    if setup not in SETUPS:
+        raise DatasetError(f"{ypath}: field 'setup': expected one of {', '.join(SETUPS)}, "
+                           f"got {setup!r}")
     poses = read_poses(root / "poses.csv", limits)
     mpath = root / "measurements.csv"
     measurements = read_measurements(mpath, poses.pose_id) if mpath.is_file() else None
@@ -432,7 +459,8 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
             if img and (Path(img).is_absolute() or ".." in Path(img).parts):
                 raise DatasetError(f"{root / 'poses.csv'}: line {line}: field 'image': expected "
                                    f"a path under the dataset folder, got {img!r}")
-    return Dataset(root, DHTable(nominal), limits, poses, camera, board, measurements, meta)
+    return Dataset(root, DHTable(nominal), limits, poses, camera, board, measurements, meta,
+                   setup)
 
 
 def read_truth(folder: Path | str) -> Truth:
@@ -516,10 +544,18 @@ def camera_to_yaml(camera: CameraIntrinsics) -> dict:
 
 def dataset_meta(nominal_dh: DHTable, joint_limits_rad: np.ndarray,
                  camera: CameraIntrinsics | None = None, board: Target | None = None,
-                 extra: dict | None = None) -> dict[str, Any]:
-    """The dataset.yaml mapping (what `write_dataset` writes; `rmc-nominal` writes it alone)."""
-    meta: dict[str, Any] = {"nominal_dh": nominal_dh.to_list(),
-                            "joint_limits": np.asarray(joint_limits_rad, float).tolist()}
+                 extra: dict | None = None, setup: str = DEFAULT_SETUP) -> dict[str, Any]:
+    """The dataset.yaml mapping (what `write_dataset` writes; `rmc-nominal` writes it alone).
+
+    ``setup`` is written when it is not the default (``eye_in_hand``), right after the table
+    whose frame it names.
+    """
+    if setup not in SETUPS:
+        raise ValueError(f"setup must be one of {', '.join(SETUPS)}, got {setup!r}")
+    meta: dict[str, Any] = {"nominal_dh": nominal_dh.to_list()}
+    if setup != DEFAULT_SETUP:
+        meta["setup"] = setup
+    meta["joint_limits"] = np.asarray(joint_limits_rad, float).tolist()
     if camera is not None:
         meta["camera"] = camera_to_yaml(camera)
     if board is not None:
@@ -531,15 +567,16 @@ def dataset_meta(nominal_dh: DHTable, joint_limits_rad: np.ndarray,
 def write_dataset(folder: Path | str, *, nominal_dh: DHTable, joint_limits_rad: np.ndarray,
                   poses: Poses, camera: CameraIntrinsics | None = None,
                   board: Target | None = None, measurements: Measurements | None = None,
-                  extra: dict | None = None) -> Path:
+                  extra: dict | None = None, setup: str = DEFAULT_SETUP) -> Path:
     """Write dataset.yaml, poses.csv and (when given) measurements.csv.
 
-    ``extra`` adds informative keys to dataset.yaml (e.g. the robot name, camera placement).
+    ``extra`` adds informative keys to dataset.yaml (e.g. the robot name, camera placement);
+    ``setup`` is written unless it is the default (`dataset_meta`).
     """
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)
     write_yaml(root / "dataset.yaml", dataset_meta(nominal_dh, joint_limits_rad, camera, board,
-                                                   extra))
+                                                   extra, setup))
     write_poses(root / "poses.csv", poses)
     if measurements is not None:
         write_measurements(root / "measurements.csv", measurements)

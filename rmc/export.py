@@ -1,8 +1,10 @@
 """Export a calibrated table: DH YAML and URDF (what ROS users load).
 
-The URDF keeps the camera frame as its root link (``camera``), so it is the robot *as the
-camera sees it*. Joint k turns about the z-axis of the frame before DH row k; the fixed part
-of each row, ``Rz(theta0) Tz(d) Tx(a) Rx(alpha)``, is the origin of the next joint.
+The URDF keeps the table's reference frame as its root link (``camera`` for eye-to-hand, so
+it is the robot *as the camera sees it*; ``board`` for eye-in-hand, whose last link is then
+the ``camera``; `rmc.setup`). Joint k turns about the z-axis of the frame before DH row k;
+the fixed part of each row, ``Rz(theta0) Tz(d) Tx(a) Rx(alpha)``, is the origin of the next
+joint.
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ def _origin(T: np.ndarray) -> str:
     return f'<origin xyz="{xyz}" rpy="{rpy}"/>'
 
 
-def dh_to_urdf(dh: DHTable, joint_limits_rad: np.ndarray, name: str = "robot") -> str:
+def dh_to_urdf(dh: DHTable, joint_limits_rad: np.ndarray, name: str = "robot",
+               frames: tuple[str, str] = ("camera", "board")) -> str:
     """URDF text of the chain camera -> b -> joints 1..7 -> board.
 
     Parameters
@@ -46,12 +49,16 @@ def dh_to_urdf(dh: DHTable, joint_limits_rad: np.ndarray, name: str = "robot") -
     dh : DHTable
     joint_limits_rad : array, shape (7, 2)
     name : str
+    frames : (str, str)
+        Names of the root link (the reference frame) and of the last one (the end of the
+        chain): ``("board", "camera")`` for an eye-in-hand table.
     """
+    root, end = frames
     fixed = [dh_link(*row) for row in dh.values]           # the q = 0 part of every row
-    parts = [f"<robot name={quoteattr(name)}>", '  <link name="camera"/>',
+    parts = [f"<robot name={quoteattr(name)}>", f'  <link name="{root}"/>',
              '  <link name="link0"/>',
-             '  <joint name="base_row" type="fixed"><parent link="camera"/><child link="link0"/>'
-             f"{_origin(fixed[0])}</joint>"]
+             f'  <joint name="base_row" type="fixed"><parent link="{root}"/>'
+             f'<child link="link0"/>{_origin(fixed[0])}</joint>']
     for k in range(1, N_JOINTS + 1):
         lo, hi = joint_limits_rad[k - 1]
         origin = np.eye(4) if k == 1 else fixed[k - 1]
@@ -60,9 +67,9 @@ def dh_to_urdf(dh: DHTable, joint_limits_rad: np.ndarray, name: str = "robot") -
                   f'<child link="link{k}"/>{_origin(origin)}<axis xyz="0 0 1"/>'
                   f'<limit lower="{float(lo)!r}" upper="{float(hi)!r}" effort="100" velocity="2"/>'
                   "</joint>"]
-    parts += ['  <link name="board"/>',
-              f'  <joint name="board_mount" type="fixed"><parent link="link{N_JOINTS}"/>'
-              f'<child link="board"/>{_origin(fixed[N_JOINTS] @ fixed[N_JOINTS + 1])}</joint>',
+    parts += [f'  <link name="{end}"/>',
+              f'  <joint name="{end}_mount" type="fixed"><parent link="link{N_JOINTS}"/>'
+              f'<child link="{end}"/>{_origin(fixed[N_JOINTS] @ fixed[N_JOINTS + 1])}</joint>',
               "</robot>"]
     return "\n".join(parts) + "\n"
 
@@ -102,5 +109,5 @@ def write_dh_yaml(path: Path | str, dh: DHTable, joint_limits_rad: np.ndarray,
 
 
 def write_urdf(path: Path | str, dh: DHTable, joint_limits_rad: np.ndarray,
-               name: str = "robot") -> None:
-    atomic_write_text(path, dh_to_urdf(dh, joint_limits_rad, name))
+               name: str = "robot", frames: tuple[str, str] = ("camera", "board")) -> None:
+    atomic_write_text(path, dh_to_urdf(dh, joint_limits_rad, name, frames))

@@ -12,6 +12,7 @@ from .dataset import Dataset, Measurements
 from .dh import forward_kinematics
 from .exceptions import DatasetError
 from .measure import calibrate_intrinsics, estimate_pose, measure_views
+from .setup import camera_view
 
 INTRINSICS = ("dataset", "estimate")
 
@@ -58,7 +59,8 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
     if ds.board is None:
         raise DatasetError(f"{yaml_file}: field 'board' is missing (needed to measure images)")
     paths = [ds.root / p for p in ds.poses.image]
-    T_pred = forward_kinematics(ds.nominal_dh, ds.poses.q_rad)
+    # the camera's view of the board that the nominal chain predicts (either setup)
+    T_pred = camera_view(ds.setup, forward_kinematics(ds.nominal_dh, ds.poses.q_rad))
     if intrinsics not in INTRINSICS:
         raise ValueError(f"intrinsics must be one of {INTRINSICS}, got {intrinsics!r}")
     # With estimated intrinsics the first pass only detects: its poses, made with the

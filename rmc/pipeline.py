@@ -39,6 +39,10 @@ from .identify import Identification, IdentifyOptions, identify
 from .metrics import TruthComparison, Validation, truth_comparison, validate
 from .pose_errors import Pairing
 from .report import MeasurementAccuracy, ReportInputs, write_report
+from .setup import DEFAULT_SETUP, camera_view, chain_pose
+
+#: The reference frame and the end of the chain of each setup (rmc.setup).
+_FRAMES = {"eye_to_hand": ("camera", "board"), "eye_in_hand": ("board", "camera")}
 
 
 @dataclass(frozen=True)
@@ -52,10 +56,12 @@ class TruthInputs:
         ``true - nominal``, m and rad.
     pose_id : array of int, shape (n,)
     T_cam_board_true : array, shape (n, 4, 4)
-        The true board pose of each view (where the robot really stood).
+        The true board pose in the camera frame of each view (where the robot really stood),
+        in both setups the camera's view, like the measurements (`rmc.setup`).
     T_cam_board_commanded : array, shape (n, 4, 4)
         The true robot at the *commanded* joints, without joint noise: what a calibrated
-        model should predict.
+        model should predict, as the camera would see it (`run_pipeline` turns it into the
+        chain's convention with the measurements).
     injected_extra : dict of str -> float
         Injected values of parameters beyond the DH table (a joint model), by name.
     """
@@ -84,7 +90,7 @@ def truth_from_dataset(ds: Dataset) -> TruthInputs | None:
                            "does not have")
     q_cmd = ds.poses.q_rad[[row[int(p)] for p in t.pose_id]]
     T_cmd = t.T_cam_board_commanded if t.T_cam_board_commanded is not None else \
-        forward_kinematics(t.true_dh, q_cmd)
+        camera_view(ds.setup, forward_kinematics(t.true_dh, q_cmd))
     return TruthInputs(t.true_dh, t.errors, t.pose_id, t.T_cam_board, T_cmd,
                        dict(t.injected_extra or {}))
 
@@ -237,7 +243,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     ds, options = inp.dataset, inp.options
     timings = dict(inp.timings_s)
     t0 = time.perf_counter()
-    pose_id, q, T = ds.paired()
+    pose_id, q, T = ds.observations()  # the chain's convention (rmc.setup), either setup
     tau = _paired_torques(ds, pose_id)
     held = holdout_mask(pose_id, inp.holdout_every, _listed_validation(ds))
     n_unmeasured = len(ds.poses) - len(pose_id)
@@ -262,8 +268,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         tr = inp.truth
         # Only a simulation can tell: each model against the true robot at the commanded
         # joints, and the true robot's own error against the measurements (noise floor).
-        truth_cmp = truth_comparison(ds.nominal_dh, calibrated, q[val],
-                                     tr.T_cam_board_commanded[tr.rows(pose_id[val])], T[val],
+        T_cmd = chain_pose(ds.setup, tr.T_cam_board_commanded[tr.rows(pose_id[val])])
+        truth_cmp = truth_comparison(ds.nominal_dh, calibrated, q[val], T_cmd, T[val],
                                      pairing, tau_val)
         m = ds.measurements
         accuracy = measurement_accuracy(m.T_cam_board, tr.T_cam_board_true[tr.rows(m.pose_id)])
@@ -277,6 +283,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
              "calibration_pose_ids": [int(p) for p in pose_id[cal]],
              "validation_pose_ids": [int(p) for p in pose_id[val]],
              "warnings": warnings}
+    if ds.setup != DEFAULT_SETUP:  # eye-in-hand: the tables are in the board frame
+        extra["setup"] = ds.setup
     if inp.settings:
         extra["settings"] = dict(inp.settings)
     extra.update(inp.record)
@@ -301,20 +309,22 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         injected_extra=None if inp.truth is None else (inp.truth.injected_extra or None),
         settings=dict(inp.settings), warnings=warnings,
         estimated_camera=inp.record.get("estimated_camera"),
-        dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera)),
-        options.sv_floor)
+        dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera),
+        reference_frame=_FRAMES[ds.setup][0]), options.sv_floor)
     timings["report (markdown, html, figures)"] = time.perf_counter() - t
 
     t = time.perf_counter()
     cal_dir = out / "calibrated"
     dh_extra = {"mode": ident.mode, "source": inp.source}
+    if ds.setup != DEFAULT_SETUP:
+        dh_extra["setup"] = ds.setup
     if ident.calibrated_parameters.has("joint"):
         p = ident.calibrated_parameters
         dh_extra["joint_model"] = {n: float(v) for n, v in
                                    zip(p.blocks[1].names, p.block("joint"))}
     write_dh_yaml(cal_dir / "dh.yaml", ident.calibrated, ds.joint_limits_rad, dh_extra)
     write_urdf(cal_dir / "robot.urdf", ident.calibrated, ds.joint_limits_rad,
-               f"{inp.robot_name}_calibrated")
+               f"{inp.robot_name}_calibrated", _FRAMES[ds.setup])
     if inp.exporter is not None:
         for name, content in inp.exporter(ident.calibrated).items():
             atomic_write_bytes(cal_dir / name, content)
@@ -334,6 +344,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         "timings_s": timings,
         "warnings": warnings,
     }
+    if ds.setup != DEFAULT_SETUP:
+        metrics["setup"] = ds.setup
     metrics.update({k: v for k, v in inp.record.items() if k not in metrics})
     metrics.update(inp.metrics_extra)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")

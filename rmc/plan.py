@@ -55,6 +55,7 @@ from .residuals import (
     identification_jacobian,
     pair_indices,
 )
+from .setup import camera_view
 from .visibility import facing_angle_rad, visible
 
 INDICES: tuple[str, ...] = ("O1", "O2", "O3", "O4", "O5")
@@ -146,7 +147,8 @@ def sample_candidates(dh: DHTable, joint_limits_rad: np.ndarray, camera: CameraI
                       margin_rad: float = 0.1, margin_px: float = 20.0,
                       max_angle_rad: float = float(np.deg2rad(60.0)),
                       occluded: Callable[[np.ndarray], np.ndarray] | None = None,
-                      max_draws: int = 2_000_000, batch: int = 8192) -> np.ndarray:
+                      max_draws: int = 2_000_000, batch: int = 8192,
+                      setup: str = "eye_to_hand") -> np.ndarray:
     """Random joint configurations whose board view is usable.
 
     Drawn uniformly inside the joint limits less ``margin_rad``; kept when the checkered area
@@ -173,6 +175,9 @@ def sample_candidates(dh: DHTable, joint_limits_rad: np.ndarray, camera: CameraI
         Give up (`ConfigError`) after this many random configurations.
     batch : int
         Configurations drawn per round.
+    setup : {'eye_to_hand', 'eye_in_hand'}
+        What ``dh`` describes (`rmc.setup`): for eye-in-hand the camera in the board frame,
+        whose inverse is the view tested.
 
     Returns
     -------
@@ -193,7 +198,7 @@ def sample_candidates(dh: DHTable, joint_limits_rad: np.ndarray, camera: CameraI
                               "configurations: relax the view limits or move the camera")
         q = rng.uniform(lo, hi, (batch, lo.size))
         drawn += batch
-        T = forward_kinematics(dh, q)
+        T = camera_view(setup, forward_kinematics(dh, q))  # the camera's view (rmc.setup)
         # the facing test is cheap and removes most draws before the projection
         facing = facing_angle_rad(T, board) <= max_angle_rad
         q, T = q[facing], T[facing]

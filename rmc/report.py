@@ -66,6 +66,9 @@ class ReportInputs:
     rejections : list of (pose_id, reason)
     timings_s : dict of str -> float
     title : str
+    reference_frame : str
+        The frame the chain and the measurements are written in (``camera`` for
+        eye-to-hand, ``board`` for eye-in-hand; `rmc.setup`), for the figures' axes.
     """
 
     identification: Identification
@@ -83,6 +86,7 @@ class ReportInputs:
     warnings: list[str] = field(default_factory=list)
     estimated_camera: dict | None = None
     dataset_camera: dict | None = None
+    reference_frame: str = "camera"
 
 
 _PNG = {"compress_level": 1}  # fast to write; the figures are small anyway
@@ -202,7 +206,8 @@ def _figures_row(label: str, f: ErrorFigures | None) -> str:
 
 
 def figure_relative_positions(path: Path, nominal: DHTable, calibrated: DHTable,
-                              q_rad: np.ndarray, T_meas: np.ndarray) -> None:
+                              q_rad: np.ndarray, T_meas: np.ndarray,
+                              reference_frame: str = "camera") -> None:
     """The paper's Figs. 7 and 8: measured and model relative positions, before and after.
 
     The board's motion between consecutive identification poses as measured (dots, seen along
@@ -234,7 +239,7 @@ def figure_relative_positions(path: Path, nominal: DHTable, calibrated: DHTable,
                   label=f"model − measured, magnified ×{gain:g}")
         ax.set_title(f"{title}\nRMS {np.sqrt(np.mean(err**2)):.3f} mm over all {len(ij)} "
                      "consecutive pairs", fontsize=10)
-        ax.set_xlabel("Δx [mm] (camera frame)")
+        ax.set_xlabel(f"Δx [mm] ({reference_frame} frame)")
         ax.set_ylabel("Δy [mm]")
         ax.invert_yaxis()
         ax.set_aspect("equal", adjustable="datalim")
@@ -318,7 +323,8 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     folder.mkdir(parents=True, exist_ok=True)
     ident, val = inp.identification, inp.validation
     figure_relative_positions(folder / "fig_relative_positions.png", ident.nominal,
-                              ident.calibrated, inp.q_cal_rad, inp.T_cal_meas)
+                              ident.calibrated, inp.q_cal_rad, inp.T_cal_meas,
+                              inp.reference_frame)
     figure_parameters(folder / "fig_parameters.png", ident, inp.injected)
     figure_singular_values(folder / "fig_singular_values.png", ident, sv_floor)
     md = [f"# {inp.title}", ""]

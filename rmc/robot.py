@@ -1,8 +1,9 @@
-"""A robot description (data, not code) and the nominal camera-frame DH table of DESIGN.md §1."""
+"""A robot description (data, not code) and the nominal DH table of DESIGN.md §1: in the camera
+frame (eye-to-hand) or in the board frame (eye-in-hand, `rmc.setup`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -97,9 +98,12 @@ class RobotSpec:
         return forward_kinematics(base_table(self), q_rad)
 
 
-def common_normal(p1: np.ndarray, u1: np.ndarray, p2: np.ndarray, u2: np.ndarray
-                  ) -> tuple[float, float, np.ndarray, float]:
+def common_normal(p1: np.ndarray, u1: np.ndarray, p2: np.ndarray, u2: np.ndarray,
+                  reference: str = "camera") -> tuple[float, float, np.ndarray, float]:
     """The common normal of line 1 (through p1 along unit u1) and line 2 (p2, u2).
+
+    Line 1 is the z-axis of the ``reference`` frame (the camera, or the board of an
+    eye-in-hand rig), line 2 the joint-1 axis; parallel lines raise ValueError naming it.
 
     Returns
     -------
@@ -115,8 +119,8 @@ def common_normal(p1: np.ndarray, u1: np.ndarray, p2: np.ndarray, u2: np.ndarray
     n = np.cross(u1, u2)
     nn = np.linalg.norm(n)
     if nn < _EPS_PARALLEL:
-        raise ValueError("the camera z-axis and the joint-1 axis are parallel: the base row of "
-                         "the DH table is not defined (tilt the camera)")
+        raise ValueError(f"the {reference} z-axis and the joint-1 axis are parallel: the base "
+                         f"row of the DH table is not defined (tilt the {reference})")
     w = p2 - p1
     # Solve p1 + s1 u1 + length x = p2 + s2 u2 in least squares (exact for skew lines).
     c = u1 @ u2
@@ -136,24 +140,30 @@ def base_table(robot: RobotSpec) -> DHTable:
     return DHTable(values)
 
 
-def nominal_table(robot: RobotSpec, T_cam_base: np.ndarray) -> DHTable:
+def nominal_table(robot: RobotSpec, T_cam_base: np.ndarray, reference: str = "camera"
+                  ) -> DHTable:
     """The nominal 9x4 table in the camera frame (DESIGN.md §1).
 
     Row ``b`` takes the camera frame to frame 0 on the joint-1 axis at its common normal with
     the camera z-axis; row 1's theta and d absorb the rest, so that
     ``forward_kinematics(table, q) == T_cam_base @ robot.base_fk(q)`` to rounding.
 
+    The construction holds for any reference frame: an eye-in-hand table
+    (`nominal_table_eye_in_hand`) is this one with the board frame in the camera's role.
+
     Parameters
     ----------
     robot : RobotSpec
     T_cam_base : array, shape (4, 4)
-        Pose of the robot's base plate in the camera frame.
+        Pose of the robot's base plate in the camera (reference) frame.
+    reference : str
+        What the reference frame is, for the message when its z-axis is parallel to joint 1.
     """
     T_cam_base = np.asarray(T_cam_base, dtype=float)
     values = np.array(base_table(robot).values)
     z_cam = np.array([0.0, 0.0, 1.0])
     p_base, z_base = T_cam_base[:3, 3], T_cam_base[:3, 2]
-    s_cam, s_base, x0, length = common_normal(np.zeros(3), z_cam, p_base, z_base)
+    s_cam, s_base, x0, length = common_normal(np.zeros(3), z_cam, p_base, z_base, reference)
     b_theta = np.arctan2(x0[1], x0[0])
     # alpha turns z_cam onto z_base about x0
     b_alpha = np.arctan2(np.cross(z_cam, z_base) @ x0, z_cam @ z_base)
@@ -164,6 +174,35 @@ def nominal_table(robot: RobotSpec, T_cam_base: np.ndarray) -> DHTable:
     values[1, THETA] += np.arctan2(T_0_base[1, 0], T_0_base[0, 0])
     values[1, D] += T_0_base[2, 3]
     return DHTable(values)
+
+
+def nominal_table_eye_in_hand(robot: RobotSpec, T_board_base: np.ndarray,
+                              camera_mount_row: np.ndarray) -> DHTable:
+    """The nominal 9x4 table of an eye-in-hand rig, in the board frame (`rmc.setup`).
+
+    The same common-normal rule as `nominal_table` with the board's z-axis in the camera
+    z-axis's role (row ``b`` from the board to frame 0, rows 1..7 the arm) and row ``n`` the
+    camera mount, so that ``forward_kinematics(table, q) == T_board_base @ mounted.base_fk(q)``
+    (``mounted`` the robot carrying the camera): ``T_board_cam(q)``, the camera in the board
+    frame.
+
+    Parameters
+    ----------
+    robot : RobotSpec
+        Its own ``mount_row`` (a board mount) is replaced by ``camera_mount_row``.
+    T_board_base : array, shape (4, 4)
+        Pose of the base plate in the board frame (the inverse of the board's placement in
+        the base frame).
+    camera_mount_row : array, shape (4,)
+        Row ``n``: flange to camera (OpenCV axes), theta rad, d m, a m, alpha rad.
+
+    Raises
+    ------
+    ValueError
+        When the board's z-axis is parallel to the joint-1 axis (a board lying flat).
+    """
+    mounted = replace(robot, mount_row=np.asarray(camera_mount_row, dtype=float))
+    return nominal_table(mounted, T_board_base, reference="board")
 
 
 def robot_from_config(name: str, joint_rows_deg_m, mount_row_deg_m, joint_limits_rad,

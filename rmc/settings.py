@@ -19,10 +19,11 @@ from .dh import N_JOINTS
 from .exceptions import ConfigError
 from .geometry import invert, look_at
 from .identify import IdentifyOptions
-from .nominal import RigPlacement
+from .nominal import BoardPlacement, RigPlacement
 from .parameters import JOINT_MODELS
 from .residuals import MODES, PAIRINGS  # noqa: F401  (choices of the keys)
 from .robot import RobotSpec, robot_from_config
+from .setup import DEFAULT_SETUP, SETUPS
 from .still import STILL_METHODS, StillOptions
 from .targets import Target, target_from_mapping
 
@@ -204,6 +205,38 @@ def board_mount_row(cfg: Mapping[str, Any]) -> np.ndarray | None:
     row = c.array("mount", (4,))
     row[[0, 3]] = np.deg2rad(row[[0, 3]])
     return row
+
+
+def setup_name(cfg: Mapping[str, Any]) -> str:
+    """The top-level ``setup`` (eye_to_hand | eye_in_hand; absent: eye_to_hand)."""
+    return Section(cfg).str("setup", DEFAULT_SETUP, choices=SETUPS)
+
+
+def camera_mount_row(cfg: Mapping[str, Any]) -> np.ndarray:
+    """``camera.mount``: row ``n`` of an eye-in-hand rig (flange -> camera, OpenCV axes) as
+    ``[theta deg, d m, a m, alpha deg]`` (the units of ``robot.mount_row_deg_m``) -> radians
+    and metres, shape (4,)."""
+    row = Section(cfg, "camera").array("mount", (4,))
+    row[[0, 3]] = np.deg2rad(row[[0, 3]])
+    return row
+
+
+def board_placement(cfg: Mapping[str, Any], keys: tuple[str, str, str] = (
+        "position", "facing", "x_axis"), where: str = "board") -> BoardPlacement:
+    """An eye-in-hand board placement in the base frame (m): rmc-nominal's ``board.position``,
+    ``board.facing`` [, ``board.x_axis``], or with other ``keys`` and ``where`` the
+    simulator's ``board.placement.position_base_m, facing_base, x_axis_base``."""
+    c = Section(cfg, where)
+    pos, facing, x = keys
+    hint = None if c.mapping.get(x) is None else c.array(x, (3,))
+    p, f = c.array(pos, (3,)), c.array(facing, (3,))
+    if np.linalg.norm(f) < 1e-9:
+        raise ConfigError(f"{c.key(facing)}: expected a non-zero direction")
+    if hint is not None and np.linalg.norm(np.cross(hint, f)) < 1e-9 * np.linalg.norm(hint) * \
+            np.linalg.norm(f):
+        raise ConfigError(f"{c.key(x)}: parallel to {c.key(facing)}; give a direction along "
+                          "the board")
+    return BoardPlacement(p, f, hint)
 
 
 def optional_camera(cfg: Mapping[str, Any]) -> CameraIntrinsics | None:

@@ -7,11 +7,13 @@ files and converts units where a key says so (``*_deg*`` to radians).
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from rmc import settings
 from rmc.exceptions import ConfigError
 from rmc.resources import CONFIG_DIR as _CONFIG_DIR
 from rmc.settings import Section, board_spec, camera_intrinsics, robot_spec  # noqa: F401
@@ -20,6 +22,7 @@ from .noise import NoiseSpec
 from .occlusion import OCCLUSION_MODES, OcclusionSpec
 from .scene import PlateSpec, RenderSpec
 from .truth import (
+    BoardPlacement,
     CameraPlacement,
     ErrorModel,
     JointErrors,
@@ -53,6 +56,38 @@ def camera_placement(cfg: Mapping[str, Any]) -> CameraPlacement:
                            tuple(c.array("up_base", (3,), (0.0, 0.0, 1.0))),
                            err.float("position_sigma_m", 0.0, min=0.0),
                            err.float("angle_sigma_rad", 0.0, min=0.0))
+
+
+def board_placement(cfg: Mapping[str, Any]) -> BoardPlacement:
+    """configs/setup/eye_in_hand.yaml's ``board.placement``: the fixed board in the base
+    frame and its placement error."""
+    planned = settings.board_placement(Section(cfg, "board").mapping.get("placement"),
+                                       ("position_base_m", "facing_base", "x_axis_base"),
+                                       "board.placement")
+    c = Section(cfg, "board").section("placement")
+    return BoardPlacement(tuple(planned.position_base_m), tuple(planned.facing_base),
+                          None if planned.x_axis_base is None else tuple(planned.x_axis_base),
+                          c.float("position_sigma_m", 0.0, min=0.0),
+                          c.float("angle_sigma_rad", 0.0, min=0.0))
+
+
+def rig(cfg: Mapping[str, Any]) -> tuple[str, Any, CameraPlacement | BoardPlacement]:
+    """The robot and what stands still, by the config's ``setup``.
+
+    Returns
+    -------
+    setup : str
+    robot : RobotSpec
+        configs/robot; for eye-in-hand carrying the camera mount as its row ``n``.
+    placement : CameraPlacement or BoardPlacement
+        configs/camera's placement, or for eye-in-hand ``board.placement``.
+    """
+    setup = settings.setup_name(cfg)
+    robot = robot_spec(cfg["robot"])
+    if setup == "eye_in_hand":
+        return setup, replace(robot, mount_row=settings.camera_mount_row(cfg["camera"])), \
+            board_placement(cfg["board"])
+    return setup, robot, camera_placement(cfg["camera"])
 
 
 def plate_spec(cfg: Mapping[str, Any]) -> PlateSpec:

@@ -35,11 +35,11 @@ from rmc.dataset import (
 )
 from rmc.dh import DHTable, forward_kinematics
 from rmc.exceptions import TooFewPosesError
-from rmc.geometry import invert
 from rmc.identify import IdentifyOptions, min_poses, structural_identifiability
 from rmc.measure_dataset import measure_dataset
 from rmc.pipeline import PipelineInputs, TruthInputs, run_pipeline
-from rmc.robot import RobotSpec, nominal_table
+from rmc.robot import RobotSpec
+from rmc.setup import camera_view
 from rmc.targets import Target
 
 from .cache import ViewCache, fingerprint
@@ -48,7 +48,7 @@ from .occlusion import OcclusionSpec
 from .poses import ViewLimits
 from .scene import PlateSpec, RenderSpec, asset_files
 from .simulate import simulate_dataset
-from .truth import CameraPlacement, ErrorModel
+from .truth import BoardPlacement, CameraPlacement, ErrorModel, nominal_of, setup_of
 from .writer import write_simulated_dataset
 
 
@@ -59,7 +59,9 @@ class ExperimentSettings:
     Attributes
     ----------
     robot, placement, camera, board, plate, noise, errors
-        The simulated rig (see `sim.config`).
+        The simulated rig (see `sim.config`). A `BoardPlacement` makes it eye-in-hand
+        (`rmc.setup`): the board stands there, the camera rides on the flange at
+        ``robot.mount_row``.
     seed : int
     n_calibration, n_validation : int
         Poses identified from, and held-out poses (rendered and measured too).
@@ -86,7 +88,7 @@ class ExperimentSettings:
     """
 
     robot: RobotSpec
-    placement: CameraPlacement
+    placement: CameraPlacement | BoardPlacement
     camera: CameraIntrinsics
     board: Target
     plate: PlateSpec
@@ -256,18 +258,20 @@ def _read_back(folder: Path, rejections: list[tuple[int, str]]) -> Acquired:
 
 def poses_needed(s: ExperimentSettings) -> tuple[int, int]:
     """(structural rank, fewest calibration poses) of the run's mode on the nominal model."""
-    nominal = nominal_table(s.robot, invert(s.placement.T_base_cam()))
+    nominal = nominal_of(s.robot, s.placement)
     _, rank = structural_identifiability(nominal, s.robot.joint_limits_rad, s.identify.mode,
                                          s.identify.pairs, s.identify.structural_poses,
                                          s.identify.seed, s.identify.sv_floor)
     return rank, min_poses(rank, s.identify.mode, s.identify.pairs)
 
 
-def truth_inputs(acq: Acquired) -> TruthInputs:
+def truth_inputs(acq: Acquired, placement: CameraPlacement | BoardPlacement | None = None
+                 ) -> TruthInputs:
     """The simulation's truth for the pipeline: the true robot at the commanded joints."""
     T_cmd = acq.T_cam_board_commanded
     if T_cmd is None:  # a dataset written before truth.yaml recorded it: geometric truth
-        T_cmd = forward_kinematics(acq.true_dh, acq.q_commanded_rad)
+        T_cmd = camera_view(setup_of(placement), forward_kinematics(acq.true_dh,
+                                                                   acq.q_commanded_rad))
     return TruthInputs(acq.true_dh, acq.injected_errors, acq.pose_id, acq.T_cam_board_true,
                        T_cmd, dict(acq.injected_extra))
 
@@ -298,11 +302,12 @@ def run_experiment(s: ExperimentSettings, out_dir: Path | str,
     ds = read_dataset(out / "dataset", require_measurements=True)
     timings["before identification"] = time.perf_counter() - t0 - sum(timings.values())
     res = run_pipeline(PipelineInputs(
-        ds, s.identify, 0, acq.rejections, truth_inputs(acq), title=s.title,
+        ds, s.identify, 0, acq.rejections, truth_inputs(acq, s.placement), title=s.title,
         source="rmc-calibrate", dataset_label="dataset", timings_s=timings,
         record={} if acq.estimated_camera is None else
         {"estimated_camera": acq.estimated_camera}, settings=s.report_settings,
-        exporter=lambda dh: asset_files(dh, s.robot, s.camera, s.board, s.plate, s.render),
+        exporter=lambda dh: asset_files(dh, s.robot, s.camera, s.board, s.plate, s.render,
+                                        setup_of(s.placement)),
         robot_name=s.robot.name,
         metrics_extra={"views_from_cache": hit, "results_from_cache": False}), out)
     if cache is not None:

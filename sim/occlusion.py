@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _mujoco as mj
-from .scene import RAY_GEOM_GROUPS, Scene, set_joints
+from .scene import RAY_GEOM_GROUPS, Scene, camera_origin_world, set_joints
 
 OCCLUSION_MODES = ("reject", "keep")
 
@@ -80,7 +80,7 @@ def hidden_points(scene: Scene, data, q_rad: np.ndarray, points_board: np.ndarra
     P = np.asarray(points_board, dtype=float).reshape(-1, 3)
     R_wb = data.xmat[scene.board_body_id].reshape(3, 3)
     p_world = P @ R_wb.T + data.xpos[scene.board_body_id]
-    origin = scene.T_world_cam[:3, 3].copy()
+    origin = camera_origin_world(scene, data)  # fixed, or on the flange (eye-in-hand)
     ray = p_world - origin
     length = np.linalg.norm(ray, axis=1)
     unit = np.ascontiguousarray((ray / length[:, None]).ravel())

@@ -6,6 +6,8 @@ scene it will be rendered in,
 * every inner corner projects inside the image with a pixel margin and the printed face is
   turned towards the camera (`rmc.visibility.visible`, batched over candidates);
 * the arm and the board stay above the floor (frame origins and plate corners, batched);
+  for a camera on the arm (eye-in-hand, `rmc.setup`) the camera instead of the fixed board,
+  and the visibility tests see the camera's view, the inverse of the chain;
 * no part of the scene hides the pattern: rays from the camera to every corner of every square
   (`mujoco.mj_multiRay`) reach the board unobstructed.
 """
@@ -17,10 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from rmc.dh import chain_frames, forward_kinematics
+from rmc.setup import camera_view
 from rmc.visibility import visible
 
 from . import _mujoco as mj
-from .scene import RAY_GEOM_GROUPS, Scene, pattern_square_corners, set_joints
+from .scene import (
+    RAY_GEOM_GROUPS,
+    Scene,
+    camera_origin_world,
+    pattern_square_corners,
+    set_joints,
+)
 
 
 @dataclass(frozen=True)
@@ -74,7 +83,8 @@ def _pattern_points(scene: Scene) -> np.ndarray:
 
 def above_floor(scene: Scene, q_rad: np.ndarray, link_radius_m: np.ndarray,
                 clearance_m: float) -> np.ndarray:
-    """Whether every joint axis origin and the pattern's corners stay above the floor.
+    """Whether every joint axis origin and the pattern's corners stay above the floor (for
+    an eye-in-hand scene the camera's optical centre instead of the fixed pattern).
 
     Parameters
     ----------
@@ -89,9 +99,11 @@ def above_floor(scene: Scene, q_rad: np.ndarray, link_radius_m: np.ndarray,
     ok : array of bool, shape (n,)
     """
     F_cam = chain_frames(scene.dh, q_rad)                     # (n, 10, 4, 4), camera frame
-    F_world = scene.T_world_cam @ F_cam
+    F_world = scene.T_world_ref @ F_cam
     z_joint = F_world[:, 2:9, 2, 3]                           # frames 1..7
     ok = np.all(z_joint - np.asarray(link_radius_m) >= clearance_m, axis=1)
+    if scene.setup == "eye_in_hand":  # the chain ends at the camera; the board stands still
+        return ok & (F_world[:, -1, 2, 3] >= clearance_m)
     P = _pattern_points(scene)
     z_pattern = np.einsum("nj,pj->np", F_world[:, -1, 2, :3], P) + F_world[:, -1, 2, 3, None]
     return ok & np.all(z_pattern >= clearance_m, axis=1)
@@ -120,7 +132,7 @@ def occluded(scene: Scene, data, q_rad: np.ndarray, points_board: np.ndarray | N
     P = _pattern_points(scene) if points_board is None else np.asarray(points_board, float)
     R_wb = data.xmat[scene.board_body_id].reshape(3, 3)
     p_world = P @ R_wb.T + data.xpos[scene.board_body_id]
-    origin = scene.T_world_cam[:3, 3].copy()
+    origin = camera_origin_world(scene, data)
     ray = p_world - origin
     length = np.linalg.norm(ray, axis=1)
     unit = np.ascontiguousarray((ray / length[:, None]).ravel())
@@ -167,7 +179,7 @@ def sample_visible_configurations(scene: Scene, joint_limits_rad: np.ndarray,
                                "configurations: relax the view limits or move the camera")
         q = random_configurations(joint_limits_rad, batch, rng, limits.joint_margin_rad)
         drawn += batch
-        T_cam_board = forward_kinematics(scene.dh, q)
+        T_cam_board = camera_view(scene.setup, forward_kinematics(scene.dh, q))
         ok = visible(T_cam_board, scene.camera, scene.board, margin_px=limits.margin_px,
                      max_angle_rad=limits.max_angle_rad)
         ok &= above_floor(scene, q, link_radius_m, limits.floor_clearance_m)

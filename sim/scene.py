@@ -17,6 +17,12 @@ MuJoCo's world frame is the robot's base plate implied by the table (z up, floor
 camera frame of the table (the rmc world frame) is body ``camera``, whose MuJoCo camera
 ``metrology`` looks along the camera frame's +z (``R_cv = R_mj · diag(1, -1, -1)``).
 
+Eye-in-hand (`rmc.setup`): the table's reference frame is the fixed board and its chain ends at
+the camera. Body ``board`` is then a fixed body of the world at the table's reference frame
+(``base_pose_in_camera`` is the base plate in the board frame), on a stand, and body
+``camera`` (with the MuJoCo camera ``metrology``) rides on ``link7`` at row ``n``, the camera
+mount; `build_eye_in_hand_scene` compiles it. The default scene does not change.
+
 Numbers come from the DH table, the `rmc.robot.RobotSpec` (base plate height of joint 1, link
 radii, joint limits), the camera intrinsics and the board; the few purely decorative sizes
 (housings, floor, tripod) are fractions of those and are named in `_STYLE`.
@@ -35,6 +41,7 @@ from rmc.camera import CameraIntrinsics
 from rmc.dh import ALPHA, N_JOINTS, N_ROWS, THETA, A, D, DHTable, dh_link
 from rmc.geometry import invert
 from rmc.robot import RobotSpec
+from rmc.setup import check_setup
 from rmc.targets import CharucoSpec, Target
 
 from . import _mujoco as mj
@@ -64,6 +71,7 @@ class _Style:
     mount_radius: float = 0.6         # x link-7 radius
     floor_half_size_m: float = 4.0
     camera_half_size_m: tuple[float, float, float] = (0.05, 0.04, 0.06)
+    wrist_camera_half_size_m: tuple[float, float, float] = (0.03, 0.025, 0.025)
     mast_radius_m: float = 0.015
     link_rgba: str = "0.82 0.82 0.85 1"
     joint_rgba: str = "0.18 0.18 0.2 1"
@@ -306,13 +314,16 @@ def _link_inertial(k: int, dh: DHTable, robot: RobotSpec) -> str | None:
 
 
 def _board_geoms(board: Target, plate: PlateSpec, texture: BoardTexture,
-                 T_board_flange: np.ndarray, r7: float) -> list[str]:
-    """Geoms of the board body (frame = board frame): the plate and its mount to the flange."""
+                 T_board_flange: np.ndarray | None, r7: float) -> list[str]:
+    """Geoms of the board body (frame = board frame): the plate and its mount to the flange
+    (none when ``T_board_flange`` is None: a fixed board)."""
     t = plate.thickness_m
     cx, cy = texture.center_m
     hx, hy = texture.size_m / 2.0
     geoms = [f'<geom name="plate" class="visual" type="box" pos="{_vec((cx, cy, t / 2))}" '
              f'size="{_vec((hx, hy, t / 2))}" material="board"/>']
+    if T_board_flange is None:
+        return geoms
     # A post from the flange face to the back of the plate, along the flange axis.
     p_flange = T_board_flange[:3, 3]
     z_flange = T_board_flange[:3, 2]
@@ -332,7 +343,8 @@ def _board_geoms(board: Target, plate: PlateSpec, texture: BoardTexture,
 
 
 def wam_mjcf(dh: DHTable, robot: RobotSpec, board: Target, plate: PlateSpec,
-             texture_file: str = BOARD_TEXTURE_FILE) -> str:
+             texture_file: str = BOARD_TEXTURE_FILE, camera: CameraIntrinsics | None = None,
+             render: RenderSpec = RenderSpec()) -> str:
     """The arm with its chessboard as an MJCF document (MuJoCo world = base plate).
 
     Parameters
@@ -344,6 +356,11 @@ def wam_mjcf(dh: DHTable, robot: RobotSpec, board: Target, plate: PlateSpec,
     board, plate : Target, PlateSpec
     texture_file : str
         File name of the board texture (see `texture_png`).
+    camera : CameraIntrinsics, optional
+        Given: an eye-in-hand arm (`rmc.setup`; ``dh`` in the board frame), whose flange
+        carries this camera at row ``n`` instead of the board (the scene places the board).
+    render : RenderSpec
+        With ``camera``: how it renders (`render_camera`).
 
     Returns
     -------
@@ -397,10 +414,15 @@ def wam_mjcf(dh: DHTable, robot: RobotSpec, board: Target, plate: PlateSpec,
                  f'{_pose_attrs(T_flange)} size="{_f(_STYLE.flange_radius * r7)} '
                  f'{_f(_STYLE.flange_half_length * r7)}" material="joint"/>')
     L_n = dh_link(*v[N_ROWS - 1])
-    lines.append(f'{indent}<body name="{BOARD_BODY}" {_pose_attrs(T_flange @ L_n)}>')
-    lines.append(f'{indent}  <site name="board_frame" size="0.005" group="4"/>')
-    lines += [f"{indent}  {g}" for g in _board_geoms(board, plate, texture, invert(L_n), r7)]
-    lines.append(f"{indent}</body>")
+    if camera is not None:
+        lines += [indent + x for x in _wrist_camera(T_flange @ L_n, invert(L_n), camera, render,
+                                                    r7)]
+    else:
+        lines.append(f'{indent}<body name="{BOARD_BODY}" {_pose_attrs(T_flange @ L_n)}>')
+        lines.append(f'{indent}  <site name="board_frame" size="0.005" group="4"/>')
+        lines += [f"{indent}  {g}" for g in _board_geoms(board, plate, texture, invert(L_n),
+                                                         r7)]
+        lines.append(f"{indent}</body>")
     for _ in range(N_JOINTS):
         indent = indent[:-2]
         lines.append(f"{indent}</body>")
@@ -410,6 +432,46 @@ def wam_mjcf(dh: DHTable, robot: RobotSpec, board: Target, plate: PlateSpec,
               '  </keyframe>',
               '</mujoco>', '']
     return "\n".join(lines)
+
+
+def _wrist_camera(T_link7_cam: np.ndarray, T_cam_flange: np.ndarray, camera: CameraIntrinsics,
+                  render: RenderSpec, r7: float) -> list[str]:
+    """Body ``camera`` on the flange (eye-in-hand): its frame is the OpenCV camera frame at
+    row ``n``; the housing and a post to the flange lie behind the optical centre (camera
+    z < 0), in geom group 1, so neither the view nor the occlusion rays see them."""
+    fovy = mujoco_fovy_deg(render_camera(camera, render))
+    hx, hy, hz = _STYLE.wrist_camera_half_size_m
+    lines = [f'<body name="camera" {_pose_attrs(T_link7_cam)}>',
+             f'  <camera name="{CAMERA_NAME}" quat="{_vec(_QUAT_CV_TO_MJ)}" fovy="{_f(fovy)}"/>',
+             '  <site name="camera_frame" size="0.005" group="4"/>',
+             f'  <geom name="camera_housing" class="visual" group="1" type="box" '
+             f'pos="0 0 {_f(-hz)}" size="{_vec((hx, hy, hz))}" material="joint"/>']
+    p_flange, back = T_cam_flange[:3, 3], np.array([0.0, 0.0, -2.0 * hz])
+    if np.linalg.norm(p_flange - back) > _TINY_M:
+        lines.append(f'  <geom name="camera_mount" class="visual" group="1" type="capsule" '
+                     f'size="{_f(_STYLE.mount_radius * r7)}" fromto="{_vec(p_flange)} '
+                     f'{_vec(back)}" material="joint"/>')
+    return lines + ["</body>"]
+
+
+def _fixed_board(T_base_board: np.ndarray, board: Target, plate: PlateSpec) -> list[str]:
+    """Body ``board`` fixed in the world (eye-in-hand) at the table's reference frame, and a
+    stand from the back of the plate to the floor when the face looks up (it then stays
+    behind the plate)."""
+    texture = board_texture(board, plate)
+    lines = [f'<body name="{BOARD_BODY}" {_pose_attrs(T_base_board)}>',
+             '  <site name="board_frame" size="0.005" group="4"/>']
+    lines += ["  " + g for g in _board_geoms(board, plate, texture, None, 0.0)]
+    back = np.array([*texture.center_m, plate.thickness_m])
+    R, p = T_base_board[:3, :3], T_base_board[:3, 3]
+    back_world = R @ back + p
+    facing_up = -R[2, 2] >= 0.0  # the face looks along -z_board
+    if facing_up and back_world[2] > _TINY_M:
+        foot = R.T @ (np.array([back_world[0], back_world[1], 0.0]) - p)
+        lines.append(f'  <geom name="board_stand" class="visual" group="1" type="cylinder" '
+                     f'size="{_f(_STYLE.mast_radius_m)}" fromto="{_vec(back)} {_vec(foot)}" '
+                     'material="camera"/>')
+    return lines + ["</body>"]
 
 
 def mujoco_fovy_deg(camera: CameraIntrinsics) -> float:
@@ -442,7 +504,8 @@ def render_camera(camera: CameraIntrinsics, render: RenderSpec = RenderSpec()
 
 
 def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
-               wam_file: str = "wam.xml", render: RenderSpec = RenderSpec()) -> str:
+               wam_file: str = "wam.xml", render: RenderSpec = RenderSpec(),
+               fixed_board: tuple[Target, PlateSpec] | None = None) -> str:
     """The scene around the arm: camera at the table's camera frame, light, floor.
 
     Parameters
@@ -457,6 +520,10 @@ def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
         The arm's MJCF, included.
     render : RenderSpec
         Multisampling, supersampling of a distorted lens, the key light's direction.
+    fixed_board : (Target, PlateSpec), optional
+        Given: an eye-in-hand scene (``dh`` in the board frame, the camera on the arm): the
+        board stands at the table's reference frame instead of the camera, and the key light
+        shines from above the base onto it.
 
     Returns
     -------
@@ -472,6 +539,9 @@ def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
     light_dir = -(p_cam + (0, 0, reach)) / np.linalg.norm(p_cam + (0, 0, reach)) \
         if render.light_dir_base is None else \
         np.asarray(render.light_dir_base) / np.linalg.norm(render.light_dir_base)
+    if fixed_board is not None and render.light_dir_base is None:
+        # p_cam is the board here: light it from above the robot
+        light_dir = (p_cam - (0, 0, reach)) / np.linalg.norm(p_cam - (0, 0, reach))
     lines = [
         f'<mujoco model="{robot.name} scene">',
         f'  <include file="{wam_file}"/>',
@@ -498,6 +568,11 @@ def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
         'diffuse="0.45 0.45 0.45" specular="0 0 0" castshadow="false"/>',
         f'    <geom name="floor" type="plane" size="{_f(s.floor_half_size_m)} '
         f'{_f(s.floor_half_size_m)} 0.05" material="floor" group="0"/>',
+    ]
+    if fixed_board is not None:
+        lines += ["    " + x for x in _fixed_board(T_base_cam, *fixed_board)]
+        return "\n".join(lines + ['  </worldbody>', '</mujoco>', ''])
+    lines += [
         f'    <body name="camera" {_pose_attrs(T_base_cam)}>',
         f'      <camera name="{CAMERA_NAME}" quat="{_vec(_QUAT_CV_TO_MJ)}" fovy="{_f(fovy)}"/>',
         # the housing sits behind the optical centre (camera z < 0), out of its own view
@@ -514,8 +589,20 @@ def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
 
 
 def asset_files(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: Target,
-                plate: PlateSpec, render: RenderSpec = RenderSpec()) -> dict[str, bytes]:
-    """The model folder's files by name: ``wam.xml``, ``scene.xml``, ``board.png``."""
+                plate: PlateSpec, render: RenderSpec = RenderSpec(),
+                setup: str = "eye_to_hand") -> dict[str, bytes]:
+    """The model folder's files by name: ``wam.xml``, ``scene.xml``, ``board.png``.
+
+    ``setup="eye_in_hand"`` (``dh`` in the board frame): the camera rides on the arm and the
+    board stands in the scene (`rmc.setup`).
+    """
+    if check_setup(setup) == "eye_in_hand":
+        return {
+            "wam.xml": wam_mjcf(dh, robot, board, plate, camera=camera, render=render).encode(),
+            "scene.xml": scene_mjcf(dh, robot, camera, render=render,
+                                    fixed_board=(board, plate)).encode(),
+            BOARD_TEXTURE_FILE: texture_png(board_texture(board, plate)),
+        }
     return {
         "wam.xml": wam_mjcf(dh, robot, board, plate).encode(),
         "scene.xml": scene_mjcf(dh, robot, camera, render=render).encode(),
@@ -563,11 +650,17 @@ class Scene:
     render : RenderSpec
     render_camera : CameraIntrinsics
         MuJoCo's ideal camera (`render_camera`; ``camera`` itself without distortion).
+    setup : {'eye_to_hand', 'eye_in_hand'}
+        Eye-in-hand (`rmc.setup`): ``dh`` is in the board frame and the camera rides on the
+        arm; ``T_world_cam`` is then None (the camera moves) and ``T_world_board`` holds the
+        fixed board.
+    T_world_board : array, shape (4, 4), or None
+        The fixed board in MuJoCo's world frame (eye-in-hand only).
     """
 
     model: object
     dh: DHTable
-    T_world_cam: np.ndarray
+    T_world_cam: np.ndarray | None
     camera: CameraIntrinsics
     board: Target
     camera_id: int
@@ -575,6 +668,13 @@ class Scene:
     qpos_adr: np.ndarray
     render: RenderSpec = RenderSpec()
     render_camera: CameraIntrinsics | None = None
+    setup: str = "eye_to_hand"
+    T_world_board: np.ndarray | None = None
+
+    @property
+    def T_world_ref(self) -> np.ndarray:
+        """The table's reference frame (the camera, or the eye-in-hand board) in the world."""
+        return self.T_world_board if self.setup == "eye_in_hand" else self.T_world_cam
 
 
 def build_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: Target,
@@ -607,6 +707,46 @@ def build_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: 
     )
 
 
+def build_eye_in_hand_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
+                            board: Target, plate: PlateSpec, render: RenderSpec = RenderSpec()
+                            ) -> Scene:
+    """`build_scene` of an eye-in-hand rig: ``dh`` in the board frame (row ``n`` the camera
+    mount), the camera on the flange, the board fixed at the table's reference frame.
+
+    Returns
+    -------
+    scene : Scene
+        ``setup='eye_in_hand'``, ``T_world_cam`` None, ``T_world_board`` the board.
+    """
+    files = asset_files(dh, robot, camera, board, plate, render, setup="eye_in_hand")
+    model = mj.model_from_files(files, "scene.xml")
+    return Scene(
+        model=model, dh=dh, T_world_cam=None, camera=camera, board=board,
+        camera_id=mj.object_id(model, "camera", CAMERA_NAME),
+        board_body_id=mj.object_id(model, "body", BOARD_BODY),
+        qpos_adr=np.array([model.jnt_qposadr[mj.object_id(model, "joint", f"j{k}")]
+                           for k in range(1, N_JOINTS + 1)]),
+        render=render, render_camera=render_camera(camera, render), setup="eye_in_hand",
+        T_world_board=invert(base_pose_in_camera(dh, robot)),
+    )
+
+
+def build_scene_for(setup: str, dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
+                    board: Target, plate: PlateSpec, render: RenderSpec = RenderSpec()
+                    ) -> Scene:
+    """`build_scene` or `build_eye_in_hand_scene`, by ``setup`` (`rmc.setup`)."""
+    build = build_eye_in_hand_scene if check_setup(setup) == "eye_in_hand" else build_scene
+    return build(dh, robot, camera, board, plate, render)
+
+
+def camera_origin_world(scene: Scene, data) -> np.ndarray:
+    """The camera's optical centre in MuJoCo's world frame, shape (3,), after `set_joints`
+    (fixed for eye-to-hand, on the flange for eye-in-hand)."""
+    if scene.setup == "eye_in_hand":
+        return data.cam_xpos[scene.camera_id].copy()
+    return scene.T_world_cam[:3, 3].copy()
+
+
 def set_joints(scene: Scene, data, q_rad: np.ndarray) -> None:
     """Set the joint angles (rad, shape (7,)) and run the kinematics, cameras included."""
     data.qpos[scene.qpos_adr] = q_rad
@@ -623,4 +763,10 @@ def board_pose_in_camera(scene: Scene, data) -> np.ndarray:
     T_world_board = np.eye(4)
     T_world_board[:3, :3] = data.xmat[scene.board_body_id].reshape(3, 3)
     T_world_board[:3, 3] = data.xpos[scene.board_body_id]
+    if scene.setup == "eye_in_hand":  # the MuJoCo camera's frame, turned to OpenCV's axes
+        T_world_cam = np.eye(4)
+        T_world_cam[:3, :3] = data.cam_xmat[scene.camera_id].reshape(3, 3) @ np.diag(
+            [1.0, -1.0, -1.0])
+        T_world_cam[:3, 3] = data.cam_xpos[scene.camera_id]
+        return invert(T_world_cam) @ T_world_board
     return invert(scene.T_world_cam) @ T_world_board

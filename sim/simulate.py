@@ -16,6 +16,7 @@ import numpy as np
 from rmc.camera import CameraIntrinsics
 from rmc.dh import N_JOINTS, DHTable, forward_kinematics
 from rmc.robot import RobotSpec
+from rmc.setup import camera_view
 from rmc.targets import Target
 
 from .gravity import GravityModel, joint_equilibrium, joint_torques_at_rest
@@ -23,8 +24,8 @@ from .noise import NoiseSpec, actual_joints
 from .occlusion import OcclusionSpec, hidden_corners
 from .poses import ViewLimits, sample_visible_configurations
 from .render import BoardRenderer
-from .scene import PlateSpec, RenderSpec, build_scene
-from .truth import CameraPlacement, ErrorModel, TrueRobot, true_robot
+from .scene import PlateSpec, RenderSpec, build_scene_for
+from .truth import BoardPlacement, CameraPlacement, ErrorModel, TrueRobot, setup_of, true_robot
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,8 @@ class SimulatedDataset:
         Where the links really were: commanded + repeatability noise, then the joint errors'
         static equilibrium under gravity (`sim.gravity`; equal when the truth has none).
     T_cam_board : array, shape (n_poses, 4, 4)
-        True board poses in the camera frame, ``forward_kinematics(true_dh, q_actual_rad)``.
+        True board poses in the camera frame, ``forward_kinematics(true_dh, q_actual_rad)``
+        (its inverse for eye-in-hand).
     images : tuple of uint8 arrays, or None
         One view per pose (H, W) grey or (H, W, 3) RGB; None when not rendered.
     hidden_corners : array of bool, shape (n_poses, n_corners), or None
@@ -65,6 +67,10 @@ class SimulatedDataset:
     T_cam_board_commanded : array, shape (n_poses, 4, 4)
         The true robot's board pose at the commanded joints without joint noise (at its
         gravity equilibrium when it has joint errors): what a calibrated model should predict.
+    setup : {'eye_to_hand', 'eye_in_hand'}
+        Of the placement (`sim.truth.setup_of`). Eye-in-hand: the tables are in the board
+        frame and end at the camera; ``T_cam_board`` and ``T_cam_board_commanded`` stay the
+        camera's view (the inverse of the chain), as measurements.csv (`rmc.setup`).
     """
 
     nominal_dh: DHTable
@@ -85,13 +91,15 @@ class SimulatedDataset:
     tau_true_Nm: np.ndarray | None = None
     tau_nominal_Nm: np.ndarray | None = None
     T_cam_board_commanded: np.ndarray | None = None
+    setup: str = "eye_to_hand"
 
     @property
     def n_poses(self) -> int:
         return int(self.q_commanded_rad.shape[0])
 
 
-def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: CameraIntrinsics,
+def simulate_dataset(robot: RobotSpec, placement: CameraPlacement | BoardPlacement,
+                     camera: CameraIntrinsics,
                      board: Target, plate: PlateSpec, noise: NoiseSpec, errors: ErrorModel,
                      seed: int, n_poses: int, *, view_limits: ViewLimits | None = None,
                      render: bool = True, grayscale: bool = True, progress: bool = False,
@@ -103,7 +111,10 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
     Parameters
     ----------
     robot : RobotSpec
-    placement : CameraPlacement
+        For eye-in-hand its ``mount_row`` is the camera mount (flange to camera).
+    placement : CameraPlacement or BoardPlacement
+        The fixed camera (eye-to-hand), or the fixed board of a camera on the flange
+        (eye-in-hand, `rmc.setup`).
     camera : CameraIntrinsics
         Of the MuJoCo camera (`CameraIntrinsics.from_fovy`).
     board : Target
@@ -141,7 +152,8 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
     occ = occlusion if isinstance(occlusion, OcclusionSpec) else OcclusionSpec(occlusion)
     render_spec = render_spec or RenderSpec()
     truth = true_robot(robot, placement, errors, rng_truth)
-    scene = build_scene(truth.true, robot, camera, board, plate, render_spec)
+    setup = setup_of(placement)
+    scene = build_scene_for(setup, truth.true, robot, camera, board, plate, render_spec)
     given = np.zeros((0, N_JOINTS)) if q_commanded_rad is None else \
         np.array(q_commanded_rad, dtype=float).reshape(-1, N_JOINTS)
     q_cmd = given
@@ -156,7 +168,7 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
                                                    rng_poses, limits, occlusion=occ.mode)
         q_cmd = np.concatenate([given, q_rand])
     q_act, tau_true, tau_nominal = joint_torques_at_rest(
-        scene, build_scene(truth.nominal, robot, camera, board, plate), truth,
+        scene, build_scene_for(setup, truth.nominal, robot, camera, board, plate), truth,
         q_cmd, actual_joints(q_cmd, noise, rng_joints))
     images = None
     if render:
@@ -166,7 +178,7 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
     hidden.setflags(write=False)
     for a in (q_cmd, q_act, tau_true, tau_nominal):
         a.setflags(write=False)
-    T_cam_board = forward_kinematics(truth.true, q_act)
+    T_cam_board = camera_view(setup, forward_kinematics(truth.true, q_act))
     T_cam_board.setflags(write=False)
     return SimulatedDataset(
         nominal_dh=truth.nominal, true_dh=truth.true, injected_errors=truth.injected_errors,
@@ -174,7 +186,7 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement, camera: Camer
         q_commanded_rad=q_cmd, q_actual_rad=q_act, T_cam_board=T_cam_board, images=images,
         hidden_corners=hidden, occlusion=occ, render=render_spec,
         tau_true_Nm=tau_true, tau_nominal_Nm=tau_nominal,
-        T_cam_board_commanded=_commanded_truth(truth, scene, q_cmd))
+        T_cam_board_commanded=_commanded_truth(truth, scene, q_cmd), setup=setup)
 
 
 def _commanded_truth(truth, scene, q_cmd_rad: np.ndarray) -> np.ndarray:
@@ -185,7 +197,7 @@ def _commanded_truth(truth, scene, q_cmd_rad: np.ndarray) -> np.ndarray:
         q = joint_equilibrium(GravityModel(scene.model), q_cmd_rad,
                               truth.joint_compliance_rad_per_Nm,
                               truth.transmission_ratio).q_link_rad
-    T = forward_kinematics(truth.true, q)
+    T = camera_view(scene.setup, forward_kinematics(truth.true, q))
     T.setflags(write=False)
     return T
 

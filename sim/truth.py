@@ -27,6 +27,7 @@ import numpy as np
 
 from rmc.dh import IS_ANGLE, N_PARAMS, PARAMETER_NAMES, DHTable, parameter_index
 from rmc.geometry import invert, look_at, so3_exp, transform
+from rmc.nominal import board_frame
 from rmc.robot import RobotSpec, nominal_table
 
 
@@ -67,6 +68,72 @@ class CameraPlacement:
     def T_base_cam(self) -> np.ndarray:
         """The planned camera pose in the base frame (OpenCV axes), shape (4, 4)."""
         return look_at(self.position_base_m, self.target_base_m, self.up_base)
+
+
+@dataclass(frozen=True)
+class BoardPlacement:
+    """Eye-in-hand (`rmc.setup`): where the fixed board is planned to stand, and how far off it
+    may really be (configs/setup/eye_in_hand.yaml, ``board.placement``).
+
+    The board is the reference frame of an eye-in-hand table: its placement moves the true
+    rows ``b`` and ``1.theta``, ``1.d`` as the camera's placement does for eye-to-hand.
+
+    Attributes
+    ----------
+    position_base_m : array, shape (3,)
+        The board frame's origin in the base-plate frame, m.
+    facing_base : array, shape (3,)
+        The direction the printed face looks (the board's -z axis), base frame.
+    x_axis_base : array, shape (3,), optional
+        Roughly the board's x-axis; None: horizontal (`rmc.nominal.board_frame`).
+    position_sigma_m, angle_sigma_rad : float
+        Standard deviations of the true placement about the planned one, per axis (m, rad;
+        the rotation applied in the board's own frame).
+    """
+
+    position_base_m: tuple[float, float, float]
+    facing_base: tuple[float, float, float]
+    x_axis_base: tuple[float, float, float] | None = None
+    position_sigma_m: float = 0.0
+    angle_sigma_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("position_base_m", "facing_base", "x_axis_base"):
+            if getattr(self, name) is None:
+                continue
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != 3:
+                raise ValueError(f"board {name} must have 3 entries, got {len(v)}")
+            object.__setattr__(self, name, v)
+        if not (self.position_sigma_m >= 0 and self.angle_sigma_rad >= 0):
+            raise ValueError("board placement sigmas must be >= 0")
+        self.T_base_board()  # a facing parallel to the x-axis hint fails here
+
+    def T_base_board(self) -> np.ndarray:
+        """The planned board pose in the base frame, shape (4, 4)."""
+        return board_frame(self.position_base_m, self.facing_base, self.x_axis_base)
+
+    def T_base_ref(self) -> np.ndarray:
+        """The reference frame of the table (the board) in the base frame."""
+        return self.T_base_board()
+
+
+def setup_of(placement: CameraPlacement | BoardPlacement) -> str:
+    """``eye_to_hand`` for a camera placement, ``eye_in_hand`` for a board placement: what is
+    placed in the world is the reference frame (`rmc.setup`)."""
+    return "eye_in_hand" if isinstance(placement, BoardPlacement) else "eye_to_hand"
+
+
+def _T_base_ref(placement: CameraPlacement | BoardPlacement) -> np.ndarray:
+    return placement.T_base_ref() if isinstance(placement, BoardPlacement) else \
+        placement.T_base_cam()
+
+
+def nominal_of(robot: RobotSpec, placement: CameraPlacement | BoardPlacement) -> DHTable:
+    """The planned (nominal) table of a rig: in the camera frame, or for a board placement in
+    the board frame (``robot.mount_row`` is then the camera mount)."""
+    reference = "board" if isinstance(placement, BoardPlacement) else "camera"
+    return nominal_table(robot, invert(_T_base_ref(placement)), reference)
 
 
 @dataclass(frozen=True)
@@ -210,7 +277,8 @@ class TrueRobot:
     parameter_errors : array, shape (36,)
         The part that the error model added to the table (without the camera's share).
     T_cam_base_nominal, T_cam_base_true : array, shape (4, 4)
-        The base plate in the planned and in the true camera frame.
+        The base plate in the planned and in the true camera frame (for an eye-in-hand rig
+        the reference frame is the board's: these are ``T_board_base``).
     joint_compliance_rad_per_Nm : array, shape (7,)
         ``c`` of the joints, rad/(N m) (zero: rigid).
     transmission_ratio : array, shape (7,)
@@ -267,14 +335,16 @@ def perturbed_camera_pose(T_base_cam: np.ndarray, position_sigma_m: float,
     return transform(T[:3, :3] @ so3_exp(dphi), T[:3, 3] + dp)
 
 
-def true_robot(robot: RobotSpec, placement: CameraPlacement, errors: ErrorModel,
-               rng: np.random.Generator) -> TrueRobot:
+def true_robot(robot: RobotSpec, placement: CameraPlacement | BoardPlacement,
+               errors: ErrorModel, rng: np.random.Generator) -> TrueRobot:
     """Draw the true robot of a simulation.
 
     Parameters
     ----------
     robot : RobotSpec
-    placement : CameraPlacement
+        For an eye-in-hand rig its ``mount_row`` is the camera mount.
+    placement : CameraPlacement or BoardPlacement
+        The placed reference frame: the camera (eye-to-hand) or the board (eye-in-hand).
     errors : RandomErrors, TableErrors or WithJointErrors
     rng : numpy.random.Generator
         Drawn from in a fixed order (camera, then parameters, then joint errors): the same
@@ -285,14 +355,15 @@ def true_robot(robot: RobotSpec, placement: CameraPlacement, errors: ErrorModel,
     -------
     truth : TrueRobot
     """
-    T_base_cam = placement.T_base_cam()
+    T_base_cam = _T_base_ref(placement)  # the camera, or an eye-in-hand rig's board
     T_base_cam_true = perturbed_camera_pose(T_base_cam, placement.position_sigma_m,
                                             placement.angle_sigma_rad, rng)
     parameter_errors = errors.draw(rng)
     compliance, ratio = (errors.joint.draw(rng) if isinstance(errors, WithJointErrors)
                          else (np.zeros(7), np.zeros(7)))
-    nominal = nominal_table(robot, invert(T_base_cam))
-    placed = nominal_table(robot, invert(T_base_cam_true))
+    reference = "board" if isinstance(placement, BoardPlacement) else "camera"
+    nominal = nominal_table(robot, invert(T_base_cam), reference)
+    placed = nominal_table(robot, invert(T_base_cam_true), reference)
     true_flat = placed.flat + parameter_errors
     # Keep every true angle within half a turn of its nominal so that true - nominal is small.
     delta = true_flat - nominal.flat

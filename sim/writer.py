@@ -12,7 +12,7 @@ from rmc.dataset import Poses, Truth, atomic_write_bytes, write_dataset, write_t
 from rmc.robot import RobotSpec
 
 from .simulate import SimulatedDataset, contact_sheet
-from .truth import CameraPlacement
+from .truth import BoardPlacement, CameraPlacement
 
 
 def encode_png(image: np.ndarray) -> bytes:
@@ -40,7 +40,8 @@ def _rendering_truth(sim: SimulatedDataset, ids: np.ndarray) -> dict:
 
 
 def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpec,
-                            placement: CameraPlacement, pose_ids: np.ndarray | None = None,
+                            placement: CameraPlacement | BoardPlacement,
+                            pose_ids: np.ndarray | None = None,
                             validation_pose_ids: list[int] | None = None,
                             preview: bool = True) -> Path:
     """dataset.yaml, poses.csv (with images), images/, truth.yaml and preview.png.
@@ -51,8 +52,9 @@ def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot:
     sim : SimulatedDataset
     robot : RobotSpec
         Its name and joint limits go to dataset.yaml.
-    placement : CameraPlacement
-        Written to dataset.yaml for information (the nominal camera placement).
+    placement : CameraPlacement or BoardPlacement
+        Written to dataset.yaml for information (the nominal camera placement, or the board's
+        and the camera mount for eye-in-hand, whose dataset.yaml also says ``setup``).
     pose_ids : array of int, shape (n,), optional
         Default ``0..n-1``.
     validation_pose_ids : list of int, optional
@@ -66,20 +68,30 @@ def write_simulated_dataset(folder: Path | str, sim: SimulatedDataset, *, robot:
         images = tuple(f"images/{int(i):04d}.png" for i in ids)
         for name, img in zip(images, sim.images):
             atomic_write_bytes(root / name, encode_png(img))
-    extra = {"robot": robot.name, "source": "rmc-simulate",
-             "camera_placement": {"position_base_m": list(placement.position_base_m),
-                                  "target_base_m": list(placement.target_base_m),
-                                  "up_base": list(placement.up_base)}}
+    if isinstance(placement, BoardPlacement):  # eye-in-hand: the board is what stands still
+        extra = {"robot": robot.name, "source": "rmc-simulate",
+                 "board_placement": {"position_base_m": list(placement.position_base_m),
+                                     "facing_base": list(placement.facing_base),
+                                     "x_axis_base": None if placement.x_axis_base is None
+                                     else list(placement.x_axis_base)},
+                 "camera_mount": np.asarray(robot.mount_row).tolist()}
+    else:
+        extra = {"robot": robot.name, "source": "rmc-simulate",
+                 "camera_placement": {"position_base_m": list(placement.position_base_m),
+                                      "target_base_m": list(placement.target_base_m),
+                                      "up_base": list(placement.up_base)}}
     if validation_pose_ids:
         extra["validation_pose_ids"] = [int(i) for i in validation_pose_ids]
     write_dataset(root, nominal_dh=sim.nominal_dh, joint_limits_rad=robot.joint_limits_rad,
                   poses=Poses(ids, np.array(sim.q_commanded_rad), images,
                               None if sim.tau_nominal_Nm is None else np.array(sim.tau_nominal_Nm)),
                   camera=sim.camera,
-                  board=sim.board, extra=extra)
+                  board=sim.board, extra=extra, setup=sim.setup)
     noise = dataclasses.asdict(sim.noise)
+    # the base plate in the true reference frame: the camera's, or the eye-in-hand board's
+    base_key = "T_board_base_true" if sim.setup == "eye_in_hand" else "T_cam_base_true"
     truth_extra = {"seed": int(sim.seed),
-                   "T_cam_base_true": np.asarray(sim.truth.T_cam_base_true).tolist()}
+                   base_key: np.asarray(sim.truth.T_cam_base_true).tolist()}
     truth_extra.update(_rendering_truth(sim, ids))
     if sim.truth.has_joint_errors:
         truth_extra["joint_compliance_rad_per_Nm"] = \

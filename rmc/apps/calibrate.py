@@ -2,6 +2,7 @@
 
     rmc-calibrate [experiment=paper|smoke] [poses.count=N] [seed=S] [mode=relative|absolute]
                   [noise.pixel_sigma=...] [noise.joint_sigma_rad=...] [poses.file=poses.csv]
+                  [setup=eye_to_hand|eye_in_hand]
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ def settings_from_config(cfg: DictConfig):
     from sim.experiment import ExperimentSettings
 
     c = OmegaConf.to_container(cfg, resolve=True)
+    setup, robot, placement = sc.rig(c)  # what stands still: the camera, or the board
     top, poses, measure = Section(c), Section(c["poses"], "poses"), \
         Section(c["measure"], "measure")
     options = identify_options(c)
@@ -53,13 +55,18 @@ def settings_from_config(cfg: DictConfig):
                             if not isinstance(v, dict)) or "-",
         "noise": ", ".join(f"{k}={v}" for k, v in noise.mapping.items()),
         "camera": f"{cam.int('width')}x{cam.int('height')} px, fovy {cam.float('fovy_deg')} deg,"
-                  f" at {cam.mapping.get('position_base_m')} m (base frame)",
+                  + (f" on the flange, mount {cam.mapping.get('mount')} (deg, m)"
+                     if setup == "eye_in_hand" else
+                     f" at {cam.mapping.get('position_base_m')} m (base frame)"),
         "board": ", ".join(f"{k}={v}" for k, v in c["board"].items()),
         "poses": source, "intrinsics": measure.str("intrinsics", choices=INTRINSICS),
         "joint model": options.joint_model,
     }
+    if setup == "eye_in_hand":  # the default run's report stays as it was
+        report_settings = {"setup": "eye_in_hand (camera on the flange, board fixed; tables "
+                                    "in the board frame)", **report_settings}
     return ExperimentSettings(
-        robot=sc.robot_spec(c["robot"]), placement=sc.camera_placement(c["camera"]),
+        robot=robot, placement=placement,
         camera=sc.camera_intrinsics(c["camera"]), board=sc.board_spec(c["board"]),
         plate=sc.plate_spec(c["board"]), noise=sc.noise_spec(c["noise"]),
         errors=sc.error_model(c["errors"]), seed=options.seed, n_calibration=n_cal,

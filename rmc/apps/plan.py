@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -35,8 +35,17 @@ from ..plan import (
     sequence_indices,
 )
 from ..residuals import MODES, PAIRINGS
-from ..robot import RobotSpec, nominal_table
-from ..settings import Section, board_spec, camera_intrinsics, camera_pose, robot_spec
+from ..robot import RobotSpec, nominal_table, nominal_table_eye_in_hand
+from ..settings import (
+    Section,
+    board_placement,
+    board_spec,
+    camera_intrinsics,
+    camera_mount_row,
+    camera_pose,
+    robot_spec,
+    setup_name,
+)
 from ._common import hydra_app, run_dir, user_errors
 
 OCCLUSION_CHOICES = ("auto", "true", "false")
@@ -44,7 +53,12 @@ OCCLUSION_CHOICES = ("auto", "true", "false")
 
 @dataclass(frozen=True)
 class Setup:
-    """The robot, camera and board of the configs, in plain values."""
+    """The robot, camera and board of the configs, in plain values.
+
+    ``rig`` is the config's ``setup`` (`rmc.setup`): for eye-in-hand ``T_cam_base`` is the
+    base in the board frame, ``nominal`` is written in the board frame and ``robot`` carries
+    the camera mount as its row ``n``.
+    """
 
     robot: RobotSpec
     T_cam_base: np.ndarray
@@ -53,6 +67,7 @@ class Setup:
     board: BoardSpec
     plate_margin_m: float
     plate_thickness_m: float
+    rig: str = "eye_to_hand"
 
 
 @dataclass(frozen=True)
@@ -105,8 +120,18 @@ class PlanRun:
 
 def setup_from_config(cfg: DictConfig) -> Setup:
     c = OmegaConf.to_container(cfg, resolve=True)
-    robot, T_cam_base = robot_spec(c["robot"]), camera_pose(c["camera"])
     b = Section(c["board"], "board")
+    rig = setup_name(c)
+    if rig == "eye_in_hand":  # the board stands still: the tables are in its frame
+        mount = camera_mount_row(c["camera"])
+        robot = replace(robot_spec(c["robot"]), mount_row=mount)
+        T_board_base = board_placement(b.mapping.get("placement"), (
+            "position_base_m", "facing_base", "x_axis_base"), "board.placement").T_board_base()
+        nominal = nominal_table_eye_in_hand(robot, T_board_base, mount)
+        return Setup(robot, T_board_base, nominal, camera_intrinsics(c["camera"]),
+                     board_spec(c["board"]), b.float("margin_m", 0.0, min=0.0),
+                     b.float("thickness_m", 0.006, positive=True), rig)
+    robot, T_cam_base = robot_spec(c["robot"]), camera_pose(c["camera"])
     return Setup(robot, T_cam_base, nominal_table(robot, T_cam_base),
                  camera_intrinsics(c["camera"]), board_spec(c["board"]),
                  b.float("margin_m", 0.0, min=0.0), b.float("thickness_m", 0.006, positive=True))
@@ -142,13 +167,13 @@ def occlusion_check(setup: Setup, settings: PlanSettings
         from sim import _mujoco as mj
         from sim.poses import above_floor
         from sim.poses import occluded as ray_occluded
-        from sim.scene import PlateSpec, build_scene
+        from sim.scene import PlateSpec, build_scene_for
     except ImportError as exc:
         if settings.occlusion == "true":
             raise ConfigError(f"plan.occlusion=true needs sim/ and MuJoCo: {exc}") from None
         return None, f"none (sim/ not importable: {exc})"
-    scene = build_scene(setup.nominal, setup.robot, setup.camera, setup.board,
-                        PlateSpec(setup.plate_margin_m, setup.plate_thickness_m))
+    scene = build_scene_for(setup.rig, setup.nominal, setup.robot, setup.camera, setup.board,
+                            PlateSpec(setup.plate_margin_m, setup.plate_thickness_m))
     data = mj.mujoco.MjData(scene.model)
 
     def occluded(q_rad: np.ndarray) -> np.ndarray:
@@ -189,7 +214,7 @@ def run_plan(setup: Setup, n_poses: int, mode: str, pairs: str, settings: PlanSe
                                settings.candidates, rng, margin_rad=settings.margin_rad,
                                margin_px=settings.margin_px, max_angle_rad=settings.max_angle_rad,
                                occluded=None if occluded is None else counted,
-                               max_draws=settings.max_draws)
+                               max_draws=settings.max_draws, setup=setup.rig)
     t1 = time.perf_counter()
     pool = candidate_pool(setup.nominal, q_pool, mode, pairs, joint_limits_rad=limits)
     plan = plan_poses(pool, n_poses, options)
@@ -342,7 +367,7 @@ def planned_poses(cfg: DictConfig, n_poses: int, mode: str, pairs: str, seed: in
                                setup.board, settings.candidates, rng,
                                margin_rad=settings.margin_rad, margin_px=settings.margin_px,
                                max_angle_rad=settings.max_angle_rad, occluded=occluded,
-                               max_draws=settings.max_draws)
+                               max_draws=settings.max_draws, setup=setup.rig)
     pool = candidate_pool(setup.nominal, q_pool, mode, pairs,
                           joint_limits_rad=setup.robot.joint_limits_rad)
     return plan_poses(pool, n_poses, settings.options()).q_rad

@@ -1,4 +1,5 @@
-"""``rmc-simulate [poses.count=N] [seed=S]``: a simulated dataset in the run folder."""
+"""``rmc-simulate [poses.count=N] [seed=S] [setup=eye_in_hand]``: a simulated dataset in the
+run folder."""
 
 from __future__ import annotations
 
@@ -16,8 +17,7 @@ def main(cfg: DictConfig) -> None:
         from sim.writer import write_simulated_dataset
 
         c = OmegaConf.to_container(cfg, resolve=True)
-        robot = sc.robot_spec(c["robot"])
-        placement = sc.camera_placement(c["camera"])
+        _, robot, placement = sc.rig(c)  # the fixed camera, or an eye-in-hand board
         q_given = poses_file(c["poses"], c["robot"])
         sim = simulate_dataset(robot, placement, sc.camera_intrinsics(c["camera"]),
                                sc.board_spec(c["board"]), sc.plate_spec(c["board"]),
