@@ -3,6 +3,7 @@
 defaults:
   - robot: wam
   - board: default
+  - setup: eye_to_hand     # eye_to_hand | eye_in_hand (a camera on the flange)
   - _self_
 
 bag: ???                   # a .bag file or a ROS 2 bag folder
@@ -20,11 +21,24 @@ still:
   velocity_tol_rad_s: 0.01 # every joint slower than this
   position_tol_rad: 0.002  # every joint within this range over settle_s
 camera:                    # the rough placement (as rmc-nominal): base frame, m
-  position: ???
-  look_at: ???
+  position: null           # eye_to_hand
+  look_at: null            # eye_to_hand
   up: [0.0, 0.0, 1.0]
 board:
   mount: null              # row n [theta deg, d m, a m, alpha deg]; null: robot.mount_row_deg_m
+  placement:
+    position_base_m: null  # eye_in_hand (see below; the group's sim values do not apply)
+    facing_base: null
+    x_axis_base: null
+# setup=eye_in_hand: the board stands still and the camera rides on the flange. Give where
+# the board is (base frame; the values of configs/setup/eye_in_hand.yaml are the simulator's):
+#   board.placement.position_base_m=[x,y,z]   its origin (first inner corner), m
+#   board.placement.facing_base=[x,y,z]       where its printed face looks (not straight up:
+#                                             a board lying flat has no base row; tilt it)
+#   board.placement.x_axis_base=[x,y,z]       rough direction of its x-axis (default
+#                                             horizontal)
+#   camera.mount=[theta deg, d m, a m, alpha deg]  row n, flange -> camera (default a wrist
+#                                             camera looking along the flange axis)
 
 hydra:
   run:

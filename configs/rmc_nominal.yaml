@@ -3,12 +3,13 @@
 defaults:
   - robot: wam
   - board: default
+  - setup: eye_to_hand     # eye_to_hand | eye_in_hand (a camera on the flange)
   - _self_
 
 out: ???                   # folder to write dataset.yaml into (created when missing)
 camera:
-  position: ???            # the camera's optical centre in the robot's base frame, m
-  look_at: ???             # a point on the camera's optical axis, base frame, m
+  position: null           # eye_to_hand: the camera's optical centre in the base frame, m
+  look_at: null            # eye_to_hand: a point on the camera's optical axis, base frame, m
   up: [0.0, 0.0, 1.0]      # the direction that is "up" in the image, base frame
   # Intrinsics (optional): written to dataset.yaml when K is given.
   width: null              # px
@@ -16,7 +17,21 @@ camera:
   K: null                  # 3x3, px
   dist: []                 # OpenCV k1, k2, p1, p2[, k3]
 board:
-  mount: null              # row n [theta deg, d m, a m, alpha deg]; null: robot.mount_row_deg_m
+  mount: null              # eye_to_hand: row n [theta deg, d m, a m, alpha deg]; null:
+                           # robot.mount_row_deg_m
+  placement:
+    position_base_m: null  # eye_in_hand (see below; the group's sim values do not apply)
+    facing_base: null
+    x_axis_base: null
+# setup=eye_in_hand: the board stands still and the camera rides on the flange. Give where
+# the board is (base frame; the values of configs/setup/eye_in_hand.yaml are the simulator's):
+#   board.placement.position_base_m=[x,y,z]   its origin (first inner corner), m
+#   board.placement.facing_base=[x,y,z]       where its printed face looks (not straight up:
+#                                             a board lying flat has no base row; tilt it)
+#   board.placement.x_axis_base=[x,y,z]       rough direction of its x-axis (default
+#                                             horizontal)
+#   camera.mount=[theta deg, d m, a m, alpha deg]  row n, flange -> camera (default a wrist
+#                                             camera looking along the flange axis)
 
 hydra:
   run:

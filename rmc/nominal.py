@@ -127,7 +127,7 @@ def board_frame(position_base_m: np.ndarray, facing_base: np.ndarray,
     x = hint - (hint @ z) * z
     if np.linalg.norm(x) < 1e-9 * max(np.linalg.norm(hint), 1.0):
         raise ValueError("board placement: the x-axis direction is parallel to the facing "
-                         "direction (give x_axis)")
+                         "direction (give another x_axis_base)")
     x = x / np.linalg.norm(x)
     T = np.eye(4)
     T[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)

@@ -9,17 +9,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .bag import BagTopics
 from .camera import CameraIntrinsics
-from .dh import N_JOINTS
+from .dh import N_JOINTS, DHTable
 from .exceptions import ConfigError
 from .geometry import invert, look_at
 from .identify import IdentifyOptions
-from .nominal import BoardPlacement, RigPlacement
+from .nominal import BoardPlacement, RigPlacement, nominal_model, nominal_model_eye_in_hand
 from .parameters import JOINT_MODELS
 from .residuals import MODES, PAIRINGS  # noqa: F401  (choices of the keys)
 from .robot import RobotSpec, robot_from_config
@@ -221,22 +222,83 @@ def camera_mount_row(cfg: Mapping[str, Any]) -> np.ndarray:
     return row
 
 
-def board_placement(cfg: Mapping[str, Any], keys: tuple[str, str, str] = (
-        "position", "facing", "x_axis"), where: str = "board") -> BoardPlacement:
-    """An eye-in-hand board placement in the base frame (m): rmc-nominal's ``board.position``,
-    ``board.facing`` [, ``board.x_axis``], or with other ``keys`` and ``where`` the
-    simulator's ``board.placement.position_base_m, facing_base, x_axis_base``."""
+#: The keys of an eye-in-hand board placement under ``board.placement`` (every app).
+SIM_BOARD_PLACEMENT_KEYS = ("position_base_m", "facing_base", "x_axis_base")
+
+
+def board_placement(cfg: Mapping[str, Any], keys: tuple[str, str, str] = SIM_BOARD_PLACEMENT_KEYS,
+                    where: str = "board.placement") -> BoardPlacement:
+    """An eye-in-hand board placement in the base frame (m): ``board.placement.
+    position_base_m``, ``facing_base`` [, ``x_axis_base``] (configs/setup/eye_in_hand.yaml).
+
+    ``cfg`` is the ``board.placement`` mapping (``where`` names it in messages).
+    """
     c = Section(cfg, where)
     pos, facing, x = keys
     hint = None if c.mapping.get(x) is None else c.array(x, (3,))
     p, f = c.array(pos, (3,)), c.array(facing, (3,))
     if np.linalg.norm(f) < 1e-9:
         raise ConfigError(f"{c.key(facing)}: expected a non-zero direction")
+    if np.linalg.norm(f[:2]) < 1e-6 * np.linalg.norm(f):
+        raise ConfigError(f"{c.key(facing)}: {f.tolist()} is straight up or down: a board lying "
+                          "flat has its z-axis along joint 1, so the base row of the DH table "
+                          "is not defined (tilt the board, e.g. on a wedge)")
     if hint is not None and np.linalg.norm(np.cross(hint, f)) < 1e-9 * np.linalg.norm(hint) * \
             np.linalg.norm(f):
         raise ConfigError(f"{c.key(x)}: parallel to {c.key(facing)}; give a direction along "
                           "the board")
     return BoardPlacement(p, f, hint)
+
+
+@dataclass(frozen=True)
+class RigNominal:
+    """The nominal model of a real rig from its rough placement (rmc-nominal, rmc-import).
+
+    Attributes
+    ----------
+    setup : {'eye_to_hand', 'eye_in_hand'}
+    nominal : DHTable
+        In the camera frame, or for eye-in-hand in the board frame (`rmc.setup`).
+    info : dict
+        dataset.yaml's informative entries: ``camera_placement``, or ``board_placement`` and
+        ``camera_mount`` (row n: theta rad, d m, a m, alpha rad).
+    """
+
+    setup: str
+    nominal: DHTable
+    info: dict
+
+
+def rig_nominal(cfg: Mapping[str, Any], robot: RobotSpec) -> RigNominal:
+    """``setup`` and the placement keys of rmc-nominal and rmc-import -> the nominal model.
+
+    eye_to_hand: ``camera.position``, ``camera.look_at`` [, ``camera.up``] and the optional
+    ``board.mount`` (row n); eye_in_hand (configs/setup/eye_in_hand.yaml): ``board.placement.
+    position_base_m``, ``board.placement.facing_base`` [, ``board.placement.x_axis_base``]
+    and ``camera.mount`` (row n, flange -> camera, deg and m).
+    """
+    setup = setup_name(cfg)
+    cam, board = Section(cfg.get("camera"), "camera"), Section(cfg.get("board"), "board")
+    if setup == "eye_in_hand":
+        where = board.section("placement")
+        for sec, key in ((where, "position_base_m"), (where, "facing_base"), (cam, "mount")):
+            if sec.mapping.get(key) is None:
+                raise ConfigError(f"{sec.key(key)}: missing (give {sec.key(key)}=...; "
+                                  "setup=eye_in_hand)")
+        placement = board_placement(where.mapping, SIM_BOARD_PLACEMENT_KEYS, where.name)
+        mount = camera_mount_row(cam.mapping)
+        try:
+            nominal = nominal_model_eye_in_hand(robot, placement, mount)
+        except ValueError as exc:  # the board lies flat
+            raise ConfigError(f"{where.key('facing_base')}: {exc}") from None
+        return RigNominal(setup, nominal, {"board_placement": placement.to_mapping(),
+                                           "camera_mount": mount.tolist()})
+    for key in ("look_at", "position"):
+        if cam.mapping.get(key) is None:
+            raise ConfigError(f"camera.{key}: missing (give camera.{key}=...)")
+    placement = rig_placement(cam.mapping)
+    return RigNominal(setup, nominal_model(robot, placement, board_mount_row(board.mapping)),
+                      {"camera_placement": placement.to_mapping()})
 
 
 def optional_camera(cfg: Mapping[str, Any]) -> CameraIntrinsics | None:

@@ -61,9 +61,7 @@ def camera_placement(cfg: Mapping[str, Any]) -> CameraPlacement:
 def board_placement(cfg: Mapping[str, Any]) -> BoardPlacement:
     """configs/setup/eye_in_hand.yaml's ``board.placement``: the fixed board in the base
     frame and its placement error."""
-    planned = settings.board_placement(Section(cfg, "board").mapping.get("placement"),
-                                       ("position_base_m", "facing_base", "x_axis_base"),
-                                       "board.placement")
+    planned = settings.board_placement(Section(cfg, "board").mapping.get("placement"))
     c = Section(cfg, "board").section("placement")
     return BoardPlacement(tuple(planned.position_base_m), tuple(planned.facing_base),
                           None if planned.x_axis_base is None else tuple(planned.x_axis_base),

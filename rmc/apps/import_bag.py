@@ -11,7 +11,6 @@ from omegaconf import DictConfig, OmegaConf
 from .. import settings
 from ..bag import import_bag
 from ..exceptions import ConfigError
-from ..nominal import nominal_model
 from ._common import hydra_app, original_path, user_errors
 
 
@@ -24,17 +23,17 @@ def main(cfg: DictConfig) -> None:
         c = OmegaConf.to_container(cfg, resolve=True)
         top = settings.Section(c)
         robot = settings.robot_spec(c["robot"])
-        placement = settings.rig_placement(c["camera"])
+        rig = settings.rig_nominal(c, robot)  # the same model as rmc-nominal's
         res = import_bag(original_path(top.str("bag")), original_path(top.str("out")),
                          joint_names=settings.joint_names(c),
-                         nominal_dh=nominal_model(robot, placement,
-                                                  settings.board_mount_row(c["board"])),
+                         nominal_dh=rig.nominal,
                          joint_limits_rad=robot.joint_limits_rad,
                          board=settings.board_spec(c["board"]),
                          topics=settings.bag_topics(c["topics"]),
                          still=settings.still_options(c),
-                         extra={"robot": robot.name,
-                                "camera_placement": placement.to_mapping()})
+                         extra={"robot": robot.name, **rig.info,
+                                **({} if rig.setup == "eye_to_hand" else
+                                   {"setup": rig.setup})})
         for period, reason in res.skipped:
             print(f"skipped still period {period.start_s:.3f}..{period.end_s:.3f} s: {reason}")
         print(f"{len(res.poses)} still periods ({res.method}) -> {len(res.poses)} poses, "

@@ -1,7 +1,10 @@
-"""``rmc-nominal robot=wam camera.position=[x,y,z] camera.look_at=[x,y,z] out=DIR``.
+"""``rmc-nominal robot=wam camera.position=[x,y,z] camera.look_at=[x,y,z] out=DIR``, or for a
+camera on the flange ``rmc-nominal setup=eye_in_hand board.position=[x,y,z]
+board.facing=[x,y,z] camera.mount=[...] out=DIR``.
 
-Writes the dataset.yaml of a real rig (nominal_dh in the camera frame, joint_limits, board,
-camera when its intrinsics are given) from a rough camera placement in the base frame.
+Writes the dataset.yaml of a real rig (nominal_dh in the camera frame, or in the board frame
+for eye-in-hand; joint_limits, board, camera when its intrinsics are given) from a rough
+placement in the base frame (`rmc.settings.rig_nominal`).
 """
 
 from __future__ import annotations
@@ -11,7 +14,6 @@ from omegaconf import DictConfig, OmegaConf
 from .. import settings
 from ..dataset import dataset_meta, write_yaml
 from ..exceptions import ConfigError
-from ..nominal import nominal_model
 from ._common import hydra_app, original_path, user_errors
 
 
@@ -23,14 +25,14 @@ def main(cfg: DictConfig) -> None:
             raise ConfigError(f"{missing[0]}: missing (give {missing[0]}=...)")
         c = OmegaConf.to_container(cfg, resolve=True)
         robot = settings.robot_spec(c["robot"])
-        placement = settings.rig_placement(c["camera"])
-        nominal = nominal_model(robot, placement, settings.board_mount_row(c["board"]))
+        rig = settings.rig_nominal(c, robot)  # eye_to_hand or eye_in_hand (rmc.setup)
+        nominal = rig.nominal
         out = original_path(settings.Section(c).str("out")) / "dataset.yaml"
         write_yaml(out, dataset_meta(nominal, robot.joint_limits_rad,
                                      settings.optional_camera(c["camera"]),
                                      settings.board_spec(c["board"]),
-                                     {"robot": robot.name, "source": "rmc-nominal",
-                                      "camera_placement": placement.to_mapping()}))
+                                     {"robot": robot.name, "source": "rmc-nominal", **rig.info},
+                                     rig.setup))
         b = nominal.values[0]
         print(f"row b: theta {b[0]:.4f} rad, d {b[1]:.4f} m, a {b[2]:.4f} m, "
               f"alpha {b[3]:.4f} rad")

@@ -125,8 +125,7 @@ def setup_from_config(cfg: DictConfig) -> Setup:
     if rig == "eye_in_hand":  # the board stands still: the tables are in its frame
         mount = camera_mount_row(c["camera"])
         robot = replace(robot_spec(c["robot"]), mount_row=mount)
-        T_board_base = board_placement(b.mapping.get("placement"), (
-            "position_base_m", "facing_base", "x_axis_base"), "board.placement").T_board_base()
+        T_board_base = board_placement(b.mapping.get("placement")).T_board_base()
         nominal = nominal_table_eye_in_hand(robot, T_board_base, mount)
         return Setup(robot, T_board_base, nominal, camera_intrinsics(c["camera"]),
                      board_spec(c["board"]), b.float("margin_m", 0.0, min=0.0),

@@ -204,3 +204,75 @@ def test_identify_with_intrinsics_estimated_from_the_views(smoke, tmp_path):
     v = cal["validation"]
     assert v["validation_after"]["relative_position_mm"] < \
         v["validation_before"]["relative_position_mm"] / 5
+
+
+# ----------------------------------------------------------------------------- eye-in-hand
+@pytest.fixture(scope="session")
+def eih_smoke(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("eih") / "run"
+    p = run("rmc-calibrate", "setup=eye_in_hand", "experiment=smoke", f"hydra.run.dir={out}")
+    assert p.returncode == 0, p.stderr
+    return out
+
+
+def test_eye_in_hand_smoke_end_to_end(eih_smoke):
+    """The camera on the flange, the board fixed: the smoke run's checks (rank, before/after,
+    the bound from the noise floor) on the board-frame chain, and the folder says so."""
+    m = json.loads((eih_smoke / "metrics.json").read_text())
+    assert m["setup"] == "eye_in_hand" and m["rank"] == 31 and m["converged"]
+    v = m["validation"]
+    before = v["validation_before"]["relative_position_mm"]
+    after = v["validation_after"]["relative_position_mm"]
+    floor = m["validation_against_truth"]["true_model_vs_measurements"]["relative_position_mm"]
+    assert after <= before / 5 and after <= 2.0 * floor
+    assert m["validation_against_truth"]["calibrated_vs_truth"]["relative_position_mm"] < 0.75
+    assert read_dataset(eih_smoke / "dataset").setup == "eye_in_hand"
+    cal = yaml.safe_load((eih_smoke / "calibration.yaml").read_text())
+    assert cal["setup"] == "eye_in_hand"
+    assert sorted(cal["unidentified"]) == sorted(["b.d", "b.a", "1.d", "n.theta", "n.d"])
+    report = (eih_smoke / "report.md").read_text()
+    assert "| setup | eye_in_hand" in report and "rank **31** of 36" in report
+
+
+def test_eye_in_hand_exported_mjcf_has_the_camera_on_the_flange(eih_smoke):
+    import mujoco
+
+    cal = DHTable(np.array(yaml.safe_load((eih_smoke / "calibrated/dh.yaml").read_text())["dh"]))
+    model = mujoco.MjModel.from_xml_path(str(eih_smoke / "calibrated/scene.xml"))
+    data = mujoco.MjData(model)
+    adr = [model.jnt_qposadr[model.joint(f"j{k}").id] for k in range(1, 8)]
+    cam, board = model.body("camera").id, model.body("board").id
+    assert model.body_parentid[cam] == model.body("link7").id and model.body_parentid[board] == 0
+    for q in np.random.default_rng(0).uniform(-1.5, 1.5, (5, 7)):
+        data.qpos[adr] = q
+        mujoco.mj_forward(model, data)
+        T = []
+        for b in (board, cam):
+            Tb = np.eye(4)
+            Tb[:3, :3] = data.xmat[b].reshape(3, 3)
+            Tb[:3, 3] = data.xpos[b]
+            T.append(Tb)
+        np.testing.assert_allclose(np.linalg.inv(T[0]) @ T[1],
+                                   forward_kinematics(cal, q[None])[0], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_eye_in_hand_default_run_meets_the_default_targets(tmp_path):
+    """rmc-calibrate setup=eye_in_hand at the default size meets the default run's targets:
+    against the truth <= 0.3 mm and <= 0.03 deg held-out relative error, measured poses within
+    a median 0.3 mm, and within 1.2x of the noise floor."""
+    out = tmp_path / "eih_default"
+    p = run("rmc-calibrate", "setup=eye_in_hand", f"hydra.run.dir={out}")
+    assert p.returncode == 0, p.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["n_calibration"] == 40 and m["n_validation"] == 20 and m["n_rejected"] == 0
+    t = m["validation_against_truth"]
+    assert t["calibrated_vs_truth"]["relative_position_mm"] <= 0.3
+    assert t["calibrated_vs_truth"]["relative_orientation_deg"] <= 0.03
+    assert m["measurement_accuracy"]["median_position_mm"] <= 0.3
+    after = m["validation"]["validation_after"]
+    floor = t["true_model_vs_measurements"]
+    assert after["relative_position_mm"] <= 1.2 * floor["relative_position_mm"]
+    assert after["relative_orientation_deg"] <= 1.2 * floor["relative_orientation_deg"]
+    assert t["nominal_vs_truth"]["relative_position_mm"] > 10 * \
+        t["calibrated_vs_truth"]["relative_position_mm"]

@@ -39,7 +39,43 @@ def test_nominal_writes_dataset_yaml_from_a_placement(tmp_path, wam):
     assert read_dataset(tmp_path / "rig").camera.K[0, 0] == 500
 
 
+def test_nominal_eye_in_hand_writes_a_board_frame_table(tmp_path, wam):
+    """setup=eye_in_hand: the table is the camera in the board frame, from the board's rough
+    placement and the camera mount (deg, m), composed here without the DH base row."""
+    p = run("rmc-nominal", "setup=eye_in_hand", "board.placement.position_base_m=[0.9,-0.2,0.2]",
+            "board.placement.facing_base=[-1,0,1]", "camera.mount=[90,0.05,0.07,0]",
+            f"out={tmp_path / 'rig'}", f"hydra.run.dir={tmp_path / 'run'}")
+    assert p.returncode == 0, p.stderr
+    ds = read_dataset_yaml_only(tmp_path / "rig")
+    assert ds["setup"] == "eye_in_hand"
+    assert ds["board_placement"] == {"position_base_m": [0.9, -0.2, 0.2],
+                                     "facing_base": [-1.0, 0.0, 1.0]}
+    from dataclasses import replace
+
+    from rmc.dh import DHTable, forward_kinematics
+    from rmc.geometry import invert
+    from rmc.nominal import board_frame
+
+    mount = np.array([np.pi / 2, 0.05, 0.07, 0.0])
+    q = np.random.default_rng(0).uniform(-1, 1, (5, 7))
+    expect = invert(board_frame(np.array([0.9, -0.2, 0.2]), np.array([-1.0, 0.0, 1.0]))) @ \
+        replace(wam, mount_row=mount).base_fk(q)
+    np.testing.assert_allclose(forward_kinematics(DHTable(np.array(ds["nominal_dh"])), q),
+                               expect, atol=1e-12)
+
+
+def read_dataset_yaml_only(folder: Path) -> dict:
+    return yaml.safe_load((folder / "dataset.yaml").read_text())
+
+
 @pytest.mark.parametrize("args,message", [
+    (("setup=eye_in_hand", "board.placement.position_base_m=[0.9,0,0.2]"),
+     "board.placement.facing_base: missing (give board.placement.facing_base=...; "
+     "setup=eye_in_hand)"),
+    (("setup=eye_in_hand", "board.placement.position_base_m=[0.9,0,0.2]",
+      "board.placement.facing_base=[0,0,1]"),
+     "board.placement.facing_base: [0.0, 0.0, 1.0] is straight up or down"),
+    (("setup=sideways",), "options of 'setup': eye_in_hand, eye_to_hand"),
     ((), "camera.look_at: missing (give camera.look_at=...)"),
     (("camera.position=[0,0,2]", "camera.look_at=[0,0,0]", "camera.up=[1,0,0]"),
      "the camera z-axis and the joint-1 axis are parallel"),
