@@ -81,3 +81,27 @@ def test_a_wrong_value_is_one_line_naming_the_key(tmp_path, override):
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert p.stderr.strip() == f"rmc-calibrate: error: {BAD_VALUES[override]}"
     assert not (tmp_path / "dataset").exists()  # refused before rendering anything
+
+
+def test_setup_eye_in_hand_composes_for_every_simulating_app():
+    """setup=eye_in_hand: the camera mount becomes row n, the board placement is what stands
+    still, and rmc-plan builds the same board-frame nominal table as the simulator."""
+    from rmc.apps.calibrate import settings_from_config
+    from rmc.apps.plan import setup_from_config
+    from sim.truth import BoardPlacement, CameraPlacement, nominal_of
+
+    s = settings_from_config(_compose("rmc_calibrate", ["setup=eye_in_hand",
+                                                        "experiment=smoke"]))
+    assert isinstance(s.placement, BoardPlacement)
+    np.testing.assert_allclose(s.robot.mount_row, [np.pi / 2, 0.05, 0.07, 0.0])
+    assert s.placement.position_base_m == (0.9, -0.2, 0.2)
+    assert s.camera.width == 640 and s.report_settings["setup"].startswith("eye_in_hand")
+    assert "on the flange" in s.report_settings["camera"]
+    plan = setup_from_config(_compose("rmc_plan", ["setup=eye_in_hand"]))
+    assert plan.rig == "eye_in_hand"
+    np.testing.assert_allclose(plan.nominal.values, nominal_of(s.robot, s.placement).values,
+                               atol=1e-15)
+    default = settings_from_config(_compose("rmc_calibrate"))
+    assert isinstance(default.placement, CameraPlacement) and "setup" not in \
+        default.report_settings
+    assert _compose("rmc_simulate", ["setup=eye_in_hand"]).setup == "eye_in_hand"

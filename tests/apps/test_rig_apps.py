@@ -116,6 +116,21 @@ def test_import_writes_a_dataset(tmp_path, wam):
     np.testing.assert_array_equal(ds.nominal_dh.values, expect.values)
 
 
+def test_import_eye_in_hand_writes_the_board_frame_model(tmp_path, wam):
+    bag = _bag(tmp_path)
+    p = run("rmc-import", f"bag={bag}", f"out={tmp_path / 'ds'}", "setup=eye_in_hand",
+            "board.placement.position_base_m=[0.9,-0.2,0.2]",
+            "board.placement.facing_base=[-1,0,1]", f"hydra.run.dir={tmp_path / 'run'}")
+    assert p.returncode == 0, p.stderr
+    ds = read_dataset(tmp_path / "ds")
+    from rmc.nominal import BoardPlacement, nominal_model_eye_in_hand
+
+    assert ds.setup == "eye_in_hand" and len(ds.poses) == 3
+    expect = nominal_model_eye_in_hand(wam, BoardPlacement((0.9, -0.2, 0.2), (-1, 0, 1)),
+                                       np.array([np.pi / 2, 0.05, 0.07, 0.0]))
+    np.testing.assert_allclose(ds.nominal_dh.values, expect.values, atol=1e-15)
+
+
 def test_import_of_a_bag_without_the_image_topic_is_one_line(tmp_path):
     bag = _bag(tmp_path, omit=("image",))
     p = run("rmc-import", f"bag={bag}", f"out={tmp_path / 'ds'}", "camera.position=[2,0.5,1.2]",
