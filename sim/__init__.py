@@ -25,14 +25,26 @@ from .scene import (
     base_pose_in_camera,
     board_pose_in_camera,
     board_texture,
+    build_eye_in_hand_scene,
     build_scene,
+    build_scene_for,
+    camera_origin_world,
     scene_mjcf,
     set_joints,
     wam_mjcf,
     write_asset_folder,
 )
 from .simulate import SimulatedDataset, contact_sheet, simulate_dataset
-from .truth import CameraPlacement, RandomErrors, TableErrors, TrueRobot, true_robot
+from .truth import (
+    BoardPlacement,
+    CameraPlacement,
+    RandomErrors,
+    TableErrors,
+    TrueRobot,
+    nominal_of,
+    setup_of,
+    true_robot,
+)
 
 __all__ = [
     "NoiseSpec", "actual_joints", "corrupt_image", "light_scales",
@@ -40,8 +52,10 @@ __all__ = [
     "sample_visible_configurations", "BoardRenderer",
     "LensResampler", "lens_resampler", "OcclusionSpec", "hidden_corners", "hidden_points",
     "BoardTexture", "PlateSpec", "RenderSpec", "Scene", "asset_files", "base_pose_in_camera",
-    "board_pose_in_camera", "board_texture", "build_scene", "scene_mjcf", "set_joints",
+    "board_pose_in_camera", "board_texture", "build_scene", "build_eye_in_hand_scene",
+    "build_scene_for", "camera_origin_world", "scene_mjcf", "set_joints",
     "wam_mjcf", "write_asset_folder",
     "SimulatedDataset", "contact_sheet", "simulate_dataset",
-    "CameraPlacement", "RandomErrors", "TableErrors", "TrueRobot", "true_robot",
+    "CameraPlacement", "BoardPlacement", "RandomErrors", "TableErrors", "TrueRobot",
+    "true_robot", "nominal_of", "setup_of",
 ]

@@ -267,7 +267,8 @@ def poses_needed(s: ExperimentSettings) -> tuple[int, int]:
 
 def truth_inputs(acq: Acquired, placement: CameraPlacement | BoardPlacement | None = None
                  ) -> TruthInputs:
-    """The simulation's truth for the pipeline: the true robot at the commanded joints."""
+    """The simulation's truth for the pipeline: the true robot at the commanded joints, as the
+    camera sees it (``placement`` says the setup for datasets without the commanded poses)."""
     T_cmd = acq.T_cam_board_commanded
     if T_cmd is None:  # a dataset written before truth.yaml recorded it: geometric truth
         T_cmd = camera_view(setup_of(placement), forward_kinematics(acq.true_dh,
