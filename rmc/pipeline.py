@@ -37,9 +37,10 @@ from .export import write_dh_yaml, write_urdf
 from .geometry import so3_log
 from .identify import Identification, IdentifyOptions, identify
 from .metrics import TruthComparison, Validation, truth_comparison, validate
+from .pixels import CornerObservations
 from .pose_errors import Pairing
 from .report import MeasurementAccuracy, ReportInputs, write_report
-from .setup import DEFAULT_SETUP, camera_view, chain_pose
+from .setup import DEFAULT_SETUP, camera_view, chain_covariance, chain_pose
 
 #: The reference frame and the end of the chain of each setup (rmc.setup).
 _FRAMES = {"eye_to_hand": ("camera", "board"), "eye_in_hand": ("board", "camera")}
@@ -220,6 +221,28 @@ def _paired_torques(ds: Dataset, pose_id: np.ndarray) -> np.ndarray | None:
     return np.asarray(tau)[[row[int(p)] for p in pose_id]]
 
 
+def _paired_covariance(ds: Dataset, pose_id: np.ndarray) -> np.ndarray | None:
+    """The measured poses' 6x6 covariances in the order of ``pose_id`` (None without), in the
+    chain's convention like `Dataset.observations` (`rmc.setup.chain_covariance`)."""
+    m = ds.measurements
+    if m.covariance is None:
+        return None
+    row = [{int(p): k for k, p in enumerate(m.pose_id)}[int(p)] for p in pose_id]
+    return chain_covariance(ds.setup, m.T_cam_board[row], np.asarray(m.covariance)[row])
+
+
+def _corner_observations(ds: Dataset, pose_id: np.ndarray) -> CornerObservations:
+    """The detected corners of the identification views (``identify.residual=pixels``)."""
+    m = ds.measurements
+    if m.corners is None or ds.camera is None or ds.board is None:
+        raise DatasetError(f"{ds.root}: identify.residual=pixels needs the detected corners "
+                           "(corners.csv beside measurements.csv, or the images), the camera and "
+                           "the board of dataset.yaml")
+    c = m.corners
+    return CornerObservations.from_pose_ids(pose_id, c.pose_id, c.corner_id, c.uv_px,
+                                            ds.board.object_points(), ds.camera, ds.setup)
+
+
 def _listed_validation(ds: Dataset) -> list | None:
     listed = (ds.meta or {}).get("validation_pose_ids")
     if listed is not None and not isinstance(listed, list):
@@ -248,9 +271,18 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     held = holdout_mask(pose_id, inp.holdout_every, _listed_validation(ds))
     n_unmeasured = len(ds.poses) - len(pose_id)
     cal, val = ~held, held
+    cov, corners = _paired_covariance(ds, pose_id), None
+    if ds.setup == "eye_in_hand" and options.weighting == "auto":
+        # PnP's covariances leave out the joint noise, which a wrist camera sees at the lever
+        # arm of the viewing distance: weighted by them alone the fit trusts the wrong
+        # directions (docs/method.md §5.1), so 'auto' does not weight; per_view still can
+        cov = None
+    if options.residual == "pixels":
+        corners = _corner_observations(ds, pose_id[cal])
     try:
         ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad,
-                         None if tau is None else tau[cal])
+                         None if tau is None else tau[cal], pose_id=pose_id[cal],
+                         covariance=None if cov is None else cov[cal], corners=corners)
     except TooFewPosesError as exc:
         raise TooFewPosesError(
             f"{ds.root}: {int(cal.sum())} valid calibration poses remain ({n_unmeasured} of "
@@ -309,8 +341,10 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         injected_extra=None if inp.truth is None else (inp.truth.injected_extra or None),
         settings=dict(inp.settings), warnings=warnings,
         estimated_camera=inp.record.get("estimated_camera"),
+        board_phase=inp.record.get("board_phase"),
         dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera),
-        reference_frame=_FRAMES[ds.setup][0]), options.sv_floor)
+        tau_cal_Nm=tau_cal, reference_frame=_FRAMES[ds.setup][0]),
+        options.sv_floor)
     timings["report (markdown, html, figures)"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -322,6 +356,9 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         p = ident.calibrated_parameters
         dh_extra["joint_model"] = {n: float(v) for n, v in
                                    zip(p.blocks[1].names, p.block("joint"))}
+        # a removed joint term stays at its nominal 0; say so rather than let 0 look measured
+        dh_extra["joint_model_unidentified"] = [n for n in ident.unidentified
+                                                if n in p.blocks[1].names]
     write_dh_yaml(cal_dir / "dh.yaml", ident.calibrated, ds.joint_limits_rad, dh_extra)
     write_urdf(cal_dir / "robot.urdf", ident.calibrated, ds.joint_limits_rad,
                f"{inp.robot_name}_calibrated", _FRAMES[ds.setup])
@@ -335,6 +372,9 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         "mode": ident.mode, "pairs": ident.pairs, "seed": options.seed, "rank": ident.rank,
         "condition_number": ident.condition_number,
         "condition_number_scaled": ident.condition_number_scaled,
+        "condition_number_mm_deg": ident.condition_number_mm_deg,
+        "residual": ident.residual, "weighting": ident.weighting,
+        "outlier_views": [o.as_dict() for o in ident.outlier_views],
         "converged": ident.converged, "iterations": ident.iterations,
         "n_calibration": int(cal.sum()), "n_validation": int(val.sum()),
         "n_rejected": len(inp.rejections),

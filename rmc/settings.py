@@ -18,15 +18,16 @@ from .bag import BagTopics
 from .camera import CameraIntrinsics
 from .dh import N_JOINTS, DHTable
 from .exceptions import ConfigError
-from .geometry import invert, look_at
-from .identify import IdentifyOptions
+from .identify import INTRINSICS, RESIDUALS, WEIGHTINGS, IdentifyOptions
 from .nominal import BoardPlacement, RigPlacement, nominal_model, nominal_model_eye_in_hand
 from .parameters import JOINT_MODELS
+from .plan import PlanSettings
 from .residuals import MODES, PAIRINGS  # noqa: F401  (choices of the keys)
 from .robot import RobotSpec, robot_from_config
 from .setup import DEFAULT_SETUP, SETUPS
 from .still import STILL_METHODS, StillOptions
 from .targets import Target, target_from_mapping
+from .visibility import ViewLimits
 
 _REQUIRED = object()
 
@@ -138,7 +139,7 @@ def robot_spec(cfg: Mapping[str, Any]) -> RobotSpec:
 
 
 def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:
-    """configs/camera: the MuJoCo camera's intrinsics (DESIGN.md §5), with the lens's
+    """configs/camera: the MuJoCo camera's intrinsics (docs/method.md §9), with the lens's
     ``dist`` (OpenCV k1, k2, p1, p2, k3; zeros when absent)."""
     c = Section(cfg, "camera")
     cam = CameraIntrinsics.from_fovy(c.int("width", min=1), c.int("height", min=1),
@@ -163,8 +164,8 @@ def camera_pose(cfg: Mapping[str, Any]) -> np.ndarray:
     T_cam_base : array, shape (4, 4)
     """
     c = Section(cfg, "camera")
-    return invert(look_at(c.array("position_base_m", (3,)), c.array("target_base_m", (3,)),
-                          c.array("up_base", (3,), (0.0, 0.0, 1.0))))
+    return RigPlacement(c.array("position_base_m", (3,)), c.array("target_base_m", (3,)),
+                        c.array("up_base", (3,), (0.0, 0.0, 1.0))).T_cam_base()
 
 
 def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:
@@ -178,7 +179,11 @@ def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:
                            allow_rank_deficient=i.bool("allow_rank_deficient"),
                            structural_poses=i.int("structural_poses", min=2),
                            seed=top.int("seed"),
-                           joint_model=i.str("joint_model", "geometric", choices=JOINT_MODELS))
+                           joint_model=i.str("joint_model", "geometric", choices=JOINT_MODELS),
+                           weighting=i.str("weighting", "auto", choices=WEIGHTINGS),
+                           outlier_p=i.float("outlier_p", 1e-3, min=0.0, max=0.5),
+                           residual=i.str("residual", "pose", choices=RESIDUALS),
+                           intrinsics=i.str("intrinsics", "fixed", choices=INTRINSICS))
 
 
 # ----------------------------------------------------------------------------- a real rig
@@ -250,6 +255,12 @@ def board_placement(cfg: Mapping[str, Any], keys: tuple[str, str, str] = SIM_BOA
     return BoardPlacement(p, f, hint)
 
 
+def _missing_value(key: str, why: str = "") -> str:
+    """The project-wide message of a missing mandatory value (`rmc.apps._common`'s wording)."""
+    return (f"missing value for '{key}': give {key}=... on the command line"
+            + (f" ({why})" if why else ""))
+
+
 @dataclass(frozen=True)
 class RigNominal:
     """The nominal model of a real rig from its rough placement (rmc-nominal, rmc-import).
@@ -283,8 +294,7 @@ def rig_nominal(cfg: Mapping[str, Any], robot: RobotSpec) -> RigNominal:
         where = board.section("placement")
         for sec, key in ((where, "position_base_m"), (where, "facing_base"), (cam, "mount")):
             if sec.mapping.get(key) is None:
-                raise ConfigError(f"{sec.key(key)}: missing (give {sec.key(key)}=...; "
-                                  "setup=eye_in_hand)")
+                raise ConfigError(_missing_value(sec.key(key), "setup=eye_in_hand"))
         placement = board_placement(where.mapping, SIM_BOARD_PLACEMENT_KEYS, where.name)
         mount = camera_mount_row(cam.mapping)
         try:
@@ -295,7 +305,7 @@ def rig_nominal(cfg: Mapping[str, Any], robot: RobotSpec) -> RigNominal:
                                            "camera_mount": mount.tolist()})
     for key in ("look_at", "position"):
         if cam.mapping.get(key) is None:
-            raise ConfigError(f"camera.{key}: missing (give camera.{key}=...)")
+            raise ConfigError(_missing_value(f"camera.{key}"))
     placement = rig_placement(cam.mapping)
     return RigNominal(setup, nominal_model(robot, placement, board_mount_row(board.mapping)),
                       {"camera_placement": placement.to_mapping()})
@@ -337,3 +347,17 @@ def joint_names(cfg: Mapping[str, Any]) -> tuple[str, ...]:
         raise ConfigError(f"joints: expected {N_JOINTS} distinct joint names (joints 1..7 in "
                           f"the robot's order), got {names!r}")
     return tuple(str(n) for n in names)
+
+
+def plan_settings(cfg: Mapping[str, Any]) -> PlanSettings:
+    """configs/plan -> `rmc.plan.PlanSettings` (its view limits in radians; ranges are checked
+    by `PlanSettings`, ``plan.occlusion`` is the entry point's)."""
+    p = Section(cfg, "plan")
+    limits = ViewLimits(margin_px=p.float("margin_px"),
+                        max_angle_rad=float(np.deg2rad(p.float("max_angle_deg"))),
+                        joint_margin_rad=p.float("margin_rad"),
+                        floor_clearance_m=p.float("floor_clearance_m"))
+    return PlanSettings(candidates=p.int("candidates"), index=p.str("index"), limits=limits,
+                        max_draws=p.int("max_draws"), screen=p.int("screen"),
+                        max_passes=p.int("max_passes"), rel_tol=p.float("rel_tol"),
+                        random_draws=p.int("random_draws"), curve_points=p.int("curve_points"))

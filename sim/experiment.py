@@ -36,7 +36,7 @@ from rmc.dataset import (
 from rmc.dh import DHTable, forward_kinematics
 from rmc.exceptions import TooFewPosesError
 from rmc.identify import IdentifyOptions, min_poses, structural_identifiability
-from rmc.measure_dataset import measure_dataset
+from rmc.measure import measure_dataset
 from rmc.pipeline import PipelineInputs, TruthInputs, run_pipeline
 from rmc.robot import RobotSpec
 from rmc.setup import camera_view
@@ -71,6 +71,8 @@ class ExperimentSettings:
         Views whose PnP reprojection RMS exceeds this are rejected.
     intrinsics : {'dataset', 'estimate'}
         Measure with the camera's known intrinsics, or with ones estimated from the views.
+    min_corners : int
+        ChArUco: fewest corners a view must show (``measure.min_corners``).
     workers : int or None
         Processes for the measurement (None: all cores).
     q_commanded_rad : array, shape (n, 7), optional
@@ -101,6 +103,7 @@ class ExperimentSettings:
     identify: IdentifyOptions = field(default_factory=IdentifyOptions)
     max_reproj_px: float = 1.0
     intrinsics: str = "dataset"
+    min_corners: int = 12
     workers: int | None = None
     q_commanded_rad: np.ndarray | None = None
     progress: bool = True
@@ -140,6 +143,8 @@ class Acquired:
         The true robot at the commanded joints without joint noise.
     injected_extra : dict of str -> float
         Injected joint errors by parameter name (empty without).
+    board_phase : dict or None
+        The chessboard phase the measurement used and the views' vote.
     """
 
     nominal_dh: DHTable
@@ -155,6 +160,7 @@ class Acquired:
     estimated_camera: dict | None = None
     T_cam_board_commanded: np.ndarray | None = None
     injected_extra: dict = field(default_factory=dict)
+    board_phase: dict | None = None
 
 
 def views_key(s: ExperimentSettings) -> str:
@@ -164,7 +170,7 @@ def views_key(s: ExperimentSettings) -> str:
                        n_calibration=s.n_calibration, n_validation=s.n_validation,
                        view_limits=s.view_limits, q=s.q_commanded_rad,
                        max_reproj_px=s.max_reproj_px, intrinsics=s.intrinsics,
-                       render=s.render, occlusion=s.occlusion)
+                       render=s.render, occlusion=s.occlusion, min_corners=s.min_corners)
 
 
 def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
@@ -211,10 +217,13 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     t = time.perf_counter()
     measured = measure_dataset(read_dataset(dataset_dir), workers=s.workers,
                                max_reproj_px=s.max_reproj_px, progress=s.progress,
-                               intrinsics=s.intrinsics)
+                               intrinsics=s.intrinsics, min_corners=s.min_corners)
     measurements = measured.dataset.measurements
     write_measurements(dataset_dir / "measurements.csv", measurements)
     estimated = None
+    phase = None if measured.phase is None else measured.phase.to_mapping()
+    if phase is not None:
+        write_yaml(dataset_dir / "board_phase.yaml", phase)
     if measured.estimated_camera is not None:
         estimated = camera_to_yaml(measured.estimated_camera)
         write_yaml(dataset_dir / "estimated_camera.yaml", estimated)
@@ -226,7 +235,8 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     return Acquired(sim.nominal_dh, sim.true_dh, np.asarray(sim.injected_errors), ids, is_val,
                     np.asarray(sim.q_commanded_rad), np.asarray(sim.q_actual_rad),
                     np.asarray(sim.T_cam_board), measurements, rejections, estimated,
-                    np.asarray(sim.T_cam_board_commanded), sim.truth.joint_parameters()), False
+                    np.asarray(sim.T_cam_board_commanded), sim.truth.joint_parameters(),
+                    phase), False
 
 
 def _import_matplotlib() -> None:
@@ -248,12 +258,13 @@ def _import_matplotlib() -> None:
 def _read_back(folder: Path, rejections: list[tuple[int, str]]) -> Acquired:
     ds, truth = read_dataset(folder), read_truth(folder)
     listed = np.asarray((ds.meta or {}).get("validation_pose_ids") or [], dtype=np.int64)
-    est = folder / "estimated_camera.yaml"
+    est, phase = folder / "estimated_camera.yaml", folder / "board_phase.yaml"
     return Acquired(ds.nominal_dh, truth.true_dh, truth.errors, ds.poses.pose_id,
                     np.isin(ds.poses.pose_id, listed), ds.poses.q_rad, truth.q_actual_rad,
                     truth.T_cam_board, ds.measurements, rejections,
                     yaml.safe_load(est.read_text()) if est.is_file() else None,
-                    truth.T_cam_board_commanded, dict(truth.injected_extra or {}))
+                    truth.T_cam_board_commanded, dict(truth.injected_extra or {}),
+                    yaml.safe_load(phase.read_text()) if phase.is_file() else None)
 
 
 def poses_needed(s: ExperimentSettings) -> tuple[int, int]:
@@ -305,8 +316,9 @@ def run_experiment(s: ExperimentSettings, out_dir: Path | str,
     res = run_pipeline(PipelineInputs(
         ds, s.identify, 0, acq.rejections, truth_inputs(acq, s.placement), title=s.title,
         source="rmc-calibrate", dataset_label="dataset", timings_s=timings,
-        record={} if acq.estimated_camera is None else
-        {"estimated_camera": acq.estimated_camera}, settings=s.report_settings,
+        record={k: v for k, v in (("estimated_camera", acq.estimated_camera),
+                                  ("board_phase", acq.board_phase)) if v is not None},
+        settings=s.report_settings,
         exporter=lambda dh: asset_files(dh, s.robot, s.camera, s.board, s.plate, s.render,
                                         setup_of(s.placement)),
         robot_name=s.robot.name,

@@ -1,6 +1,6 @@
 """A MuJoCo scene built from any DH table: the arm, the chessboard plate, the camera, a floor.
 
-The body chain reproduces the DH chain of DESIGN.md §1 exactly. Body ``link{k}`` (k = 1..7)
+The body chain reproduces the DH chain of docs/method.md §1 exactly. Body ``link{k}`` (k = 1..7)
 carries joint ``j{k}``, a hinge about its own z-axis, and sits at
 
     F_{k-1} · Rz(theta_k + q_k)
@@ -468,16 +468,22 @@ def _fixed_board(T_base_board: np.ndarray, board: Target, plate: PlateSpec) -> l
     facing_up = -R[2, 2] >= 0.0  # the face looks along -z_board
     if facing_up and back_world[2] > _TINY_M:
         foot = R.T @ (np.array([back_world[0], back_world[1], 0.0]) - p)
-        lines.append(f'  <geom name="board_stand" class="visual" group="1" type="cylinder" '
-                     f'size="{_f(_STYLE.mast_radius_m)}" fromto="{_vec(back)} {_vec(foot)}" '
-                     'material="camera"/>')
+        # the stand's end disc is square to the stand, not to the plate: start it far enough
+        # behind the back face that no part of the disc comes through to the printed face
+        u = (foot - back) / np.linalg.norm(foot - back)
+        top = back + u * _STYLE.mast_radius_m * np.sqrt(max(1.0 - u[2] ** 2, 0.0)) / \
+            max(u[2], 1e-3)
+        if np.linalg.norm(top - back) < np.linalg.norm(foot - back):  # not for a board on edge
+            lines.append(f'  <geom name="board_stand" class="visual" group="1" '
+                         f'type="cylinder" size="{_f(_STYLE.mast_radius_m)}" '
+                         f'fromto="{_vec(top)} {_vec(foot)}" material="camera"/>')
     return lines + ["</body>"]
 
 
 def mujoco_fovy_deg(camera: CameraIntrinsics) -> float:
     """The vertical field of view of the MuJoCo camera with these intrinsics, degrees.
 
-    Raises ValueError unless the intrinsics are those of a MuJoCo camera (DESIGN.md §5):
+    Raises ValueError unless the intrinsics are those of a MuJoCo camera (docs/method.md §9):
     square pixels, principal point ((W-1)/2, (H-1)/2), no distortion, no skew.
     """
     K = camera.K

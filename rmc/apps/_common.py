@@ -93,10 +93,10 @@ def original_path(p: str | Path) -> Path:
 
 
 def view_limits(poses: dict):
-    """configs/poses -> `sim.poses.ViewLimits`."""
+    """configs/poses -> `rmc.visibility.ViewLimits`."""
     import numpy as np
 
-    from sim.poses import ViewLimits
+    from ..visibility import ViewLimits
 
     p = Section(poses, "poses")
     return ViewLimits(margin_px=p.float("margin_px", min=0.0),
@@ -434,7 +434,7 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> None:
         hint = f"; did you mean {near[0]}?" if near else ""
         _fail(prog, f"unknown config key '{key}' in '{o.input_line}': no config defines "
                     f"it{hint} (`{prog} --help` lists the keys)")
-    for key in OmegaConf.missing_keys(cfg):
+    for key in sorted(OmegaConf.missing_keys(cfg)):  # a set: name the same one every time
         if key not in given and not key.startswith("hydra."):
             _fail(prog, f"missing value for '{key}': give {key}=... on the command line "
                         f"(`{prog} --help` says what it is)")

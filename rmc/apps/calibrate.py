@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from ..measure_dataset import INTRINSICS
+from ..measure import INTRINSICS
 from ..settings import Section, identify_options
 from ._common import (
     hydra_app,
@@ -39,9 +39,12 @@ def settings_from_config(cfg: DictConfig):
     count = poses.int("count", min=1)
     if q_given is None and poses.str("kind", "random", choices=("random", "planned")) == \
             "planned":
-        from .plan import planned_poses
+        from ..plan import planned_poses
+        from .plan import plan_inputs
 
-        q_given = planned_poses(cfg, count, options.mode, options.pairs, options.seed)
+        p = plan_inputs(cfg)
+        q_given = planned_poses(p.setup, count, options.mode, options.pairs, p.settings,
+                                options.seed, p.occluded)
     n_cal = pose_count(c["poses"], q_given)
     workers = measure.mapping.get("workers")
     errors, noise, cam = Section(c["errors"], "errors"), Section(c["noise"], "noise"), \
@@ -73,6 +76,7 @@ def settings_from_config(cfg: DictConfig):
         n_validation=poses.int("validation_count", min=0), view_limits=view_limits(c["poses"]),
         identify=options, max_reproj_px=measure.float("max_reproj_px", positive=True),
         intrinsics=measure.str("intrinsics", choices=INTRINSICS),
+        min_corners=measure.int("min_corners", min=4),
         workers=None if workers is None else measure.int("workers", min=1),
         q_commanded_rad=None if q_given is None else np.asarray(q_given),
         progress=top.bool("progress"), title=top.str("title"), report_settings=report_settings,

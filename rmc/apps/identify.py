@@ -12,7 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 from ..calibration import summary
 from ..dataset import camera_to_yaml, read_dataset, write_measurements
 from ..identify import IdentifyOptions
-from ..measure_dataset import INTRINSICS, measure_dataset
+from ..measure import INTRINSICS, measure_dataset
 from ..pipeline import PipelineInputs, PipelineResult, run_pipeline, truth_from_dataset
 from ..settings import Section, identify_options
 from ._common import hydra_app, original_path, run_dir, user_errors
@@ -45,6 +45,8 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
         write_measurements(out_dir / "measurements.csv", ds.measurements)
         if estimated is not None:
             record["estimated_camera"] = camera_to_yaml(estimated)
+        if measured.phase is not None:
+            record["board_phase"] = measured.phase.to_mapping()
     res = run_pipeline(PipelineInputs(
         ds, options, holdout_every, rejections, truth_from_dataset(ds),
         title=f"rmc-identify: {ds.root.name}", source="rmc-identify",

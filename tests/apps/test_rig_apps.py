@@ -70,13 +70,13 @@ def read_dataset_yaml_only(folder: Path) -> dict:
 
 @pytest.mark.parametrize("args,message", [
     (("setup=eye_in_hand", "board.placement.position_base_m=[0.9,0,0.2]"),
-     "board.placement.facing_base: missing (give board.placement.facing_base=...; "
-     "setup=eye_in_hand)"),
+     "missing value for 'board.placement.facing_base': give board.placement.facing_base=... "
+     "on the command line (setup=eye_in_hand)"),
     (("setup=eye_in_hand", "board.placement.position_base_m=[0.9,0,0.2]",
       "board.placement.facing_base=[0,0,1]"),
      "board.placement.facing_base: [0.0, 0.0, 1.0] is straight up or down"),
     (("setup=sideways",), "options of 'setup': eye_in_hand, eye_to_hand"),
-    ((), "camera.look_at: missing (give camera.look_at=...)"),
+    ((), "missing value for 'camera.look_at': give camera.look_at=..."),
     (("camera.position=[0,0,2]", "camera.look_at=[0,0,0]", "camera.up=[1,0,0]"),
      "the camera z-axis and the joint-1 axis are parallel"),
     (("camera.position=[2,0,1]", "camera.look_at=[0,0,1]", "board.mount=[1,2]"),

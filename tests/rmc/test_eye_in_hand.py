@@ -16,12 +16,12 @@ from rmc.dataset import Measurements, Poses, read_dataset, write_dataset
 from rmc.dh import PARAMETER_NAMES, DHTable, forward_kinematics, parameter_index
 from rmc.exceptions import DatasetError
 from rmc.export import dh_to_urdf, urdf_forward_kinematics
-from rmc.geometry import invert, transform
-from rmc.identify import IdentifyOptions, structural_identifiability
+from rmc.geometry import invert, pose_from_vector, pose_vector, transform
+from rmc.identify import IdentifyOptions, identify, structural_identifiability
 from rmc.nominal import BoardPlacement, nominal_model_eye_in_hand
 from rmc.pipeline import PipelineInputs, run_pipeline
 from rmc.robot import nominal_table_eye_in_hand
-from rmc.setup import camera_view, chain_pose
+from rmc.setup import camera_view, chain_covariance, chain_pose
 
 #: The default wrist camera of configs/setup/eye_in_hand.yaml: row n in rad and m.
 MOUNT = np.array([np.pi / 2, 0.05, 0.07, 0.0])
@@ -185,3 +185,107 @@ def test_identification_from_camera_frame_measurements(tmp_path, wam, eih_nomina
                                        IdentifyOptions(max_iterations=10)), tmp_path / "out2")
     assert res2.validation.validation_after.relative_position_mm > 100 * max(
         after.relative_position_mm, 1e-4)
+
+
+def test_chain_covariance_is_the_inverse_pose_jacobian():
+    """A * C * A^T against central differences of pose_vector(invert(pose_from_vector(v))),
+    and the identity for eye-to-hand."""
+    rng = np.random.default_rng(8)
+    v = np.r_[rng.normal(0, 0.3, 3), 0.4, -0.2, 1.1]  # t (m), r (rad)
+    T = pose_from_vector(v[None])
+    L = rng.normal(size=(6, 6))
+    C = (L @ L.T)[None] * 1e-6
+    assert chain_covariance("eye_to_hand", T, C) is C
+    h, A = 1e-6, np.empty((6, 6))
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = h
+        A[:, k] = (pose_vector(invert(pose_from_vector((v + d)[None])))
+                   - pose_vector(invert(pose_from_vector((v - d)[None]))))[0] / (2 * h)
+    np.testing.assert_allclose(chain_covariance("eye_in_hand", T, C)[0], A @ C[0] @ A.T,
+                               rtol=1e-6, atol=1e-15)
+
+
+def test_per_view_weighting_sees_the_inverted_covariances(tmp_path, wam, eih_nominal):
+    """Camera-view noise drawn with measurements.csv's covariances: weighted by the chain's
+    covariances (rmc.setup.chain_covariance) the variance factor is about 1; weighted by the
+    camera-view ones as they are (wrong frame) it is not."""
+    rng = np.random.default_rng(9)
+    q = random_q(wam, 40, rng)
+    T_true = camera_view("eye_in_hand", forward_kinematics(eih_nominal, q))
+    # anisotropic noise: 0.2 mm across the view, 1 mm along the optical axis, 1 mrad
+    C = np.diag([0.2e-3, 0.2e-3, 1e-3, 1e-3, 1e-3, 1e-3]) ** 2
+    v = pose_vector(T_true) + rng.multivariate_normal(np.zeros(6), C, len(q))
+    cov = np.repeat(C[None], len(q), axis=0)
+    meas = Measurements(np.arange(len(q)), pose_from_vector(v), covariance=cov)
+    n = len(q)
+    write_dataset(tmp_path / "ds", nominal_dh=eih_nominal, joint_limits_rad=wam.joint_limits_rad,
+                  poses=Poses(np.arange(n), q), measurements=meas, setup="eye_in_hand")
+    res = run_pipeline(PipelineInputs(read_dataset(tmp_path / "ds"),
+                                      IdentifyOptions(weighting="per_view", outlier_p=0.0)),
+                       tmp_path / "out")
+    assert res.identification.weighting == "per_view"
+    assert 0.7 < res.identification.variance_factor < 1.3
+    wrong = identify(eih_nominal, q, chain_pose("eye_in_hand", meas.T_cam_board),
+                     IdentifyOptions(weighting="per_view", outlier_p=0.0), wam.joint_limits_rad,
+                     covariance=cov)
+    assert wrong.variance_factor > 2.0
+
+
+def _eih_corner_views(wam, nominal, true, n, seed):
+    """``n`` views the nominal eye-in-hand chain predicts usable, their corners seen by the
+    true robot's camera (the inverse of its chain), and the camera-frame poses."""
+    from rmc.camera import CameraIntrinsics, project
+    from rmc.pixels import CornerObservations
+    from rmc.plan.candidates import sample_candidates
+    from rmc.targets import BoardSpec
+
+    board = BoardSpec(9, 6, 0.035)
+    cam = CameraIntrinsics(640, 480, CameraIntrinsics.from_fovy(640, 480, 60.0).K,
+                           [-0.1, 0.05, 5e-4, -4e-4, 0.01])
+    rng = np.random.default_rng(seed)
+    q = sample_candidates(nominal, wam.joint_limits_rad, cam, board, n, rng, setup="eye_in_hand")
+    X = board.object_points()
+    uv = project(cam, camera_view("eye_in_hand", forward_kinematics(true, q)), X)
+    k = X.shape[0]
+    return q, CornerObservations(np.repeat(np.arange(n), k), np.tile(np.arange(k), n),
+                                 uv.reshape(-1, 2), X, cam, "eye_in_hand")
+
+
+def test_pixels_jacobian_eye_in_hand_against_central_differences(wam, eih_nominal):
+    """The corners move against the camera's twist (rmc.pixels): the analytic Jacobian of the
+    eye-in-hand reprojection errors equals central differences of the errors."""
+    from rmc.parameters import Parameters
+    from rmc.pixels import Pixels
+    from rmc.residuals import Observations
+
+    rng = np.random.default_rng(11)
+    true = eih_nominal + np.where(np.isin(np.arange(36) % 4, (0, 3)), 1e-3, 2e-3) * \
+        rng.normal(size=36)
+    q, corners = _eih_corner_views(wam, eih_nominal, true, 6, 12)
+    obs = Observations(q, forward_kinematics(eih_nominal, q), corners=corners)
+    kind, params = Pixels(), Parameters.from_dh(eih_nominal)
+    e, J = kind.errors_and_jacobian(params, obs)
+    np.testing.assert_allclose(e, kind.errors(params, obs), atol=1e-12)
+    fd = np.empty_like(J)
+    for k in range(params.size):
+        step = np.zeros(params.size)
+        step[k] = 1e-7
+        fd[:, k] = (kind.errors(params + (-step), obs) - kind.errors(params + step, obs)) / 2e-7
+    assert np.max(np.abs(J - fd) / (np.abs(fd).max(axis=0) + 1e-9)) < 1e-5
+
+
+def test_pixels_eye_in_hand_recovers_the_camera_views(wam, eih_nominal):
+    """Noise-free corners of a wrist camera: bundle adjustment from the board-frame nominal
+    table reproduces every true view to 1e-9 m (the unidentifiable parameters aside)."""
+    rng = np.random.default_rng(13)
+    true = eih_nominal + np.where(np.isin(np.arange(36) % 4, (0, 3)), 2e-3, 3e-3) * \
+        rng.normal(size=36)
+    q, corners = _eih_corner_views(wam, eih_nominal, true, 30, 14)
+    res = identify(eih_nominal, q, forward_kinematics(eih_nominal, q),
+                   IdentifyOptions(mode="absolute", residual="pixels"), wam.joint_limits_rad,
+                   corners=corners)
+    assert res.converged and res.rank == 36 - len(res.unidentified)
+    np.testing.assert_allclose(camera_view("eye_in_hand", forward_kinematics(res.calibrated, q)),
+                               camera_view("eye_in_hand", forward_kinematics(true, q)),
+                               atol=1e-9)

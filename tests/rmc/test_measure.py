@@ -41,7 +41,7 @@ def _load_synth():
 synth = _load_synth()
 
 CAMERA = CameraIntrinsics.from_fovy(1280, 960, 30.0)
-BOARD = BoardSpec(9, 6, 0.035)
+BOARD = BoardSpec(9, 6, 0.035, origin_square="white")
 X_BOARD = BOARD.object_points()
 
 # (distance m, tilt about x deg, tilt about y deg, spin about the normal deg, centre offset m)
@@ -146,7 +146,7 @@ def test_corners_accurate_and_in_object_point_order(views):
 
 def test_mirrored_detector_output_is_turned_right(views, monkeypatch):
     # OpenCV 5.1's detectors return right-handed grids; the guard must still undo a mirror
-    import rmc.measure as measure
+    import rmc.measure.detect as measure
 
     real = measure._find_sb
 

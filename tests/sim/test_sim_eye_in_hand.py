@@ -11,7 +11,7 @@ from rmc.camera import project
 from rmc.dataset import read_dataset, read_truth
 from rmc.dh import forward_kinematics
 from rmc.geometry import invert
-from rmc.measure_dataset import measure_dataset
+from rmc.measure import measure_dataset
 from rmc.setup import camera_view
 from rmc.visibility import visible
 from sim import _mujoco as mj

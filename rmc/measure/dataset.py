@@ -1,0 +1,117 @@
+"""Measure a dataset's images (when it has no measurements.csv yet): the same pipeline for
+simulated and real folders."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..camera import CameraIntrinsics
+from ..dataset import Corners, Dataset, Measurements
+from ..dh import forward_kinematics
+from ..exceptions import DatasetError
+from ..setup import camera_view
+from ..targets import CharucoSpec
+from .batch import PhaseUndecided, PhaseVote, measure_views
+from .detect import MIN_CORNERS
+from .intrinsics import calibrate_intrinsics
+from .pose import SIGMA_FLOOR_PX, fit_pose
+
+INTRINSICS = ("dataset", "estimate")
+
+
+@dataclass(frozen=True)
+class MeasuredDataset:
+    """A dataset with measurements made from its images, and the views that were rejected.
+
+    Attributes
+    ----------
+    dataset : Dataset
+        With ``measurements`` filled in (poses, RMS, covariance, corners; and ``camera``
+        replaced when estimated).
+    rejections : list of (pose_id, reason)
+    estimated_camera : CameraIntrinsics or None
+        The intrinsics estimated from the views (``intrinsics="estimate"``).
+    phase : PhaseVote or None
+        A chessboard's phase and the views' vote (for calibration.yaml and the report:
+        `PhaseVote.to_mapping`); None for a ChArUco board.
+    """
+
+    dataset: Dataset
+    rejections: list[tuple[int, str]]
+    estimated_camera: CameraIntrinsics | None = None
+    phase: PhaseVote | None = None
+
+
+def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: float = 1.0,
+                    progress: bool = True, intrinsics: str = "dataset",
+                    min_corners: int = MIN_CORNERS) -> MeasuredDataset:
+    """Detect the board in every image of ``poses.csv`` and estimate its pose.
+
+    The corner order comes from the target: ChArUco ids, or a chessboard's colours in the
+    phase ``board.origin_square`` (``auto``: decided by the views whose nominal prediction,
+    the pose the nominal model predicts at the reported joints, is clear; `rmc.measure.batch`),
+    checked against that prediction. Intrinsics come from dataset.yaml, or, with
+    ``intrinsics="estimate"``, from ``cv2.calibrateCamera`` on the detected corners of the
+    views themselves (dataset.yaml's camera, when there is one, is the starting guess); the
+    poses are then estimated with those.
+
+    Raises
+    ------
+    DatasetError
+        When the dataset has no images, no camera or no board in dataset.yaml, or
+        ``board.origin_square: auto`` cannot be decided from the views.
+    """
+    poses_csv, yaml_file = ds.root / "poses.csv", ds.root / "dataset.yaml"
+    if ds.poses.image is None:
+        raise DatasetError(f"{poses_csv}: no 'image' column, and measurements.csv is missing "
+                           f"(expected one of the two)")
+    if ds.camera is None:
+        raise DatasetError(f"{yaml_file}: field 'camera' is missing (needed to measure images)")
+    if ds.board is None:
+        raise DatasetError(f"{yaml_file}: field 'board' is missing (needed to measure images)")
+    paths = [ds.root / p for p in ds.poses.image]
+    # the camera's view of the board that the nominal chain predicts (either setup)
+    T_pred = camera_view(ds.setup, forward_kinematics(ds.nominal_dh, ds.poses.q_rad))
+    if intrinsics not in INTRINSICS:
+        raise ValueError(f"intrinsics must be one of {INTRINSICS}, got {intrinsics!r}")
+    # With estimated intrinsics the first pass only detects: its poses, made with the
+    # guessed camera, are replaced, so it must not reject views for their reprojection.
+    try:
+        res = measure_views(paths, ds.board, ds.camera, pose_ids=ds.poses.pose_id.tolist(),
+                            T_cam_board_pred=T_pred,
+                            max_reproj_px=max_reproj_px if intrinsics == "dataset" else np.inf,
+                            workers=workers, progress=progress, min_corners=min_corners)
+    except PhaseUndecided as exc:
+        raise DatasetError(f"{yaml_file}: field 'board.origin_square': {exc}") from None
+    rejections = [(int(r.pose_id), r.reason.value + (f": {r.detail}" if r.detail else ""))
+                  for r in res.rejections]
+    pose_id, T, rms, cov = np.asarray(res.pose_id, dtype=np.int64), res.T_cam_board, \
+        res.reproj_rms_px, res.covariance
+    corners_px = res.corners_px
+    camera = None
+    if intrinsics == "estimate":
+        camera = calibrate_intrinsics(list(res.corners_px), ds.board,
+                                      (ds.camera.width, ds.camera.height), camera_guess=ds.camera)
+        charuco = isinstance(ds.board, CharucoSpec)
+        fits = [fit_pose(c, ds.board, camera, max_outlier_share=0.5 if charuco else 0.1,
+                         sigma_floor_px=0.1 if charuco else SIGMA_FLOOR_PX)
+                for c in res.corners_px]
+        T = np.array([f.T_cam_board for f in fits]).reshape(-1, 4, 4)
+        rms = np.array([f.reproj_rms_px for f in fits])
+        cov = np.array([f.covariance for f in fits]).reshape(-1, 6, 6)
+        corners_px = res.corners_px.copy()
+        for k, f in enumerate(fits):
+            corners_px[k, f.corner_ids[~f.used]] = np.nan
+        bad = rms > max_reproj_px
+        rejections += [(int(p), f"reprojection error too large: rms {r:.2f} px > "
+                        f"{max_reproj_px:.2f} px (estimated intrinsics)")
+                       for p, r in zip(pose_id[bad], rms[bad])]
+        pose_id, T, rms, cov, corners_px = pose_id[~bad], T[~bad], rms[~bad], cov[~bad], \
+            corners_px[~bad]
+        ds = replace(ds, camera=camera)
+    ids = [np.flatnonzero(np.isfinite(c).all(axis=1)) for c in corners_px]
+    corners = Corners.from_views(pose_id, ids, [c[i] for c, i in zip(corners_px, ids)])
+    meas = Measurements(pose_id, T, rms, corners, cov)
+    return MeasuredDataset(replace(ds, measurements=meas), rejections, camera, res.phase)
