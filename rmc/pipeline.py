@@ -40,6 +40,10 @@ from .metrics import TruthComparison, Validation, truth_comparison, validate
 from .pixels import CornerObservations
 from .pose_errors import Pairing
 from .report import MeasurementAccuracy, ReportInputs, write_report
+from .setup import DEFAULT_SETUP, camera_view, chain_covariance, chain_pose
+
+#: The reference frame and the end of the chain of each setup (rmc.setup).
+_FRAMES = {"eye_to_hand": ("camera", "board"), "eye_in_hand": ("board", "camera")}
 
 
 @dataclass(frozen=True)
@@ -53,10 +57,12 @@ class TruthInputs:
         ``true - nominal``, m and rad.
     pose_id : array of int, shape (n,)
     T_cam_board_true : array, shape (n, 4, 4)
-        The true board pose of each view (where the robot really stood).
+        The true board pose in the camera frame of each view (where the robot really stood),
+        in both setups the camera's view, like the measurements (`rmc.setup`).
     T_cam_board_commanded : array, shape (n, 4, 4)
         The true robot at the *commanded* joints, without joint noise: what a calibrated
-        model should predict.
+        model should predict, as the camera would see it (`run_pipeline` turns it into the
+        chain's convention with the measurements).
     injected_extra : dict of str -> float
         Injected values of parameters beyond the DH table (a joint model), by name.
     """
@@ -85,7 +91,7 @@ def truth_from_dataset(ds: Dataset) -> TruthInputs | None:
                            "does not have")
     q_cmd = ds.poses.q_rad[[row[int(p)] for p in t.pose_id]]
     T_cmd = t.T_cam_board_commanded if t.T_cam_board_commanded is not None else \
-        forward_kinematics(t.true_dh, q_cmd)
+        camera_view(ds.setup, forward_kinematics(t.true_dh, q_cmd))
     return TruthInputs(t.true_dh, t.errors, t.pose_id, t.T_cam_board, T_cmd,
                        dict(t.injected_extra or {}))
 
@@ -216,12 +222,13 @@ def _paired_torques(ds: Dataset, pose_id: np.ndarray) -> np.ndarray | None:
 
 
 def _paired_covariance(ds: Dataset, pose_id: np.ndarray) -> np.ndarray | None:
-    """The measured poses' 6x6 covariances in the order of ``pose_id`` (None without)."""
+    """The measured poses' 6x6 covariances in the order of ``pose_id`` (None without), in the
+    chain's convention like `Dataset.observations` (`rmc.setup.chain_covariance`)."""
     m = ds.measurements
     if m.covariance is None:
         return None
-    row = {int(p): k for k, p in enumerate(m.pose_id)}
-    return np.asarray(m.covariance)[[row[int(p)] for p in pose_id]]
+    row = [{int(p): k for k, p in enumerate(m.pose_id)}[int(p)] for p in pose_id]
+    return chain_covariance(ds.setup, m.T_cam_board[row], np.asarray(m.covariance)[row])
 
 
 def _corner_observations(ds: Dataset, pose_id: np.ndarray) -> CornerObservations:
@@ -233,7 +240,7 @@ def _corner_observations(ds: Dataset, pose_id: np.ndarray) -> CornerObservations
                            "the board of dataset.yaml")
     c = m.corners
     return CornerObservations.from_pose_ids(pose_id, c.pose_id, c.corner_id, c.uv_px,
-                                            ds.board.object_points(), ds.camera)
+                                            ds.board.object_points(), ds.camera, ds.setup)
 
 
 def _listed_validation(ds: Dataset) -> list | None:
@@ -259,12 +266,17 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     ds, options = inp.dataset, inp.options
     timings = dict(inp.timings_s)
     t0 = time.perf_counter()
-    pose_id, q, T = ds.paired()
+    pose_id, q, T = ds.observations()  # the chain's convention (rmc.setup), either setup
     tau = _paired_torques(ds, pose_id)
     held = holdout_mask(pose_id, inp.holdout_every, _listed_validation(ds))
     n_unmeasured = len(ds.poses) - len(pose_id)
     cal, val = ~held, held
     cov, corners = _paired_covariance(ds, pose_id), None
+    if ds.setup == "eye_in_hand" and options.weighting == "auto":
+        # PnP's covariances leave out the joint noise, which a wrist camera sees at the lever
+        # arm of the viewing distance: weighted by them alone the fit trusts the wrong
+        # directions (docs/method.md §5.1), so 'auto' does not weight; per_view still can
+        cov = None
     if options.residual == "pixels":
         corners = _corner_observations(ds, pose_id[cal])
     try:
@@ -288,8 +300,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         tr = inp.truth
         # Only a simulation can tell: each model against the true robot at the commanded
         # joints, and the true robot's own error against the measurements (noise floor).
-        truth_cmp = truth_comparison(ds.nominal_dh, calibrated, q[val],
-                                     tr.T_cam_board_commanded[tr.rows(pose_id[val])], T[val],
+        T_cmd = chain_pose(ds.setup, tr.T_cam_board_commanded[tr.rows(pose_id[val])])
+        truth_cmp = truth_comparison(ds.nominal_dh, calibrated, q[val], T_cmd, T[val],
                                      pairing, tau_val)
         m = ds.measurements
         accuracy = measurement_accuracy(m.T_cam_board, tr.T_cam_board_true[tr.rows(m.pose_id)])
@@ -303,6 +315,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
              "calibration_pose_ids": [int(p) for p in pose_id[cal]],
              "validation_pose_ids": [int(p) for p in pose_id[val]],
              "warnings": warnings}
+    if ds.setup != DEFAULT_SETUP:  # eye-in-hand: the tables are in the board frame
+        extra["setup"] = ds.setup
     if inp.settings:
         extra["settings"] = dict(inp.settings)
     extra.update(inp.record)
@@ -329,13 +343,15 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         estimated_camera=inp.record.get("estimated_camera"),
         board_phase=inp.record.get("board_phase"),
         dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera),
-        tau_cal_Nm=tau_cal),
+        tau_cal_Nm=tau_cal, reference_frame=_FRAMES[ds.setup][0]),
         options.sv_floor)
     timings["report (markdown, html, figures)"] = time.perf_counter() - t
 
     t = time.perf_counter()
     cal_dir = out / "calibrated"
     dh_extra = {"mode": ident.mode, "source": inp.source}
+    if ds.setup != DEFAULT_SETUP:
+        dh_extra["setup"] = ds.setup
     if ident.calibrated_parameters.has("joint"):
         p = ident.calibrated_parameters
         dh_extra["joint_model"] = {n: float(v) for n, v in
@@ -345,7 +361,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
                                                 if n in p.blocks[1].names]
     write_dh_yaml(cal_dir / "dh.yaml", ident.calibrated, ds.joint_limits_rad, dh_extra)
     write_urdf(cal_dir / "robot.urdf", ident.calibrated, ds.joint_limits_rad,
-               f"{inp.robot_name}_calibrated")
+               f"{inp.robot_name}_calibrated", _FRAMES[ds.setup])
     if inp.exporter is not None:
         for name, content in inp.exporter(ident.calibrated).items():
             atomic_write_bytes(cal_dir / name, content)
@@ -368,6 +384,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         "timings_s": timings,
         "warnings": warnings,
     }
+    if ds.setup != DEFAULT_SETUP:
+        metrics["setup"] = ds.setup
     metrics.update({k: v for k, v in inp.record.items() if k not in metrics})
     metrics.update(inp.metrics_extra)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")

@@ -6,16 +6,23 @@ an observation. Corner j of the target (object point ``X_j``, board frame) seen 
 
     e_ij = u_ij - pi(K, dist, R_i X_j + p_i),        T_cam_board(q_i; x) = [R_i, p_i]
 
-with OpenCV's projection: ``(x, y) = (X/Z, Y/Z)``, ``r^2 = x^2 + y^2``,
+(for eye-in-hand, `rmc.setup`, the chain ends at the camera in the board frame and the view is
+its inverse, ``T_cam_board = T_board_cam(q_i; x)^-1``) with OpenCV's projection:
+``(x, y) = (X/Z, Y/Z)``, ``r^2 = x^2 + y^2``,
 ``x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2)`` (and ``y_d``
 likewise), ``u = fx x_d + s y_d + cx``, ``v = fy y_d + cy`` (the skew ``s`` is the camera's
-and stays fixed). The chain is in the camera frame, so the structure is absolute: rank 34 of
-the DH table, ``n.theta`` and ``n.d`` duplicate ``7.theta`` and ``7.d``.
+and stays fixed). The structure is absolute: for eye-to-hand rank 34 of the DH table,
+``n.theta`` and ``n.d`` duplicate ``7.theta`` and ``7.d``.
 
 Jacobian (``e(x + dx) = e(x) - J dx``, so ``J = d pi / d x``). A parameter's board twist
 ``(dp_k, dphi_k)`` (`rmc.kinematics.board_motion`, camera frame) moves a corner by
 
     dX_cam = dp_k + dphi_k x (X_cam - p_i),
+
+and for eye-in-hand, where the twist ``(dp_k, dphi_k)`` (board frame) moves the camera
+``T_board_cam = [R_bc, p_bc]``, the corner moves the other way in the camera frame,
+
+    dX_cam = -R_bc^T (dp_k + dphi_k x (X_j - p_bc)),
 
 and ``d pi / d X_cam = [[fx, s], [0, fy]] . d(x_d, y_d)/d(x, y) . [[1/Z, 0, -X/Z^2],
 [0, 1/Z, -Y/Z^2]]``. With ``identify.intrinsics: free`` the ``intrinsics`` block (fx, fy,
@@ -44,7 +51,8 @@ orthonormal basis of ``W J``, ``r~ = (I - Q Q^T) W e`` and ``V~_k = W V_k W``,
 every term a sum over views (block-sparse ``U`` and ``W B``). The view-level outlier test
 (`rmc.robust`) frees a rigid displacement of view i's board: ``Z_i`` is its corner rows'
 derivative with respect to the board twist, ``d pi / d X_cam [I, -[X_cam - p_i]x]`` (through
-the weights when weighted).
+the weights when weighted; in either setup: any six free coordinates of the view's rigid
+motion give the same test).
 """
 
 from __future__ import annotations
@@ -60,6 +68,7 @@ from .geometry import skew
 from .kinematics import board_motion, board_pose
 from .parameters import INTRINSICS_BLOCK, Parameters
 from .robust import ViewTerms
+from .setup import DEFAULT_SETUP, camera_view, check_setup
 
 INTRINSICS = ("fixed", "free")
 
@@ -81,6 +90,9 @@ class CornerObservations:
     camera : CameraIntrinsics
         Nominal intrinsics (the starting point when they are free). 0, 4 or 5 distortion
         coefficients.
+    setup : {'eye_to_hand', 'eye_in_hand'}
+        What the chain the corners are compared with ends at (`rmc.setup`): the board in the
+        camera frame, or the camera in the board frame.
     """
 
     view: np.ndarray
@@ -88,6 +100,7 @@ class CornerObservations:
     uv_px: np.ndarray
     object_points_m: np.ndarray
     camera: CameraIntrinsics
+    setup: str = DEFAULT_SETUP
 
     def __post_init__(self) -> None:
         view = np.asarray(self.view, dtype=np.int64).reshape(-1)
@@ -104,6 +117,7 @@ class CornerObservations:
         if self.camera.dist.size == 8:
             raise ValueError("the pixels residual supports 0, 4 or 5 distortion coefficients "
                              "(k1, k2, p1, p2, k3), not the rational model")
+        check_setup(self.setup)
         for name, v in (("view", view), ("corner_id", cid), ("uv_px", uv),
                         ("object_points_m", X)):
             object.__setattr__(self, name, v)
@@ -111,7 +125,8 @@ class CornerObservations:
     @classmethod
     def from_pose_ids(cls, view_pose_id: np.ndarray, pose_id: np.ndarray,
                       corner_id: np.ndarray, uv_px: np.ndarray, object_points_m: np.ndarray,
-                      camera: CameraIntrinsics) -> CornerObservations:
+                      camera: CameraIntrinsics, setup: str = DEFAULT_SETUP
+                      ) -> CornerObservations:
         """From corners.csv-like arrays: each corner's ``pose_id`` becomes the row of that id
         in ``view_pose_id`` (the views being identified); corners of other poses are dropped.
         Corner ids are rows of the target's ``object_points()`` (`rmc.targets`)."""
@@ -126,7 +141,7 @@ class CornerObservations:
         found = sorted_ids[pos] == pose_id
         corner_id, uv_px = np.asarray(corner_id)[:pose_id.size], np.asarray(uv_px)[:pose_id.size]
         return cls(order[pos][found], corner_id[found], np.asarray(uv_px, dtype=float)[found],
-                   object_points_m, camera)
+                   object_points_m, camera, setup)
 
     def __len__(self) -> int:
         return int(self.view.size)
@@ -141,12 +156,13 @@ class CornerObservations:
         mapped = new[self.view]
         k = mapped >= 0
         return CornerObservations(mapped[k], self.corner_id[k], self.uv_px[k],
-                                  self.object_points_m, self.camera)
+                                  self.object_points_m, self.camera, self.setup)
 
     def fingerprint(self) -> bytes:
-        """Bytes that identify the target and the nominal camera (structural-rank cache)."""
+        """Bytes that identify the target, the nominal camera and the setup (structural-rank
+        cache)."""
         return b"".join([self.object_points_m.tobytes(), self.camera.K.tobytes(),
-                         self.camera.dist.tobytes()])
+                         self.camera.dist.tobytes(), self.setup.encode()])
 
 
 def camera_values(camera: CameraIntrinsics) -> np.ndarray:
@@ -279,7 +295,7 @@ class Pixels:
     def errors(self, params, obs) -> np.ndarray:
         c = self._corners(obs)
         cam, s = _camera_of(params, c)
-        T = board_pose(params, obs.q_rad, obs.tau_Nm)
+        T = camera_view(c.setup, board_pose(params, obs.q_rad, obs.tau_Nm))
         pr = project_corners(cam, s, T, c.view, c.object_points_m[c.corner_id])
         return (c.uv_px - pr.uv).reshape(-1)
 
@@ -287,14 +303,21 @@ class Pixels:
         c = self._corners(obs)
         cam, s = _camera_of(params, c)
         m = board_motion(params, obs.q_rad, obs.tau_Nm)
-        pr = project_corners(cam, s, m.T_cam_board, c.view, c.object_points_m[c.corner_id])
+        pr = project_corners(cam, s, camera_view(c.setup, m.T_cam_board), c.view,
+                             c.object_points_m[c.corner_id])
         return c, m, pr
 
     def errors_and_jacobian(self, params, obs) -> tuple[np.ndarray, np.ndarray]:
         c, m, pr = self._projection(params, obs)
         v = c.view
-        # dX = dp + dphi x X_rel for every corner and parameter: (k, n_params, 3)
-        dX = m.dp[v] + np.cross(m.dphi[v], pr.X_rel[:, None, :])
+        if c.setup == "eye_in_hand":  # the twist moves the camera in the board frame
+            T = m.T_cam_board[v]                                  # T_board_cam per corner
+            X_rel = c.object_points_m[c.corner_id] - T[:, :3, 3]
+            w = m.dp[v] + np.cross(m.dphi[v], X_rel[:, None, :])
+            dX = -np.einsum("kji,kpj->kpi", T[:, :3, :3], w)      # -R_bc^T w
+        else:
+            # dX = dp + dphi x X_rel for every corner and parameter: (k, n_params, 3)
+            dX = m.dp[v] + np.cross(m.dphi[v], pr.X_rel[:, None, :])
         J = np.einsum("kac,kpc->kap", pr.duv_dX, dX)
         if params.has("intrinsics"):
             J[:, :, params.slice("intrinsics")] = pr.duv_dc
@@ -317,11 +340,11 @@ class Pixels:
         view = np.repeat(np.arange(n), n_ids)
         cid = np.tile(np.arange(n_ids), n)
         cam, s = _camera_of(params, c)
-        uv = project_corners(cam, s, T, view, c.object_points_m[cid]).uv
+        uv = project_corners(cam, s, camera_view(c.setup, T), view, c.object_points_m[cid]).uv
         ok = np.all(np.isfinite(uv), axis=1)
         return Observations(q_rad, T, tau_Nm,
                             corners=CornerObservations(view[ok], cid[ok], uv[ok],
-                                                       c.object_points_m, c.camera))
+                                                       c.object_points_m, c.camera, c.setup))
 
     def variance_components(self, params, obs, J: np.ndarray, e: np.ndarray,
                             keep: np.ndarray) -> tuple[CornerWhitening, np.ndarray]:

@@ -69,6 +69,9 @@ class ReportInputs:
     rejections : list of (pose_id, reason)
     timings_s : dict of str -> float
     title : str
+    reference_frame : str
+        The frame the chain and the measurements are written in (``camera`` for
+        eye-to-hand, ``board`` for eye-in-hand; `rmc.setup`), for the figures' axes.
     """
 
     identification: Identification
@@ -88,6 +91,7 @@ class ReportInputs:
     estimated_camera: dict | None = None
     dataset_camera: dict | None = None
     tau_cal_Nm: np.ndarray | None = None
+    reference_frame: str = "camera"
 
 
 _PNG = {"compress_level": 1}  # fast to write; the figures are small anyway
@@ -208,7 +212,8 @@ def _figures_row(label: str, f: ErrorFigures | None) -> str:
 
 def figure_relative_positions(path: Path, nominal: DHTable, calibrated,
                               q_rad: np.ndarray, T_meas: np.ndarray,
-                              tau_Nm: np.ndarray | None = None) -> None:
+                              tau_Nm: np.ndarray | None = None,
+                              reference_frame: str = "camera") -> None:
     """The paper's Figs. 7 and 8: measured and model relative positions, before and after.
 
     The board's motion between consecutive identification poses as measured (dots, seen along
@@ -241,7 +246,7 @@ def figure_relative_positions(path: Path, nominal: DHTable, calibrated,
                   label=f"model − measured, magnified ×{gain:g}")
         ax.set_title(f"{title}\nRMS {np.sqrt(np.mean(err**2)):.3f} mm over all {len(ij)} "
                      "consecutive pairs", fontsize=10)
-        ax.set_xlabel("Δx [mm] (camera frame)")
+        ax.set_xlabel(f"Δx [mm] ({reference_frame} frame)")
         ax.set_ylabel("Δy [mm]")
         ax.invert_yaxis()
         ax.set_aspect("equal", adjustable="datalim")
@@ -365,7 +370,8 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     ident, val = inp.identification, inp.validation
     calibrated = ident.calibrated_parameters or ident.calibrated  # with its joint model
     figure_relative_positions(folder / "fig_relative_positions.png", ident.nominal,
-                              calibrated, inp.q_cal_rad, inp.T_cal_meas, inp.tau_cal_Nm)
+                              calibrated, inp.q_cal_rad, inp.T_cal_meas, inp.tau_cal_Nm,
+                              inp.reference_frame)
     joint_fig = figure_joint_parameters(folder / "fig_joint_parameters.png", ident,
                                         inp.injected_extra)
     figure_parameters(folder / "fig_parameters.png", ident, inp.injected)

@@ -9,20 +9,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .bag import BagTopics
 from .camera import CameraIntrinsics
-from .dh import N_JOINTS
+from .dh import N_JOINTS, DHTable
 from .exceptions import ConfigError
 from .identify import INTRINSICS, RESIDUALS, WEIGHTINGS, IdentifyOptions
-from .nominal import RigPlacement
+from .nominal import BoardPlacement, RigPlacement, nominal_model, nominal_model_eye_in_hand
 from .parameters import JOINT_MODELS
 from .plan import PlanSettings
 from .residuals import MODES, PAIRINGS  # noqa: F401  (choices of the keys)
 from .robot import RobotSpec, robot_from_config
+from .setup import DEFAULT_SETUP, SETUPS
 from .still import STILL_METHODS, StillOptions
 from .targets import Target, target_from_mapping
 from .visibility import ViewLimits
@@ -209,6 +211,104 @@ def board_mount_row(cfg: Mapping[str, Any]) -> np.ndarray | None:
     row = c.array("mount", (4,))
     row[[0, 3]] = np.deg2rad(row[[0, 3]])
     return row
+
+
+def setup_name(cfg: Mapping[str, Any]) -> str:
+    """The top-level ``setup`` (eye_to_hand | eye_in_hand; absent: eye_to_hand)."""
+    return Section(cfg).str("setup", DEFAULT_SETUP, choices=SETUPS)
+
+
+def camera_mount_row(cfg: Mapping[str, Any]) -> np.ndarray:
+    """``camera.mount``: row ``n`` of an eye-in-hand rig (flange -> camera, OpenCV axes) as
+    ``[theta deg, d m, a m, alpha deg]`` (the units of ``robot.mount_row_deg_m``) -> radians
+    and metres, shape (4,)."""
+    row = Section(cfg, "camera").array("mount", (4,))
+    row[[0, 3]] = np.deg2rad(row[[0, 3]])
+    return row
+
+
+#: The keys of an eye-in-hand board placement under ``board.placement`` (every app).
+SIM_BOARD_PLACEMENT_KEYS = ("position_base_m", "facing_base", "x_axis_base")
+
+
+def board_placement(cfg: Mapping[str, Any], keys: tuple[str, str, str] = SIM_BOARD_PLACEMENT_KEYS,
+                    where: str = "board.placement") -> BoardPlacement:
+    """An eye-in-hand board placement in the base frame (m): ``board.placement.
+    position_base_m``, ``facing_base`` [, ``x_axis_base``] (configs/setup/eye_in_hand.yaml).
+
+    ``cfg`` is the ``board.placement`` mapping (``where`` names it in messages).
+    """
+    c = Section(cfg, where)
+    pos, facing, x = keys
+    hint = None if c.mapping.get(x) is None else c.array(x, (3,))
+    p, f = c.array(pos, (3,)), c.array(facing, (3,))
+    if np.linalg.norm(f) < 1e-9:
+        raise ConfigError(f"{c.key(facing)}: expected a non-zero direction")
+    if np.linalg.norm(f[:2]) < 1e-6 * np.linalg.norm(f):
+        raise ConfigError(f"{c.key(facing)}: {f.tolist()} is straight up or down: a board lying "
+                          "flat has its z-axis along joint 1, so the base row of the DH table "
+                          "is not defined (tilt the board, e.g. on a wedge)")
+    if hint is not None and np.linalg.norm(np.cross(hint, f)) < 1e-9 * np.linalg.norm(hint) * \
+            np.linalg.norm(f):
+        raise ConfigError(f"{c.key(x)}: parallel to {c.key(facing)}; give a direction along "
+                          "the board")
+    return BoardPlacement(p, f, hint)
+
+
+def _missing_value(key: str, why: str = "") -> str:
+    """The project-wide message of a missing mandatory value (`rmc.apps._common`'s wording)."""
+    return (f"missing value for '{key}': give {key}=... on the command line"
+            + (f" ({why})" if why else ""))
+
+
+@dataclass(frozen=True)
+class RigNominal:
+    """The nominal model of a real rig from its rough placement (rmc-nominal, rmc-import).
+
+    Attributes
+    ----------
+    setup : {'eye_to_hand', 'eye_in_hand'}
+    nominal : DHTable
+        In the camera frame, or for eye-in-hand in the board frame (`rmc.setup`).
+    info : dict
+        dataset.yaml's informative entries: ``camera_placement``, or ``board_placement`` and
+        ``camera_mount`` (row n: theta rad, d m, a m, alpha rad).
+    """
+
+    setup: str
+    nominal: DHTable
+    info: dict
+
+
+def rig_nominal(cfg: Mapping[str, Any], robot: RobotSpec) -> RigNominal:
+    """``setup`` and the placement keys of rmc-nominal and rmc-import -> the nominal model.
+
+    eye_to_hand: ``camera.position``, ``camera.look_at`` [, ``camera.up``] and the optional
+    ``board.mount`` (row n); eye_in_hand (configs/setup/eye_in_hand.yaml): ``board.placement.
+    position_base_m``, ``board.placement.facing_base`` [, ``board.placement.x_axis_base``]
+    and ``camera.mount`` (row n, flange -> camera, deg and m).
+    """
+    setup = setup_name(cfg)
+    cam, board = Section(cfg.get("camera"), "camera"), Section(cfg.get("board"), "board")
+    if setup == "eye_in_hand":
+        where = board.section("placement")
+        for sec, key in ((where, "position_base_m"), (where, "facing_base"), (cam, "mount")):
+            if sec.mapping.get(key) is None:
+                raise ConfigError(_missing_value(sec.key(key), "setup=eye_in_hand"))
+        placement = board_placement(where.mapping, SIM_BOARD_PLACEMENT_KEYS, where.name)
+        mount = camera_mount_row(cam.mapping)
+        try:
+            nominal = nominal_model_eye_in_hand(robot, placement, mount)
+        except ValueError as exc:  # the board lies flat
+            raise ConfigError(f"{where.key('facing_base')}: {exc}") from None
+        return RigNominal(setup, nominal, {"board_placement": placement.to_mapping(),
+                                           "camera_mount": mount.tolist()})
+    for key in ("look_at", "position"):
+        if cam.mapping.get(key) is None:
+            raise ConfigError(_missing_value(f"camera.{key}"))
+    placement = rig_placement(cam.mapping)
+    return RigNominal(setup, nominal_model(robot, placement, board_mount_row(board.mapping)),
+                      {"camera_placement": placement.to_mapping()})
 
 
 def optional_camera(cfg: Mapping[str, Any]) -> CameraIntrinsics | None:

@@ -31,7 +31,7 @@ from rmc.targets import Target
 
 from .noise import NoiseSpec, corrupt_image
 from .render import BoardRenderer
-from .scene import PlateSpec, RenderSpec, build_scene
+from .scene import PlateSpec, RenderSpec, build_scene_for
 from .simulate import ContactSheet, SimulatedDataset, image_streams, sheet_layout, thumbnail
 from .truth import CameraPlacement
 from .writer import encode_png, write_simulated_dataset
@@ -42,7 +42,7 @@ MIN_VIEWS_PER_WORKER = 4
 
 @dataclass(frozen=True)
 class SceneSource:
-    """What a worker compiles its scene from (`sim.scene.build_scene`'s arguments)."""
+    """What a worker compiles its scene from (`sim.scene.build_scene_for`'s arguments)."""
 
     dh: DHTable
     robot: RobotSpec
@@ -51,6 +51,7 @@ class SceneSource:
     plate: PlateSpec
     render: RenderSpec = RenderSpec()
     grayscale: bool = True
+    setup: str = "eye_to_hand"
 
 
 @dataclass(frozen=True)
@@ -96,8 +97,8 @@ class _Worker:
 
     def __init__(self, source: SceneSource, noise: NoiseSpec, root: Path,
                  thumb_width_px: int) -> None:
-        scene = build_scene(source.dh, source.robot, source.camera, source.board, source.plate,
-                            source.render)
+        scene = build_scene_for(source.setup, source.dh, source.robot, source.camera,
+                                source.board, source.plate, source.render)
         self.renderer = BoardRenderer(scene, grayscale=source.grayscale)
         self.noise, self.root = noise, Path(root)
         self.thumb_width_px = thumb_width_px
@@ -260,7 +261,8 @@ def render_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpe
     jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k])
             for k, (light, rng) in enumerate(streams))
     out = stream_views(root, SceneSource(sim.true_dh, robot, sim.camera, sim.board, sim.plate,
-                                         sim.render), sim.noise, jobs, sim.n_poses,
+                                         sim.render, setup=sim.setup), sim.noise, jobs,
+                       sim.n_poses,
                        workers=workers, progress=progress, on_tail=on_tail)
     atomic_write_bytes(root / "preview.png", encode_png(out.preview))
     return out

@@ -9,7 +9,7 @@ size, the kappa-vs-poses curve) and ``kappa_vs_poses.png``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -24,14 +24,17 @@ from ..plan import (
     plot_kappa_vs_poses,
     run_plan,
 )
-from ..robot import nominal_table
+from ..robot import nominal_table, nominal_table_eye_in_hand
 from ..settings import (
     Section,
+    board_placement,
     board_spec,
     camera_intrinsics,
+    camera_mount_row,
     camera_pose,
     plan_settings,
     robot_spec,
+    setup_name,
 )
 from ._common import hydra_app, run_dir, user_errors
 
@@ -60,7 +63,8 @@ class PlanInputs:
 
 def occlusion_check(setup: PlanSetup, board: dict, floor_clearance_m: float, choice: str
                     ) -> tuple[Occlusion | None, str]:
-    """``sim.poses.scene_occlusion`` of the nominal scene, when wanted and importable.
+    """``sim.poses.scene_occlusion`` of the nominal scene (of ``setup.rig``), when wanted and
+    importable.
 
     Parameters
     ----------
@@ -80,7 +84,7 @@ def occlusion_check(setup: PlanSetup, board: dict, floor_clearance_m: float, cho
         return None, "none"
     try:
         from sim.poses import scene_occlusion
-        from sim.scene import PlateSpec, build_scene
+        from sim.scene import PlateSpec, build_scene_for
     except ImportError as exc:
         if choice == "true":
             raise ConfigError(f"plan.occlusion=true needs sim/ and MuJoCo: {exc}") from None
@@ -88,18 +92,37 @@ def occlusion_check(setup: PlanSetup, board: dict, floor_clearance_m: float, cho
     b = Section(board, "board")
     plate = PlateSpec(b.float("margin_m", 0.0, min=0.0),
                       b.float("thickness_m", 0.006, positive=True))
-    scene = build_scene(setup.nominal, setup.robot, setup.camera, setup.board, plate)
+    scene = build_scene_for(setup.rig, setup.nominal, setup.robot, setup.camera, setup.board,
+                            plate)
     return (scene_occlusion(scene, setup.robot.link_radius_m, floor_clearance_m),
             "MuJoCo rays from the camera to every square corner (sim.poses.occluded), "
             f"floor clearance {floor_clearance_m} m")
 
 
+def plan_setup(c: dict) -> PlanSetup:
+    """The robot, nominal model, camera and board of a resolved config, for its ``setup``.
+
+    For eye-in-hand (`rmc.setup`) the board stands still: the nominal table is written in the
+    board frame from ``board.placement`` and the robot carries ``camera.mount`` as its row
+    ``n``.
+    """
+    rig = setup_name(c)
+    camera, board = camera_intrinsics(c["camera"]), board_spec(c["board"])
+    if rig == "eye_in_hand":
+        mount = camera_mount_row(c["camera"])
+        robot = replace(robot_spec(c["robot"]), mount_row=mount)
+        T_board_base = board_placement(Section(c["board"], "board").mapping.get("placement")
+                                       ).T_board_base()
+        return PlanSetup(robot, nominal_table_eye_in_hand(robot, T_board_base, mount), camera,
+                         board, rig)
+    robot = robot_spec(c["robot"])
+    return PlanSetup(robot, nominal_table(robot, camera_pose(c["camera"])), camera, board, rig)
+
+
 def plan_inputs(cfg: DictConfig) -> PlanInputs:
     """The robot, camera, board and plan groups of a composed config, in typed values."""
     c = OmegaConf.to_container(cfg, resolve=True)
-    robot = robot_spec(c["robot"])
-    setup = PlanSetup(robot, nominal_table(robot, camera_pose(c["camera"])),
-                      camera_intrinsics(c["camera"]), board_spec(c["board"]))
+    setup = plan_setup(c)
     settings = plan_settings(c["plan"])
     choice = str(c["plan"].get("occlusion")).lower()  # YAML turns true/false into booleans
     if choice not in OCCLUSION_CHOICES:

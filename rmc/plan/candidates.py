@@ -4,11 +4,13 @@ A configuration is drawn uniformly in the joint box less a margin,
 ``q ~ U([lo + margin, hi - margin])`` per joint, and kept when its predicted view (forward
 kinematics of the given model, pinhole projection) passes `rmc.visibility`: the checkered area
 (its outline and every inner corner) lies inside the image with a pixel margin and the printed
-face turns towards the camera within an angle. What hides the board (the arm, the floor) is a
-question for a scene: the caller passes it in as ``occluded(q_rad) -> bool array``; the MuJoCo
-ray cast of ``sim.poses`` is one. Draws come in batches from one generator, and the result is
-the first ``n`` usable configurations in the order drawn, so it depends only on the seed, the
-batch size and the limits (the planner draws 8192 per batch, the simulator ``max(256, 8 n)``).
+face turns towards the camera within an angle. For eye-in-hand the chain ends at the camera in
+the board frame and the view tested is its inverse (`rmc.setup.camera_view`). What hides the
+board (the arm, the floor) is a question for a scene: the caller passes it in as
+``occluded(q_rad) -> bool array``; the MuJoCo ray cast of ``sim.poses`` is one. Draws come in
+batches from one generator, and the result is the first ``n`` usable configurations in the
+order drawn, so it depends only on the seed, the batch size and the limits (the planner draws
+8192 per batch, the simulator ``max(256, 8 n)``).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 from ..camera import BoardSpec, CameraIntrinsics
 from ..dh import DHTable, forward_kinematics
 from ..exceptions import ConfigError
+from ..setup import DEFAULT_SETUP, camera_view
 from ..visibility import ViewLimits, facing_angle_rad, visible
 
 #: ``occluded(q_rad (k, 7)) -> bool array (k,)``: True where the view is hidden or unusable.
@@ -74,7 +77,8 @@ def _first_clear(q_rad: np.ndarray, need: int, occluded: Occlusion) -> np.ndarra
 def sample_candidates(dh: DHTable, joint_limits_rad: np.ndarray, camera: CameraIntrinsics,
                       board: BoardSpec, n: int, rng: np.random.Generator,
                       limits: ViewLimits | None = None, *, occluded: Occlusion | None = None,
-                      max_draws: int = 2_000_000, batch: int = 8192) -> np.ndarray:
+                      max_draws: int = 2_000_000, batch: int = 8192,
+                      setup: str = DEFAULT_SETUP) -> np.ndarray:
     """Random joint configurations whose board view is usable.
 
     Parameters
@@ -99,6 +103,9 @@ def sample_candidates(dh: DHTable, joint_limits_rad: np.ndarray, camera: CameraI
         Give up (`NoUsableViewsError`) after this many random configurations.
     batch : int
         Configurations drawn per round.
+    setup : {'eye_to_hand', 'eye_in_hand'}
+        What ``dh`` describes (`rmc.setup`): for eye-in-hand the camera in the board frame,
+        whose inverse is the view tested.
 
     Returns
     -------
@@ -117,7 +124,7 @@ def sample_candidates(dh: DHTable, joint_limits_rad: np.ndarray, camera: CameraI
                                      "configurations: relax the view limits or move the camera")
         q = rng.uniform(lo, hi, (batch, lo.size))
         drawn += batch
-        T = forward_kinematics(dh, q)
+        T = camera_view(setup, forward_kinematics(dh, q))  # the camera's view (rmc.setup)
         # the facing test is cheap and removes most draws before the projection
         facing = facing_angle_rad(T, board) <= limits.max_angle_rad
         q, T = q[facing], T[facing]

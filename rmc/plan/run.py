@@ -20,6 +20,7 @@ from ..exceptions import ConfigError
 from ..identify import min_poses
 from ..residuals import MODES, PAIRINGS
 from ..robot import RobotSpec
+from ..setup import DEFAULT_SETUP
 from ..visibility import ViewLimits
 from .candidates import Occlusion, sample_candidates
 from .figure import kappa_curve, plans_for_curve, random_sequences
@@ -30,22 +31,27 @@ from .search import Plan, PlanOptions, one_blas_thread, plan_poses
 
 @dataclass(frozen=True)
 class PlanSetup:
-    """The robot, its nominal model in the camera frame, the camera and the board.
+    """The robot, its nominal model in the reference frame, the camera and the board.
 
     Attributes
     ----------
     robot : RobotSpec
-        Joint limits (rad) and link radii (m).
+        Joint limits (rad) and link radii (m); for eye-in-hand its row ``n`` is the camera
+        mount.
     nominal : DHTable
-        The nominal chain from the camera frame (`rmc.robot.nominal_table`).
+        The nominal chain from the reference frame: the camera's (`rmc.robot.nominal_table`),
+        or the board's for eye-in-hand (`rmc.robot.nominal_table_eye_in_hand`).
     camera : CameraIntrinsics
     board : BoardSpec
+    rig : {'eye_to_hand', 'eye_in_hand'}
+        The config's ``setup`` (`rmc.setup`): what ``nominal`` describes.
     """
 
     robot: RobotSpec
     nominal: DHTable
     camera: CameraIntrinsics
     board: BoardSpec
+    rig: str = DEFAULT_SETUP
 
 
 @dataclass(frozen=True)
@@ -141,7 +147,7 @@ def _candidates(setup: PlanSetup, settings: PlanSettings, rng: np.random.Generat
                 occluded: Occlusion | None) -> np.ndarray:
     return sample_candidates(setup.nominal, setup.robot.joint_limits_rad, setup.camera,
                              setup.board, settings.candidates, rng, settings.limits,
-                             occluded=occluded, max_draws=settings.max_draws)
+                             occluded=occluded, max_draws=settings.max_draws, setup=setup.rig)
 
 
 def _pool(setup: PlanSetup, q_pool: np.ndarray, mode: str, pairs: str) -> CandidatePool:
