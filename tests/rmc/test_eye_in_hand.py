@@ -208,8 +208,9 @@ def test_chain_covariance_is_the_inverse_pose_jacobian():
 
 def test_per_view_weighting_sees_the_inverted_covariances(tmp_path, wam, eih_nominal):
     """Camera-view noise drawn with measurements.csv's covariances: weighted by the chain's
-    covariances (rmc.setup.chain_covariance) the variance factor is about 1; weighted by the
-    camera-view ones as they are (wrong frame) it is not."""
+    covariances (rmc.setup.chain_covariance) the estimated noise components say so (the
+    measured covariances at about their own scale, no joint noise); weighted by the camera-view
+    ones as they are (wrong frame) the fit needs a far larger scale and invents joint noise."""
     rng = np.random.default_rng(9)
     q = random_q(wam, 40, rng)
     T_true = camera_view("eye_in_hand", forward_kinematics(eih_nominal, q))
@@ -224,12 +225,13 @@ def test_per_view_weighting_sees_the_inverted_covariances(tmp_path, wam, eih_nom
     res = run_pipeline(PipelineInputs(read_dataset(tmp_path / "ds"),
                                       IdentifyOptions(weighting="per_view", outlier_p=0.0)),
                        tmp_path / "out")
-    assert res.identification.weighting == "per_view"
-    assert 0.7 < res.identification.variance_factor < 1.3
+    ident = res.identification
+    assert ident.weighting == "per_view"
+    assert 0.7 < ident.measurement_scale < 1.4 and ident.joint_sigma_rad < 1e-4  # 1.17, 0
     wrong = identify(eih_nominal, q, chain_pose("eye_in_hand", meas.T_cam_board),
                      IdentifyOptions(weighting="per_view", outlier_p=0.0), wam.joint_limits_rad,
                      covariance=cov)
-    assert wrong.variance_factor > 2.0
+    assert wrong.measurement_scale > 3.0 and wrong.joint_sigma_rad > 5e-4  # 5.1, 1.2 mrad
 
 
 def _eih_corner_views(wam, nominal, true, n, seed):
