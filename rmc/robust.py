@@ -29,13 +29,13 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.stats import chi2
 
 #: Floor of the robust variance factor: the noise is never taken to be below 1e-3 of its
 #: stated level (so that residuals at the level of rounding raise no alarm).
 VARIANCE_FLOOR = 1e-6
-#: Median of chi^2 with 6 degrees of freedom.
-CHI2_6_MEDIAN = float(chi2.median(6))
+#: Median of chi^2 with 6 degrees of freedom (scipy.stats.chi2.median(6); a constant, so that
+#: importing the identifier does not import scipy.stats, 0.45 s).
+CHI2_6_MEDIAN = 5.348120627447118
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,9 @@ def view_statistics(terms: ViewTerms, outlier_p: float) -> ViewTest:
 
 @lru_cache(maxsize=16)
 def _chi2_6_isf(p: float) -> float:
-    return float(chi2.isf(p, 6))
+    from scipy.special import chdtri  # the inverse survival function of chi^2
+
+    return float(chdtri(6, p))
 
 
 def robust_variance_factor(T: np.ndarray, threshold: float, iterations: int = 10) -> float:

@@ -54,3 +54,13 @@ def test_log_inverts_exp_near_zero_and_pi():
         back = so3_log(so3_exp(phi))
         np.testing.assert_allclose(so3_exp(back), so3_exp(phi), atol=1e-9)
         assert np.linalg.norm(back) == pytest.approx(angle, abs=1e-9)
+
+
+def test_chi2_constants_of_the_outlier_test():
+    from scipy.stats import chi2
+
+    from rmc.robust import CHI2_6_MEDIAN, _chi2_6_isf
+
+    assert CHI2_6_MEDIAN == pytest.approx(chi2.median(6), rel=1e-14)
+    for p in (1e-3, 1e-6, 0.05):
+        assert _chi2_6_isf(p) == pytest.approx(chi2.isf(p, 6), rel=1e-12)
