@@ -24,12 +24,10 @@ from rmc.plan.candidates import random_configurations, sample_candidates
 from rmc.visibility import ViewLimits
 
 from . import _mujoco as mj
+from .occlusion import hidden_points
 from .scene import (
-    RAY_GEOM_GROUPS,
     Scene,
-    camera_origin_world,
     pattern_square_corners,
-    set_joints,
 )
 
 
@@ -85,20 +83,8 @@ def occluded(scene: Scene, data, q_rad: np.ndarray, points_board: np.ndarray | N
     -------
     hidden : bool
     """
-    set_joints(scene, data, q_rad)
     P = _pattern_points(scene) if points_board is None else np.asarray(points_board, float)
-    R_wb = data.xmat[scene.board_body_id].reshape(3, 3)
-    p_world = P @ R_wb.T + data.xpos[scene.board_body_id]
-    origin = camera_origin_world(scene, data)
-    ray = p_world - origin
-    length = np.linalg.norm(ray, axis=1)
-    unit = np.ascontiguousarray((ray / length[:, None]).ravel())
-    n = len(P)
-    dist = np.empty(n)
-    geom = np.empty(n, dtype=np.int32)
-    mj.mujoco.mj_multiRay(scene.model, data, origin, unit, RAY_GEOM_GROUPS, True,
-                          scene.board_body_id, geom, dist, None, n, float(length.max() + 1.0))
-    return bool(np.any((dist >= 0) & (dist < length - tolerance_m)))
+    return bool(np.any(hidden_points(scene, data, q_rad, P, tolerance_m)))
 
 
 def scene_occlusion(scene: Scene, link_radius_m: np.ndarray, floor_clearance_m: float,

@@ -26,6 +26,7 @@ import numpy as np
 from rmc.camera import CameraIntrinsics
 from rmc.dataset import atomic_write_bytes, read_dataset
 from rmc.dh import DHTable
+from rmc.processes import in_worker, pool_context
 from rmc.robot import RobotSpec
 from rmc.targets import Target
 
@@ -127,19 +128,13 @@ def _run(job: ViewJob):
 
 
 def _pool_context() -> multiprocessing.context.BaseContext:
-    # forkserver (or spawn), not fork: neither OpenCV's thread pool nor a GL context survives
-    # a fork. The server imports this module once; its children start in ~0.1 s.
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload([__name__])
-    return ctx
+    return pool_context(__name__)
 
 
 def use_pool(n_views: int, workers: int | None = None) -> int:
     """Worker processes `stream_views` starts for ``n_views`` (0: renders in this process)."""
     workers = max(1, min(int(workers or os.cpu_count() or 1), n_views // MIN_VIEWS_PER_WORKER))
-    nested = multiprocessing.current_process().name != "MainProcess"
+    nested = in_worker()
     return 0 if workers == 1 or nested else workers
 
 

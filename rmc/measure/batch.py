@@ -36,6 +36,7 @@ from tqdm import tqdm
 from ..camera import CameraIntrinsics, project
 from ..exceptions import RmcError
 from ..geometry import pose_vector
+from ..processes import in_worker, pool_context
 from ..targets import CharucoSpec, Target
 from .detect import MIN_CORNERS, CornerDetection, GridCandidate, detect_charuco, locate_chessboard
 from .images import _blank_std, _to_gray_u8, load_image
@@ -205,14 +206,7 @@ def _pose_of(det: CornerDetection, board: Target, camera: CameraIntrinsics,
 
 
 def _pool_context() -> multiprocessing.context.BaseContext:
-    # forkserver/spawn, not fork: OpenCV's thread pool does not survive a fork. The fork
-    # server imports this module (and OpenCV) once, which halves the pool's start-up
-    # (a no-op if the server already runs)
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload([__name__])
-    return ctx
+    return pool_context(__name__)
 
 
 def _init_worker() -> None:
@@ -288,7 +282,7 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target
         # starting the processes costs 0.2-0.5 s: a few views are quicker in this process
         # Inside a worker of another pool (a sweep's joblib/loky job) the cores are taken and
         # nested process pools cannot start: measure in this process.
-        nested = multiprocessing.current_process().name != "MainProcess"
+        nested = in_worker()
         if workers == 1 or n <= 8 * workers or nested:
             for job in jobs:
                 i, ok, err = _detect_one(job, board, camera, detect_kwargs)
