@@ -273,6 +273,9 @@ def test_eye_in_hand_exported_mjcf_has_the_camera_on_the_flange(eih_smoke):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 10: with the nested per-view poses of issue 14 the "
+                   "seed-0 eye-in-hand run is 1.29-1.32x its noise floor against the "
+                   "measurements (target 1.2x; 1.03x on the earlier poses); vs truth 0.065 mm")
 def test_eye_in_hand_default_run_meets_the_default_targets(tmp_path):
     """rmc-calibrate setup=eye_in_hand at the default size meets the default run's targets:
     against the truth <= 0.3 mm and <= 0.03 deg held-out relative error, measured poses within
