@@ -11,21 +11,21 @@ import numpy as np
 from ..dataset import atomic_write_bytes
 from ..identify import min_poses
 from .indices import REPORT_KEYS
-from .pool import CandidatePool, _sequence_blocks, sequence_indices, sequence_information
+from .pool import CandidatePool, _sequence_blocks, sequence_indices
 from .search import (
     Plan,
     PlanOptions,
     _check_size,
     _exchange_sequence,
-    _exchange_sets,
+    _exchanged_set_in_travel_order,
     _greedy,
     _index_of_eigenvalues,
     _pair_gram,
+    _plan_of,
     _refine,
     _Search,
     _sequence_objective,
     _start,
-    _travel_order,
     _two_opt,
     one_blas_thread,
 )
@@ -153,15 +153,8 @@ def _polish(s: _Search, pool: CandidatePool, seq: list[int], selection: str) -> 
         seq, cur = _two_opt(s, seq, cur)
         ordering = "2-opt, one position-wise exchange pass, 2-opt, on the consecutive pairs"
     else:
-        kind = "absolute" if pool.mode == "absolute" else "star"
-        seq = _exchange_sets(s, seq, kind, 1)
-        order = _travel_order(pool.q_rad[seq], 0)
-        seq = [seq[k] for k in order]
-        ordering = ("reference first, then nearest neighbour in joint space"
-                    if kind == "star" else "nearest neighbour in joint space")
-    value = s.objective(sequence_information(pool, seq))
-    return Plan(np.array(seq), pool.q_rad[seq], s.index, value, np.array(s.history), s.moves,
-                selection, ordering)
+        seq, ordering = _exchanged_set_in_travel_order(s, pool, seq, 1)
+    return _plan_of(s, pool, seq, selection, ordering)
 
 
 def plans_for_curve(pool: CandidatePool, n_poses: int, sizes,

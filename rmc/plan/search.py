@@ -471,13 +471,24 @@ def _refine(s: _Search, pool: CandidatePool, seq: list[int], options: PlanOption
             cur = reordered
         ordering = "2-opt, alternating with position-wise exchange, on the consecutive pairs"
     else:
-        kind = "absolute" if pool.mode == "absolute" else "star"
-        seq = _exchange_sets(s, seq, kind, options.max_passes)
-        # the index does not depend on the order: shorten the robot's path instead
-        order = _travel_order(pool.q_rad[seq], 0)
-        seq = [seq[k] for k in order]
-        ordering = ("reference first, then nearest neighbour in joint space"
-                    if kind == "star" else "nearest neighbour in joint space")
+        seq, ordering = _exchanged_set_in_travel_order(s, pool, seq, options.max_passes)
+    return _plan_of(s, pool, seq, selection, ordering)
+
+
+def _exchanged_set_in_travel_order(s: _Search, pool: CandidatePool, seq: list[int],
+                                   passes: int) -> tuple[list[int], str]:
+    """Absolute errors or star pairs: exchange the set, then order it for the robot (the index
+    does not depend on the order, so the robot's path is shortened instead)."""
+    kind = "absolute" if pool.mode == "absolute" else "star"
+    seq = _exchange_sets(s, seq, kind, passes)
+    order = _travel_order(pool.q_rad[seq], 0)
+    seq = [seq[k] for k in order]
+    return seq, ("reference first, then nearest neighbour in joint space"
+                 if kind == "star" else "nearest neighbour in joint space")
+
+
+def _plan_of(s: _Search, pool: CandidatePool, seq: list[int], selection: str,
+             ordering: str) -> Plan:
     value = s.objective(sequence_information(pool, seq))
     return Plan(np.array(seq), pool.q_rad[seq], s.index, value, np.array(s.history), s.moves,
                 selection, ordering)
