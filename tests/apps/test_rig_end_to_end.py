@@ -5,7 +5,6 @@ well as the simulated dataset they came from."""
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import cv2
@@ -42,7 +41,7 @@ def held_out_error(folder: Path) -> tuple[float, float]:
     with initialize_config_dir(str(CONFIGS), version_base="1.3"):
         cfg = compose("rmc_identify", ["dataset=x"])
     options = identify_options(OmegaConf.to_container(cfg, resolve=True))
-    out = Path(tempfile.mkdtemp(prefix="rmc-id-"))
+    out = folder.parent / f"{folder.name}-identified"  # beside the dataset, in pytest's tmp
     res, rejections, _ = identify_folder(folder, options, out, HOLDOUT_EVERY, progress=False)
     assert rejections == [] and res.identification.rank == 31
     v = res.validation.validation_after
