@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -43,3 +45,16 @@ def nominal(wam, T_cam_base):
 def random_q(robot: RobotSpec, n: int, rng: np.random.Generator) -> np.ndarray:
     lo, hi = robot.joint_limits_rad.T
     return rng.uniform(lo, hi, size=(n, lo.size))
+
+
+def load_helper(relpath: str):
+    """A helper module of the tests by its path under tests/ (e.g. ``rmc/synthetic_chessboard.py``),
+    loaded once, whether or not tests/ is a package."""
+    path = REPO / "tests" / relpath
+    name = path.stem
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]

@@ -10,16 +10,12 @@ from omegaconf import DictConfig, OmegaConf
 
 from .. import settings
 from ..bag import import_bag
-from ..exceptions import ConfigError
 from ._common import hydra_app, original_path, user_errors
 
 
 @hydra_app("rmc-import", "rmc_import")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-import"):
-        missing = sorted(OmegaConf.missing_keys(cfg))
-        if missing:
-            raise ConfigError(f"{missing[0]}: missing (give {missing[0]}=...)")
         c = OmegaConf.to_container(cfg, resolve=True)
         top = settings.Section(c)
         robot = settings.robot_spec(c["robot"])

@@ -13,16 +13,12 @@ from omegaconf import DictConfig, OmegaConf
 
 from .. import settings
 from ..dataset import dataset_meta, write_yaml
-from ..exceptions import ConfigError
 from ._common import hydra_app, original_path, user_errors
 
 
 @hydra_app("rmc-nominal", "rmc_nominal")
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-nominal"):
-        missing = sorted(OmegaConf.missing_keys(cfg))
-        if missing:
-            raise ConfigError(f"{missing[0]}: missing (give {missing[0]}=...)")
         c = OmegaConf.to_container(cfg, resolve=True)
         robot = settings.robot_spec(c["robot"])
         rig = settings.rig_nominal(c, robot)  # eye_to_hand or eye_in_hand (rmc.setup)

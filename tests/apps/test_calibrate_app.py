@@ -167,13 +167,10 @@ def test_too_few_valid_poses_is_one_line(smoke, tmp_path):
            "out)" in lines[0] and "need at least 7 poses" in lines[0]
 
 
-def test_default_run_meets_its_accuracy_targets(tmp_path):
-    """`make run`'s job: against the truth <= 0.3 mm and <= 0.03 deg held-out relative error,
-    measured poses within a median 0.3 mm, and within 1.2x of the noise floor."""
-    out = tmp_path / "default"
-    p = run("rmc-calibrate", f"hydra.run.dir={out}")
-    assert p.returncode == 0, p.stderr
-    m = json.loads((out / "metrics.json").read_text())
+def assert_default_targets(m: dict) -> None:
+    """The default run's targets on its metrics.json: 40 + 20 views, none rejected; against the
+    truth <= 0.3 mm and <= 0.03 deg held-out relative error; measured poses within a median
+    0.3 mm; within 1.2x of the noise floor; the nominal model more than 10x worse."""
     assert m["n_calibration"] == 40 and m["n_validation"] == 20 and m["n_rejected"] == 0
     t = m["validation_against_truth"]
     assert t["calibrated_vs_truth"]["relative_position_mm"] <= 0.3
@@ -185,6 +182,15 @@ def test_default_run_meets_its_accuracy_targets(tmp_path):
     assert after["relative_orientation_deg"] <= 1.2 * floor["relative_orientation_deg"]
     assert t["nominal_vs_truth"]["relative_position_mm"] > 10 * \
         t["calibrated_vs_truth"]["relative_position_mm"]
+
+
+def test_default_run_meets_its_accuracy_targets(tmp_path):
+    """`make run`'s job: against the truth <= 0.3 mm and <= 0.03 deg held-out relative error,
+    measured poses within a median 0.3 mm, and within 1.2x of the noise floor."""
+    out = tmp_path / "default"
+    p = run("rmc-calibrate", f"hydra.run.dir={out}")
+    assert p.returncode == 0, p.stderr
+    assert_default_targets(json.loads((out / "metrics.json").read_text()))
 
 
 def test_identify_with_intrinsics_estimated_from_the_views(smoke, tmp_path):
@@ -283,15 +289,4 @@ def test_eye_in_hand_default_run_meets_the_default_targets(tmp_path):
     out = tmp_path / "eih_default"
     p = run("rmc-calibrate", "setup=eye_in_hand", f"hydra.run.dir={out}")
     assert p.returncode == 0, p.stderr
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["n_calibration"] == 40 and m["n_validation"] == 20 and m["n_rejected"] == 0
-    t = m["validation_against_truth"]
-    assert t["calibrated_vs_truth"]["relative_position_mm"] <= 0.3
-    assert t["calibrated_vs_truth"]["relative_orientation_deg"] <= 0.03
-    assert m["measurement_accuracy"]["median_position_mm"] <= 0.3
-    after = m["validation"]["validation_after"]
-    floor = t["true_model_vs_measurements"]
-    assert after["relative_position_mm"] <= 1.2 * floor["relative_position_mm"]
-    assert after["relative_orientation_deg"] <= 1.2 * floor["relative_orientation_deg"]
-    assert t["nominal_vs_truth"]["relative_position_mm"] > 10 * \
-        t["calibrated_vs_truth"]["relative_position_mm"]
+    assert_default_targets(json.loads((out / "metrics.json").read_text()))

@@ -8,14 +8,11 @@ within 1 mm and 0.05 deg of the true ones (measured: 0.04 px, 0.2 mm, 0.02 deg).
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
 
+from conftest import load_helper
 from rmc.camera import BoardSpec, CameraIntrinsics, project
 from rmc.geometry import invert, so3_log
 from rmc.measure import (
@@ -27,18 +24,7 @@ from rmc.measure import (
     measure_views,
 )
 
-
-def _load_synth():
-    # by path, so that it works whether or not tests/ is a package
-    path = Path(__file__).with_name("synthetic_chessboard.py")
-    spec = importlib.util.spec_from_file_location("synthetic_chessboard", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("synthetic_chessboard", mod)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-synth = _load_synth()
+synth = load_helper("rmc/synthetic_chessboard.py")
 
 CAMERA = CameraIntrinsics.from_fovy(1280, 960, 30.0)
 BOARD = BoardSpec(9, 6, 0.035, origin_square="white")

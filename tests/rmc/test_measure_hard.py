@@ -4,29 +4,16 @@ markers' clean window and the smoothed cornerSubPix."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from conftest import load_helper
 from rmc.camera import BoardSpec, CameraIntrinsics, project
 from rmc.measure import RejectReason, ViewRejected, detect_corners
 from rmc.measure.detect import _charuco_detector, refine_charuco, subpix_smoothing_px
 from rmc.targets import CharucoSpec
 
-
-def _load_synth():
-    path = Path(__file__).with_name("synthetic_chessboard.py")
-    spec = importlib.util.spec_from_file_location("synthetic_chessboard", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("synthetic_chessboard", mod)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-synth = _load_synth()
+synth = load_helper("rmc/synthetic_chessboard.py")
 CAMERA = CameraIntrinsics.from_fovy(1280, 960, 24.0)
 BOARD = BoardSpec(9, 6, 0.04, "white")
 

@@ -5,14 +5,11 @@ corners, the robust pose and its covariance. Synthetic views as in test_measure.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.stats import chi2
 
+from conftest import load_helper
 from rmc.camera import BoardSpec, CameraIntrinsics, project
 from rmc.geometry import invert, so3_exp, so3_log
 from rmc.measure import (
@@ -25,17 +22,7 @@ from rmc.measure import (
 from rmc.measure.detect import locate_chessboard
 from rmc.targets import CharucoSpec
 
-
-def _load_synth():
-    path = Path(__file__).with_name("synthetic_chessboard.py")
-    spec = importlib.util.spec_from_file_location("synthetic_chessboard", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("synthetic_chessboard", mod)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-synth = _load_synth()
+synth = load_helper("rmc/synthetic_chessboard.py")
 
 CAMERA = CameraIntrinsics.from_fovy(1280, 960, 30.0)
 POSES = [
