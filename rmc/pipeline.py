@@ -271,12 +271,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     held = holdout_mask(pose_id, inp.holdout_every, _listed_validation(ds))
     n_unmeasured = len(ds.poses) - len(pose_id)
     cal, val = ~held, held
+    # either setup: the weights add the joint noise to the (inverted) PnP covariances
     cov, corners = _paired_covariance(ds, pose_id), None
-    if ds.setup == "eye_in_hand" and options.weighting == "auto":
-        # PnP's covariances leave out the joint noise, which a wrist camera sees at the lever
-        # arm of the viewing distance: weighted by them alone the fit trusts the wrong
-        # directions (docs/method.md §5.1), so 'auto' does not weight; per_view still can
-        cov = None
     if options.residual == "pixels":
         corners = _corner_observations(ds, pose_id[cal])
     try:

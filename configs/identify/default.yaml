@@ -7,8 +7,8 @@ structural_poses: 60       # generic poses for the model's own rank
 joint_model: geometric     # geometric | compliance | compliance_ratio (docs/method.md §8)
 weighting: auto            # none | per_view (whitened: the measured pose covariances at a scale
                            # plus joint noise, both estimated) | auto (per_view when the
-                           # measurements carry covariances; none for eye-in-hand data,
-                           # docs/method.md §5.1)
+                           # measurements carry covariances, in either setup; docs/method.md
+                           # §5.1, §11)
 outlier_p: 1.0e-3          # view-level outlier test (chi^2, 6 dof) false-alarm rate; 0 = off
 residual: pose             # pose (measured board poses) | pixels (bundle adjustment of corners)
 intrinsics: fixed          # with residual=pixels: fixed | free (fx, fy, cx, cy, k1, k2, p1, p2, k3)
