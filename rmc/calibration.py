@@ -53,6 +53,9 @@ def calibration_record(ident: Identification, validation: Validation | None = No
             ident.calibrated_parameters.blocks[1].names,
             ident.calibrated_parameters.block("joint"))}}
            if ident.calibrated_parameters.has("joint") else {}),
+        # joint terms the significance test (identify.joint_model_p) fixed at 0, with |x|/sigma
+        **({"joint_terms_fixed": {n: float(z) for n, z in ident.joint_terms_fixed}}
+           if ident.joint_terms_fixed else {}),
         "validation": None if validation is None else validation.as_dict(),
     }
     rec.update(extra or {})

@@ -15,14 +15,19 @@ errors are unweighted and the covariance is that of §6 (`rmc.uncertainty`). Wit
 ``outlier_p > 0`` each fit is followed by the view-level test of `rmc.robust`: the worst view
 beyond the chi^2_6 quantile is left out, the fit is repeated from the nominal model without it,
 until no view fails (a view whose removal would lose a parameter stays in); the result is the
-fit of the remaining views and the list of those left out. kappa is reported on the
-unweighted Jacobian of the kept columns: raw (m, rad), with unit-norm columns, and in mm and
+fit of the remaining views and the list of those left out. With ``joint_model_p > 0`` a joint
+model's terms that the data do not support are fixed at their nominal 0 by backward
+elimination (docs/nongeometric.md): while the smallest ``|x_k| / sigma_k`` of the identified
+joint terms is below the two-sided normal quantile ``z_(1 - p/2)`` (Wald test of ``x_k = 0``),
+that term is fixed and the fit repeated; the DH parameters are never tested. kappa is reported
+on the unweighted Jacobian of the kept columns: raw (m, rad), with unit-norm columns, and in mm and
 degrees on rows and columns alike (`condition_number_mm_deg`, the units of the paper's tables).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from statistics import NormalDist
 
 import numpy as np
 
@@ -92,6 +97,10 @@ class IdentifyOptions:
         Pose errors of measured board poses, or reprojection errors of the raw corners.
     intrinsics : {'fixed', 'free'}
         With ``pixels``: estimate fx, fy, cx, cy and the distortion jointly.
+    joint_model_p : float
+        Significance level of the test that keeps a joint-model term (two-sided Wald test of
+        ``x_k = 0``, module docstring): terms the data do not support at this level are fixed
+        at 0, one at a time, least significant first; 0 keeps every identifiable term.
     """
 
     mode: Mode = "relative"
@@ -107,6 +116,7 @@ class IdentifyOptions:
     outlier_p: float = 1e-3
     residual: str = "pose"
     intrinsics: str = "fixed"
+    joint_model_p: float = 0.0
 
     def __post_init__(self) -> None:
         # the strings are checked here, once
@@ -119,6 +129,9 @@ class IdentifyOptions:
                              f"got {self.weighting!r}")
         if not 0 <= self.outlier_p < 1:
             raise ValueError(f"identify.outlier_p must be in [0, 1), got {self.outlier_p}")
+        if not 0 <= self.joint_model_p < 1:
+            raise ValueError(f"identify.joint_model_p must be in [0, 1), got "
+                             f"{self.joint_model_p}")
 
     @property
     def kind(self) -> PoseResidual | Pixels:
@@ -201,6 +214,9 @@ class Identification:
         Views left out by the outlier test, in the order they were found.
     condition_number_mm_deg : float
         kappa with rows and columns in mm and degrees (px and unit-1 columns as they are).
+    joint_terms_fixed : tuple of (str, float)
+        Joint-model terms fixed at 0 by the significance test (``joint_model_p``), in the
+        order fixed, each with its ``|x| / sigma`` when it was fixed; they are not identified.
     measurement_scale, joint_sigma_rad : float
         The variance components of a weighted fit (`rmc.weighting.estimate_components`):
         the factor ``a`` on the measured pose covariances (1 when the camera's covariances
@@ -239,6 +255,7 @@ class Identification:
     condition_number_mm_deg: float = float("nan")
     measurement_scale: float = float("nan")
     joint_sigma_rad: float = float("nan")
+    joint_terms_fixed: tuple[tuple[str, float], ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -492,8 +509,26 @@ def identify_observations(nominal: DHTable | Parameters, obs: Observations,
                 f" equations; the {structural[1]} identifiable parameters of {kind.name} mode "
                 f"need at least {need} poses")
 
+    sub, fit, noise, outliers = _fit_without_outliers(params0, obs, kind, options, weighting,
+                                                      structural)
+    fixed_terms: list[tuple[str, float]] = []
+    if options.joint_model_p > 0 and params0.has("joint"):
+        fixed, fixed_terms = _unsupported_joint_terms(fit, noise, params0, sub, kind, options,
+                                                      weighting, structural)
+        if fixed.any():        # the views are tested again under the reduced model
+            sub, fit, noise, outliers = _fit_without_outliers(params0, obs, kind, options,
+                                                              weighting, structural, fixed)
+    return _identification(fit, kind, options, weighting, tuple(outliers), noise,
+                           tuple(fixed_terms))
+
+
+def _fit_without_outliers(params0: Parameters, obs: Observations, kind,
+                          options: IdentifyOptions, weighting: str, structural,
+                          fixed: np.ndarray | None = None) -> tuple:
+    """The fit, and the view-level outlier test until no view fails (module docstring):
+    ``(observations kept, fit, noise, outlier views)``."""
     sub = obs
-    fit = _fit(params0, sub, kind, options, weighting, structural)
+    fit = _fit(params0, sub, kind, options, weighting, structural, fixed)
     noise = _noise(fit, kind)
     outliers: list[OutlierView] = []
     while options.outlier_p > 0 and len(sub) > max(kind.min_poses(fit.rank) + 1, 3):
@@ -503,13 +538,39 @@ def identify_observations(nominal: DHTable | Parameters, obs: Observations,
             break
         reduced = sub.subset(np.delete(np.arange(len(sub)), worst))
         try:
-            fit_reduced = _fit(params0, reduced, kind, options, weighting, structural)
+            fit_reduced = _fit(params0, reduced, kind, options, weighting, structural, fixed)
         except RankDeficiencyError:
             break              # without it a parameter is lost: the view stays in
         outliers.append(outlier_view(int(sub.pose_id[worst]), test, worst))
         sub, fit = reduced, fit_reduced
         noise = _noise(fit, kind)
-    return _identification(fit, kind, options, weighting, tuple(outliers), noise)
+    return sub, fit, noise, outliers
+
+
+def _unsupported_joint_terms(fit, noise, params0: Parameters, obs: Observations, kind,
+                             options: IdentifyOptions, weighting: str, structural
+                             ) -> tuple[np.ndarray, list[tuple[str, float]]]:
+    """Backward elimination of joint-model terms by the Wald test (module docstring): the
+    columns to fix (bool, n_params) and the names fixed with their ``|x| / sigma``."""
+    z_crit = NormalDist().inv_cdf(1.0 - options.joint_model_p / 2.0)
+    joint = np.zeros(params0.size, dtype=bool)
+    joint[params0.slice("joint")] = True
+    fixed = np.zeros(params0.size, dtype=bool)
+    terms: list[tuple[str, float]] = []
+    while True:
+        z = np.abs((fit.x - params0)[fit.keep]) / np.sqrt(np.diag(noise[0]))
+        cand = joint[fit.keep]
+        if not cand.any():
+            break
+        k = int(np.flatnonzero(cand)[np.argmin(z[cand])])
+        if z[k] >= z_crit:
+            break
+        col = int(np.flatnonzero(fit.keep)[k])
+        fixed[col] = True
+        terms.append((params0.names[col], float(z[k])))
+        fit = _fit(params0, obs, kind, options, weighting, structural, fixed)
+        noise = _noise(fit, kind)
+    return fixed, terms
 
 
 @dataclass(frozen=True)
@@ -536,10 +597,12 @@ class _Fit:
 
 
 def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
-         weighting: str, structural: tuple[np.ndarray, int] | None) -> _Fit:
+         weighting: str, structural: tuple[np.ndarray, int] | None,
+         fixed: np.ndarray | None = None) -> _Fit:
     """Gauss-Newton with the SVD on the errors of ``obs``; weighted: then the variance
     components at that fit (`rmc.weighting.estimate_components`) and Gauss-Newton on the
-    whitened errors from there."""
+    whitened errors from there. ``fixed`` (bool, n_params): columns held at their start
+    (joint terms the significance test fixed), after the rank check."""
     names = params0.names
     n_params = params0.size
     e0, J0 = kind.errors_and_jacobian(params0, obs)
@@ -553,6 +616,9 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     if rank == 0:
         raise RankDeficiencyError("rank deficient pose set: the Jacobian is zero", 0,
                                   n_params, list(names))
+    if fixed is not None:      # kept columns are independent: each fixed one is one less rank
+        rank -= int(np.sum(keep & fixed))
+        keep = keep & ~fixed
     rms_before = _pose_rms(kind, params0, obs, e0)
     # unweighted first: the components are estimated at a fit, and the weighted fit
     # starts there (one or two steps)
@@ -673,7 +739,8 @@ def _view_terms(fit: _Fit, obs: Observations, kind, noise):
 
 
 def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
-                    outliers: tuple[OutlierView, ...], noise) -> Identification:
+                    outliers: tuple[OutlierView, ...], noise,
+                    joint_terms_fixed: tuple[tuple[str, float], ...] = ()) -> Identification:
     params0, x, keep = fit.params0, fit.x, fit.keep
     n_params = params0.size
     m = fit.ew.size
@@ -706,6 +773,7 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
         measurement_scale=float("nan") if fit.components is None else float(fit.components[0]),
         joint_sigma_rad=float("nan") if fit.components is None
         else float(np.sqrt(fit.components[1])),
+        joint_terms_fixed=joint_terms_fixed,
         condition_number_mm_deg=condition_number_mm_deg(Jk, kind.row_scale(Jk.shape[0]), units))
 
 

@@ -182,6 +182,7 @@ def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:
                            joint_model=i.str("joint_model", "geometric", choices=JOINT_MODELS),
                            weighting=i.str("weighting", "auto", choices=WEIGHTINGS),
                            outlier_p=i.float("outlier_p", 1e-3, min=0.0, max=0.5),
+                           joint_model_p=i.float("joint_model_p", 0.0, min=0.0, max=0.5),
                            residual=i.str("residual", "pose", choices=RESIDUALS),
                            intrinsics=i.str("intrinsics", "fixed", choices=INTRINSICS))
 
