@@ -19,9 +19,11 @@ fit of the remaining views and the list of those left out. With ``joint_model_p 
 model's terms that the data do not support are fixed at their nominal 0 by backward
 elimination (docs/nongeometric.md): while the smallest ``|x_k| / sigma_k`` of the identified
 joint terms is below the two-sided normal quantile ``z_(1 - p/2)`` (Wald test of ``x_k = 0``),
-that term is fixed and the fit repeated; the DH parameters are never tested. kappa is reported
-on the unweighted Jacobian of the kept columns: raw (m, rad), with unit-norm columns, and in mm and
-degrees on rows and columns alike (`condition_number_mm_deg`, the units of the paper's tables).
+that term is fixed (the linear estimate and its covariance conditioned on ``x_k = 0``); then
+the fit and the outlier test are repeated with the fixed terms held at 0. The DH parameters
+are never tested. kappa is reported on the unweighted Jacobian of the kept columns: raw
+(m, rad), with unit-norm columns, and in mm and degrees on rows and columns alike
+(`condition_number_mm_deg`, the units of the paper's tables).
 """
 
 from __future__ import annotations
@@ -513,8 +515,8 @@ def identify_observations(nominal: DHTable | Parameters, obs: Observations,
                                                       structural)
     fixed_terms: list[tuple[str, float]] = []
     if options.joint_model_p > 0 and params0.has("joint"):
-        fixed, fixed_terms = _unsupported_joint_terms(fit, noise, params0, sub, kind, options,
-                                                      weighting, structural)
+        fixed, fixed_terms = _unsupported_joint_terms(fit, noise, params0,
+                                                      options.joint_model_p)
         if fixed.any():        # the views are tested again under the reduced model
             sub, fit, noise, outliers = _fit_without_outliers(params0, obs, kind, options,
                                                               weighting, structural, fixed)
@@ -547,29 +549,36 @@ def _fit_without_outliers(params0: Parameters, obs: Observations, kind,
     return sub, fit, noise, outliers
 
 
-def _unsupported_joint_terms(fit, noise, params0: Parameters, obs: Observations, kind,
-                             options: IdentifyOptions, weighting: str, structural
+def _unsupported_joint_terms(fit, noise, params0: Parameters, p: float
                              ) -> tuple[np.ndarray, list[tuple[str, float]]]:
-    """Backward elimination of joint-model terms by the Wald test (module docstring): the
-    columns to fix (bool, n_params) and the names fixed with their ``|x| / sigma``."""
-    z_crit = NormalDist().inv_cdf(1.0 - options.joint_model_p / 2.0)
+    """Backward elimination of joint-model terms by the Wald test at level ``p`` (module
+    docstring): the columns to fix (bool, n_params) and the names fixed with their
+    ``|x| / sigma``.
+
+    Each step conditions the fit's linear estimate ``x`` (covariance ``C``) on the fixed term,
+    ``x - C e_k x_k / C_kk`` and ``C - C e_k e_k^T C / C_kk``: the least-squares fit with
+    ``x_k = 0`` under the same weights, so the sequence needs no refit.
+    """
+    z_crit = NormalDist().inv_cdf(1.0 - p / 2.0)
+    cols = np.flatnonzero(fit.keep)
+    x = (fit.x - params0)[cols]
+    C = np.array(noise[0], dtype=float)
     joint = np.zeros(params0.size, dtype=bool)
     joint[params0.slice("joint")] = True
-    fixed = np.zeros(params0.size, dtype=bool)
+    free = joint[cols]
     terms: list[tuple[str, float]] = []
-    while True:
-        z = np.abs((fit.x - params0)[fit.keep]) / np.sqrt(np.diag(noise[0]))
-        cand = joint[fit.keep]
-        if not cand.any():
-            break
-        k = int(np.flatnonzero(cand)[np.argmin(z[cand])])
+    while free.any():
+        z = np.abs(x) / np.sqrt(np.where(free, np.diag(C), 1.0))
+        k = int(np.flatnonzero(free)[np.argmin(z[free])])
         if z[k] >= z_crit:
             break
-        col = int(np.flatnonzero(fit.keep)[k])
-        fixed[col] = True
-        terms.append((params0.names[col], float(z[k])))
-        fit = _fit(params0, obs, kind, options, weighting, structural, fixed)
-        noise = _noise(fit, kind)
+        g = C[:, k] / C[k, k]
+        x = x - g * x[k]
+        C = C - np.outer(g, C[k])
+        free[k] = False
+        terms.append((params0.names[cols[k]], float(z[k])))
+    fixed = np.zeros(params0.size, dtype=bool)
+    fixed[[params0.index(n) for n, _ in terms]] = True
     return fixed, terms
 
 
