@@ -279,9 +279,11 @@ def test_eye_in_hand_exported_mjcf_has_the_camera_on_the_flange(eih_smoke):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 10: with the nested per-view poses of issue 14 the "
-                   "seed-0 eye-in-hand run is 1.29-1.32x its noise floor against the "
-                   "measurements (target 1.2x; 1.03x on the earlier poses); vs truth 0.065 mm")
+@pytest.mark.xfail(strict=True, reason="issue 10: weighted like the fixed camera (auto = per_view) "
+                   "the seed-0 eye-in-hand run is 1.29x its noise floor against the measurements "
+                   "(target 1.2x; seeds 1-4: 1.06, 0.97, 0.97, 1.04x): vs truth 0.065 mm, and "
+                   "its held-out noise points along the model's error (2 n.d = +0.41 n^2; "
+                   "image-free, 97% of 30 seeds meet 1.2x)")
 def test_eye_in_hand_default_run_meets_the_default_targets(tmp_path):
     """rmc-calibrate setup=eye_in_hand at the default size meets the default run's targets:
     against the truth <= 0.3 mm and <= 0.03 deg held-out relative error, measured poses within
