@@ -190,6 +190,7 @@ def further_parameters(inp: ReportInputs) -> str:
     if p is None or len(p.blocks) == 1:
         return ""
     n_dh = len(p.blocks[0])
+    fixed = dict(ident.joint_terms_fixed)
     lines = ["| parameter | unit | " + ("injected | " if inp.injected_extra is not None else "")
              + "identified ± σ |", "|---|---|" + ("---|" if inp.injected_extra is not None
                                                   else "") + "---|"]
@@ -197,6 +198,8 @@ def further_parameters(inp: ReportInputs) -> str:
         scale, unit = DISPLAY_UNITS[p.units[k]]
         cell = "N.A." if not ident.identified[k] else \
             f"{scale * ident.error[k]:+.4g} ± {scale * ident.std[k]:.3g}"
+        if p.names[k] in fixed:  # not N.A.: the data could see it, the test found no support
+            cell = f"0 (fixed by the test, \\|x\\|/σ = {fixed[p.names[k]]:.2f})"
         inj = "" if inp.injected_extra is None else \
             f"{scale * inp.injected_extra.get(p.names[k], 0.0):+.4g} | "
         lines.append(f"| {p.names[k]} | {unit} | {inj}{cell} |")
@@ -368,6 +371,7 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ident, val = inp.identification, inp.validation
+    fixed = dict(ident.joint_terms_fixed)  # by the joint-model significance test
     calibrated = ident.calibrated_parameters or ident.calibrated  # with its joint model
     figure_relative_positions(folder / "fig_relative_positions.png", ident.nominal,
                               calibrated, inp.q_cal_rad, inp.T_cal_meas, inp.tau_cal_Nm,
@@ -411,7 +415,10 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
         f"- residual **{ident.residual}**, weighting **{ident.weighting}**"
         + (f", variance factor {ident.variance_factor:.3f}"
            if np.isfinite(ident.variance_factor) else ""),
-        f"- not identifiable: {', '.join(ident.unidentified) or 'none'}",
+        "- not identifiable: "
+        + (", ".join(n for n in ident.unidentified if n not in fixed) or "none"),
+        *([f"- fixed at 0, not supported by the data at identify.joint_model_p "
+           f"(|x|/σ below the test's quantile): {', '.join(fixed)}"] if fixed else []),
         f"- {ident.stop_reason} after {ident.iterations} iterations; residual RMS "
         f"{ident.rms_before[0]:.3f} mm, {ident.rms_before[1]:.4f}° → {ident.rms_after[0]:.4f} mm,"
         f" {ident.rms_after[1]:.5f}°",

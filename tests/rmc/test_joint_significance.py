@@ -91,3 +91,16 @@ def test_joint_errors_the_data_show_are_kept(nominal, wam):
 def test_the_level_is_checked():
     with pytest.raises(ValueError, match="joint_model_p"):
         IdentifyOptions(joint_model_p=1.0)
+
+
+def test_the_report_names_the_fixed_terms(nominal, wam):
+    """A fixed term is shown as fixed by the test with its |x|/sigma, not as N.A."""
+    from rmc.report import ReportInputs, further_parameters
+
+    q, tau, _, _, T = _case(nominal, wam, 0)
+    ident = _identify(nominal, wam, q, tau, T, "compliance_ratio", 0.01)
+    table = further_parameters(ReportInputs(ident, None, None, None))
+    name, z = ident.joint_terms_fixed[0]
+    unit = "ppm" if name.endswith(".ratio") else "µrad/(N·m)"
+    assert f"| {name} | {unit} | 0 (fixed by the test, \\|x\\|/σ = {z:.2f}) |" in table
+    assert "| 1.compliance | µrad/(N·m) | N.A. |" in table
