@@ -115,12 +115,19 @@ def dh_twists(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     dp = np.zeros((n, N_ROWS, 4, 3))
     dphi = np.zeros((n, N_ROWS, 4, 3))
     dphi[:, :, THETA] = z
-    dp[:, :, THETA] = np.cross(z, p_end - o)
+    dp[:, :, THETA] = _cross(z, p_end - o)
     dp[:, :, D] = z
     dp[:, :, A] = x
     dphi[:, :, ALPHA] = x
-    dp[:, :, ALPHA] = np.cross(x, p_end - o1)
+    dp[:, :, ALPHA] = _cross(x, p_end - o1)
     return dp.reshape(n, N_PARAMS, 3), dphi.reshape(n, N_PARAMS, 3)
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``u x v`` over the last axis (3): `np.cross`'s products, without its axis handling."""
+    return np.stack([u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+                     u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+                     u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]], axis=-1)
 
 
 @dataclass(frozen=True)

@@ -89,7 +89,9 @@ def absolute_jacobian(T_model: np.ndarray, dp: np.ndarray, dphi: np.ndarray,
 
     ``dp, dphi`` (n_poses, n_params, 3) are the board twists, ``e`` (n_poses, 6) the errors.
     """
-    Jr = np.einsum("nij,nkj,npk->npi", so3_left_jacobian_inv(e[:, 3:]), T_model[:, :3, :3], dphi)
+    # rows of Jl^-1 R^T dphi_k: dphi_k^T (R Jl^-T), one batched product (not a 3-way einsum)
+    M = T_model[:, :3, :3] @ np.swapaxes(so3_left_jacobian_inv(e[:, 3:]), 1, 2)
+    Jr = dphi @ M
     return np.swapaxes(np.concatenate([dp, Jr], axis=2), 1, 2)
 
 
@@ -97,8 +99,8 @@ def relative_jacobian(T_model: np.ndarray, dp: np.ndarray, dphi: np.ndarray, e: 
                       ij: np.ndarray) -> np.ndarray:
     """Jacobian blocks of relative errors, shape (n_pairs, 6, n_params)."""
     i, j = ij[:, 0], ij[:, 1]
-    Jr = np.einsum("nij,nkj,npk->npi", so3_left_jacobian_inv(e[:, 3:]), T_model[j, :3, :3],
-                   dphi[j] - dphi[i])
+    M = T_model[j, :3, :3] @ np.swapaxes(so3_left_jacobian_inv(e[:, 3:]), 1, 2)
+    Jr = (dphi[j] - dphi[i]) @ M
     return np.swapaxes(np.concatenate([dp[j] - dp[i], Jr], axis=2), 1, 2)
 
 
