@@ -62,7 +62,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import cho_solve_banded, cholesky_banded, solve_banded
+from scipy.linalg import cholesky_banded
+from scipy.linalg.lapack import dtbtrs
 
 from .geometry import so3_log, so3_right_jacobian
 
@@ -115,10 +116,24 @@ def _pair_blocks(T_cam_board: np.ndarray, ij: np.ndarray) -> np.ndarray:
     return A
 
 
+def _banded_triangular_solve(band: np.ndarray, M: np.ndarray, lower: bool) -> np.ndarray:
+    """``T^-1 M`` for a triangular band matrix ``T`` in LAPACK band storage, lower
+    (`scipy.linalg.cholesky_banded`'s, diagonal in row 0) or upper (diagonal in the last
+    row); M of shape (m,) or (m, k).
+
+    LAPACK's triangular band solve: a third of the time of `scipy.linalg.solve_banded`, which
+    factorises the (already triangular) matrix again on every call.
+    """
+    X, info = dtbtrs(band, M.reshape(M.shape[0], -1), uplo="L" if lower else "U")
+    if info != 0:
+        raise np.linalg.LinAlgError(f"banded triangular solve failed (info {info})")
+    return X.reshape(M.shape)
+
+
 def _blocks_apply(B: np.ndarray, M: np.ndarray) -> np.ndarray:
     """Block-diagonal (p, 6, 6) times M (6p,) or (6p, k)."""
     k = M.reshape(B.shape[0], 6, -1)
-    return np.einsum("pij,pjk->pik", B, k).reshape(M.shape)
+    return (B @ k).reshape(M.shape)
 
 
 @dataclass(frozen=True)
@@ -165,7 +180,11 @@ class Whitening:
             r, k = (a.ravel() for a in np.indices((6, 6)))            # below: next block row
             band[(6 + r - k)[None, :], 6 * np.arange(p - 1)[:, None] + k] = off[:, r, k]
             Lb = cholesky_banded(band, lower=True)
-            return cls("consecutive", C, T_cam_board, ij, (Lb,), {"pair_blocks": A})
+            # L^T in upper band storage: LAPACK's transposed band solve is slower than this
+            Ub = np.zeros_like(Lb)
+            for d in range(_BAND + 1):
+                Ub[_BAND - d, d:] = Lb[d, :Lb.shape[1] - d]
+            return cls("consecutive", C, T_cam_board, ij, (Lb, Ub), {"pair_blocks": A})
         # star: C_e = B + G C_0 G^T with B = blockdiag(C_j), G_p = A_p (all on the reference)
         ref = int(i[0])
         LB = np.linalg.cholesky(C[j])
@@ -181,7 +200,7 @@ class Whitening:
         if self.structure == "absolute":
             return _blocks_apply(self._factors[0], M)
         if self.structure == "consecutive":
-            return solve_banded((_BAND, 0), self._factors[0], M)
+            return _banded_triangular_solve(self._factors[0], M, True)
         LBinv, Uv, s = self._factors
         Y = _blocks_apply(LBinv, M)
         f = (1.0 / np.sqrt(1.0 + s**2) - 1.0).reshape((-1,) + (1,) * (Y.ndim - 1))
@@ -197,8 +216,9 @@ class Whitening:
         """``C_e^-1 M`` for M of shape (m,) or (m, k)."""
         if self.structure == "absolute":
             return _blocks_apply(self._factors[1], M)
-        if self.structure == "consecutive":
-            return cho_solve_banded((self._factors[0], True), M)
+        if self.structure == "consecutive":       # L^-T L^-1 M
+            Lb, Ub = self._factors
+            return _banded_triangular_solve(Ub, _banded_triangular_solve(Lb, M, True), False)
         LBinv, Uv, s = self._factors
         Y = _blocks_apply(LBinv, M)
         g = (s**2 / (1.0 + s**2)).reshape((-1,) + (1,) * (Y.ndim - 1))
