@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg.lapack import dtrtri
 
 from .dh import IS_ANGLE, DHTable
 from .exceptions import ConfigError, RankDeficiencyError, TooFewPosesError
@@ -566,6 +567,8 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
         x, (e0, J0, e, J), history_w, it_w, stop_reason, svd = _gauss_newton(
             x, (e0, J0, W.apply(e0), W.apply(J0)), _evaluator(kind, obs, W), keep, options)
         history, iterations = history + history_w, iterations + it_w
+    elif svd is None:          # the unweighted noise model and kappa share J's SVD at x
+        svd = np.linalg.svd(J[:, keep], full_matrices=False)
     return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
                 stop_reason, history, rms_before, obs, theta, svd)
 
@@ -596,16 +599,11 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
     history = [cost]
     stop_reason, iterations, svd = "max_iterations", 0, None
     for iterations in range(1, options.max_iterations + 1):
-        Jk = J[:, keep]
-        U, s, Vt = svd = np.linalg.svd(Jk, full_matrices=False)
-        tol = singular_threshold(Jk.shape[1], options.sv_floor) * s[0]
-        s_inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)  # Eqs. 11-13
-        Ue = U.T @ e
+        step_k, predicted, svd = _pseudo_inverse_step(J[:, keep], e, options.sv_floor)
         step = np.zeros(n_params)
-        step[keep] = Vt.T @ (s_inv * Ue)
+        step[keep] = step_k
         # Gauss-Newton's predicted decrease |U^T e|^2 vanishes at the least-squares minimum;
         # near it, rounding keeps the step from reaching step_tol when J is ill-conditioned.
-        predicted = float(np.sum(Ue[s > tol] ** 2))
         if np.abs(step).max() < options.step_tol or predicted <= stationary * cost:
             stop_reason = "converged"
             break
@@ -629,6 +627,39 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
             stop_reason = "converged"
             break
     return x, state, history, iterations, stop_reason, svd
+
+
+def _pseudo_inverse_step(Jk: np.ndarray, e: np.ndarray, sv_floor: float
+                         ) -> tuple[np.ndarray, float, tuple | None]:
+    """The step ``Jk^+ e`` with singular values below the Eq. 13 threshold dropped, and the
+    predicted decrease ``|U^T e|^2`` over the singular values kept.
+
+    When every singular value is above the threshold, both come from the QR factorisation of
+    ``[Jk | e]``: ``Jk = Q R`` and ``z = Q^T e`` give the step ``R^-1 z`` and the decrease
+    ``|z|^2`` (a third of the SVD's time). ``||R||_F ||R^-1||_F`` bounds the condition number
+    from above, so below ``1 / threshold`` no singular value can be dropped; otherwise (or
+    when R is singular) the SVD is used as Eqs. 11-13 state it.
+
+    Returns
+    -------
+    step : array, shape (r,)
+    predicted : float
+    svd : tuple or None
+        The thin SVD of ``Jk`` when it was computed.
+    """
+    m, r = Jk.shape
+    rel_tol = singular_threshold(r, sv_floor)
+    if m > r:
+        Rz = np.linalg.qr(np.column_stack([Jk, e]), mode="r")
+        R, z = Rz[:r, :r], Rz[:r, r]
+        R_inv, info = dtrtri(R, lower=0)
+        if info == 0 and np.linalg.norm(R) * np.linalg.norm(R_inv) * rel_tol < 1.0:
+            return R_inv @ z, float(z @ z), None
+    U, s, Vt = svd = np.linalg.svd(Jk, full_matrices=False)
+    tol = rel_tol * s[0]
+    s_inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)  # Eqs. 11-13
+    Ue = U.T @ e
+    return Vt.T @ (s_inv * Ue), float(np.sum(Ue[s > tol] ** 2)), svd
 
 
 def _pose_rms(kind, x: Parameters, obs: Observations, e: np.ndarray) -> tuple[float, float]:

@@ -60,10 +60,10 @@ residual of the weighted linear fit, so the right side is ``sum_i u_i^T S_k,i u_
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import cholesky_banded
-from scipy.linalg.lapack import dtbtrs
+from scipy.linalg.lapack import dpbtrf, dtbtrs, dtrtri
 
 from .geometry import so3_log, so3_right_jacobian
 
@@ -116,6 +116,48 @@ def _pair_blocks(T_cam_board: np.ndarray, ij: np.ndarray) -> np.ndarray:
     return A
 
 
+_PAIR_BLOCKS: dict[bytes, np.ndarray] = {}
+
+
+def _pair_blocks_cached(T_cam_board: np.ndarray, ij: np.ndarray) -> np.ndarray:
+    """`_pair_blocks`, kept for the measurements at hand (the variance components rebuild the
+    whitening of the same poses at every iteration). Read-only."""
+    key = T_cam_board.tobytes() + ij.tobytes()
+    if key not in _PAIR_BLOCKS:
+        if len(_PAIR_BLOCKS) > 8:
+            _PAIR_BLOCKS.clear()
+        A = _pair_blocks(T_cam_board, ij)
+        A.flags.writeable = False
+        _PAIR_BLOCKS[key] = A
+    return _PAIR_BLOCKS[key]
+
+
+@lru_cache(maxsize=8)
+def _band_layout(p: int) -> tuple[np.ndarray, ...]:
+    """Flat indices that place the 6x6 blocks of a consecutive-pair covariance (p pairs) in
+    LAPACK's lower band storage, and that turn a lower band factor into its transpose's upper
+    band storage.
+
+    Returns ``(dst_diag, src_diag, dst_off, src_off, lower_to_upper)``: ``band.flat[dst] =
+    blocks.flat[src]`` for the diagonal blocks (p, 6, 6, lower triangle) and the blocks below
+    them (p - 1, 6, 6); ``upper.flat = lower.flat[lower_to_upper]``.
+    """
+    width = 6 * p
+    r, k = np.tril_indices(6)                                 # within diagonal blocks
+    dst_diag = ((r - k)[None, :] * width + 6 * np.arange(p)[:, None] + k).ravel()
+    src_diag = (36 * np.arange(p)[:, None] + 6 * r + k).ravel()
+    r, k = (a.ravel() for a in np.indices((6, 6)))            # below: next block row
+    dst_off = ((6 + r - k)[None, :] * width + 6 * np.arange(p - 1)[:, None] + k).ravel()
+    src_off = (36 * np.arange(p - 1)[:, None] + 6 * r + k).ravel()
+    # upper[BAND - d, c] = lower[d, c - d] (the entry (c - d, c) of L^T); zero padding
+    # (lower's last entries of each row are zero) where c < d
+    d, c = np.indices((_BAND + 1, width))
+    src = np.where(c >= d, d * width + c - d, d * width + width - 1)
+    lower_to_upper = np.empty_like(src)
+    lower_to_upper[_BAND - d, c] = src
+    return dst_diag, src_diag, dst_off, src_off, lower_to_upper.ravel()
+
+
 def _banded_triangular_solve(band: np.ndarray, M: np.ndarray, lower: bool) -> np.ndarray:
     """``T^-1 M`` for a triangular band matrix ``T`` in LAPACK band storage, lower
     (`scipy.linalg.cholesky_banded`'s, diagonal in row 0) or upper (diagonal in the last
@@ -165,7 +207,7 @@ class Whitening:
         if ij is None:
             L = np.linalg.cholesky(C)
             return cls("absolute", C, T_cam_board, None, (np.linalg.inv(L), np.linalg.inv(C)))
-        A = _pair_blocks(T_cam_board, ij)
+        A = _pair_blocks_cached(T_cam_board, ij)
         i, j = ij[:, 0], ij[:, 1]
         # own blocks: A_j = I on pose j, A_i on pose i
         diag = C[j] + A @ C[i] @ np.swapaxes(A, 1, 2)
@@ -174,16 +216,15 @@ class Whitening:
             # pair p+1's pose i is pair p's pose j: Cov(e_{p+1}, e_p) = A_{p+1} C_{p+1} I
             off = A[1:] @ C[i[1:]]                                    # (p-1, 6, 6)
             # lower band storage: ab[i - j, j] = C_e[i, j]
-            band = np.zeros((_BAND + 1, 6 * p))
-            r, k = np.tril_indices(6)                                 # within diagonal blocks
-            band[(r - k)[None, :], 6 * np.arange(p)[:, None] + k] = diag[:, r, k]
-            r, k = (a.ravel() for a in np.indices((6, 6)))            # below: next block row
-            band[(6 + r - k)[None, :], 6 * np.arange(p - 1)[:, None] + k] = off[:, r, k]
-            Lb = cholesky_banded(band, lower=True)
+            dst_diag, src_diag, dst_off, src_off, lower_to_upper = _band_layout(p)
+            band = np.zeros((_BAND + 1) * 6 * p)
+            band[dst_diag] = diag.reshape(-1)[src_diag]
+            band[dst_off] = off.reshape(-1)[src_off]
+            Lb, info = dpbtrf(band.reshape(_BAND + 1, 6 * p), lower=1)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"pair covariance not positive definite (info {info})")
             # L^T in upper band storage: LAPACK's transposed band solve is slower than this
-            Ub = np.zeros_like(Lb)
-            for d in range(_BAND + 1):
-                Ub[_BAND - d, d:] = Lb[d, :Lb.shape[1] - d]
+            Ub = Lb.reshape(-1)[lower_to_upper].reshape(Lb.shape)
             return cls("consecutive", C, T_cam_board, ij, (Lb, Ub), {"pair_blocks": A})
         # star: C_e = B + G C_0 G^T with B = blockdiag(C_j), G_p = A_p (all on the reference)
         ref = int(i[0])
@@ -250,31 +291,41 @@ class Whitening:
             np.add.at(out, i, AtM)
         return out
 
+    def _view_inverse(self) -> np.ndarray:
+        """``C_i^-1`` of every view, (n, 6, 6), computed once per whitening."""
+        if "view_inverse" not in self._cache:
+            self._cache["view_inverse"] = (self._factors[1] if self.structure == "absolute"
+                                           else np.linalg.inv(self.view_cov))
+        return self._cache["view_inverse"]
+
+    def _null_space_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """``C^-1 N`` (n, 6, 6) and ``N^T C^-1 N`` (6, 6) of the pairs' null space
+        ``N_i = blockdiag(I_3, R_i^T)`` (module docstring)."""
+        Cinv = self._view_inverse()
+        # C^-1 N by halves: the first three columns are C^-1's, the last C^-1's times R^T
+        R_t = np.swapaxes(self.T_cam_board[:, :3, :3], 1, 2)
+        CN = np.concatenate([Cinv[:, :, :3], Cinv[:, :, 3:] @ R_t], axis=2)
+        N_top = np.concatenate([CN[:, :3].sum(axis=0),
+                                np.einsum("nji,njk->ik", R_t, CN[:, 3:])], axis=0)
+        return CN, N_top
+
     def information_factors(self) -> tuple[np.ndarray, np.ndarray | None]:
         """``B`` (n, 6, 6) and ``L_N`` (n, 6, 6) or None with ``D^T C_e^-1 D = B - L_N L_N^T``.
 
         ``B = blockdiag(C_i^-1)``; ``L_N = C^-1 N (N^T C^-1 N)^-1/2`` for pairs (module docstring).
         """
-        Cinv = np.linalg.inv(self.view_cov)
+        Cinv = self._view_inverse()
         if self.ij is None:
             return Cinv, None
-        N = np.zeros_like(Cinv)
-        N[:, :3, :3] = np.eye(3)
-        N[:, 3:, 3:] = np.swapaxes(self.T_cam_board[:, :3, :3], 1, 2)
-        CN = Cinv @ N
-        S = np.einsum("nji,njk->ik", N, CN)
+        CN, S = self._null_space_terms()
         return Cinv, CN @ np.linalg.inv(np.linalg.cholesky(S)).T
 
     def view_information(self) -> np.ndarray:
         """Diagonal blocks of ``D^T C_e^-1 D``, shape (n_views, 6, 6)."""
-        Cinv = np.linalg.inv(self.view_cov)
+        Cinv = self._view_inverse()
         if self.ij is None:
             return Cinv
-        N = np.zeros_like(Cinv)
-        N[:, :3, :3] = np.eye(3)
-        N[:, 3:, 3:] = np.swapaxes(self.T_cam_board[:, :3, :3], 1, 2)
-        CN = Cinv @ N                                                    # (n, 6, 6)
-        S = np.einsum("nji,njk->ik", N, CN)
+        CN, S = self._null_space_terms()
         return Cinv - CN @ np.linalg.inv(S) @ np.swapaxes(CN, 1, 2)
 
 
@@ -354,15 +405,16 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
     theta = np.asarray(theta0, dtype=float).copy()
     # a component's size: the mean trace of its share, to compare changes across units
     size = np.einsum("knii->k", S) / S.shape[1]
+    r = J.shape[1]
     for it in range(1, max_iterations + 1):
         W = build(np.tensordot(theta, S, 1))
         CJ = W.solve(J)
-        Lc = np.linalg.cholesky(J.T @ CJ)
-        delta = np.linalg.solve(Lc.T, np.linalg.solve(Lc, CJ.T @ e))
+        Lc_inv, _ = dtrtri(np.linalg.cholesky(J.T @ CJ), lower=1)     # (J^T C^-1 J)^-1/2
+        delta = Lc_inv.T @ (Lc_inv @ (CJ.T @ e))
         u = W.apply_Dt(W.solve(e - J @ delta))                        # (n, 6)
         G = W.apply_Dt(CJ)                                            # (n, 6, r)
         B, LN = W.information_factors()
-        L = G @ np.linalg.inv(Lc).T                                   # G Lc^-T: (n, 6, r)
+        L = (G.reshape(-1, r) @ Lc_inv.T).reshape(G.shape)            # G Lc^-T: (n, 6, r)
         if LN is not None:
             L = np.concatenate([LN, L], axis=2)
         k, n, q = S.shape[0], S.shape[1], L.shape[2]
@@ -392,9 +444,9 @@ def _nonnegative_solve(F: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     active = np.ones(rhs.size, dtype=bool)
     theta = np.zeros(rhs.size)
     for _ in range(rhs.size):
-        sub = np.ix_(active, active)
         try:
-            theta[active] = np.linalg.solve(F[sub], rhs[active])
+            theta[active] = np.linalg.solve(F if active.all() else F[np.ix_(active, active)],
+                                            rhs[active])
         except np.linalg.LinAlgError:
             theta[active] = rhs[active] / np.maximum(np.diag(F)[active], 1e-300)
         if (theta >= 0).all():
