@@ -1,13 +1,14 @@
 """Identification speed: one JSON line per case, the core alone (no Hydra start-up).
 
-    .venv/bin/python benchmarks/identify.py [--repeats 7]
+    .venv/bin/python benchmarks/identify.py [--repeats 7] [--cases pose pixels]
 
 Each case identifies the WAM from N poses of a truth with Table II-sized random errors and
 small measurement noise, as `rmc-identify` does (including the structural-rank check and the
 view-level outlier test at its default). Pose cases run unweighted and, with per-view pose
 covariances, weighted (two variance components estimated); pixel cases bundle-adjust 40 views
 x 54 corners (0.1 px noise), weighted (pixel and joint noise estimated), with the intrinsics
-fixed and free. Wall-clock medians: on a loaded machine compare runs made together.
+fixed and free. Wall-clock and CPU-time (all threads of the process) medians: on a loaded
+machine compare runs made together, and the CPU times.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--poses", type=int, nargs="*", default=[40, 400, 4000])
     ap.add_argument("--views", type=int, default=40, help="views of the pixel cases")
+    ap.add_argument("--cases", nargs="*", choices=("pose", "pixels"), default=["pose", "pixels"])
     args = ap.parse_args()
     r = yaml.safe_load((CONFIGS / "robot/wam.yaml").read_text())
     c = yaml.safe_load((CONFIGS / "camera/default.yaml").read_text())
@@ -47,16 +49,18 @@ def main() -> None:
     true = nominal + np.where(IS_ANGLE, rng.normal(0, 0.01, 36), rng.normal(0, 0.005, 36))
     lo, hi = robot.joint_limits_rad.T
     def run(label: dict, q, T, opts, **kw) -> None:
-        times = []
+        times, cpu = [], []
         for _ in range(args.repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = identify(nominal, q, T, opts, robot.joint_limits_rad, **kw)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         tracemalloc.start()
         identify(nominal, q, T, opts, robot.joint_limits_rad, **kw)
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         print(json.dumps({**label, "identify_ms": round(1e3 * float(np.median(times)), 2),
+                          "cpu_ms": round(1e3 * float(np.median(cpu)), 2),
                           "iterations": res.iterations, "rank": res.rank,
                           "outliers": len(res.outlier_views),
                           "outlier_sigmas": [round(o.normalised_residual, 2)
@@ -66,7 +70,7 @@ def main() -> None:
 
     for mode in ("relative", "absolute"):
         for weighting in ("none", "per_view"):
-            for n in args.poses:
+            for n in args.poses if "pose" in args.cases else ():
                 q = rng.uniform(lo, hi, (n, 7))
                 noise = transform(so3_exp(rng.normal(0, 1e-4, (n, 3))),
                                   rng.normal(0, 1e-4, (n, 3)))
@@ -76,6 +80,8 @@ def main() -> None:
                     IdentifyOptions(mode=mode, weighting=weighting),
                     covariance=cov if weighting == "per_view" else None)
 
+    if "pixels" not in args.cases:
+        return
     camera = CameraIntrinsics.from_fovy(c["width"], c["height"], c["fovy_deg"])
     board = BoardSpec(9, 6, 0.035)
     X = board.object_points()

@@ -145,8 +145,9 @@ def chain_frames(dh: DHTable, q_rad: np.ndarray) -> np.ndarray:
     n = L.shape[0]
     F = np.empty((n, N_ROWS + 1, 4, 4))
     F[:, 0] = np.eye(4)
-    for k in range(N_ROWS):  # 9 rows, vectorised over poses
-        F[:, k + 1] = F[:, k] @ L[:, k]
+    F[:, 1] = L[:, 0]
+    for k in range(1, N_ROWS):  # 9 rows, vectorised over poses; written in place
+        np.matmul(F[:, k], L[:, k], out=F[:, k + 1])
     return F
 
 
