@@ -167,6 +167,8 @@ def board_motion(params, q_rad: np.ndarray, tau_Nm: np.ndarray | None = None) ->
     q_eff, joint_cols = _joint_terms(params, JointInputs(q_rad, tau_Nm))
     F = chain_frames(params.dh, q_eff)
     dp_dh, dphi_dh = dh_twists(F)
+    if params.size == N_PARAMS:                # the DH block alone: its twists as they are
+        return BoardMotion(F[:, N_ROWS], dp_dh, dphi_dh)
     n = F.shape[0]
     dp = np.zeros((n, params.size, 3))
     dphi = np.zeros((n, params.size, 3))
