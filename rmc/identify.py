@@ -25,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg.lapack import dtrtri
 
 from .dh import IS_ANGLE, DHTable
 from .exceptions import ConfigError, RankDeficiencyError, TooFewPosesError
@@ -652,6 +651,8 @@ def _pseudo_inverse_step(Jk: np.ndarray, e: np.ndarray, sv_floor: float
     if m > r:
         Rz = np.linalg.qr(np.column_stack([Jk, e]), mode="r")
         R, z = Rz[:r, :r], Rz[:r, r]
+        from scipy.linalg.lapack import dtrtri  # here: scipy.linalg costs 0.15 s to import
+
         R_inv, info = dtrtri(R, lower=0)
         if info == 0 and np.linalg.norm(R) * np.linalg.norm(R_inv) * rel_tol < 1.0:
             return R_inv @ z, float(z @ z), None

@@ -63,7 +63,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg.lapack import dpbtrf, dtbtrs, dtrtri
 
 from .geometry import so3_log, so3_right_jacobian
 
@@ -166,6 +165,8 @@ def _banded_triangular_solve(band: np.ndarray, M: np.ndarray, lower: bool) -> np
     LAPACK's triangular band solve: a third of the time of `scipy.linalg.solve_banded`, which
     factorises the (already triangular) matrix again on every call.
     """
+    from scipy.linalg.lapack import dtbtrs  # here: scipy.linalg costs 0.15 s to import
+
     X, info = dtbtrs(band, M.reshape(M.shape[0], -1), uplo="L" if lower else "U")
     if info != 0:
         raise np.linalg.LinAlgError(f"banded triangular solve failed (info {info})")
@@ -220,6 +221,8 @@ class Whitening:
             band = np.zeros((_BAND + 1) * 6 * p)
             band[dst_diag] = diag.reshape(-1)[src_diag]
             band[dst_off] = off.reshape(-1)[src_off]
+            from scipy.linalg.lapack import dpbtrf
+
             Lb, info = dpbtrf(band.reshape(_BAND + 1, 6 * p), lower=1)
             if info != 0:
                 raise np.linalg.LinAlgError(f"pair covariance not positive definite (info {info})")
@@ -401,6 +404,8 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
     -------
     VarianceComponents
     """
+    from scipy.linalg.lapack import dtrtri
+
     S = np.asarray(components, dtype=float)
     theta = np.asarray(theta0, dtype=float).copy()
     # a component's size: the mean trace of its share, to compare changes across units
