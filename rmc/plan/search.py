@@ -161,8 +161,10 @@ class _Search:
         picks = [idx[np.argpartition(-scores[idx, j], k)[:k]] for j in range(scores.shape[1])]
         return np.unique(np.concatenate(picks))
 
-    def _values(self, Ms: np.ndarray, V: np.ndarray) -> np.ndarray:
-        """The index of each ``Ms`` (k, L, L), or 0 where it provably cannot be the largest.
+    def _values(self, matrices: Callable, n: int, V: np.ndarray,
+                projections: Callable | None = None) -> np.ndarray:
+        """The index of each of n matrices ``Ms`` (L, L), or 0 where it provably cannot be the
+        largest.
 
         O2..O4 grow with lambda_min and fall with lambda_max, and both have cheap bounds for
         any orthonormal basis V: lambda_min(M) <= lambda_min(V_r^T M V_r) for the r columns
@@ -171,16 +173,29 @@ class _Search:
         bound, a few at a time, until no bound exceeds the best value found: the largest value
         is the one that evaluating every candidate gives, at a fraction of the eigenvalues.
         O1 and O5 depend on every eigenvalue: all are evaluated.
+
+        Parameters
+        ----------
+        matrices : callable
+            ``matrices(rows) -> Ms[rows]`` (len(rows), L, L), rows an index array or slice:
+            only the matrices evaluated exactly are formed.
+        n : int
+        V : array, shape (L, L)
+        projections : callable, optional
+            ``projections(Vr, v) -> (Vr^T Ms Vr (n, r, r), v^T Ms v (n,))`` without forming
+            Ms; default from ``matrices``.
         """
-        n = len(Ms)
         if self.index not in _BOUNDED or n <= _CHUNK:
-            return _index_of_eigenvalues(np.linalg.eigvalsh(Ms), self.index)
+            return _index_of_eigenvalues(np.linalg.eigvalsh(matrices(slice(None))), self.index)
         Vr, v = V[:, :_RITZ], V[:, -1]
-        hi = (Ms @ v) @ v
+        if projections is None:
+            Ms = matrices(slice(None))
+            ritz, hi = Vr.T @ Ms @ Vr, (Ms @ v) @ v
+        else:
+            ritz, hi = projections(Vr, v)
         # rounding: eigenvalues are exact to ~1e-16 lambda_max, so the bound on lambda_min is
         # raised by far more (values at that level, a rank-deficient M, are all evaluated)
-        lo = (np.clip(np.linalg.eigvalsh(Vr.T @ Ms @ Vr)[:, 0], 0.0, None)
-              + 1e-10 * np.max(np.abs(hi)))
+        lo = np.clip(np.linalg.eigvalsh(ritz)[:, 0], 0.0, None) + 1e-10 * np.max(np.abs(hi))
         with np.errstate(divide="ignore", invalid="ignore"):
             bound = {"O2": np.sqrt(lo / hi), "O3": np.sqrt(lo), "O4": lo / np.sqrt(hi)}[
                 self.index]
@@ -190,15 +205,18 @@ class _Search:
         best, i = 0.0, 0
         while i < n and bound[order[i]] > best:
             chunk = order[i:i + _CHUNK]
-            values[chunk] = _index_of_eigenvalues(np.linalg.eigvalsh(Ms[chunk]), self.index)
+            values[chunk] = _index_of_eigenvalues(np.linalg.eigvalsh(matrices(chunk)),
+                                                  self.index)
             best = max(best, float(values[chunk].max()))
             i += _CHUNK
         return values
 
-    def _pick(self, Ms: np.ndarray, floor: float, V: np.ndarray) -> tuple[int, float]:
-        values = self._values(Ms, V)
+    def _pick(self, matrices: Callable, n: int, floor: float, V: np.ndarray,
+              projections: Callable | None = None) -> tuple[int, float]:
+        """The best of n matrices by `_values` (arguments as there)."""
+        values = self._values(matrices, n, V, projections)
         if np.all(values <= 0):  # not yet full rank: the D-optimal criterion decides
-            logdet = np.linalg.slogdet(Ms + floor * np.eye(self.L))[1]
+            logdet = np.linalg.slogdet(matrices(slice(None)) + floor * np.eye(self.L))[1]
             return int(np.argmax(logdet)), 0.0
         b = int(np.argmax(values))
         return b, float(values[b])
@@ -232,9 +250,29 @@ class _Search:
         short = self._shortlist(scores, allowed)
         if short.size == 0:
             return -1, -np.inf
-        Ab = np.swapaxes(self.A[short], 1, 2) @ b                     # A_c^T b, (k, L, L)
-        Ms = M0 + C0 + W * self.P[short] - Ab - np.swapaxes(Ab, 1, 2)
-        k, value = self._pick(Ms, floor, V)
+        A_short = self.A[short]
+        Ab = np.swapaxes(A_short, 1, 2) @ b                           # A_c^T b, (k, L, L)
+        base = M0 + C0
+
+        def matrices(rows):
+            # M0 + C0 + W P_c - Ab - Ab^T, in place in one copy
+            Ms = self.P[short[rows]]
+            Ms *= W
+            Ms += base
+            Ms -= Ab[rows]
+            Ms -= np.swapaxes(Ab[rows], 1, 2)
+            return Ms
+
+        def projections(Vr, v):
+            # U^T Ms U for U = [Vr, v] from A_c U (k, 6, r + 1): no (k, L, L) product
+            U = np.concatenate([Vr, v[:, None]], axis=1)
+            AU = A_short @ U
+            cross = np.swapaxes(AU, 1, 2) @ (b @ U)
+            G = W * (np.swapaxes(AU, 1, 2) @ AU) + U.T @ base @ U - cross \
+                - np.swapaxes(cross, 1, 2)
+            return G[:, :-1, :-1], G[:, -1, -1]
+
+        k, value = self._pick(matrices, short.size, floor, V, projections)
         return int(short[k]), value
 
     def best_matrix(self, M: np.ndarray, scores_of: Callable, delta_of: Callable
@@ -244,7 +282,8 @@ class _Search:
         Q, floor, V = self._screen_weights(M)
         scores = scores_of(Q)
         short = self._shortlist(scores, np.ones(len(scores), dtype=bool))
-        k, value = self._pick(M + delta_of(short), floor, V)
+        Ms = M + delta_of(short)
+        k, value = self._pick(lambda rows: Ms[rows], len(Ms), floor, V)
         return int(short[k]), value
 
 
