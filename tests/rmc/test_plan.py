@@ -241,11 +241,34 @@ def test_bounded_evaluation_picks_what_evaluating_every_candidate_picks(pools):
         Ms = M0 + s.P[short]
         _, _, V = s._screen_weights(M0)
         full = _index_of_eigenvalues(np.linalg.eigvalsh(Ms), "O4")
-        bounded = s._values(Ms, V)
+        bounded = s._values(Ms.__getitem__, len(Ms), V)
         assert np.argmax(bounded) == np.argmax(full)
         assert bounded.max() == full.max()
         kept = bounded > 0
         np.testing.assert_array_equal(bounded[kept], full[kept])
+
+
+def test_best_update_is_the_best_of_every_candidate_formed_in_full(pools):
+    # best_update bounds the candidates from A_c [V_r, v] and forms M only for those it
+    # evaluates; the reference forms M0 + sum_k w_k (A_c - a_k)^T (A_c - a_k) for each
+    from rmc.plan.search import _Search
+    pool = pools[("relative", "consecutive")]
+    s = _Search(pool, PlanOptions(index="O4", screen=64))
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        seq = rng.choice(len(pool), 16, replace=False)
+        M0 = sequence_information(pool, seq[2:])
+        anchors, w = pool.A[seq[:2]], np.array([1.0, 1.0])
+        allowed = np.zeros(len(pool), dtype=bool)
+        allowed[rng.choice(len(pool), 60, replace=False)] = True   # all of them shortlisted
+        allowed[seq] = False
+        c, value = s.best_update(M0, anchors, w, allowed)
+        cands = np.flatnonzero(allowed)
+        D = pool.A[cands][:, None] - anchors[None]                  # (k, 2, 6, L)
+        Ms = M0 + np.einsum("j,kjri,kjrl->kil", w, D, D)
+        full = _index_of_eigenvalues(np.linalg.eigvalsh(Ms), "O4")
+        assert c == cands[np.argmax(full)]
+        assert value == pytest.approx(full.max(), rel=1e-12)
 
 
 def test_prefix_kappa_in_one_batch_is_the_one_by_one(pools):
