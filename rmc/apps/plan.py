@@ -16,14 +16,15 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..dataset import Poses, write_poses, write_yaml
 from ..exceptions import ConfigError
+from ..kappa_plot import PlotProcess
 from ..plan import (
     Occlusion,
     PlanSettings,
     PlanSetup,
     plan_report,
-    plot_kappa_vs_poses,
     run_plan,
 )
+from ..processes import in_worker
 from ..robot import nominal_table, nominal_table_eye_in_hand
 from ..settings import (
     Section,
@@ -135,7 +136,8 @@ def plan_inputs(cfg: DictConfig) -> PlanInputs:
 
 @hydra_app("rmc-plan", "rmc_plan")
 def main(cfg: DictConfig) -> None:
-    with user_errors("rmc-plan"):
+    # the figure's process imports matplotlib while the plan is made (rmc.kappa_plot)
+    with user_errors("rmc-plan"), PlotProcess(enabled=not in_worker()) as figure:
         p = plan_inputs(cfg)
         top = Section(OmegaConf.to_container(cfg, resolve=True))
         n_poses, seed = top.section("poses").int("count"), top.int("seed")
@@ -143,12 +145,13 @@ def main(cfg: DictConfig) -> None:
                        p.occluded, p.occlusion)
         out = run_dir()
         out.mkdir(parents=True, exist_ok=True)
+        figure.submit(out / "kappa_vs_poses.png", run.curve, index=run.plan.index,
+                      mode=run.pool.mode, pairs=run.pool.pairs, n_candidates=len(run.pool),
+                      random_draws=run.random_draws)
         write_poses(out / "poses.csv", Poses(np.arange(n_poses), run.plan.q_rad))
         write_poses(out / "candidates.csv", Poses(np.arange(len(run.pool)), run.pool.q_rad))
         write_yaml(out / "plan.yaml", plan_report(p.setup, run, seed))
-        plot_kappa_vs_poses(out / "kappa_vs_poses.png", run.curve, index=run.plan.index,
-                            mode=run.pool.mode, pairs=run.pool.pairs,
-                            n_candidates=len(run.pool), random_draws=run.random_draws)
+        figure.wait()
         r, m, index = run.planned, run.random_median, p.settings.index
         print(f"planned {n_poses} poses from {len(run.pool)} visible candidates "
               f"({run.pool.mode}, {run.pool.pairs}, max {index}) in "

@@ -1,15 +1,13 @@
 """The paper's Fig. 5 (kappa against the number of poses): random baselines, the plans of the
 figure's sizes (`plans_for_curve`: one search for all, the smaller ones warm-started from the
-larger plans) and the plot."""
+larger plans) and the plot (`rmc.kappa_plot`, importable without the planner)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
-from ..dataset import atomic_write_bytes
 from ..identify import min_poses
+from ..kappa_plot import plot_kappa_vs_poses
 from .indices import REPORT_KEYS
 from .pool import CandidatePool, _sequence_blocks, sequence_indices
 from .search import (
@@ -211,51 +209,6 @@ def plans_for_curve(pool: CandidatePool, n_poses: int, sizes,
                                                f"down to {n}")
             seq = plans[n].sequence.tolist()
     return plans
-
-
-def plot_kappa_vs_poses(path: Path, curve: dict, *, index: str, mode: str, pairs: str,
-                        n_candidates: int, random_draws: int) -> None:
-    """kappa against the number of poses, random prefixes vs plans (Lu & Hayes Fig. 5).
-
-    Parameters
-    ----------
-    path : Path
-        The PNG written.
-    curve : dict
-        ``n_poses``, ``random_median``, ``random_p25``, ``random_p75`` (per N),
-        ``planned_n_poses`` and ``planned`` (the planned sizes and their kappa).
-    index, mode, pairs : str
-        For the labels.
-    n_candidates, random_draws : int
-        For the labels.
-    """
-    from io import BytesIO
-
-    from matplotlib.figure import Figure  # not pyplot: no backend or GUI machinery to load
-    from matplotlib.ticker import MaxNLocator
-
-    c = curve
-    fig = Figure(figsize=(6.4, 4.2), dpi=120)
-    ax = fig.subplots()
-    ax.fill_between(c["n_poses"], c["random_p25"], c["random_p75"], color="tab:gray", alpha=0.3,
-                    lw=0, label="random, 25-75 %")
-    ax.plot(c["n_poses"], c["random_median"], color="tab:gray", lw=1.5,
-            label=f"random: first N of a sequence (median of {random_draws})")
-    ax.plot(c["planned_n_poses"], c["planned"], "o-", color="tab:blue", lw=1.5,
-            label=f"planned for N ({index})")
-    ax.set_yscale("log")
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("number of poses N")
-    ax.set_ylabel("κ(J), identifiable columns, pool-scaled")
-    ax.set_title(f"{mode} mode" + (f", {pairs} pairs" if mode == "relative" else "")
-                 + f", {n_candidates} visible candidates")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    # fixed margins that hold the labels (tight_layout would draw the figure once more)
-    fig.subplots_adjust(left=0.12, right=0.98, bottom=0.12, top=0.93)
-    png = BytesIO()
-    fig.savefig(png, format="png")
-    atomic_write_bytes(path, png.getvalue())
 
 
 __all__ = ["kappa_curve", "kappa_of_prefixes", "kappa_of_prefixes_batch", "plans_for_curve",
