@@ -56,7 +56,13 @@ def kappa_of_prefixes(pool: CandidatePool, sequence: np.ndarray, sizes: np.ndarr
 
 def kappa_of_prefixes_batch(pool: CandidatePool, sequences: np.ndarray, sizes: np.ndarray
                             ) -> np.ndarray:
-    """`kappa_of_prefixes` of many sequences at once: one batched SVD per size.
+    """`kappa_of_prefixes` of many sequences at once, from the Gram matrices of the prefixes.
+
+    A prefix's blocks are a prefix of the sequence's blocks (its pairs, or its poses), so the
+    Gram matrices ``B^T B`` of all prefixes are one cumulative sum of the blocks' own, and kappa
+    is ``sqrt(lambda_max / lambda_min)`` of them: one batched eigenvalue call for every size
+    and draw. Squaring costs accuracy: kappa to about ``eps kappa^2`` relative (1e-11 at
+    kappa ~ 400), far below what a median over random draws resolves.
 
     Parameters
     ----------
@@ -71,14 +77,14 @@ def kappa_of_prefixes_batch(pool: CandidatePool, sequences: np.ndarray, sizes: n
         ``sigma_1 / sigma_L`` of each prefix's blocks (inf where sigma_L = 0).
     """
     seqs = np.asarray(sequences, dtype=int)
-    out = np.empty((len(seqs), len(sizes)))
-    for j, n in enumerate(sizes):
-        B = _sequence_blocks(pool, seqs[:, :n].T)                   # (pairs, draws, 6, L)
-        B = np.moveaxis(B, 1, 0).reshape(len(seqs), -1, pool.n_params)
-        s = np.clip(np.linalg.svd(B, compute_uv=False), 0.0, None)   # descending
-        with np.errstate(divide="ignore"):
-            out[:, j] = np.where(s[:, -1] > 0, s[:, 0] / s[:, -1], np.inf)
-    return out
+    sizes = np.asarray(sizes, dtype=int)
+    B = _sequence_blocks(pool, seqs.T)                              # (blocks, draws, 6, L)
+    G = np.cumsum(np.swapaxes(B, 2, 3) @ B, axis=0)                 # of the first k blocks
+    blocks = sizes if pool.mode == "absolute" else sizes - 1
+    lam = np.linalg.eigvalsh(G[blocks - 1])                         # (k, draws, L)
+    lo, hi = np.clip(lam[..., 0], 0.0, None), lam[..., -1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(lo > 0, np.sqrt(hi / lo), np.inf).T
 
 
 def kappa_curve(pool: CandidatePool, random: np.ndarray, plans: dict, n_min: int,

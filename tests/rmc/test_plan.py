@@ -277,4 +277,5 @@ def test_prefix_kappa_in_one_batch_is_the_one_by_one(pools):
     sizes = np.arange(7, 13)
     batch = kappa_of_prefixes_batch(pool, seqs, sizes)
     one = np.array([kappa_of_prefixes(pool, q, sizes) for q in seqs])
-    np.testing.assert_allclose(batch, one, rtol=1e-12)
+    # the batch squares J (Gram matrices): kappa to ~eps kappa^2 of the SVD's
+    np.testing.assert_allclose(batch, one, rtol=1e-15 * one.max() ** 2 + 1e-14)
