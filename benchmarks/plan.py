@@ -11,8 +11,9 @@ A last line times the whole command, ``rmc-plan poses.count=P plan.candidates=C`
 occlusion, the random comparison and the kappa-vs-poses figure included): its wall time, the
 stages that plan.yaml records (candidates, planning: the plan and the figure's plans, curve:
 the random comparison and the curve) and the rest (start-up, Hydra, the MuJoCo scene, the files
-and the figure), with the load average of the machine. The budget: the whole command for 40
-poses of 2000 candidates within 3 s.
+and the figure, which a process of its own draws), its CPU time (user + system, that process
+included) and the load average of the machine. The budget: the whole command for 40 poses of
+2000 candidates within 3 s.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -96,15 +98,18 @@ def whole_command(poses: int, candidates: int) -> dict:
     """Wall time of ``rmc-plan`` as a user runs it, and its stages from plan.yaml."""
     with tempfile.TemporaryDirectory() as tmp:
         load = os.getloadavg()[0]
-        t0 = time.perf_counter()
+        t0, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
         subprocess.run([str(Path(sys.executable).parent / "rmc-plan"), f"poses.count={poses}",
                         f"plan.candidates={candidates}", f"hydra.run.dir={tmp}"], check=True,
                        capture_output=True, env={**os.environ, "MUJOCO_GL": "egl"})
         wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)   # the figure's process too
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         rep = yaml.safe_load((Path(tmp) / "plan.yaml").read_text())
     stages = rep["seconds"]
     return {"case": "rmc-plan command", "poses": poses, "candidates": candidates,
-            "wall_s": round(wall, 3), **{f"{k}_s": v for k, v in stages.items()},
+            "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+            **{f"{k}_s": v for k, v in stages.items()},
             "rest_s": round(wall - sum(stages.values()), 3),
             "within_budget_3s": bool(wall <= 3.0), "load_average_1min": round(load, 2),
             "kappa_planned": round(rep["planned"]["kappa"], 3),
