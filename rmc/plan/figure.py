@@ -1,15 +1,13 @@
 """The paper's Fig. 5 (kappa against the number of poses): random baselines, the plans of the
 figure's sizes (`plans_for_curve`: one search for all, the smaller ones warm-started from the
-larger plans) and the plot."""
+larger plans) and the plot (`rmc.kappa_plot`, importable without the planner)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
-from ..dataset import atomic_write_bytes
 from ..identify import min_poses
+from ..kappa_plot import plot_kappa_vs_poses
 from .indices import REPORT_KEYS
 from .pool import CandidatePool, _sequence_blocks, sequence_indices
 from .search import (
@@ -58,7 +56,13 @@ def kappa_of_prefixes(pool: CandidatePool, sequence: np.ndarray, sizes: np.ndarr
 
 def kappa_of_prefixes_batch(pool: CandidatePool, sequences: np.ndarray, sizes: np.ndarray
                             ) -> np.ndarray:
-    """`kappa_of_prefixes` of many sequences at once: one batched SVD per size.
+    """`kappa_of_prefixes` of many sequences at once, from the Gram matrices of the prefixes.
+
+    A prefix's blocks are a prefix of the sequence's blocks (its pairs, or its poses), so the
+    Gram matrices ``B^T B`` of all prefixes are one cumulative sum of the blocks' own, and kappa
+    is ``sqrt(lambda_max / lambda_min)`` of them: one batched eigenvalue call for every size
+    and draw. Squaring costs accuracy: kappa to about ``eps kappa^2`` relative (1e-11 at
+    kappa ~ 400), far below what a median over random draws resolves.
 
     Parameters
     ----------
@@ -73,14 +77,14 @@ def kappa_of_prefixes_batch(pool: CandidatePool, sequences: np.ndarray, sizes: n
         ``sigma_1 / sigma_L`` of each prefix's blocks (inf where sigma_L = 0).
     """
     seqs = np.asarray(sequences, dtype=int)
-    out = np.empty((len(seqs), len(sizes)))
-    for j, n in enumerate(sizes):
-        B = _sequence_blocks(pool, seqs[:, :n].T)                   # (pairs, draws, 6, L)
-        B = np.moveaxis(B, 1, 0).reshape(len(seqs), -1, pool.n_params)
-        s = np.clip(np.linalg.svd(B, compute_uv=False), 0.0, None)   # descending
-        with np.errstate(divide="ignore"):
-            out[:, j] = np.where(s[:, -1] > 0, s[:, 0] / s[:, -1], np.inf)
-    return out
+    sizes = np.asarray(sizes, dtype=int)
+    B = _sequence_blocks(pool, seqs.T)                              # (blocks, draws, 6, L)
+    G = np.cumsum(np.swapaxes(B, 2, 3) @ B, axis=0)                 # of the first k blocks
+    blocks = sizes if pool.mode == "absolute" else sizes - 1
+    lam = np.linalg.eigvalsh(G[blocks - 1])                         # (k, draws, L)
+    lo, hi = np.clip(lam[..., 0], 0.0, None), lam[..., -1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(lo > 0, np.sqrt(hi / lo), np.inf).T
 
 
 def kappa_curve(pool: CandidatePool, random: np.ndarray, plans: dict, n_min: int,
@@ -211,50 +215,6 @@ def plans_for_curve(pool: CandidatePool, n_poses: int, sizes,
                                                f"down to {n}")
             seq = plans[n].sequence.tolist()
     return plans
-
-
-def plot_kappa_vs_poses(path: Path, curve: dict, *, index: str, mode: str, pairs: str,
-                        n_candidates: int, random_draws: int) -> None:
-    """kappa against the number of poses, random prefixes vs plans (Lu & Hayes Fig. 5).
-
-    Parameters
-    ----------
-    path : Path
-        The PNG written.
-    curve : dict
-        ``n_poses``, ``random_median``, ``random_p25``, ``random_p75`` (per N),
-        ``planned_n_poses`` and ``planned`` (the planned sizes and their kappa).
-    index, mode, pairs : str
-        For the labels.
-    n_candidates, random_draws : int
-        For the labels.
-    """
-    from io import BytesIO
-
-    from matplotlib.figure import Figure  # not pyplot: no backend or GUI machinery to load
-    from matplotlib.ticker import MaxNLocator
-
-    c = curve
-    fig = Figure(figsize=(6.4, 4.2), dpi=120)
-    ax = fig.subplots()
-    ax.fill_between(c["n_poses"], c["random_p25"], c["random_p75"], color="tab:gray", alpha=0.3,
-                    lw=0, label="random, 25-75 %")
-    ax.plot(c["n_poses"], c["random_median"], color="tab:gray", lw=1.5,
-            label=f"random: first N of a sequence (median of {random_draws})")
-    ax.plot(c["planned_n_poses"], c["planned"], "o-", color="tab:blue", lw=1.5,
-            label=f"planned for N ({index})")
-    ax.set_yscale("log")
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("number of poses N")
-    ax.set_ylabel("κ(J), identifiable columns, pool-scaled")
-    ax.set_title(f"{mode} mode" + (f", {pairs} pairs" if mode == "relative" else "")
-                 + f", {n_candidates} visible candidates")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    png = BytesIO()
-    fig.savefig(png, format="png")
-    atomic_write_bytes(path, png.getvalue())
 
 
 __all__ = ["kappa_curve", "kappa_of_prefixes", "kappa_of_prefixes_batch", "plans_for_curve",
