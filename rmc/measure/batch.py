@@ -147,7 +147,7 @@ def _detect_one(job: _Job, board: Target, camera: CameraIntrinsics, detect_kwarg
                                f"grey-level std {std:.2f} < {blank_std}")
         if isinstance(board, CharucoSpec):
             return job.index, detect_charuco(gray, board, min_corners=kw.get(
-                "min_corners", MIN_CORNERS)), None
+                "min_corners", MIN_CORNERS), camera=camera), None
         kw.pop("min_corners", None)
         kw.pop("origin_square", None)
         uv_pred = None if job.T_cam_board_pred is None else project(

@@ -42,6 +42,7 @@ points spread by at least half a square across their main direction).
 from __future__ import annotations
 
 import functools
+import logging
 from dataclasses import dataclass
 
 import cv2
@@ -52,6 +53,8 @@ from ..targets import CharucoSpec, Target
 from .images import _blank_std, _to_gray_u8
 from .order import OrderEvidence, decide_order, order_evidence, right_handed
 from .rejections import RejectReason, ViewRejected
+
+log = logging.getLogger(__name__)
 
 _SB_FLAGS = cv2.CALIB_CB_NORMALIZE_IMAGE
 _CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
@@ -438,8 +441,10 @@ _CHARUCO_MIN_WINDOW_PX = 2      # a smaller clean zone: OpenCV's own corner is a
 
 
 def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
-                   corners_px: np.ndarray) -> np.ndarray:
-    """ChArUco corners refined in the window the markers leave clean, then along their edges.
+                   corners_px: np.ndarray, camera: CameraIntrinsics | None = None
+                   ) -> np.ndarray:
+    """ChArUco corners refined in the window the markers leave clean, then along their edges,
+    each kept only where it agrees with the view's plane.
 
     Around a ChArUco corner only the square ``|x|, |y| <= g``, ``g = (square_m - marker_m) / 2``
     on the board, is free of marker edges. With the view's homography ``H`` (board to image,
@@ -449,12 +454,15 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     Corners whose ``floor(w)`` is at least 2 px are refined in it; smaller ones keep OpenCV's
     position. Then each corner is fitted to the two square edges through it with the markers
     masked out (`_masked_corner_fit`: the edges' whole length instead of the few clean pixels
-    around the corner), and takes that fit when it lies within 0.15 px of the first (farther:
-    the arm or an edge of the plate is in the larger window). On scenario (c)'s 60 views the
-    two steps took the corners' p95 error from 0.089 (OpenCV) to 0.073 and 0.027 px, the
-    worst pose from 0.78 to 0.59 and 0.30 mm (40 mm squares, 28 mm markers; 1.6-2.6 m,
-    k1 = -0.2, blur 0.6 px, noise 1.5); the first step alone took 30/22 mm boards there from
-    0.22 to 0.11 px and the worst pose from 5.1 to 1.7 mm.
+    around the corner).
+
+    Which of the two a corner takes is decided by the plane (`_plane_residual_px`): the board
+    is flat, so its corners, undistorted through ``camera``, lie on one homography. It is
+    fitted robustly to the edge fits, and a corner takes its edge fit when that lies within
+    ``max(0.1 px, 5 robust sigma)`` of it, else its clean-window corner when that does, else
+    it is left out (NaN): the arm, glare or the plate's edge in its window. (Comparing the two
+    fits with each other instead threw good edge fits away: a 2-3 px clean window errs by up
+    to 0.23 px at 2 m, which took one view of scenario (c) 0.94 mm off.)
 
     Parameters
     ----------
@@ -463,10 +471,13 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     ids : array of int, shape (k,)
     corners_px : array, shape (k, 2)
         OpenCV's corners of those ids, px.
+    camera : CameraIntrinsics, optional
+        Its distortion is taken out before the plane test (without it: none).
 
     Returns
     -------
     corners_px : array, shape (k, 2)
+        NaN for the corners left out.
     """
     X = board.object_points()[ids, :2]
     H, _ = cv2.findHomography(X.astype(np.float32), corners_px.astype(np.float32),
@@ -481,20 +492,56 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     M = np.linalg.inv(np.stack([a, b], axis=2))
     half = np.floor(1.0 / np.abs(M).sum(axis=2).max(axis=1))
     half = np.where(np.isfinite(half), half, 0).astype(int)
-    out = corners_px.astype(np.float64).copy()
+    clean = corners_px.astype(np.float64).copy()
     sel = half >= _CHARUCO_MIN_WINDOW_PX
     if sel.any():
-        out[sel] = _refine_subpix(gray, out[sel], np.minimum(half[sel], 30))
-    fitted = _masked_corner_fit(gray, board, X, out, H)
-    agree = np.linalg.norm(fitted - out, axis=1) <= _CHARUCO_FIT_AGREE_PX
-    out[agree] = fitted[agree]
+        clean[sel] = _refine_subpix(gray, clean[sel], np.minimum(half[sel], 30))
+    fitted = _masked_corner_fit(gray, board, X, clean, H)
+    r_fit, r_clean = _plane_residual_px(X, fitted, clean, camera)
+    fit_ok = r_fit <= _charuco_plane_tol_px(r_fit)
+    clean_ok = r_clean <= _charuco_plane_tol_px(r_fit)
+    out = np.where(fit_ok[:, None], fitted, np.where(clean_ok[:, None], clean, np.nan))
     return out
+
+
+_CHARUCO_PLANE_MIN_PX = 0.1     # a corner this far off the view's plane may be pulled off ...
+_CHARUCO_PLANE_SIGMAS = 5.0     # ... if it is also this many robust sigmas off
+
+
+def _charuco_plane_tol_px(r_fit: np.ndarray) -> float:
+    return max(_CHARUCO_PLANE_MIN_PX,
+               _CHARUCO_PLANE_SIGMAS * 1.4826 * float(np.median(r_fit[np.isfinite(r_fit)])))
+
+
+def _plane_residual_px(X: np.ndarray, fitted: np.ndarray, clean: np.ndarray,
+                       camera: CameraIntrinsics | None) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (px, shape (k,) each) of two candidate positions of every corner from the
+    homography fitted to the first (board ``X`` (k, 2) m; RANSAC at 0.3 px, then least squares
+    on its inliers), on pinhole pixels: each point undistorted through ``camera`` and mapped
+    back by its ``K``, where a plane's corners lie exactly on a homography."""
+    def pinhole(uv):
+        if camera is None or not camera.dist.size:
+            return uv
+        return cv2.undistortPoints(
+            uv.reshape(-1, 1, 2), camera.K, camera.dist, None, None, camera.K,
+            (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)).reshape(-1, 2)
+    p_fit, p_clean = pinhole(fitted), pinhole(clean)
+    Xf = X.astype(np.float64)
+    H, inl = cv2.findHomography(Xf, p_fit, cv2.RANSAC, 0.3, maxIters=2000, confidence=0.999)
+    if H is None or inl.sum() < 8:
+        return np.zeros(len(X)), np.zeros(len(X))  # no plane to test against: keep the fits
+    inl = inl.reshape(-1).astype(bool)
+    H, _ = cv2.findHomography(Xf[inl], p_fit[inl], 0)
+
+    def dist(p):
+        q = np.c_[Xf, np.ones(len(Xf))] @ H.T
+        return np.linalg.norm(q[:, :2] / q[:, 2:] - p, axis=1)
+    return dist(p_fit), dist(p_clean)
 
 
 _CHARUCO_FIT_SIGMA_PX = 0.7     # smoothing of the image for the masked fit
 _CHARUCO_FIT_STRIP = 0.6        # of the clean half-width g: the strip along each edge used
 _CHARUCO_FIT_REACH = 0.8        # of a square: how far along the edges from the corner
-_CHARUCO_FIT_AGREE_PX = 0.15    # farther from the clean-window corner: something else in view
 
 
 def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
@@ -546,8 +593,12 @@ def _charuco_detector(board: CharucoSpec):
 
 
 def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
-                   min_corners: int = MIN_CORNERS) -> CornerDetection:
+                   min_corners: int = MIN_CORNERS, camera: CameraIntrinsics | None = None
+                   ) -> CornerDetection:
     """The ChArUco corners a grey view shows, by OpenCV's corner ids (module docstring).
+
+    ``camera`` (its distortion) makes the plane test of `refine_charuco` exact; the corners it
+    leaves out are logged and count as not seen.
 
     Raises
     ------
@@ -564,18 +615,36 @@ def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
                            f"{n} of {board.n_corners} corners seen (at least {min_corners} "
                            "needed)")
     ids = np.asarray(ch_ids, dtype=np.int64).reshape(-1)
+    _check_spread(board, ids, n)
+    refined = refine_charuco(gray, board, ids,
+                             np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2), camera)
+    off = ~np.isfinite(refined).all(axis=1)
+    if off.any():
+        log.info("ChArUco corners %s off the view's plane (arm, glare or an edge in their "
+                 "window): left out", ids[off].tolist())
+        if n - int(off.sum()) < min_corners:
+            raise ViewRejected(RejectReason.TOO_FEW_CORNERS,
+                               f"{n - int(off.sum())} of the {n} corners seen lie on the view's "
+                               f"plane (at least {min_corners} needed; {int(off.sum())} pulled "
+                               "off by something in their window)")
+        _check_spread(board, ids[~off], n)
+    corners_px = np.full((board.n_corners, 2), np.nan)
+    corners_px[ids] = refined
+    corners_px.setflags(write=False)
+    return CornerDetection(corners_px, "charuco", "ids", float("inf"), None)
+
+
+def _check_spread(board: CharucoSpec, ids: np.ndarray, n_seen: int) -> None:
+    """Raise ``TOO_FEW_CORNERS`` when the corners ``ids`` lie on one line (their board points
+    spread by less than half a square across their main direction)."""
     X = board.object_points()[ids, :2]
     sv = np.linalg.svd(X - X.mean(axis=0), compute_uv=False)
     spread = sv[1] / np.sqrt(len(ids))
     if spread < 0.5 * board.square_m:
         raise ViewRejected(RejectReason.TOO_FEW_CORNERS,
-                           f"the {n} corners seen lie on one line (spread {spread * 1e3:.1f} mm "
-                           f"across it, a square is {board.square_m * 1e3:.1f} mm)")
-    corners_px = np.full((board.n_corners, 2), np.nan)
-    corners_px[ids] = refine_charuco(gray, board, ids,
-                                     np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2))
-    corners_px.setflags(write=False)
-    return CornerDetection(corners_px, "charuco", "ids", float("inf"), None)
+                           f"the {len(ids)} corners {'seen' if len(ids) == n_seen else 'kept'} "
+                           f"lie on one line (spread {spread * 1e3:.1f} mm across it, a square "
+                           f"is {board.square_m * 1e3:.1f} mm)")
 
 
 def detect_corners(image_u8: np.ndarray, board: Target, *,
@@ -594,7 +663,8 @@ def detect_corners(image_u8: np.ndarray, board: Target, *,
         Grey or BGR(A) view (uint16 is scaled down to 8 bit).
     board : BoardSpec or CharucoSpec
     camera : CameraIntrinsics, optional
-        Needed only with ``T_cam_board_pred``.
+        Needed with ``T_cam_board_pred``; a ChArUco board's plane test takes out its
+        distortion (`refine_charuco`).
     T_cam_board_pred : array, shape (4, 4), optional
         Predicted board pose in the camera frame (e.g. from the nominal kinematic model), m;
         resolves a chessboard's corner order (`rmc.measure.order`).
@@ -643,7 +713,7 @@ def detect_corners(image_u8: np.ndarray, board: Target, *,
     if std < blank_std:
         raise ViewRejected(RejectReason.BLANK_IMAGE, f"grey-level std {std:.2f} < {blank_std}")
     if isinstance(board, CharucoSpec):
-        return detect_charuco(gray, board, min_corners=min_corners)
+        return detect_charuco(gray, board, min_corners=min_corners, camera=camera)
     uv_pred = None
     if T_cam_board_pred is not None:
         uv_pred = project(camera, np.asarray(T_cam_board_pred, dtype=float),
