@@ -43,10 +43,12 @@ from __future__ import annotations
 
 import functools
 import logging
+import warnings
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.ndimage import maximum_filter
 
 from ..camera import BoardSpec, CameraIntrinsics, project
 from ..targets import CharucoSpec, Target
@@ -456,13 +458,15 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     masked out (`_masked_corner_fit`: the edges' whole length instead of the few clean pixels
     around the corner).
 
-    Which of the two a corner takes is decided by the plane (`_plane_residual_px`): the board
-    is flat, so its corners, undistorted through ``camera``, lie on one homography. It is
-    fitted robustly to the edge fits, and a corner takes its edge fit when that lies within
-    ``max(0.1 px, 5 robust sigma)`` of it, else its clean-window corner when that does, else
-    it is left out (NaN): the arm, glare or the plate's edge in its window. (Comparing the two
-    fits with each other instead threw good edge fits away: a 2-3 px clean window errs by up
-    to 0.23 px at 2 m, which took one view of scenario (c) 0.94 mm off.)
+    Which of the two a corner takes is decided by what is in its windows and by the plane
+    (`_plane_residual_px`): the board is flat, so its corners, undistorted through ``camera``,
+    lie on one homography, fitted robustly to the edge fits. A corner takes its edge fit when
+    no foreign pixel (the arm, glare, the plate's edge: `_foreign_pixels`) touched its strips
+    and the fit lies within ``max(0.1 px, 5 robust sigma)`` of the plane, else its clean-window
+    corner when no foreign pixel is near that window and it lies as near the plane, else it is
+    left out (NaN). (Comparing the two fits with each other instead threw good edge fits
+    away: a 2-3 px clean window errs by up to 0.23 px at 2 m, which took one view of scenario
+    (c) 0.94 mm off; the arm's edge in a strip pulled edge fits by 0.1-1 px.)
 
     Parameters
     ----------
@@ -496,12 +500,44 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     sel = half >= _CHARUCO_MIN_WINDOW_PX
     if sel.any():
         clean[sel] = _refine_subpix(gray, clean[sel], np.minimum(half[sel], 30))
-    fitted = _masked_corner_fit(gray, board, X, clean, H)
+    # the masks need the board point of every pixel to a fraction of a pixel: through the lens
+    # that is a homography of pinhole pixels, each window's undistortion taken as affine
+    base = np.rint(clean)
+    base_pin, D = _local_pinhole(base, camera)
+    H_pin, _ = cv2.findHomography(X, _local_pinhole(clean, camera)[0], cv2.RANSAC, 3.0)
+    if H_pin is None:
+        return clean
+    fitted, clean_hit, touched = _masked_corner_fit(
+        gray, board, X, clean, base.astype(int), base_pin, D, H_pin,
+        np.where(sel, np.minimum(half, 30), 0))
     r_fit, r_clean = _plane_residual_px(X, fitted, clean, camera)
-    fit_ok = r_fit <= _charuco_plane_tol_px(r_fit)
-    clean_ok = r_clean <= _charuco_plane_tol_px(r_fit)
+    fit_ok = (r_fit <= _charuco_plane_tol_px(r_fit)) & ~touched
+    clean_ok = (r_clean <= _charuco_plane_tol_px(r_fit)) & ~clean_hit
     out = np.where(fit_ok[:, None], fitted, np.where(clean_ok[:, None], clean, np.nan))
     return out
+
+
+def _pinhole(uv: np.ndarray, camera: CameraIntrinsics | None) -> np.ndarray:
+    """Pixels (k, 2) undistorted through ``camera`` and mapped back by its ``K`` (a plane's
+    points lie on a homography there); unchanged without a camera or distortion."""
+    if camera is None or not camera.dist.size:
+        return np.asarray(uv, dtype=np.float64)
+    return cv2.undistortPoints(
+        np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2), camera.K, camera.dist, None, None,
+        camera.K, (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)).reshape(-1, 2)
+
+
+def _local_pinhole(uv: np.ndarray, camera: CameraIntrinsics | None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """`_pinhole` of the points (k, 2) and its Jacobian there (k, 2, 2), by central differences
+    of 1 px (the undistortion varies by about 1e-4 px/px^2 at k1 = -0.2: 0.15 px at 40 px)."""
+    k = len(uv)
+    if camera is None or not camera.dist.size:
+        return np.asarray(uv, dtype=np.float64), np.broadcast_to(np.eye(2), (k, 2, 2))
+    e = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.float64)
+    q = _pinhole((uv[:, None, :] + e[None]).reshape(-1, 2), camera).reshape(k, 5, 2)
+    D = np.stack([(q[:, 1] - q[:, 2]) / 2, (q[:, 3] - q[:, 4]) / 2], axis=2)
+    return q[:, 0], D
 
 
 _CHARUCO_PLANE_MIN_PX = 0.1     # a corner this far off the view's plane may be pulled off ...
@@ -519,13 +555,7 @@ def _plane_residual_px(X: np.ndarray, fitted: np.ndarray, clean: np.ndarray,
     homography fitted to the first (board ``X`` (k, 2) m; RANSAC at 0.3 px, then least squares
     on its inliers), on pinhole pixels: each point undistorted through ``camera`` and mapped
     back by its ``K``, where a plane's corners lie exactly on a homography."""
-    def pinhole(uv):
-        if camera is None or not camera.dist.size:
-            return uv
-        return cv2.undistortPoints(
-            uv.reshape(-1, 1, 2), camera.K, camera.dist, None, None, camera.K,
-            (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)).reshape(-1, 2)
-    p_fit, p_clean = pinhole(fitted), pinhole(clean)
+    p_fit, p_clean = _pinhole(fitted, camera), _pinhole(clean, camera)
     Xf = X.astype(np.float64)
     H, inl = cv2.findHomography(Xf, p_fit, cv2.RANSAC, 0.3, maxIters=2000, confidence=0.999)
     if H is None or inl.sum() < 8:
@@ -545,37 +575,71 @@ _CHARUCO_FIT_REACH = 0.8        # of a square: how far along the edges from the 
 
 
 def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
-                       corners_px: np.ndarray, H: np.ndarray) -> np.ndarray:
-    """ChArUco corners from the two square edges through each, with the markers masked out.
+                       corners_px: np.ndarray, base_px: np.ndarray, base_pin: np.ndarray,
+                       D: np.ndarray, H_pin: np.ndarray, clean_half_px: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ChArUco corners from the two square edges through each, with the markers and anything
+    that is not the board masked out.
 
     cornerSubPix's equations, ``sum_i g_i g_i^T (q - p_i) = 0`` over pixels ``p_i`` with
     gradients ``g_i`` (of the image smoothed by 0.7 px), solved over the pixels whose board
     point (through ``H^-1``) lies within ``0.6 g`` of one of the two edges through the corner
     and within 0.8 of a square of it: the edges' whole length, no marker edge (markers start
-    ``g`` from the square edges). Vectorised over the corners; shape (k, 2) px. A corner whose
-    normal equations are singular, or that moves by more than 2 px, keeps its position.
+    ``g`` from the square edges) and, on a white square, no pixel within 2 px of its marker
+    (the smoothed gradient of a marker edge 1.4 px beyond the strip pulled corners of a board
+    with 4.5 mm of clean paper at 2.4 m by 0.1 px towards it).
+
+    Foreign pixels (the arm, glare, the plate's edge): the four squares around a corner are
+    flat black or white wherever they are neither within 2 px of the two edges (in the image:
+    the board offset times ``|det J| / |J_other|``, ``J`` the homography's Jacobian) nor, in a
+    white square, on or within 2 px of its marker (offsets beyond ``g``). There the smoothed
+    image must be within 20 % of the contrast of its square's level (the median of the pixels
+    of that colour around the corner); pixels that are not, grown by 3 px (the reach of the
+    smoothing and the Sobel kernel), are left out of the fit.
+
+    The board point of pixel ``p`` of corner ``k``'s window is ``H_pin^-1 (base_pin_k + D_k
+    (p - base_px_k))``: ``base_px`` (k, 2) int the windows' centres, ``base_pin`` (k, 2) their
+    pinhole pixels, ``D`` (k, 2, 2) the undistortion's Jacobian there (`_local_pinhole`),
+    ``H_pin`` the board-to-pinhole homography. Vectorised over the corners.
+
+    Returns the corners (k, 2) px (a corner whose normal equations are singular, or that moves
+    by more than 2 px, keeps its position); per corner whether a foreign pixel lies within
+    ``clean_half_px + 2`` of it (its clean-window corner then cannot be trusted either), shape
+    (k,) bool; and whether one touched its strips (the edge fit then cannot be trusted: the
+    foreign region's edge within 2 px of a square edge is not seen by the test), (k,) bool.
     """
     s, g = board.square_m, (board.square_m - board.marker_m) / 2
-    ph = np.c_[X, np.ones(len(X))] @ H.T
+    ph = np.c_[X, np.ones(len(X))] @ H_pin.T
     uv, w = ph[:, :2] / ph[:, 2:], ph[:, 2:]
-    step = np.abs(np.concatenate([(H[:2, 0] - uv * H[2, 0]) / w,
-                                  (H[:2, 1] - uv * H[2, 1]) / w], axis=1)) * s
+    Dinv = np.linalg.inv(D)
+    # image (distorted) pixels per board metre along x and y at each corner, (k, 2) each
+    Jx = np.einsum("kij,kj->ki", Dinv, (H_pin[:2, 0] - uv * H_pin[2, 0]) / w)
+    Jy = np.einsum("kij,kj->ki", Dinv, (H_pin[:2, 1] - uv * H_pin[2, 1]) / w)
+    step = np.abs(np.concatenate([Jx, Jy], axis=1)) * s
     R = int(min(np.ceil(_CHARUCO_FIT_REACH * step.max()), 40))
     img = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), _CHARUCO_FIT_SIGMA_PX)
     gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
     d = np.arange(-R, R + 1)
     du, dv = (a.reshape(1, -1) for a in np.meshgrid(d, d))
-    base = np.rint(corners_px).astype(int)
-    pu, pv = base[:, :1] + du, base[:, 1:] + dv                   # (k, P) pixels
+    pu, pv = base_px[:, :1] + du, base_px[:, 1:] + dv             # (k, P) pixels
     rows, cols = gray.shape
     inside = (pu >= 1) & (pu < cols - 1) & (pv >= 1) & (pv < rows - 1)
     pu_c, pv_c = np.clip(pu, 0, cols - 1), np.clip(pv, 0, rows - 1)
     Gx, Gy = gx[pv_c, pu_c].astype(np.float64), gy[pv_c, pu_c].astype(np.float64)
-    P = np.stack([pu, pv, np.ones_like(pu)], axis=-1).astype(np.float64) @ np.linalg.inv(H).T
-    B = np.abs(P[..., :2] / P[..., 2:] - X[:, None, :])           # board offsets, m
-    m = ((B.min(axis=-1) <= _CHARUCO_FIT_STRIP * g) & (B.max(axis=-1) <= _CHARUCO_FIT_REACH * s)
-         & inside).astype(np.float64)
+    pin = base_pin[:, None, :] + np.einsum("kij,pj->kpi", D,
+                                           np.stack([du[0], dv[0]], axis=1).astype(np.float64))
+    P = np.concatenate([pin, np.ones(pin.shape[:2] + (1,))], axis=-1) @ np.linalg.inv(H_pin).T
+    Bs = P[..., :2] / P[..., 2:] - X[:, None, :]                  # signed board offsets, m
+    B = np.abs(Bs)
+    reach = (B.max(axis=-1) <= _CHARUCO_FIT_REACH * s) & inside
+    foreign, clear = _foreign_pixels(img[pv_c, pu_c].astype(np.float64), Bs, Jx, Jy, g, reach)
+    m = (B.min(axis=-1) <= _CHARUCO_FIT_STRIP * g) & reach & clear
+    grown = maximum_filter(foreign.reshape(-1, 2 * R + 1, 2 * R + 1),
+                           size=(1, 2 * _FOREIGN_GROW_PX + 1, 2 * _FOREIGN_GROW_PX + 1))
+    grown = grown.reshape(foreign.shape)
+    touched = (m & grown).any(axis=1)
+    m = (m & ~grown).astype(np.float64)
     a11, a12, a22 = (m * Gx * Gx).sum(1), (m * Gx * Gy).sum(1), (m * Gy * Gy).sum(1)
     b1 = (m * (Gx * Gx * pu + Gx * Gy * pv)).sum(1)
     b2 = (m * (Gx * Gy * pu + Gy * Gy * pv)).sum(1)
@@ -584,7 +648,44 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
         q = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=1)
     keep = ~np.isfinite(q).all(axis=1) | (np.linalg.norm(q - corners_px, axis=1) > 2.0)
     q[keep] = corners_px[keep]
-    return q
+    near = np.maximum(np.abs(du), np.abs(dv)) <= np.asarray(clean_half_px)[:, None] + 2
+    return q, (grown & near).any(axis=1), touched
+
+
+_FOREIGN_EDGE_PX = 2.0      # pixels nearer the square edges than this are not tested
+_FOREIGN_SHARE = 0.2        # of the contrast: farther from its square's level is not the board
+_FOREIGN_GROW_PX = 3        # foreign pixels grown by this before they are left out
+
+
+def _foreign_pixels(v: np.ndarray, Bs: np.ndarray, Jx: np.ndarray, Jy: np.ndarray, g: float,
+                    reach: np.ndarray) -> np.ndarray:
+    """Which pixels around each corner are not the board (`_masked_corner_fit`), and which are
+    clear of the markers by 2 px (in a black square, or on a white square's paper), shapes
+    (k, P) bool each, from their smoothed grey levels ``v`` (k, P), signed board offsets ``Bs``
+    (k, P, 2) m, the homography's Jacobian columns ``Jx, Jy`` (k, 2) px/m and the clean
+    half-width ``g``."""
+    det = np.abs(Jx[:, 0] * Jy[:, 1] - Jx[:, 1] * Jy[:, 0])
+    # image distance to the edge line x = X_x is |dx| |det J| / |J_y| (and so for y)
+    sx = (det / np.linalg.norm(Jy, axis=1))[:, None]
+    sy = (det / np.linalg.norm(Jx, axis=1))[:, None]
+    ax, ay = np.abs(Bs[..., 0]), np.abs(Bs[..., 1])
+    flat = reach & (np.minimum(ax * sx, ay * sy) > _FOREIGN_EDGE_PX)
+    quadrant = np.sign(Bs[..., 0]) * np.sign(Bs[..., 1]) > 0      # the two diagonal pairs
+    # a white square's marker starts g from both its edges: paper is clear of it by 2 px
+    paper = ((g - ax) * sx > _FOREIGN_EDGE_PX) | ((g - ay) * sy > _FOREIGN_EDGE_PX)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)             # a corner with no pixel
+        lvl_a = np.nanmedian(np.where(flat & paper & quadrant, v, np.nan), axis=1)
+        lvl_b = np.nanmedian(np.where(flat & paper & ~quadrant, v, np.nan), axis=1)
+    contrast = np.abs(lvl_a - lvl_b)
+    a_black = lvl_a < lvl_b
+    black = np.where(a_black[:, None], quadrant, ~quadrant)
+    level = np.where(quadrant, lvl_a[:, None], lvl_b[:, None])
+    tested = flat & (black | paper)
+    with np.errstate(invalid="ignore"):
+        off = np.abs(v - level) > _FOREIGN_SHARE * contrast[:, None]
+    known = np.isfinite(contrast)[:, None]
+    return tested & off & known, black | paper | ~known
 
 
 @functools.lru_cache(maxsize=8)
