@@ -1,11 +1,12 @@
 """Synthetic chessboard views for measurement tests (no MuJoCo).
 
-A view is rendered exactly, not from a printed texture: every image pixel is split into
-``S x S`` sub-pixels, the centre of each is mapped onto the board plane through the inverse of
-the pose's homography, the board's colour there is looked up (nearest texel of a texture whose
-texels tile the squares and the margin exactly), and the sub-pixels are averaged (a box filter,
-i.e. ideal area sampling). The pixel convention is OpenCV's (pixel centres at integer
-coordinates), so corners land where ``rmc.camera.project`` puts them.
+A view is rendered exactly, not from a printed texture: every image pixel is sampled at
+``S x S`` points (a sheared grid: an edge along a pixel row lands to 1/S^2 px, not 1/S), each
+is mapped onto the board plane through the inverse of the pose's homography, the board's
+colour there is looked up (nearest texel of a texture whose texels tile the squares and the
+margin exactly), and the samples are averaged (a box filter, i.e. ideal area sampling). The
+pixel convention is OpenCV's (pixel centres at integer coordinates), so corners land where
+``rmc.camera.project`` puts them.
 
 Texture convention (the one ``rmc.measure`` documents, and the one ``sim.scene.board_texture``
 paints): the board frame's origin is the first inner corner; square ``(i, j)`` spans
@@ -74,17 +75,36 @@ def image_from_board(camera: CameraIntrinsics, T_cam_board: np.ndarray) -> np.nd
     return camera.K @ np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]])
 
 
+def _subpixel_grid(u0: int, v0: int, u1: int, v1: int, S: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates (U, V), each ((v1-v0) S, (u1-u0) S), of the ROI's sub-pixel samples:
+    sample ``(i, j)`` of pixel ``(u, v)`` at ``u - 1/2 + (i + (j + 1/2)/S)/S``, ``v - 1/2 + (j
+    + (i + 1/2)/S)/S``, a sheared S x S grid ("n-rooks": the S^2 samples of a pixel lie in S^2
+    distinct columns and rows). A square grid places an edge along a pixel row or column to a
+    multiple of 1/S px, in every pixel of that edge alike (at S = 4 the corners of a board seen
+    square-on were off by up to 0.13 px, 0.05 px with this grid)."""
+    i, j = np.meshgrid(np.arange(S), np.arange(S))
+    ox = (i + (j + 0.5) / S) / S - 0.5                                # (S, S): [j, i]
+    oy = (j + (i + 0.5) / S) / S - 0.5
+    h, w = v1 - v0, u1 - u0
+    U = np.arange(u0, u1)[None, None, :, None] + ox[None, :, None, :]  # (1, S, w, S)
+    V = np.arange(v0, v1)[:, None, None, None] + oy[None, :, None, :]  # (h, S, 1, S)
+    U = np.broadcast_to(U, (h, S, w, S)).reshape(h * S, w * S)
+    V = np.broadcast_to(V, (h, S, w, S)).reshape(h * S, w * S)
+    return U, V
+
+
 def _undistorted_subpixels(camera: CameraIntrinsics, u0: int, v0: int, u1: int, v1: int,
                            S: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pinhole pixel coordinates (U, V), each ((v1-v0) S, (u1-u0) S), of the sub-pixel centres
-    of the distorted ROI: exact at pixel centres, bilinear between them."""
+    """Pinhole pixel coordinates (U, V), each ((v1-v0) S, (u1-u0) S), of the sub-pixel samples
+    (`_subpixel_grid`) of the distorted ROI: exact at pixel centres, bilinear between them."""
     u, v = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
     pts = np.stack([u.ravel(), v.ravel()], axis=-1).reshape(-1, 1, 2)
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
     und = cv2.undistortPoints(pts, camera.K, camera.dist, None, None, camera.K, crit)
     und = und.reshape(v1 - v0, u1 - u0, 2).astype(np.float32)
-    # cv2.resize maps sub-pixel X to source (X + 0.5)/S - 0.5: the sub-pixel centres
-    big = cv2.resize(und, ((u1 - u0) * S, (v1 - v0) * S), interpolation=cv2.INTER_LINEAR)
+    Ud, Vd = _subpixel_grid(u0, v0, u1, v1, S)
+    big = cv2.remap(und, (Ud - u0).astype(np.float32), (Vd - v0).astype(np.float32),
+                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return big[..., 0], big[..., 1]
 
 
@@ -102,7 +122,8 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec | CharucoSpec,
     margin_m : float
         White border around the squares, m.
     supersample : int
-        Sub-pixels per pixel along each axis (area sampling of ``supersample**2`` points).
+        Sub-pixels per pixel along each axis (area sampling of ``supersample**2`` points on a
+        sheared grid, `_subpixel_grid`).
     black, white, background : float
         Grey levels of the squares, the plate and what lies behind it (0..255); the
         background has a gentle horizontal ramp around ``background``.
@@ -146,25 +167,17 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec | CharucoSpec,
     ramp = background + 20.0 * (np.arange(W) / max(W - 1, 1) - 0.5)
     img = np.broadcast_to(ramp, (H, W)).astype(np.float64).copy()
     if u1 > u0 and v1 > v0:
-        # sub-pixel centre (U, V) of the ROI <-> pixel u = (U + 0.5)/S - 0.5 + u0
-        A = np.array([[1.0 / S, 0, (0.5 / S - 0.5) + u0], [0, 1.0 / S, (0.5 / S - 0.5) + v0],
-                      [0, 0, 1]])
         # board (x, y) -> texel index coordinate (texel i covers [x0 + i d, x0 + (i+1) d))
         B = np.array([[1 / texel, 0, -x0 / texel - 0.5], [0, 1 / texel, -x0 / texel - 0.5],
                       [0, 0, 1]])
-        if distorted:
-            U, V = _undistorted_subpixels(camera, u0, v0, u1, v1, S)
-            M = B @ np.linalg.inv(H_img_board)
-            w = M[2, 0] * U + M[2, 1] * V + M[2, 2]
-            mx = ((M[0, 0] * U + M[0, 1] * V + M[0, 2]) / w).astype(np.float32)
-            my = ((M[1, 0] * U + M[1, 1] * V + M[1, 2]) / w).astype(np.float32)
-            sub = cv2.remap(tex, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                            borderValue=-1.0)
-        else:
-            M_tex_sub = B @ np.linalg.inv(H_img_board) @ A
-            sub = cv2.warpPerspective(tex, M_tex_sub, ((u1 - u0) * S, (v1 - v0) * S),
-                                      flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                                      borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
+        U, V = (_undistorted_subpixels(camera, u0, v0, u1, v1, S) if distorted
+                else _subpixel_grid(u0, v0, u1, v1, S))
+        M = B @ np.linalg.inv(H_img_board)
+        w = M[2, 0] * U + M[2, 1] * V + M[2, 2]
+        mx = ((M[0, 0] * U + M[0, 1] * V + M[0, 2]) / w).astype(np.float32)
+        my = ((M[1, 0] * U + M[1, 1] * V + M[1, 2]) / w).astype(np.float32)
+        sub = cv2.remap(tex, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=-1.0)
         on_plate = (sub >= 0).astype(np.float32)
         face = np.clip(sub, 0.0, 1.0)
         cov = cv2.resize(on_plate, (u1 - u0, v1 - v0), interpolation=cv2.INTER_AREA)

@@ -77,27 +77,50 @@ def views():
 
 
 def test_renderer_area_samples_the_board_exactly():
-    # the fixture itself: pixels near corners against a 32x32 point sampling of the board,
-    # with the texture convention (square (-1, -1) white) and OpenCV's pixel centres
+    # the fixture itself: pixels near corners against 4096 random points of each pixel (an
+    # unbiased area estimate, good to 1.6 grey levels), with the texture convention (square
+    # (-1, -1) white) and OpenCV's pixel centres
     T = synth.board_pose(*POSES[0][:4], POSES[0][4], BOARD)
     img = synth.render_view(CAMERA, BOARD, T)
     H_board_img = np.linalg.inv(synth.image_from_board(CAMERA, T))
     uv = project(CAMERA, T, X_BOARD)
     rng = np.random.default_rng(0)
-    g = (np.arange(32) + 0.5) / 32 - 0.5
     diffs = []
     for k in rng.integers(0, len(uv), 60):
         u, v = np.rint(uv[k] + rng.uniform(-2, 2, 2)).astype(int)
-        U, V = np.meshgrid(u + g, v + g)
-        p = H_board_img @ np.stack([U.ravel(), V.ravel(), np.ones(U.size)])
+        U, V = u + rng.uniform(-0.5, 0.5, 4096), v + rng.uniform(-0.5, 0.5, 4096)
+        p = H_board_img @ np.stack([U, V, np.ones(U.size)])
         i, j = np.floor(p[0] / p[2] / BOARD.square_m), np.floor(p[1] / p[2] / BOARD.square_m)
         expected = 25 + 200 * np.mean((i + j) % 2 == 0)
         diffs.append(float(img[v, u]) - expected)
     diffs = np.array(diffs)
-    # 8x8 area samples vs 32x32: a sub-pixel is 200/64 = 3 grey levels; no bias
-    assert np.abs(diffs).max() < 12.0
+    # 64 samples a pixel: one is 200/64 = 3 grey levels; no bias
+    assert np.abs(diffs).max() < 20.0
+    assert np.sqrt(np.mean(diffs**2)) < 5.0
     assert abs(diffs.mean()) < 1.0
     assert np.abs(diffs).max() > 0.0  # the pixels sampled do straddle edges
+
+
+@pytest.mark.parametrize("supersample", [4, 8])
+def test_renderer_places_an_edge_along_a_pixel_column_to_a_fraction_of_its_grid(supersample):
+    # a board square-on: its vertical edges run along pixel columns, where a square grid of
+    # S x S samples would put every pixel of an edge at the same multiple of 1/S px. The white
+    # share summed along a row across one edge is the edge's distance from the window's end.
+    board = BoardSpec(9, 6, 0.035, origin_square="white")
+    worst = 0.0
+    for shift_m in np.linspace(0.0, 2.0 / 1791.0, 9)[:-1]:  # eight phases across a pixel
+        T = synth.board_pose(2.0, 0.0, 0.0, 0.0, (shift_m, 0.0), board)
+        img = synth.render_view(CAMERA, board, T, supersample=supersample).astype(float)
+        corner = project(CAMERA, T, board.object_points()[[20]])[0]   # corner (2, 2)
+        step = project(CAMERA, T, board.object_points()[[21]])[0] - corner
+        v = int(np.rint(corner[1] - 0.5 * step[0]))                   # mid-square row
+        u_a = int(np.floor(corner[0] - 0.4 * step[0]))
+        u_b = int(np.ceil(corner[0] + 0.4 * step[0]))
+        white = (img[v, u_a:u_b + 1] - 25.0) / 200.0
+        # along that row the square left of the corner's column is white or black
+        edge = (u_a - 0.5) + (white.sum() if white[0] > 0.5 else (u_b - u_a + 1) - white.sum())
+        worst = max(worst, abs(edge - corner[0]))
+    assert worst < 0.5 / supersample**2 + 0.01  # a square grid: up to 1/(2S) px
 
 
 def test_front_side_has_positive_orientation():
