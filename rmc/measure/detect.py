@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import functools
 import logging
-import warnings
 from dataclasses import dataclass
 
 import cv2
@@ -626,23 +625,31 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
     rows, cols = gray.shape
     inside = (pu >= 1) & (pu < cols - 1) & (pv >= 1) & (pv < rows - 1)
     pu_c, pv_c = np.clip(pu, 0, cols - 1), np.clip(pv, 0, rows - 1)
-    Gx, Gy = gx[pv_c, pu_c].astype(np.float64), gy[pv_c, pu_c].astype(np.float64)
-    pin = base_pin[:, None, :] + np.einsum("kij,pj->kpi", D,
-                                           np.stack([du[0], dv[0]], axis=1).astype(np.float64))
-    P = np.concatenate([pin, np.ones(pin.shape[:2] + (1,))], axis=-1) @ np.linalg.inv(H_pin).T
-    Bs = P[..., :2] / P[..., 2:] - X[:, None, :]                  # signed board offsets, m
-    B = np.abs(Bs)
-    reach = (B.max(axis=-1) <= _CHARUCO_FIT_REACH * s) & inside
+    # pinhole pixels of the window, then board points: (k, P) each, written out (no einsum:
+    # these arrays are the cost of the fit)
+    fu, fv = du.astype(np.float64), dv.astype(np.float64)
+    xu = base_pin[:, :1] + D[:, 0, :1] * fu + D[:, 0, 1:] * fv
+    xv = base_pin[:, 1:] + D[:, 1, :1] * fu + D[:, 1, 1:] * fv
+    Hi = np.linalg.inv(H_pin)
+    den = Hi[2, 0] * xu + Hi[2, 1] * xv + Hi[2, 2]
+    Bs = np.stack([(Hi[0, 0] * xu + Hi[0, 1] * xv + Hi[0, 2]) / den - X[:, :1],
+                   (Hi[1, 0] * xu + Hi[1, 1] * xv + Hi[1, 2]) / den - X[:, 1:]], axis=-1)
+    B = np.abs(Bs)                                                # board offsets, m
+    reach = (np.maximum(B[..., 0], B[..., 1]) <= _CHARUCO_FIT_REACH * s) & inside
     foreign, clear = _foreign_pixels(img[pv_c, pu_c].astype(np.float64), Bs, Jx, Jy, g, reach)
-    m = (B.min(axis=-1) <= _CHARUCO_FIT_STRIP * g) & reach & clear
+    m = (np.minimum(B[..., 0], B[..., 1]) <= _CHARUCO_FIT_STRIP * g) & reach & clear
     grown = maximum_filter(foreign.reshape(-1, 2 * R + 1, 2 * R + 1),
                            size=(1, 2 * _FOREIGN_GROW_PX + 1, 2 * _FOREIGN_GROW_PX + 1))
     grown = grown.reshape(foreign.shape)
     touched = (m & grown).any(axis=1)
-    m = (m & ~grown).astype(np.float64)
-    a11, a12, a22 = (m * Gx * Gx).sum(1), (m * Gx * Gy).sum(1), (m * Gy * Gy).sum(1)
-    b1 = (m * (Gx * Gx * pu + Gx * Gy * pv)).sum(1)
-    b2 = (m * (Gx * Gy * pu + Gy * Gy * pv)).sum(1)
+    # the normal equations over the pixels used only (a fraction of the windows)
+    row, col = np.nonzero(m & ~grown)
+    u_, v_ = pu_c[row, col], pv_c[row, col]
+    Gx, Gy = gx[v_, u_].astype(np.float64), gy[v_, u_].astype(np.float64)
+    n = len(X)
+    a11, a12, a22 = (np.bincount(row, w, minlength=n) for w in (Gx * Gx, Gx * Gy, Gy * Gy))
+    b1 = np.bincount(row, Gx * Gx * u_ + Gx * Gy * v_, minlength=n)
+    b2 = np.bincount(row, Gx * Gy * u_ + Gy * Gy * v_, minlength=n)
     det = a11 * a22 - a12 ** 2
     with np.errstate(invalid="ignore", divide="ignore"):
         q = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=1)
@@ -673,10 +680,8 @@ def _foreign_pixels(v: np.ndarray, Bs: np.ndarray, Jx: np.ndarray, Jy: np.ndarra
     quadrant = np.sign(Bs[..., 0]) * np.sign(Bs[..., 1]) > 0      # the two diagonal pairs
     # a white square's marker starts g from both its edges: paper is clear of it by 2 px
     paper = ((g - ax) * sx > _FOREIGN_EDGE_PX) | ((g - ay) * sy > _FOREIGN_EDGE_PX)
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)             # a corner with no pixel
-        lvl_a = np.nanmedian(np.where(flat & paper & quadrant, v, np.nan), axis=1)
-        lvl_b = np.nanmedian(np.where(flat & paper & ~quadrant, v, np.nan), axis=1)
+    lvl_a = _row_median(v, flat & paper & quadrant)
+    lvl_b = _row_median(v, flat & paper & ~quadrant)
     contrast = np.abs(lvl_a - lvl_b)
     a_black = lvl_a < lvl_b
     black = np.where(a_black[:, None], quadrant, ~quadrant)
@@ -686,6 +691,16 @@ def _foreign_pixels(v: np.ndarray, Bs: np.ndarray, Jx: np.ndarray, Jy: np.ndarra
         off = np.abs(v - level) > _FOREIGN_SHARE * contrast[:, None]
     known = np.isfinite(contrast)[:, None]
     return tested & off & known, black | paper | ~known
+
+
+def _row_median(v: np.ndarray, mask: np.ndarray, stride: int = 3) -> np.ndarray:
+    """Per row of ``v`` (k, P) the median of the entries ``mask`` selects, from every
+    ``stride``-th column (NaN for a row with none), shape (k,)."""
+    v, mask = v[:, ::stride], mask[:, ::stride]
+    n = mask.sum(axis=1)
+    srt = np.sort(np.where(mask, v, np.inf), axis=1)
+    med = np.take_along_axis(srt, np.maximum(n - 1, 0)[:, None] // 2, axis=1)[:, 0]
+    return np.where(n > 0, med, np.nan)
 
 
 @functools.lru_cache(maxsize=8)
