@@ -108,11 +108,7 @@ def test_hard_scenario_meets_its_targets(scenario, scenario_run):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", [
-    s if s != "hard_charuco" else pytest.param(s, marks=pytest.mark.xfail(
-        strict=True, reason="issue 11: on the nested per-view poses one ChArUco view of "
-        "hard_charuco is 0.94 mm off (within its own covariance; 0.30 mm on the earlier poses)"))
-    for s in sorted(TARGETS)])
+@pytest.mark.parametrize("scenario", sorted(TARGETS))
 def test_hard_scenario_no_view_half_a_millimetre_off(scenario, scenario_run):
     _, m = scenario_run(scenario)
     assert m["measurement_accuracy"]["max_position_mm"] <= 0.5
