@@ -17,7 +17,9 @@ phase and the poses are decided here, over all views together:
 
 The pose (`rmc.measure.pose.fit_pose`) is robust; a chessboard view with more than 10 % of its
 corners off the fit is rejected as ``CORNERS HIDDEN``, a ChArUco view keeps the corners that
-fit when at least ``min_corners`` of them remain.
+fit when at least ``min_corners`` of them remain. A view whose pose is less certain than
+`rmc.measure.pose.MAX_POSITION_SIGMA_M` along its worst direction is rejected as ``POSE
+UNCERTAIN``.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from ..processes import in_worker, pool_context
 from ..targets import CharucoSpec, Target
 from .detect import MIN_CORNERS, CornerDetection, GridCandidate, detect_charuco, locate_chessboard
 from .images import _blank_std, _to_gray_u8, load_image
-from .pose import _OUTLIER_MIN_PX, SIGMA_FLOOR_PX, PoseFit, fit_pose
+from .pose import _OUTLIER_MIN_PX, MAX_POSITION_SIGMA_M, SIGMA_FLOOR_PX, PoseFit, fit_pose
 from .rejections import Rejection, RejectReason, ViewRejected
 
 log = logging.getLogger(__name__)
@@ -181,7 +183,8 @@ def decide_phase(candidates: Sequence[GridCandidate], origin_square: str) -> Pha
 
 
 def _pose_of(det: CornerDetection, board: Target, camera: CameraIntrinsics,
-             max_reproj_px: float, min_corners: int) -> PoseFit:
+             max_reproj_px: float, min_corners: int,
+             max_position_sigma_m: float = MAX_POSITION_SIGMA_M) -> PoseFit:
     charuco = isinstance(board, CharucoSpec)
     fit = fit_pose(det.corners_px, board, camera,
                    max_outlier_share=_CHARUCO_OUTLIER_SHARE if charuco
@@ -202,6 +205,11 @@ def _pose_of(det: CornerDetection, board: Target, camera: CameraIntrinsics,
     if not fit.reproj_rms_px <= max_reproj_px:
         raise ViewRejected(RejectReason.REPROJECTION,
                            f"rms {fit.reproj_rms_px:.2f} px > {max_reproj_px:.2f} px")
+    if not fit.position_sigma_max_m <= max_position_sigma_m:
+        raise ViewRejected(RejectReason.POSE_UNCERTAIN,
+                           f"position sigma {fit.position_sigma_max_m * 1e3:.3f} mm along its "
+                           f"least certain direction > {max_position_sigma_m * 1e3:.3f} mm "
+                           f"({int(fit.used.sum())} corners)")
     return fit
 
 
@@ -218,7 +226,9 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target
                   camera: CameraIntrinsics, *, pose_ids: Sequence[int] | None = None,
                   T_cam_board_pred: np.ndarray | None = None, max_reproj_px: float = 1.0,
                   workers: int | None = None, progress: bool = True,
-                  min_corners: int = MIN_CORNERS, **detect_kwargs) -> MeasurementResult:
+                  min_corners: int = MIN_CORNERS,
+                  max_position_sigma_m: float = MAX_POSITION_SIGMA_M,
+                  **detect_kwargs) -> MeasurementResult:
     """Measure the board pose in every view; every view is either measured or rejected.
 
     Parameters
@@ -246,6 +256,9 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target
         Show a tqdm progress bar.
     min_corners : int
         ChArUco: fewest corners a view must give (and keep in its pose).
+    max_position_sigma_m : float
+        Views whose position is less certain than this along its worst direction (the
+        pose covariance's) are rejected as ``POSE_UNCERTAIN``, m.
     **detect_kwargs
         Passed to the detection (``method``, ``coarse_scale``, ``exhaustive``,
         ``origin_square``, ``check_junctions``, ...; see :func:`detect_corners`).
@@ -313,7 +326,8 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target
         try:
             if isinstance(det, GridCandidate):
                 det = det.ordered(phase.origin_square)
-            fit = _pose_of(det, board, camera, max_reproj_px, min_corners)
+            fit = _pose_of(det, board, camera, max_reproj_px, min_corners,
+                           max_position_sigma_m)
             corners = np.array(det.corners_px, dtype=float)
             corners[fit.corner_ids[~fit.used]] = np.nan
             outcomes[i] = ((fit, corners), None)

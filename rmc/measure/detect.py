@@ -568,7 +568,7 @@ def _plane_residual_px(X: np.ndarray, fitted: np.ndarray, clean: np.ndarray,
     return dist(p_fit), dist(p_clean)
 
 
-_CHARUCO_FIT_SIGMA_PX = 0.7     # smoothing of the image for the masked fit
+_CHARUCO_FIT_SIGMA_PX = 0.4     # smoothing of the image for the masked fit
 _CHARUCO_FIT_STRIP = 0.6        # of the clean half-width g: the strip along each edge used
 _CHARUCO_FIT_REACH = 0.8        # of a square: how far along the edges from the corner
 
@@ -581,7 +581,7 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
     that is not the board masked out.
 
     cornerSubPix's equations, ``sum_i g_i g_i^T (q - p_i) = 0`` over pixels ``p_i`` with
-    gradients ``g_i`` (of the image smoothed by 0.7 px), solved over the pixels whose board
+    gradients ``g_i`` (of the image smoothed by 0.4 px), solved over the pixels whose board
     point (through ``H^-1``) lies within ``0.6 g`` of one of the two edges through the corner
     and within 0.8 of a square of it: the edges' whole length, no marker edge (markers start
     ``g`` from the square edges) and, on a white square, no pixel within 2 px of its marker

@@ -43,6 +43,10 @@ _OUTLIER_MADS = 6.0          # ... if it is also this many robust sigmas off
 _MAX_OUTLIER_SHARE = 0.1     # more outliers than this: the view keeps its (large) RMS
 _MAX_ROUNDS = 10
 SIGMA_FLOOR_PX = 0.02        # corner noise is never taken as smaller than this
+# a view whose position is less certain than this along its worst direction (its corners few,
+# or bunched in a strip of the board, far away) is rejected as "pose too uncertain": on
+# issue 11's ChArUco views such poses were up to 0.9 mm off, within their own 0.7 mm sigma
+MAX_POSITION_SIGMA_M = 6e-4
 
 
 def _dist_or_none(camera: CameraIntrinsics) -> np.ndarray | None:
@@ -86,6 +90,12 @@ class PoseFit:
     @property
     def n_left_out(self) -> int:
         return int((~self.used).sum())
+
+    @property
+    def position_sigma_max_m(self) -> float:
+        """The position's standard deviation along its least certain direction (the square root
+        of the largest eigenvalue of ``covariance[:3, :3]``; at 2 m nearly the depth), m."""
+        return float(np.sqrt(max(np.linalg.eigvalsh(self.covariance[:3, :3])[-1], 0.0)))
 
 
 def _as_subset(corners_px: np.ndarray, board: Target,

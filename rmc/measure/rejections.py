@@ -24,6 +24,7 @@ class RejectReason(str, Enum):
     TOO_FEW_CORNERS = "too few corners"
     POSE_FAILED = "pose estimation failed"
     REPROJECTION = "reprojection error too large"
+    POSE_UNCERTAIN = "pose too uncertain"
 
 
 class ViewRejected(RmcError):

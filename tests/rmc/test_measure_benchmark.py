@@ -28,7 +28,7 @@ BY_NAME = {c.name: c for c in bench.CONDITIONS}
 
 @pytest.mark.parametrize("name, min_share, corner_p95_px, pose_max_mm", [
     ("black_dist_blur0.6_noise1.5_light", 1.0, 0.1, 0.5),
-    ("charuco_occluded", 0.75, 0.2, 2.0),  # fewer corners: a wider, honest covariance
+    ("charuco_occluded", 1.0, 0.1, 0.5),  # the targets, with a bar across every view
 ])
 def test_benchmark_conditions_hold(name, min_share, corner_p95_px, pose_max_mm):
     out = bench.run_condition(BY_NAME[name], n_views=4, seed=1)

@@ -356,6 +356,83 @@ def test_charuco_corners_all_on_one_line_are_too_few(monkeypatch):
     two = np.concatenate([row, row + spec.cols])
     uv = project(CAMERA, T, spec.object_points()[two]).astype(np.float32)
     row = two
-    res = measure_views([img], spec, CAMERA, workers=1, progress=False)
+    # (two rows of a long board 2 m away: 1 mm sigma, beyond the default limit; no limit here)
+    res = measure_views([img], spec, CAMERA, workers=1, progress=False,
+                        max_position_sigma_m=np.inf)
     assert list(res.pose_id) == [0]
     assert _pose_error(res.T_cam_board[0], T)[0] < 1e-6  # exact corners, exact pose
+
+
+def _charuco_strip_view(rows_shown: int, distance_m: float = 2.4):
+    """A ChArUco view at ``distance_m`` with everything but the first ``rows_shown`` rows of
+    squares hidden by a bar (the arm), its true pose and the bar."""
+    T = synth.board_pose(distance_m, 20.0, -15.0, 5.0, (0.0, 0.0))
+    X = CHARUCO.object_points()
+    y_cut = (rows_shown + 0.1) * CHARUCO.square_m  # board y beyond which the bar hides it
+    far = project(CAMERA, T, np.array([[-0.1, y_cut, 0.0], [0.5, y_cut, 0.0],
+                                       [0.5, 0.5, 0.0], [-0.1, 0.5, 0.0]]))
+    img = synth.render_view(CAMERA, CHARUCO, T, noise_sigma=1.0, supersample=4, seed=3,
+                            occluders=[far])
+    return img, T, X
+
+
+def test_a_view_less_certain_than_the_limit_is_rejected_with_its_sigma():
+    # the same pose 2.4 m away, the whole board against a strip of three rows of squares (two
+    # rows of corners): the strip's depth is far less certain, beyond the
+    # default limit, and is rejected with its sigma; the whole board is measured
+    from rmc.measure.pose import MAX_POSITION_SIGMA_M
+
+    whole, T, _ = _charuco_strip_view(7)
+    res = measure_views([whole], CHARUCO, CAMERA, workers=1, progress=False, min_corners=4)
+    (k,) = np.flatnonzero(res.pose_id == 0)
+    sigma_whole = np.sqrt(np.linalg.eigvalsh(res.covariance[k][:3, :3])[-1])
+    assert sigma_whole < MAX_POSITION_SIGMA_M
+    # the limit is the stated sigma's: just above it the view is measured, just below rejected
+    kept = measure_views([whole], CHARUCO, CAMERA, workers=1, progress=False,
+                         max_position_sigma_m=1.01 * sigma_whole)
+    assert list(kept.pose_id) == [0]
+    lost = measure_views([whole], CHARUCO, CAMERA, workers=1, progress=False,
+                         max_position_sigma_m=0.99 * sigma_whole)
+    (r,) = lost.rejections
+    assert r.reason is RejectReason.POSE_UNCERTAIN and r.reason == "pose too uncertain"
+    assert f"position sigma {sigma_whole * 1e3:.3f} mm" in r.detail
+    strip, _, _ = _charuco_strip_view(3)
+    res = measure_views([strip], CHARUCO, CAMERA, workers=1, progress=False, min_corners=4)
+    (r,) = res.rejections
+    assert r.reason is RejectReason.POSE_UNCERTAIN
+    sigma_strip = float(r.detail.split("position sigma ")[1].split(" mm")[0]) * 1e-3
+    assert sigma_strip > MAX_POSITION_SIGMA_M
+    assert sigma_strip > 2 * sigma_whole
+
+
+def test_charuco_corners_next_to_the_arm_are_exact_or_left_out():
+    # a bar across the board (the arm, brighter than the black squares, darker than the white):
+    # every corner given lies on its true projection, corners whose windows the bar enters
+    # are left out rather than pulled, and the pose lies within its own covariance
+    from rmc.geometry import pose_vector
+
+    T = synth.board_pose(2.0, 25.0, -10.0, 20.0, (0.0, 0.0))
+    X = CHARUCO.object_points()
+    c = project(CAMERA, T, X[[22]])[0]
+    d = np.array([np.cos(0.4), np.sin(0.4)])
+    n = np.array([-d[1], d[0]]) * 30
+    bar = [np.array([c - 600 * d - n, c - 600 * d + n, c + 600 * d + n, c + 600 * d - n])]
+    img = synth.render_view(CAMERA, CHARUCO, T, noise_sigma=1.0, supersample=4, seed=5,
+                            occluders=bar)
+    res = measure_views([img], CHARUCO, CAMERA, workers=1, progress=False)
+    assert list(res.pose_id) == [0]
+    seen = np.isfinite(res.corners_px[0]).all(axis=1)
+    err = np.linalg.norm(res.corners_px[0][seen] - project(CAMERA, T, X[seen]), axis=1)
+    assert 12 <= seen.sum() < CHARUCO.n_corners
+    assert err.max() < 0.1
+    # none within a third of a square of the bar's edges is among them: their windows
+    # reach under the bar
+    uv = project(CAMERA, T, X)
+    dist_to_bar = np.abs((uv - c) @ (n / 30)) - 30
+    square_px = np.median(np.linalg.norm(np.diff(uv.reshape(CHARUCO.rows, CHARUCO.cols, 2),
+                                                 axis=1), axis=-1))
+    assert not np.any(seen & (dist_to_bar < square_px / 3))
+    assert np.any(~seen & (dist_to_bar > 0))  # and some such corners, visible, were left out
+    e = pose_vector(res.T_cam_board[0]) - pose_vector(T)
+    assert e @ np.linalg.solve(res.covariance[0], e) <= chi2.ppf(0.9973, 6)
+    assert np.linalg.norm(e[:3]) < 0.5e-3
