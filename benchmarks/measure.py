@@ -11,7 +11,7 @@ Prints one JSON object per line:
   this process and in a process pool;
 * ``condition`` (``--conditions``): the domain-randomised grid (`CONDITIONS`: both chessboard
   phases and ChArUco, distortion on/off, blur 0-1.5 px, noise 0-4 grey levels, light jitter,
-  an arm occluding the board): accepted share, per-corner error against the true projection
+  an arm occluding the board, glare): accepted share, per-corner error against the true projection
   (median, p95, max, px, over the corners the accepted views gave), per-view pose error
   (median, p95, max, mm and deg), the share of accepted views within 3 sigma of their own
   covariance (``e^T C^-1 e <= chi2_6(0.9973) = 20.06``), wall-clock and CPU ms per view (one
@@ -68,7 +68,8 @@ class Condition:
     auto``), ``charuco`` (35 mm squares, 26 mm markers) or ``charuco40`` (40 / 28 mm);
     ``dist``: k1 = -0.2 lens; ``blur_px``: Gaussian blur sigma;
     ``noise``: grey-level noise sigma; ``light``: per-view gain jitter (uniform +-);
-    ``occluded``: an arm (a 50-90 px bar) across the board in every view.
+    ``occluded``: an arm (a 50-90 px bar) across the board in every view; ``glare``: a
+    specular highlight on the board in every view (`glare_spot`).
     """
 
     name: str
@@ -78,6 +79,21 @@ class Condition:
     noise: float = 1.0
     light: float = 0.0
     occluded: bool = False
+    glare: bool = False
+
+
+def glare_spot(shape: tuple[int, int], centre_px: np.ndarray, rng: np.random.Generator
+               ) -> np.ndarray:
+    """A specular highlight: a seeded elliptical Gaussian blob, semi-axes 20-60 px, turned at
+    random, peak 80-200 grey levels, to be added to a view (then clipped to 255, so that its
+    core saturates), shape ``shape`` float."""
+    a, b = rng.uniform(20, 60, 2)
+    ang, peak = rng.uniform(0, np.pi), rng.uniform(80, 200)
+    v, u = np.mgrid[:shape[0], :shape[1]].astype(np.float64)
+    du, dv = u - centre_px[0], v - centre_px[1]
+    x = np.cos(ang) * du + np.sin(ang) * dv
+    y = -np.sin(ang) * du + np.cos(ang) * dv
+    return peak * np.exp(-0.5 * ((x / a) ** 2 + (y / b) ** 2))
 
 
 CONDITIONS = (
@@ -97,6 +113,8 @@ CONDITIONS = (
     Condition("charuco40", "charuco40"),
     Condition("charuco40_dist_blur0.6_noise1.5_light_occluded", "charuco40", dist=True,
               blur_px=0.6, noise=1.5, light=0.2, occluded=True),
+    Condition("white_glare", glare=True),
+    Condition("charuco_glare", "charuco", glare=True),
 )
 CHESSBOARD = BoardSpec(9, 6, 0.035)
 CHARUCO = CharucoSpec((10, 7), 0.035, 0.026, "DICT_5X5_100")
@@ -138,10 +156,14 @@ def run_condition(cond: Condition, n_views: int, seed: int = 0, synth=None) -> d
             d = np.array([np.cos(ang), np.sin(ang)])
             n = np.array([-d[1], d[0]]) * w / 2
             occ = [np.array([c - 2000 * d - n, c - 2000 * d + n, c + n, c - n])]
-        views.append(synth.render_view(camera, board, T, supersample=4, black=25 * gain,
-                                       white=225 * gain, background=110 * gain,
-                                       noise_sigma=cond.noise, blur_sigma_px=cond.blur_px,
-                                       seed=int(rng.integers(1 << 30)), occluders=occ))
+        img = synth.render_view(camera, board, T, supersample=4, black=25 * gain,
+                                white=225 * gain, background=110 * gain,
+                                noise_sigma=cond.noise, blur_sigma_px=cond.blur_px,
+                                seed=int(rng.integers(1 << 30)), occluders=occ)
+        if cond.glare:
+            c = project(camera, T, X[rng.integers(len(X))][None])[0]
+            img = np.clip(img + glare_spot(img.shape, c, rng), 0, 255).astype(np.uint8)
+        views.append(img)
         truth.append(T)
         u, w = rng.normal(size=3), rng.normal(size=3)  # a nominal prediction 1 cm, 1 deg off
         Tp = T.copy()
