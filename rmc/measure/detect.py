@@ -42,16 +42,20 @@ points spread by at least half a square across their main direction).
 from __future__ import annotations
 
 import functools
+import logging
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.ndimage import maximum_filter
 
 from ..camera import BoardSpec, CameraIntrinsics, project
 from ..targets import CharucoSpec, Target
 from .images import _blank_std, _to_gray_u8
 from .order import OrderEvidence, decide_order, order_evidence, right_handed
 from .rejections import RejectReason, ViewRejected
+
+log = logging.getLogger(__name__)
 
 _SB_FLAGS = cv2.CALIB_CB_NORMALIZE_IMAGE
 _CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
@@ -438,8 +442,10 @@ _CHARUCO_MIN_WINDOW_PX = 2      # a smaller clean zone: OpenCV's own corner is a
 
 
 def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
-                   corners_px: np.ndarray) -> np.ndarray:
-    """ChArUco corners refined in the window the markers leave clean, then along their edges.
+                   corners_px: np.ndarray, camera: CameraIntrinsics | None = None
+                   ) -> np.ndarray:
+    """ChArUco corners refined in the window the markers leave clean, then along their edges,
+    each kept only where it agrees with the view's plane.
 
     Around a ChArUco corner only the square ``|x|, |y| <= g``, ``g = (square_m - marker_m) / 2``
     on the board, is free of marker edges. With the view's homography ``H`` (board to image,
@@ -449,12 +455,17 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     Corners whose ``floor(w)`` is at least 2 px are refined in it; smaller ones keep OpenCV's
     position. Then each corner is fitted to the two square edges through it with the markers
     masked out (`_masked_corner_fit`: the edges' whole length instead of the few clean pixels
-    around the corner), and takes that fit when it lies within 0.15 px of the first (farther:
-    the arm or an edge of the plate is in the larger window). On scenario (c)'s 60 views the
-    two steps took the corners' p95 error from 0.089 (OpenCV) to 0.073 and 0.027 px, the
-    worst pose from 0.78 to 0.59 and 0.30 mm (40 mm squares, 28 mm markers; 1.6-2.6 m,
-    k1 = -0.2, blur 0.6 px, noise 1.5); the first step alone took 30/22 mm boards there from
-    0.22 to 0.11 px and the worst pose from 5.1 to 1.7 mm.
+    around the corner).
+
+    Which of the two a corner takes is decided by what is in its windows and by the plane
+    (`_plane_residual_px`): the board is flat, so its corners, undistorted through ``camera``,
+    lie on one homography, fitted robustly to the edge fits. A corner takes its edge fit when
+    no foreign pixel (the arm, glare, the plate's edge: `_foreign_pixels`) touched its strips
+    and the fit lies within ``max(0.1 px, 5 robust sigma)`` of the plane, else its clean-window
+    corner when no foreign pixel is near that window and it lies as near the plane, else it is
+    left out (NaN). (Comparing the two fits with each other instead threw good edge fits
+    away: a 2-3 px clean window errs by up to 0.23 px at 2 m, which took one view of scenario
+    (c) 0.94 mm off; the arm's edge in a strip pulled edge fits by 0.1-1 px.)
 
     Parameters
     ----------
@@ -463,10 +474,13 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     ids : array of int, shape (k,)
     corners_px : array, shape (k, 2)
         OpenCV's corners of those ids, px.
+    camera : CameraIntrinsics, optional
+        Its distortion is taken out before the plane test (without it: none).
 
     Returns
     -------
     corners_px : array, shape (k, 2)
+        NaN for the corners left out.
     """
     X = board.object_points()[ids, :2]
     H, _ = cv2.findHomography(X.astype(np.float32), corners_px.astype(np.float32),
@@ -481,63 +495,212 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     M = np.linalg.inv(np.stack([a, b], axis=2))
     half = np.floor(1.0 / np.abs(M).sum(axis=2).max(axis=1))
     half = np.where(np.isfinite(half), half, 0).astype(int)
-    out = corners_px.astype(np.float64).copy()
+    clean = corners_px.astype(np.float64).copy()
     sel = half >= _CHARUCO_MIN_WINDOW_PX
     if sel.any():
-        out[sel] = _refine_subpix(gray, out[sel], np.minimum(half[sel], 30))
-    fitted = _masked_corner_fit(gray, board, X, out, H)
-    agree = np.linalg.norm(fitted - out, axis=1) <= _CHARUCO_FIT_AGREE_PX
-    out[agree] = fitted[agree]
+        clean[sel] = _refine_subpix(gray, clean[sel], np.minimum(half[sel], 30))
+    # the masks need the board point of every pixel to a fraction of a pixel: through the lens
+    # that is a homography of pinhole pixels, each window's undistortion taken as affine
+    base = np.rint(clean)
+    base_pin, D = _local_pinhole(base, camera)
+    H_pin, _ = cv2.findHomography(X, _local_pinhole(clean, camera)[0], cv2.RANSAC, 3.0)
+    if H_pin is None:
+        return clean
+    fitted, clean_hit, touched = _masked_corner_fit(
+        gray, board, X, clean, base.astype(int), base_pin, D, H_pin,
+        np.where(sel, np.minimum(half, 30), 0))
+    r_fit, r_clean = _plane_residual_px(X, fitted, clean, camera)
+    fit_ok = (r_fit <= _charuco_plane_tol_px(r_fit)) & ~touched
+    clean_ok = (r_clean <= _charuco_plane_tol_px(r_fit)) & ~clean_hit
+    out = np.where(fit_ok[:, None], fitted, np.where(clean_ok[:, None], clean, np.nan))
     return out
 
 
-_CHARUCO_FIT_SIGMA_PX = 0.7     # smoothing of the image for the masked fit
+def _pinhole(uv: np.ndarray, camera: CameraIntrinsics | None) -> np.ndarray:
+    """Pixels (k, 2) undistorted through ``camera`` and mapped back by its ``K`` (a plane's
+    points lie on a homography there); unchanged without a camera or distortion."""
+    if camera is None or not camera.dist.size:
+        return np.asarray(uv, dtype=np.float64)
+    return cv2.undistortPoints(
+        np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2), camera.K, camera.dist, None, None,
+        camera.K, (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)).reshape(-1, 2)
+
+
+def _local_pinhole(uv: np.ndarray, camera: CameraIntrinsics | None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """`_pinhole` of the points (k, 2) and its Jacobian there (k, 2, 2), by central differences
+    of 1 px (the undistortion varies by about 1e-4 px/px^2 at k1 = -0.2: 0.15 px at 40 px)."""
+    k = len(uv)
+    if camera is None or not camera.dist.size:
+        return np.asarray(uv, dtype=np.float64), np.broadcast_to(np.eye(2), (k, 2, 2))
+    e = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.float64)
+    q = _pinhole((uv[:, None, :] + e[None]).reshape(-1, 2), camera).reshape(k, 5, 2)
+    D = np.stack([(q[:, 1] - q[:, 2]) / 2, (q[:, 3] - q[:, 4]) / 2], axis=2)
+    return q[:, 0], D
+
+
+_CHARUCO_PLANE_MIN_PX = 0.1     # a corner this far off the view's plane may be pulled off ...
+_CHARUCO_PLANE_SIGMAS = 5.0     # ... if it is also this many robust sigmas off
+
+
+def _charuco_plane_tol_px(r_fit: np.ndarray) -> float:
+    return max(_CHARUCO_PLANE_MIN_PX,
+               _CHARUCO_PLANE_SIGMAS * 1.4826 * float(np.median(r_fit[np.isfinite(r_fit)])))
+
+
+def _plane_residual_px(X: np.ndarray, fitted: np.ndarray, clean: np.ndarray,
+                       camera: CameraIntrinsics | None) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (px, shape (k,) each) of two candidate positions of every corner from the
+    homography fitted to the first (board ``X`` (k, 2) m; RANSAC at 0.3 px, then least squares
+    on its inliers), on pinhole pixels: each point undistorted through ``camera`` and mapped
+    back by its ``K``, where a plane's corners lie exactly on a homography."""
+    p_fit, p_clean = _pinhole(fitted, camera), _pinhole(clean, camera)
+    Xf = X.astype(np.float64)
+    H, inl = cv2.findHomography(Xf, p_fit, cv2.RANSAC, 0.3, maxIters=2000, confidence=0.999)
+    if H is None or inl.sum() < 8:
+        return np.zeros(len(X)), np.zeros(len(X))  # no plane to test against: keep the fits
+    inl = inl.reshape(-1).astype(bool)
+    H, _ = cv2.findHomography(Xf[inl], p_fit[inl], 0)
+
+    def dist(p):
+        q = np.c_[Xf, np.ones(len(Xf))] @ H.T
+        return np.linalg.norm(q[:, :2] / q[:, 2:] - p, axis=1)
+    return dist(p_fit), dist(p_clean)
+
+
+_CHARUCO_FIT_SIGMA_PX = 0.4     # smoothing of the image for the masked fit
 _CHARUCO_FIT_STRIP = 0.6        # of the clean half-width g: the strip along each edge used
 _CHARUCO_FIT_REACH = 0.8        # of a square: how far along the edges from the corner
-_CHARUCO_FIT_AGREE_PX = 0.15    # farther from the clean-window corner: something else in view
 
 
 def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
-                       corners_px: np.ndarray, H: np.ndarray) -> np.ndarray:
-    """ChArUco corners from the two square edges through each, with the markers masked out.
+                       corners_px: np.ndarray, base_px: np.ndarray, base_pin: np.ndarray,
+                       D: np.ndarray, H_pin: np.ndarray, clean_half_px: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ChArUco corners from the two square edges through each, with the markers and anything
+    that is not the board masked out.
 
     cornerSubPix's equations, ``sum_i g_i g_i^T (q - p_i) = 0`` over pixels ``p_i`` with
-    gradients ``g_i`` (of the image smoothed by 0.7 px), solved over the pixels whose board
+    gradients ``g_i`` (of the image smoothed by 0.4 px), solved over the pixels whose board
     point (through ``H^-1``) lies within ``0.6 g`` of one of the two edges through the corner
     and within 0.8 of a square of it: the edges' whole length, no marker edge (markers start
-    ``g`` from the square edges). Vectorised over the corners; shape (k, 2) px. A corner whose
-    normal equations are singular, or that moves by more than 2 px, keeps its position.
+    ``g`` from the square edges) and, on a white square, no pixel within 2 px of its marker
+    (the smoothed gradient of a marker edge 1.4 px beyond the strip pulled corners of a board
+    with 4.5 mm of clean paper at 2.4 m by 0.1 px towards it).
+
+    Foreign pixels (the arm, glare, the plate's edge): the four squares around a corner are
+    flat black or white wherever they are neither within 2 px of the two edges (in the image:
+    the board offset times ``|det J| / |J_other|``, ``J`` the homography's Jacobian) nor, in a
+    white square, on or within 2 px of its marker (offsets beyond ``g``). There the smoothed
+    image must be within 20 % of the contrast of its square's level (the median of the pixels
+    of that colour around the corner); pixels that are not, grown by 3 px (the reach of the
+    smoothing and the Sobel kernel), are left out of the fit.
+
+    The board point of pixel ``p`` of corner ``k``'s window is ``H_pin^-1 (base_pin_k + D_k
+    (p - base_px_k))``: ``base_px`` (k, 2) int the windows' centres, ``base_pin`` (k, 2) their
+    pinhole pixels, ``D`` (k, 2, 2) the undistortion's Jacobian there (`_local_pinhole`),
+    ``H_pin`` the board-to-pinhole homography. Vectorised over the corners.
+
+    Returns the corners (k, 2) px (a corner whose normal equations are singular, or that moves
+    by more than 2 px, keeps its position); per corner whether a foreign pixel lies within
+    ``clean_half_px + 2`` of it (its clean-window corner then cannot be trusted either), shape
+    (k,) bool; and whether one touched its strips (the edge fit then cannot be trusted: the
+    foreign region's edge within 2 px of a square edge is not seen by the test), (k,) bool.
     """
     s, g = board.square_m, (board.square_m - board.marker_m) / 2
-    ph = np.c_[X, np.ones(len(X))] @ H.T
+    ph = np.c_[X, np.ones(len(X))] @ H_pin.T
     uv, w = ph[:, :2] / ph[:, 2:], ph[:, 2:]
-    step = np.abs(np.concatenate([(H[:2, 0] - uv * H[2, 0]) / w,
-                                  (H[:2, 1] - uv * H[2, 1]) / w], axis=1)) * s
+    Dinv = np.linalg.inv(D)
+    # image (distorted) pixels per board metre along x and y at each corner, (k, 2) each
+    Jx = np.einsum("kij,kj->ki", Dinv, (H_pin[:2, 0] - uv * H_pin[2, 0]) / w)
+    Jy = np.einsum("kij,kj->ki", Dinv, (H_pin[:2, 1] - uv * H_pin[2, 1]) / w)
+    step = np.abs(np.concatenate([Jx, Jy], axis=1)) * s
     R = int(min(np.ceil(_CHARUCO_FIT_REACH * step.max()), 40))
     img = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), _CHARUCO_FIT_SIGMA_PX)
     gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
     d = np.arange(-R, R + 1)
     du, dv = (a.reshape(1, -1) for a in np.meshgrid(d, d))
-    base = np.rint(corners_px).astype(int)
-    pu, pv = base[:, :1] + du, base[:, 1:] + dv                   # (k, P) pixels
+    pu, pv = base_px[:, :1] + du, base_px[:, 1:] + dv             # (k, P) pixels
     rows, cols = gray.shape
     inside = (pu >= 1) & (pu < cols - 1) & (pv >= 1) & (pv < rows - 1)
     pu_c, pv_c = np.clip(pu, 0, cols - 1), np.clip(pv, 0, rows - 1)
-    Gx, Gy = gx[pv_c, pu_c].astype(np.float64), gy[pv_c, pu_c].astype(np.float64)
-    P = np.stack([pu, pv, np.ones_like(pu)], axis=-1).astype(np.float64) @ np.linalg.inv(H).T
-    B = np.abs(P[..., :2] / P[..., 2:] - X[:, None, :])           # board offsets, m
-    m = ((B.min(axis=-1) <= _CHARUCO_FIT_STRIP * g) & (B.max(axis=-1) <= _CHARUCO_FIT_REACH * s)
-         & inside).astype(np.float64)
-    a11, a12, a22 = (m * Gx * Gx).sum(1), (m * Gx * Gy).sum(1), (m * Gy * Gy).sum(1)
-    b1 = (m * (Gx * Gx * pu + Gx * Gy * pv)).sum(1)
-    b2 = (m * (Gx * Gy * pu + Gy * Gy * pv)).sum(1)
+    # pinhole pixels of the window, then board points: (k, P) each, written out (no einsum:
+    # these arrays are the cost of the fit)
+    fu, fv = du.astype(np.float64), dv.astype(np.float64)
+    xu = base_pin[:, :1] + D[:, 0, :1] * fu + D[:, 0, 1:] * fv
+    xv = base_pin[:, 1:] + D[:, 1, :1] * fu + D[:, 1, 1:] * fv
+    Hi = np.linalg.inv(H_pin)
+    den = Hi[2, 0] * xu + Hi[2, 1] * xv + Hi[2, 2]
+    Bs = np.stack([(Hi[0, 0] * xu + Hi[0, 1] * xv + Hi[0, 2]) / den - X[:, :1],
+                   (Hi[1, 0] * xu + Hi[1, 1] * xv + Hi[1, 2]) / den - X[:, 1:]], axis=-1)
+    B = np.abs(Bs)                                                # board offsets, m
+    reach = (np.maximum(B[..., 0], B[..., 1]) <= _CHARUCO_FIT_REACH * s) & inside
+    foreign, clear = _foreign_pixels(img[pv_c, pu_c].astype(np.float64), Bs, Jx, Jy, g, reach)
+    m = (np.minimum(B[..., 0], B[..., 1]) <= _CHARUCO_FIT_STRIP * g) & reach & clear
+    grown = maximum_filter(foreign.reshape(-1, 2 * R + 1, 2 * R + 1),
+                           size=(1, 2 * _FOREIGN_GROW_PX + 1, 2 * _FOREIGN_GROW_PX + 1))
+    grown = grown.reshape(foreign.shape)
+    touched = (m & grown).any(axis=1)
+    # the normal equations over the pixels used only (a fraction of the windows)
+    row, col = np.nonzero(m & ~grown)
+    u_, v_ = pu_c[row, col], pv_c[row, col]
+    Gx, Gy = gx[v_, u_].astype(np.float64), gy[v_, u_].astype(np.float64)
+    n = len(X)
+    a11, a12, a22 = (np.bincount(row, w, minlength=n) for w in (Gx * Gx, Gx * Gy, Gy * Gy))
+    b1 = np.bincount(row, Gx * Gx * u_ + Gx * Gy * v_, minlength=n)
+    b2 = np.bincount(row, Gx * Gy * u_ + Gy * Gy * v_, minlength=n)
     det = a11 * a22 - a12 ** 2
     with np.errstate(invalid="ignore", divide="ignore"):
         q = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=1)
     keep = ~np.isfinite(q).all(axis=1) | (np.linalg.norm(q - corners_px, axis=1) > 2.0)
     q[keep] = corners_px[keep]
-    return q
+    near = np.maximum(np.abs(du), np.abs(dv)) <= np.asarray(clean_half_px)[:, None] + 2
+    return q, (grown & near).any(axis=1), touched
+
+
+_FOREIGN_EDGE_PX = 2.0      # pixels nearer the square edges than this are not tested
+_FOREIGN_SHARE = 0.2        # of the contrast: farther from its square's level is not the board
+_FOREIGN_GROW_PX = 3        # foreign pixels grown by this before they are left out
+
+
+def _foreign_pixels(v: np.ndarray, Bs: np.ndarray, Jx: np.ndarray, Jy: np.ndarray, g: float,
+                    reach: np.ndarray) -> np.ndarray:
+    """Which pixels around each corner are not the board (`_masked_corner_fit`), and which are
+    clear of the markers by 2 px (in a black square, or on a white square's paper), shapes
+    (k, P) bool each, from their smoothed grey levels ``v`` (k, P), signed board offsets ``Bs``
+    (k, P, 2) m, the homography's Jacobian columns ``Jx, Jy`` (k, 2) px/m and the clean
+    half-width ``g``."""
+    det = np.abs(Jx[:, 0] * Jy[:, 1] - Jx[:, 1] * Jy[:, 0])
+    # image distance to the edge line x = X_x is |dx| |det J| / |J_y| (and so for y)
+    sx = (det / np.linalg.norm(Jy, axis=1))[:, None]
+    sy = (det / np.linalg.norm(Jx, axis=1))[:, None]
+    ax, ay = np.abs(Bs[..., 0]), np.abs(Bs[..., 1])
+    flat = reach & (np.minimum(ax * sx, ay * sy) > _FOREIGN_EDGE_PX)
+    quadrant = np.sign(Bs[..., 0]) * np.sign(Bs[..., 1]) > 0      # the two diagonal pairs
+    # a white square's marker starts g from both its edges: paper is clear of it by 2 px
+    paper = ((g - ax) * sx > _FOREIGN_EDGE_PX) | ((g - ay) * sy > _FOREIGN_EDGE_PX)
+    lvl_a = _row_median(v, flat & paper & quadrant)
+    lvl_b = _row_median(v, flat & paper & ~quadrant)
+    contrast = np.abs(lvl_a - lvl_b)
+    a_black = lvl_a < lvl_b
+    black = np.where(a_black[:, None], quadrant, ~quadrant)
+    level = np.where(quadrant, lvl_a[:, None], lvl_b[:, None])
+    tested = flat & (black | paper)
+    with np.errstate(invalid="ignore"):
+        off = np.abs(v - level) > _FOREIGN_SHARE * contrast[:, None]
+    known = np.isfinite(contrast)[:, None]
+    return tested & off & known, black | paper | ~known
+
+
+def _row_median(v: np.ndarray, mask: np.ndarray, stride: int = 3) -> np.ndarray:
+    """Per row of ``v`` (k, P) the median of the entries ``mask`` selects, from every
+    ``stride``-th column (NaN for a row with none), shape (k,)."""
+    v, mask = v[:, ::stride], mask[:, ::stride]
+    n = mask.sum(axis=1)
+    srt = np.sort(np.where(mask, v, np.inf), axis=1)
+    med = np.take_along_axis(srt, np.maximum(n - 1, 0)[:, None] // 2, axis=1)[:, 0]
+    return np.where(n > 0, med, np.nan)
 
 
 @functools.lru_cache(maxsize=8)
@@ -546,8 +709,12 @@ def _charuco_detector(board: CharucoSpec):
 
 
 def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
-                   min_corners: int = MIN_CORNERS) -> CornerDetection:
+                   min_corners: int = MIN_CORNERS, camera: CameraIntrinsics | None = None
+                   ) -> CornerDetection:
     """The ChArUco corners a grey view shows, by OpenCV's corner ids (module docstring).
+
+    ``camera`` (its distortion) makes the plane test of `refine_charuco` exact; the corners it
+    leaves out are logged and count as not seen.
 
     Raises
     ------
@@ -564,18 +731,36 @@ def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
                            f"{n} of {board.n_corners} corners seen (at least {min_corners} "
                            "needed)")
     ids = np.asarray(ch_ids, dtype=np.int64).reshape(-1)
+    _check_spread(board, ids, n)
+    refined = refine_charuco(gray, board, ids,
+                             np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2), camera)
+    off = ~np.isfinite(refined).all(axis=1)
+    if off.any():
+        log.info("ChArUco corners %s off the view's plane (arm, glare or an edge in their "
+                 "window): left out", ids[off].tolist())
+        if n - int(off.sum()) < min_corners:
+            raise ViewRejected(RejectReason.TOO_FEW_CORNERS,
+                               f"{n - int(off.sum())} of the {n} corners seen lie on the view's "
+                               f"plane (at least {min_corners} needed; {int(off.sum())} pulled "
+                               "off by something in their window)")
+        _check_spread(board, ids[~off], n)
+    corners_px = np.full((board.n_corners, 2), np.nan)
+    corners_px[ids] = refined
+    corners_px.setflags(write=False)
+    return CornerDetection(corners_px, "charuco", "ids", float("inf"), None)
+
+
+def _check_spread(board: CharucoSpec, ids: np.ndarray, n_seen: int) -> None:
+    """Raise ``TOO_FEW_CORNERS`` when the corners ``ids`` lie on one line (their board points
+    spread by less than half a square across their main direction)."""
     X = board.object_points()[ids, :2]
     sv = np.linalg.svd(X - X.mean(axis=0), compute_uv=False)
     spread = sv[1] / np.sqrt(len(ids))
     if spread < 0.5 * board.square_m:
         raise ViewRejected(RejectReason.TOO_FEW_CORNERS,
-                           f"the {n} corners seen lie on one line (spread {spread * 1e3:.1f} mm "
-                           f"across it, a square is {board.square_m * 1e3:.1f} mm)")
-    corners_px = np.full((board.n_corners, 2), np.nan)
-    corners_px[ids] = refine_charuco(gray, board, ids,
-                                     np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2))
-    corners_px.setflags(write=False)
-    return CornerDetection(corners_px, "charuco", "ids", float("inf"), None)
+                           f"the {len(ids)} corners {'seen' if len(ids) == n_seen else 'kept'} "
+                           f"lie on one line (spread {spread * 1e3:.1f} mm across it, a square "
+                           f"is {board.square_m * 1e3:.1f} mm)")
 
 
 def detect_corners(image_u8: np.ndarray, board: Target, *,
@@ -594,7 +779,8 @@ def detect_corners(image_u8: np.ndarray, board: Target, *,
         Grey or BGR(A) view (uint16 is scaled down to 8 bit).
     board : BoardSpec or CharucoSpec
     camera : CameraIntrinsics, optional
-        Needed only with ``T_cam_board_pred``.
+        Needed with ``T_cam_board_pred``; a ChArUco board's plane test takes out its
+        distortion (`refine_charuco`).
     T_cam_board_pred : array, shape (4, 4), optional
         Predicted board pose in the camera frame (e.g. from the nominal kinematic model), m;
         resolves a chessboard's corner order (`rmc.measure.order`).
@@ -643,7 +829,7 @@ def detect_corners(image_u8: np.ndarray, board: Target, *,
     if std < blank_std:
         raise ViewRejected(RejectReason.BLANK_IMAGE, f"grey-level std {std:.2f} < {blank_std}")
     if isinstance(board, CharucoSpec):
-        return detect_charuco(gray, board, min_corners=min_corners)
+        return detect_charuco(gray, board, min_corners=min_corners, camera=camera)
     uv_pred = None
     if T_cam_board_pred is not None:
         uv_pred = project(camera, np.asarray(T_cam_board_pred, dtype=float),
