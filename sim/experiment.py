@@ -206,22 +206,24 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     t = time.perf_counter()
     if dataset_dir.exists():  # an unfinished earlier run's files must not be read back
         shutil.rmtree(dataset_dir)
-    # The views are rendered and written one by one in worker processes (memory flat in
-    # their number); the folder is then measured as rmc-identify measures it, because the
-    # board's phase is decided once per dataset (and estimated intrinsics need every view).
-    render_dataset(dataset_dir, sim, robot=s.robot, placement=s.placement,
-                   validation_pose_ids=ids[is_val].tolist(), workers=s.workers,
-                   progress=s.progress,
-                   # importing matplotlib and its first drawing (0.5 s) overlap the last
-                   # views (its 30 MB are not held while streaming)
-                   on_tail=lambda: threading.Thread(target=_import_matplotlib,
-                                                    daemon=True).start())
-    timings["render + write (streamed)"] = time.perf_counter() - t
+    # The views are rendered, written and detected one by one in worker processes (memory
+    # flat in their number); the folder is then measured as rmc-identify measures it, from
+    # those detections, because the board's phase is decided once per dataset (and
+    # estimated intrinsics need every view).
+    streamed = render_dataset(dataset_dir, sim, robot=s.robot, placement=s.placement,
+                              validation_pose_ids=ids[is_val].tolist(), workers=s.workers,
+                              progress=s.progress, detect_min_corners=s.min_corners,
+                              # importing matplotlib and its first drawing (0.5 s) overlap
+                              # the last views (its 30 MB are not held while streaming)
+                              on_tail=lambda: threading.Thread(target=_import_matplotlib,
+                                                               daemon=True).start())
+    timings["render + write + detect (streamed)"] = time.perf_counter() - t
 
     t = time.perf_counter()
     measured = measure_dataset(read_dataset(dataset_dir), workers=s.workers,
                                max_reproj_px=s.max_reproj_px, progress=s.progress,
-                               intrinsics=s.intrinsics, min_corners=s.min_corners)
+                               intrinsics=s.intrinsics, min_corners=s.min_corners,
+                               detections=list(streamed.detections))
     measurements = measured.dataset.measurements
     write_measurements(dataset_dir / "measurements.csv", measurements)
     estimated = None
@@ -231,7 +233,7 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     if measured.estimated_camera is not None:
         estimated = camera_to_yaml(measured.estimated_camera)
         write_yaml(dataset_dir / "estimated_camera.yaml", estimated)
-    timings["measure (corners + PnP)"] = time.perf_counter() - t
+    timings["measure (phase, order + PnP)"] = time.perf_counter() - t
     rejections = measured.rejections
     if cache is not None:
         cache.store("views", key, dataset_dir, {"rejections.yaml": yaml.safe_dump(

@@ -7,8 +7,14 @@ frozen values, so every process renders the same model), opens its own EGL conte
 corrupts it with that view's own noise generator (`sim.simulate.image_streams`), writes the
 PNG and returns a thumbnail for the contact sheet. The parent holds only thumbnails: no view
 outlives its worker's task. The order of completion does not matter: every random draw of a
-view comes with its job. The folder is measured afterwards as `rmc-identify` measures one
-(`rmc.measure.measure_dataset`), since a chessboard's phase is decided once per dataset.
+view comes with its job.
+
+Given a `DetectSource`, the worker also detects the board in the very array it wrote
+(`rmc.measure.batch.detect_view`; PNG is lossless, so reading the file back gives the same
+array) and returns the detection, a few hundred bytes. The parent then measures the folder as
+`rmc-identify` measures one (`rmc.measure.measure_dataset`: the chessboard's phase decided once
+per dataset, then each pose) from those detections instead of reading every image again:
+detection overlaps rendering, and the result is the folder's measurement bit for bit.
 """
 
 from __future__ import annotations
@@ -26,6 +32,9 @@ import numpy as np
 from rmc.camera import CameraIntrinsics
 from rmc.dataset import atomic_write_bytes, read_dataset
 from rmc.dh import DHTable
+from rmc.measure.batch import ViewDetection, detect_view
+from rmc.measure.dataset import predicted_board_poses
+from rmc.measure.detect import MIN_CORNERS
 from rmc.processes import in_worker, pool_context
 from rmc.robot import RobotSpec
 from rmc.targets import Target
@@ -56,6 +65,16 @@ class SceneSource:
 
 
 @dataclass(frozen=True)
+class DetectSource:
+    """What a worker detects each view with: the dataset's own board and camera (dataset.yaml),
+    as `rmc.measure.measure_dataset` reads them, and its ``min_corners``."""
+
+    board: Target
+    camera: CameraIntrinsics
+    min_corners: int = MIN_CORNERS
+
+
+@dataclass(frozen=True)
 class ViewJob:
     """One view to render, write and measure.
 
@@ -70,6 +89,9 @@ class ViewJob:
         The view's image-noise generator, positioned at its first draw.
     image : str
         Path of its PNG under the dataset folder.
+    T_cam_board_pred : array, shape (4, 4), optional
+        The nominal prediction of the board pose (`rmc.measure.dataset.predicted_board_poses`)
+        for the detection, m.
     """
 
     index: int
@@ -77,6 +99,7 @@ class ViewJob:
     light_scale: float
     rng: np.random.Generator
     image: str
+    T_cam_board_pred: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -88,27 +111,36 @@ class StreamedViews:
     preview : array of uint8
         Contact sheet of every view (`sim.simulate.contact_sheet`'s, laid out by
         `sim.simulate.sheet_layout`).
+    detections : tuple of ViewDetection, or None
+        Each view's detection, by job index (with a `DetectSource`).
     """
 
     preview: np.ndarray
+    detections: tuple[ViewDetection, ...] | None = None
 
 
 class _Worker:
     """A process's scene and renderer."""
 
     def __init__(self, source: SceneSource, noise: NoiseSpec, root: Path,
-                 thumb_width_px: int) -> None:
+                 thumb_width_px: int, detect: DetectSource | None = None) -> None:
         scene = build_scene_for(source.setup, source.dh, source.robot, source.camera,
                                 source.board, source.plate, source.render)
         self.renderer = BoardRenderer(scene, grayscale=source.grayscale)
         self.noise, self.root = noise, Path(root)
         self.thumb_width_px = thumb_width_px
+        self.detect = detect
 
-    def run(self, job: ViewJob) -> tuple[int, np.ndarray]:
+    def run(self, job: ViewJob) -> tuple[int, np.ndarray, ViewDetection | None]:
         image = corrupt_image(self.renderer.render(job.q_rad, job.light_scale), self.noise,
                               job.rng)
         atomic_write_bytes(self.root / job.image, encode_png(image))
-        return job.index, thumbnail(image, self.thumb_width_px)
+        d, det = self.detect, None
+        if d is not None:  # on the array as the file holds it (BGR when in colour)
+            stored = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+            det = detect_view(stored, d.board, d.camera, job.T_cam_board_pred,
+                              min_corners=d.min_corners)
+        return job.index, thumbnail(image, self.thumb_width_px), det
 
     def close(self) -> None:
         self.renderer.close()
@@ -151,9 +183,10 @@ def prestart(n_views: int, workers: int | None = None) -> None:
 
 def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
                  jobs: Iterable[ViewJob], n_views: int, *, workers: int | None = None,
-                 progress: bool = False, on_tail: Callable[[], None] | None = None
-                 ) -> StreamedViews:
-    """Render and write ``n_views`` views into the dataset folder ``root``.
+                 progress: bool = False, on_tail: Callable[[], None] | None = None,
+                 detect: DetectSource | None = None) -> StreamedViews:
+    """Render and write ``n_views`` views into the dataset folder ``root`` (and detect the
+    board in each, with ``detect``).
 
     Parameters
     ----------
@@ -172,6 +205,8 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
         Called once every job is handed out (the last views are in flight): work to start
         while the cores finish them (e.g. the report's imports), not earlier, which would
         hold its memory through the whole stream.
+    detect : DetectSource, optional
+        Detect the board in each view as it is written (the jobs carry their predictions).
 
     Returns
     -------
@@ -181,16 +216,19 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
     (root / "images").mkdir(parents=True, exist_ok=True)
     workers = use_pool(n_views, workers)
     columns, thumb_width_px = sheet_layout(n_views)
-    args = (source, noise, root, thumb_width_px)
+    args = (source, noise, root, thumb_width_px, detect)
     sheet: ContactSheet | None = None
+    detections: dict[int, ViewDetection] = {}
     from tqdm import tqdm
 
-    def collect(index, thumb) -> None:
+    def collect(index, thumb, det) -> None:
         nonlocal sheet
         if sheet is None:
             sheet = ContactSheet(n_views, (source.camera.height, source.camera.width)
                                  + thumb.shape[2:], columns, thumb_width_px)
         sheet.add(index, thumb)
+        if det is not None:
+            detections[index] = det
         bar.update()
 
     with tqdm(total=n_views, desc="render", unit="view",
@@ -222,13 +260,16 @@ def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,
                     collect(*fut.result())
     if sheet is None:
         raise ValueError("stream_views needs at least one view")
-    return StreamedViews(sheet.image)
+    if detect is None:
+        return StreamedViews(sheet.image)
+    return StreamedViews(sheet.image, tuple(detections[k] for k in range(n_views)))
 
 
 def render_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpec,
                    placement: CameraPlacement, validation_pose_ids: list[int] | None = None,
                    workers: int | None = None, progress: bool = False,
-                   on_tail: Callable[[], None] | None = None) -> StreamedViews:
+                   on_tail: Callable[[], None] | None = None,
+                   detect_min_corners: int | None = None) -> StreamedViews:
     """Write a simulated dataset drawn without images (``simulate_dataset(render=False)``)
     with its views: dataset.yaml, poses.csv, truth.yaml, then the images streamed
     (`stream_views`) and preview.png.
@@ -242,6 +283,10 @@ def render_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpe
         As for `sim.writer.write_simulated_dataset`.
     workers, progress, on_tail
         As for `stream_views`.
+    detect_min_corners : int, optional
+        Detect the board in each view as `rmc.measure.measure_dataset` would in the written
+        folder with this ``min_corners`` (the board, camera and predictions of the dataset
+        read back): pass ``StreamedViews.detections`` to ``measure_dataset``.
 
     Returns
     -------
@@ -253,11 +298,15 @@ def render_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpe
                             streamed=True)
     ds = read_dataset(root)
     streams = image_streams(sim.seed, sim.n_poses, sim.noise, sim.n_validation)
-    jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k])
+    detect, T_pred = None, [None] * sim.n_poses
+    if detect_min_corners is not None:
+        detect = DetectSource(ds.board, ds.camera, int(detect_min_corners))
+        T_pred = predicted_board_poses(ds)
+    jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k], T_pred[k])
             for k, (light, rng) in enumerate(streams))
     out = stream_views(root, SceneSource(sim.true_dh, robot, sim.camera, sim.board, sim.plate,
                                          sim.render, setup=sim.setup), sim.noise, jobs,
                        sim.n_poses,
-                       workers=workers, progress=progress, on_tail=on_tail)
+                       workers=workers, progress=progress, on_tail=on_tail, detect=detect)
     atomic_write_bytes(root / "preview.png", encode_png(out.preview))
     return out

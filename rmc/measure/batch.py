@@ -121,16 +121,50 @@ class MeasurementResult:
 
 
 @dataclass(frozen=True)
-class _Job:
-    index: int
-    source: object  # np.ndarray or a path
-    T_cam_board_pred: np.ndarray | None
+class ViewDetection:
+    """What one view shows before the decisions made over all views (a chessboard's phase,
+    then each pose): exactly one of the two attributes is set.
+
+    Attributes
+    ----------
+    found : GridCandidate or CornerDetection or None
+        A whole chessboard, not yet ordered, or a ChArUco board's corners by id.
+    rejected : ViewRejected or None
+        Why the view cannot be measured (missing, corrupt, wrongly sized or blank file, no
+        board, ...).
+    """
+
+    found: GridCandidate | CornerDetection | None
+    rejected: ViewRejected | None = None
 
 
-def _detect_one(job: _Job, board: Target, camera: CameraIntrinsics, detect_kwargs: dict):
-    """(index, GridCandidate or CornerDetection or None, ViewRejected or None) for one view."""
+def detect_view(view: np.ndarray | str | os.PathLike, board: Target, camera: CameraIntrinsics,
+                T_cam_board_pred: np.ndarray | None = None, *, min_corners: int = MIN_CORNERS,
+                **detect_kwargs) -> ViewDetection:
+    """Load and detect one view: the per-view step of `measure_views` (any process).
+
+    Parameters
+    ----------
+    view : array or path
+        An image (as for :func:`detect_corners`) or an image file.
+    board : BoardSpec or CharucoSpec
+    camera : CameraIntrinsics
+        The view must be ``camera.width x camera.height``.
+    T_cam_board_pred : array, shape (4, 4), optional
+        The nominal prediction of the board pose, m; None or NaN entries: no prediction.
+    min_corners : int
+        ChArUco: fewest corners the view must give.
+    **detect_kwargs
+        As for `measure_views` (``origin_square`` is decided over all views, not here).
+
+    Returns
+    -------
+    ViewDetection
+    """
+    if T_cam_board_pred is not None and not np.all(np.isfinite(T_cam_board_pred)):
+        T_cam_board_pred = None
     try:
-        image = job.source if isinstance(job.source, np.ndarray) else load_image(job.source)
+        image = view if isinstance(view, np.ndarray) else load_image(view)
         try:
             gray = _to_gray_u8(image)
         except ValueError as e:  # e.g. a float or two-channel file: unusable, not a crash
@@ -146,15 +180,19 @@ def _detect_one(job: _Job, board: Target, camera: CameraIntrinsics, detect_kwarg
             raise ViewRejected(RejectReason.BLANK_IMAGE,
                                f"grey-level std {std:.2f} < {blank_std}")
         if isinstance(board, CharucoSpec):
-            return job.index, detect_charuco(gray, board, min_corners=kw.get(
-                "min_corners", MIN_CORNERS)), None
-        kw.pop("min_corners", None)
+            return ViewDetection(detect_charuco(gray, board, min_corners=min_corners))
         kw.pop("origin_square", None)
-        uv_pred = None if job.T_cam_board_pred is None else project(
-            camera, job.T_cam_board_pred, board.object_points())
-        return job.index, locate_chessboard(gray, board, uv_pred=uv_pred, **kw), None
+        uv_pred = None if T_cam_board_pred is None else project(
+            camera, T_cam_board_pred, board.object_points())
+        return ViewDetection(locate_chessboard(gray, board, uv_pred=uv_pred, **kw))
     except ViewRejected as e:
-        return job.index, None, e
+        return ViewDetection(None, e)
+
+
+def _detect_one(index: int, view, board: Target, camera: CameraIntrinsics,
+                T_cam_board_pred: np.ndarray | None, detect_kwargs: dict
+                ) -> tuple[int, ViewDetection]:
+    return index, detect_view(view, board, camera, T_cam_board_pred, **detect_kwargs)
 
 
 def decide_phase(candidates: Sequence[GridCandidate], origin_square: str) -> PhaseVote:
@@ -218,7 +256,9 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target
                   camera: CameraIntrinsics, *, pose_ids: Sequence[int] | None = None,
                   T_cam_board_pred: np.ndarray | None = None, max_reproj_px: float = 1.0,
                   workers: int | None = None, progress: bool = True,
-                  min_corners: int = MIN_CORNERS, **detect_kwargs) -> MeasurementResult:
+                  min_corners: int = MIN_CORNERS,
+                  detections: Sequence[ViewDetection] | None = None,
+                  **detect_kwargs) -> MeasurementResult:
     """Measure the board pose in every view; every view is either measured or rejected.
 
     Parameters
@@ -246,6 +286,10 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target
         Show a tqdm progress bar.
     min_corners : int
         ChArUco: fewest corners a view must give (and keep in its pose).
+    detections : sequence of ViewDetection, length N, optional
+        The views' detections, made already by `detect_view` with this board, camera,
+        predictions and keywords (the render workers of `sim.stream` detect each view on the
+        very array they write, which a lossless PNG gives back): the views are then not read.
     **detect_kwargs
         Passed to the detection (``method``, ``coarse_scale``, ``exhaustive``,
         ``origin_square``, ``check_junctions``, ...; see :func:`detect_corners`).
@@ -273,40 +317,60 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target
     if origin_square not in ("white", "black", "auto"):
         raise ValueError(f"origin_square must be 'black', 'white' or 'auto', got "
                          f"{origin_square!r}")
-    detect_kwargs = {**detect_kwargs, "min_corners": min_corners}
-    jobs = [_Job(i, v, None if T_cam_board_pred is None or not np.all(
-        np.isfinite(T_cam_board_pred[i])) else T_cam_board_pred[i]) for i, v in enumerate(views)]
+    if detections is not None:
+        if len(detections) != n:
+            raise ValueError(f"{len(detections)} detections for {n} views")
+        found = dict(enumerate(detections))
+    else:
+        found = _detect_all(views, board, camera, T_cam_board_pred,
+                            {**detect_kwargs, "min_corners": min_corners}, workers, progress)
+    return _measure_detected(found, ids, board, camera, origin_square, max_reproj_px,
+                             min_corners)
+
+
+def _detect_all(views: Sequence, board: Target, camera: CameraIntrinsics,
+                T_cam_board_pred: np.ndarray | None, detect_kwargs: dict,
+                workers: int | None, progress: bool) -> dict[int, ViewDetection]:
+    """`detect_view` of every view, by index, in this process or a pool (`measure_views`)."""
+    n = len(views)
+    preds = [None if T_cam_board_pred is None else T_cam_board_pred[i] for i in range(n)]
     workers = max(1, min(int(workers or os.cpu_count() or 1), n))
-    found: dict[int, tuple] = {}
+    found: dict[int, ViewDetection] = {}
     with tqdm(total=n, desc="measure", unit="view", disable=not progress) as bar:
         # starting the processes costs 0.2-0.5 s: a few views are quicker in this process
         # Inside a worker of another pool (a sweep's joblib/loky job) the cores are taken and
         # nested process pools cannot start: measure in this process.
         nested = in_worker()
         if workers == 1 or n <= 8 * workers or nested:
-            for job in jobs:
-                i, ok, err = _detect_one(job, board, camera, detect_kwargs)
-                found[i] = (ok, err)
+            for i, v in enumerate(views):
+                found[i] = detect_view(v, board, camera, preds[i], **detect_kwargs)
                 bar.update()
         else:
             with ProcessPoolExecutor(workers, mp_context=_pool_context(),
                                      initializer=_init_worker) as pool:
-                futures = [pool.submit(_detect_one, job, board, camera, detect_kwargs)
-                           for job in jobs]
+                futures = [pool.submit(_detect_one, i, v, board, camera, preds[i],
+                                       detect_kwargs) for i, v in enumerate(views)]
                 for fut in as_completed(futures):
-                    i, ok, err = fut.result()
-                    found[i] = (ok, err)
+                    i, det = fut.result()
+                    found[i] = det
                     bar.update()
+    return found
 
+
+def _measure_detected(found: dict[int, ViewDetection], ids: np.ndarray, board: Target,
+                      camera: CameraIntrinsics, origin_square: str, max_reproj_px: float,
+                      min_corners: int) -> MeasurementResult:
+    """The phase, each view's order and pose from the views' detections (`measure_views`)."""
+    n = len(ids)
     phase = None
-    candidates = [found[i][0] for i in range(n) if isinstance(found[i][0], GridCandidate)]
+    candidates = [found[i].found for i in range(n) if isinstance(found[i].found, GridCandidate)]
     if candidates:
         phase = decide_phase(candidates, origin_square)
         log.info("board phase: %s origin square (%s; votes %d white, %d black)",
                  phase.origin_square, phase.source, phase.votes_white, phase.votes_black)
     outcomes: dict[int, tuple] = {}
     for i in range(n):
-        det, err = found[i]
+        det, err = found[i].found, found[i].rejected
         if det is None:
             outcomes[i] = (None, err)
             continue

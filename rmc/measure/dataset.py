@@ -13,7 +13,7 @@ from ..dh import forward_kinematics
 from ..exceptions import DatasetError
 from ..setup import camera_view
 from ..targets import CharucoSpec
-from .batch import PhaseUndecided, PhaseVote, measure_views
+from .batch import PhaseUndecided, PhaseVote, ViewDetection, measure_views
 from .detect import MIN_CORNERS
 from .intrinsics import calibrate_intrinsics
 from .pose import SIGMA_FLOOR_PX, fit_pose
@@ -44,9 +44,16 @@ class MeasuredDataset:
     phase: PhaseVote | None = None
 
 
+def predicted_board_poses(ds: Dataset) -> np.ndarray:
+    """The camera's view of the board that the nominal chain predicts at each pose of
+    poses.csv (either setup), shape (n, 4, 4), m: what orders a chessboard's corners."""
+    return camera_view(ds.setup, forward_kinematics(ds.nominal_dh, ds.poses.q_rad))
+
+
 def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: float = 1.0,
                     progress: bool = True, intrinsics: str = "dataset",
-                    min_corners: int = MIN_CORNERS) -> MeasuredDataset:
+                    min_corners: int = MIN_CORNERS,
+                    detections: list[ViewDetection] | None = None) -> MeasuredDataset:
     """Detect the board in every image of ``poses.csv`` and estimate its pose.
 
     The corner order comes from the target: ChArUco ids, or a chessboard's colours in the
@@ -56,6 +63,11 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
     ``intrinsics="estimate"``, from ``cv2.calibrateCamera`` on the detected corners of the
     views themselves (dataset.yaml's camera, when there is one, is the starting guess); the
     poses are then estimated with those.
+
+    ``detections`` (one per row of poses.csv) are the views' detections made already, as
+    this function would make them (`rmc.measure.batch.detect_view` with the dataset's board,
+    camera, `predicted_board_poses` and ``min_corners``): the streamed renders detect each
+    view as they write it (`sim.stream`), so the images are not read back.
 
     Raises
     ------
@@ -72,8 +84,7 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
     if ds.board is None:
         raise DatasetError(f"{yaml_file}: field 'board' is missing (needed to measure images)")
     paths = [ds.root / p for p in ds.poses.image]
-    # the camera's view of the board that the nominal chain predicts (either setup)
-    T_pred = camera_view(ds.setup, forward_kinematics(ds.nominal_dh, ds.poses.q_rad))
+    T_pred = predicted_board_poses(ds)
     if intrinsics not in INTRINSICS:
         raise ValueError(f"intrinsics must be one of {INTRINSICS}, got {intrinsics!r}")
     # With estimated intrinsics the first pass only detects: its poses, made with the
@@ -82,7 +93,8 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
         res = measure_views(paths, ds.board, ds.camera, pose_ids=ds.poses.pose_id.tolist(),
                             T_cam_board_pred=T_pred,
                             max_reproj_px=max_reproj_px if intrinsics == "dataset" else np.inf,
-                            workers=workers, progress=progress, min_corners=min_corners)
+                            workers=workers, progress=progress, min_corners=min_corners,
+                            detections=detections)
     except PhaseUndecided as exc:
         raise DatasetError(f"{yaml_file}: field 'board.origin_square': {exc}") from None
     rejections = [(int(r.pose_id), r.reason.value + (f": {r.detail}" if r.detail else ""))

@@ -1,5 +1,6 @@
 """Seeded per-view streams (nested calibration views, one validation set) and the streamed
-render -> write -> measure of `sim.stream` against rendering and measuring in one process."""
+render -> write -> detect of `sim.stream` against rendering and measuring in one process, and
+against measuring the written folder."""
 
 from __future__ import annotations
 
@@ -7,11 +8,12 @@ import numpy as np
 import pytest
 
 from rmc.dataset import read_dataset
-from rmc.measure import load_image, measure_dataset
+from rmc.dh import forward_kinematics
+from rmc.measure import load_image, measure_dataset, measure_views
 from sim import config
 from sim.noise import NoiseSpec
 from sim.simulate import contact_sheet, image_streams, sheet_layout, simulate_dataset
-from sim.stream import SceneSource, ViewJob, stream_views
+from sim.stream import DetectSource, SceneSource, ViewJob, render_dataset, stream_views
 from sim.writer import write_simulated_dataset
 
 
@@ -79,3 +81,57 @@ def test_large_contact_sheets_stay_small():
         rows = -(-n // cols)
         area = rows * cols * w * w
         assert area <= 1.3 * 64 * 320**2 and cols * w <= 4 * 320
+
+
+def _same_measurement(a, b) -> None:
+    """Two `MeasuredDataset`s equal bit for bit: poses, RMS, covariances, corners, rejections,
+    phase."""
+    ma, mb = a.dataset.measurements, b.dataset.measurements
+    for name in ("pose_id", "T_cam_board", "reproj_rms_px", "covariance"):
+        assert np.array_equal(getattr(ma, name), getattr(mb, name)), name
+    for name in ("pose_id", "corner_id", "uv_px"):
+        assert np.array_equal(getattr(ma.corners, name), getattr(mb.corners, name)), name
+    assert a.rejections == b.rejections and a.phase == b.phase
+
+
+def test_streamed_detections_measure_as_the_written_folder(args, robot, placement, tmp_path):
+    small = config.camera_intrinsics({**config.load_group("camera", "default"),
+                                      "width": 640, "height": 480})
+    sim = simulate_dataset(**{**args, "camera": small}, seed=7, n_poses=10, n_validation=3,
+                           render=False)
+    root = tmp_path / "ds"
+    out = render_dataset(root, sim, robot=robot, placement=placement, workers=2,
+                         detect_min_corners=12)
+    assert len(out.detections) == 10
+    from_files = measure_dataset(read_dataset(root), workers=1, progress=False)
+    streamed = measure_dataset(read_dataset(root), progress=False,
+                               detections=list(out.detections))
+    assert len(from_files.dataset.measurements) >= 8
+    _same_measurement(streamed, from_files)
+    # the folder measured by the measurement's own worker processes agrees too
+    _same_measurement(streamed, measure_dataset(read_dataset(root), workers=2,
+                                                progress=False))
+
+
+def test_colour_views_are_detected_as_their_files_hold_them(args, robot, placement,
+                                                            tmp_path):
+    small = config.camera_intrinsics({**config.load_group("camera", "default"),
+                                      "width": 640, "height": 480})
+    sim = simulate_dataset(**{**args, "camera": small}, seed=8, n_poses=3, render=False)
+    q = np.vstack([sim.q_actual_rad, np.zeros(7)])  # the arm upright: no board in view
+    ds_board, T_pred = args["board"], forward_kinematics(sim.nominal_dh, q)
+    jobs = [ViewJob(k, q[k], light, rng, f"images/{k:04d}.png", T_pred[k])
+            for k, (light, rng) in enumerate(image_streams(8, 4, args["noise"]))]
+    out = stream_views(tmp_path, SceneSource(sim.true_dh, robot, small, ds_board,
+                                             args["plate"], grayscale=False), args["noise"],
+                       jobs, 4, workers=1, detect=DetectSource(ds_board, small))
+    files = [tmp_path / j.image for j in jobs]
+    assert load_image(files[0]).ndim == 3
+    ref = measure_views(files, ds_board, small, T_cam_board_pred=T_pred, workers=1,
+                        progress=False)
+    got = measure_views(files, ds_board, small, T_cam_board_pred=T_pred, progress=False,
+                        detections=out.detections)
+    assert len(ref.pose_id) == 3 and [r.pose_id for r in ref.rejections] == [3]
+    for name in ("pose_id", "T_cam_board", "reproj_rms_px", "covariance", "corners_px"):
+        assert np.array_equal(getattr(got, name), getattr(ref, name), equal_nan=True), name
+    assert got.rejections == ref.rejections and got.phase == ref.phase
