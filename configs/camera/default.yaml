@@ -12,7 +12,10 @@ placement_error:
   position_sigma_m: 0.0
   angle_sigma_rad: 0.0
 # How the simulator renders (not part of a dataset).
-msaa: true                  # multisample anti-aliasing (8 samples)
+msaa: false                 # multisample anti-aliasing (8 samples): smooths only geometry edges
+                            # (the squares are filtered texture either way); on Mesa's CPU
+                            # renderer it doubles the render (+40 ms a view) and leaves the
+                            # default run's corners as they are (docs/simulation.md)
 supersample: 2              # a lens with distortion: render this much finer, then resample
 light_dir_base: null        # key light direction [x, y, z] in the base frame; null: from above
                             # the camera towards the base

@@ -81,7 +81,9 @@ def test_light_level_and_direction_are_config_knobs(nominal_dh, robot, camera, b
     spec = config.render_spec(dict(config.load_group("camera", "default"), msaa=False,
                                    light_dir_base=[0.0, 1.0, -1.0], light_scale=0.7))
     assert spec == RenderSpec(0, 2, (0.0, 1.0, -1.0), 0.7)
-    assert config.render_spec(config.load_group("camera", "default")) == RenderSpec()
+    # the default camera renders without MSAA (configs/camera/default.yaml says why)
+    assert config.render_spec(config.load_group("camera", "default")) == \
+        RenderSpec(msaa_samples=0)
     xml = scene_mjcf(nominal_dh, robot, camera, render=RenderSpec(light_dir_base=(0, 1, -1)))
     assert f'dir="0 {float(1 / np.sqrt(2))!r} {float(-1 / np.sqrt(2))!r}"' in xml
     default = build_scene(nominal_dh, robot, camera, board, plate)
