@@ -2,12 +2,17 @@
 
 A pool is started from a fork server (or spawned where there is none), never forked: neither
 OpenCV's thread pool nor an EGL context survives a fork. The server imports the caller's
-module once, so the pool's children start in about 0.1 s instead of importing it each.
+module once, so the pool's children start in about 0.1 s instead of importing it each. Every
+child also runs the main script again (as ``__mp_main__``; the server's own ``__main__``
+preload does not work on Python 3.11: it looks for a key spawn no longer sends), and an rmc
+console script's main imports its whole app (Hydra, ...: 0.15 s a child), so the server
+imports that app's module too.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import sys
 
 
 def pool_context(preload: str) -> multiprocessing.context.BaseContext:
@@ -21,8 +26,16 @@ def pool_context(preload: str) -> multiprocessing.context.BaseContext:
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload([preload])
+    ctx.set_forkserver_preload([*_app_module(), preload])
     return ctx
+
+
+def _app_module() -> list[str]:
+    """The module of the running console script's ``main`` when it is an rmc app (the
+    script's one import), else nothing."""
+    entry = getattr(sys.modules.get("__main__"), "main", None)
+    module = getattr(entry, "__module__", None) or ""
+    return [module] if module.startswith("rmc.apps.") else []
 
 
 def in_worker() -> bool:
