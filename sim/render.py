@@ -3,6 +3,13 @@
 A camera with lens distortion is rendered as its ideal, wider and supersampled view and
 resampled through OpenCV's distortion model (`sim.lens`); one without is rendered directly at
 its own size.
+
+A fixed camera (eye-to-hand) sees the same sky behind every view, and the sky's full-screen
+cube-map lookups are half of what Mesa's CPU renderer spends on a view (20 of 40 ms at
+1280x960). Without MSAA a pixel shows either the nearest geometry or the sky, never a blend,
+so the sky is rendered once (every geom hidden) and each view without it: the pixels no
+geometry covered (depth still at the far plane) are filled from the sky image. The views are
+those of `mujoco.Renderer.render` bit for bit (tests/sim/test_sim_render.py).
 """
 
 from __future__ import annotations
@@ -45,6 +52,10 @@ class BoardRenderer:
             scene.model.vis.quality.shadowsize = 0
         self._renderer = mj.mujoco.Renderer(scene.model, height=cam.height, width=cam.width)
         model = scene.model
+        self._sky: np.ndarray | None = None  # the fixed camera's sky, (H, W, 3) bottom-up
+        self._fixed_sky = (scene.setup != "eye_in_hand" and scene.render.msaa_samples == 0
+                           and bool((model.tex_type == mj.mujoco.mjtTexture.mjTEXTURE_SKYBOX)
+                                    .any()) and hasattr(self._renderer, "_mjr_context"))
         self._light_diffuse = model.light_diffuse.copy()
         self._headlight = (model.vis.headlight.ambient.copy(), model.vis.headlight.diffuse.copy())
 
@@ -72,7 +83,7 @@ class BoardRenderer:
         self._set_light(light_scale * self.scene.render.light_scale)
         try:
             self._renderer.update_scene(self.data, camera=self.scene.camera_id)
-            rgb = self._renderer.render()
+            rgb = self._render_rgb() if self._fixed_sky else self._renderer.render()
         finally:
             self._set_light(1.0)
         if self._lens is None:
@@ -81,6 +92,40 @@ class BoardRenderer:
         ideal = cv2.cvtColor(rgb.astype(np.float32), cv2.COLOR_RGB2GRAY) if self.grayscale \
             else rgb
         return self._lens.apply(ideal)
+
+    def _render_rgb(self) -> np.ndarray:
+        """The updated scene's view, (H, W, 3) uint8, drawn over the once-rendered sky
+        (module docstring): what `mujoco.Renderer.render` returns."""
+        r, mujoco = self._renderer, mj.mujoco
+        # mujoco.Renderer has no call that reads colour and depth of one render; its context
+        # does (mujoco 4.0.1, requirements.lock)
+        ctx, rect = r._mjr_context, r._rect
+        r._gl_context.make_current()
+        rgb = np.empty((r.height, r.width, 3), np.uint8)
+        if self._sky is None:  # once: every geom and site hidden, the sky alone
+            hidden = mujoco.MjvOption()
+            hidden.geomgroup[:] = 0
+            hidden.sitegroup[:] = 0
+            r.update_scene(self.data, camera=self.scene.camera_id, scene_option=hidden)
+            if r.scene.ngeom:  # something the options do not hide: render as usual
+                self._fixed_sky = False
+                r.update_scene(self.data, camera=self.scene.camera_id)
+                return r.render()
+            mujoco.mjr_render(rect, r.scene, ctx)
+            mujoco.mjr_readPixels(rgb, None, rect, ctx)
+            self._sky = rgb.copy()
+            r.update_scene(self.data, camera=self.scene.camera_id)
+        skybox = mujoco.mjtRndFlag.mjRND_SKYBOX
+        depth = np.empty((r.height, r.width), np.float32)
+        r.scene.flags[skybox] = False
+        try:
+            mujoco.mjr_render(rect, r.scene, ctx)
+        finally:
+            r.scene.flags[skybox] = True
+        mujoco.mjr_readPixels(rgb, depth, rect, ctx)
+        # nothing drawn: the depth is still the far plane's, 0 (the renderer's mjDEPTH_ZEROFAR)
+        np.copyto(rgb, self._sky, where=(depth == 0)[..., None])
+        return np.ascontiguousarray(rgb[::-1])  # GL's rows run bottom-up
 
     def render_batch(self, q_rad: np.ndarray, noise: NoiseSpec | None = None,
                      rng: np.random.Generator | None = None, progress: bool = False

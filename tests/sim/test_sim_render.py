@@ -118,3 +118,36 @@ def test_the_measurement_pipeline_is_within_a_tenth_of_a_pixel_up_to_60_deg(true
             rms.append(np.sqrt(np.mean(np.sum((det.corners_px - uv) ** 2, axis=1))))
     print(f"rmc.measure RMS px per view {np.round(rms, 3)}")
     assert np.max(rms) <= 0.1
+
+
+def test_views_drawn_over_the_once_rendered_sky_are_mujocos_own(true_scene, robot, board,
+                                                                 plate, camera):
+    """Without MSAA a fixed camera's views are drawn over a sky rendered once
+    (`sim.render` module docstring): pixel for pixel what mujoco.Renderer renders, at every
+    light level, in colour and in grey."""
+    from sim import _mujoco as mj
+    from sim.scene import RenderSpec
+
+    scene = build_scene(true_scene.dh, robot, camera, board, plate, RenderSpec(msaa_samples=0))
+    q = sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m, 3,
+                                      np.random.default_rng(12))
+    data = mj.mujoco.MjData(scene.model)
+    plain = mj.mujoco.Renderer(scene.model, height=camera.height, width=camera.width)
+    try:
+        with BoardRenderer(scene, grayscale=False) as rgb, BoardRenderer(scene) as grey:
+            for qi, light in zip(q, (1.0, 0.8, 1.2)):
+                data.qpos[scene.qpos_adr] = qi
+                mj.mujoco.mj_forward(scene.model, data)
+                grey._set_light(light)  # the plain renderer shares the model's lights
+                plain.update_scene(data, camera=scene.camera_id)
+                ref = plain.render()
+                grey._set_light(1.0)
+                got = rgb.render(qi, light)
+                assert np.array_equal(got, ref)
+                assert np.array_equal(grey.render(qi, light),
+                                      cv2.cvtColor(ref, cv2.COLOR_RGB2GRAY))
+            assert rgb._sky is not None and grey._sky is not None  # the sky was reused
+            sky = (rgb._sky[::-1] == ref).all(axis=2)
+            assert 0.3 < sky.mean() < 0.99  # most of the view is sky, not all
+    finally:
+        plain.close()
