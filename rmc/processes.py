@@ -38,9 +38,20 @@ def _app_module() -> list[str]:
     return [module] if module.startswith("rmc.apps.") else []
 
 
+def start_server(preload: str) -> None:
+    """Start now the fork server that pools of `pool_context` ``(preload)`` use: it imports
+    ``preload`` while this process goes on (no-op without fork server, inside a worker, or
+    when it runs already). Its children are forked only when a pool starts."""
+    ctx = pool_context(preload)
+    if ctx.get_start_method() == "forkserver" and not in_worker():
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
+
+
 def in_worker() -> bool:
     """Whether this process is itself a pool's worker (a sweep job): then no nested pool."""
     return multiprocessing.current_process().name != "MainProcess"
 
 
-__all__ = ["pool_context", "in_worker"]
+__all__ = ["pool_context", "in_worker", "start_server"]

@@ -35,7 +35,7 @@ from rmc.dh import DHTable
 from rmc.measure.batch import ViewDetection, detect_view
 from rmc.measure.dataset import predicted_board_poses
 from rmc.measure.detect import MIN_CORNERS
-from rmc.processes import in_worker, pool_context
+from rmc.processes import in_worker, pool_context, start_server
 from rmc.robot import RobotSpec
 from rmc.targets import Target
 
@@ -174,11 +174,7 @@ def prestart(n_views: int, workers: int | None = None) -> None:
     """Start the fork server (it imports this module, ~0.5 s) while the caller prepares the
     views, when `stream_views` will use worker processes."""
     if use_pool(n_views, workers):
-        ctx = _pool_context()
-        if ctx.get_start_method() == "forkserver":
-            from multiprocessing import forkserver
-
-            forkserver.ensure_running()
+        start_server(__name__)
 
 
 def stream_views(root: Path | str, source: SceneSource, noise: NoiseSpec,

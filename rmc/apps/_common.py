@@ -260,9 +260,11 @@ def resume_check(cfg, out: Path, resume: bool) -> bool:
 
 
 # ----------------------------------------------------------------------------- the entry point
-def hydra_app(prog: str, config_name: str) -> Callable[[Callable], Callable[[], None]]:
+def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | None = None
+              ) -> Callable[[Callable], Callable[[], None]]:
     """``@hydra_app("rmc-x", "rmc_x")`` in place of ``@hydra.main(...)`` (see the module
-    docstring)."""
+    docstring); ``early(argv)`` is called first, before Hydra composes the config (work to
+    start in the background, e.g. worker processes' imports)."""
     import hydra
 
     def decorate(task: Callable) -> Callable[[], None]:
@@ -292,6 +294,8 @@ def hydra_app(prog: str, config_name: str) -> Callable[[Callable], Callable[[], 
             if "--help" in argv or "-h" in argv:
                 print(usage(prog, config_name, sys.modules[task.__module__].__doc__))
             else:
+                if early is not None:
+                    early(argv)
                 check_overrides(prog, config_name, argv)
             hydra_main()
 

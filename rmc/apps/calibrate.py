@@ -83,7 +83,17 @@ def settings_from_config(cfg: DictConfig):
         render=sc.render_spec(c["camera"]), occlusion=sc.occlusion_spec(c["poses"]))
 
 
-@hydra_app("rmc-calibrate", "rmc_calibrate")
+def _start_render_server(argv: list[str]) -> None:
+    """A single run renders its views in worker processes (`sim.stream`) unless the cache
+    has them: start their fork server (it imports sim.stream, 0.5 s of CPU) on the other core
+    while this one composes the config. A sweep's jobs decide for themselves."""
+    if not {"-m", "--multirun"} & set(argv):
+        from ..processes import start_server
+
+        start_server("sim.stream")
+
+
+@hydra_app("rmc-calibrate", "rmc_calibrate", early=_start_render_server)
 def main(cfg: DictConfig) -> None:
     with user_errors("rmc-calibrate"), sweep_job("rmc-calibrate"):
         from sim.cache import ViewCache
