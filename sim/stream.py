@@ -22,7 +22,13 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    ProcessPoolExecutor,
+    ThreadPoolExecutor,
+    as_completed,
+    wait,
+)
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -130,19 +136,25 @@ class _Worker:
         self.noise, self.root = noise, Path(root)
         self.thumb_width_px = thumb_width_px
         self.detect = detect
+        # writes the PNG (its fsync waits ~4 ms for the disk, no CPU) while the view is
+        # detected and shrunk
+        self._io = ThreadPoolExecutor(1)
 
     def run(self, job: ViewJob) -> tuple[int, np.ndarray, ViewDetection | None]:
         image = corrupt_image(self.renderer.render(job.q_rad, job.light_scale), self.noise,
                               job.rng)
-        atomic_write_bytes(self.root / job.image, encode_png(image))
+        written = self._io.submit(atomic_write_bytes, self.root / job.image, encode_png(image))
         d, det = self.detect, None
         if d is not None:  # on the array as the file holds it (BGR when in colour)
             stored = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
             det = detect_view(stored, d.board, d.camera, job.T_cam_board_pred,
                               min_corners=d.min_corners)
-        return job.index, thumbnail(image, self.thumb_width_px), det
+        thumb = thumbnail(image, self.thumb_width_px)
+        written.result()  # a view is done once its file is whole on disk
+        return job.index, thumb, det
 
     def close(self) -> None:
+        self._io.shutdown()
         self.renderer.close()
 
 

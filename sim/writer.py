@@ -14,11 +14,18 @@ from rmc.robot import RobotSpec
 from .simulate import SimulatedDataset, contact_sheet, sheet_layout
 from .truth import BoardPlacement, CameraPlacement
 
+#: zlib's fastest level, Huffman coding only, each row as differences to its left neighbour:
+#: 10 ms for a noisy 1280x960 grey view against 12.5 ms for OpenCV's default (run-length
+#: coding), 1 % smaller; a plain store would take 1 ms but 2.8 times the disk.
+_PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1,
+               cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
+               cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+
 
 def encode_png(image: np.ndarray) -> bytes:
-    """PNG bytes of a grey (H, W) or RGB (H, W, 3) uint8 image."""
+    """PNG bytes of a grey (H, W) or RGB (H, W, 3) uint8 image (lossless)."""
     img = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".png", img)
+    ok, buf = cv2.imencode(".png", img, _PNG_PARAMS)
     if not ok:
         raise RuntimeError("PNG encoding failed")
     return buf.tobytes()
