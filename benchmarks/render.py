@@ -1,11 +1,12 @@
 """Render speed of the simulator: prints one JSON line.
 
     python benchmarks/render.py [--views 20] [--rgb] [--board default|charuco] [--k1 -0.2]
-                                [--supersample 2] [--no-msaa]
+                                [--supersample 2] [--msaa | --no-msaa]
 
 Times `sim.render.BoardRenderer.render` (kinematics, scene update, off-screen render, read-back,
 grey conversion; with ``--k1`` the supersampled ideal render and the lens resampling) at the
-default camera's resolution (configs/camera/default.yaml, 1280x960), and the visible-pose
+default camera's resolution and MSAA setting (configs/camera/default.yaml: 1280x960, no MSAA,
+so the fixed camera's views are drawn over its once-rendered sky), and the visible-pose
 sampler, on the nominal WAM.
 """
 
@@ -35,12 +36,15 @@ def main() -> None:
     parser.add_argument("--board", default="default", help="configs/board file")
     parser.add_argument("--k1", type=float, default=0.0, help="radial distortion k1")
     parser.add_argument("--supersample", type=int, default=2)
-    parser.add_argument("--no-msaa", action="store_true")
+    msaa = parser.add_mutually_exclusive_group()
+    msaa.add_argument("--msaa", dest="msaa", action="store_true", default=None)
+    msaa.add_argument("--no-msaa", dest="msaa", action="store_false")
     args = parser.parse_args()
 
     robot = config.robot_spec(config.load_group("robot", "wam"))
-    cam_cfg = dict(config.load_group("camera", "default"), dist=[args.k1, 0, 0, 0, 0],
-                   supersample=args.supersample, msaa=not args.no_msaa)
+    cam_cfg = config.load_group("camera", "default")
+    cam_cfg = dict(cam_cfg, dist=[args.k1, 0, 0, 0, 0], supersample=args.supersample,
+                   msaa=cam_cfg["msaa"] if args.msaa is None else args.msaa)
     board_cfg = config.load_group("board", args.board)
     camera = config.camera_intrinsics(cam_cfg)
     dh = nominal_table(robot, invert(config.camera_placement(cam_cfg).T_base_cam()))
@@ -64,7 +68,7 @@ def main() -> None:
     print(json.dumps({
         "benchmark": "render", "width": camera.width, "height": camera.height,
         "grayscale": not args.rgb, "views": args.views, "board": args.board, "k1": args.k1,
-        "supersample": args.supersample, "msaa": not args.no_msaa,
+        "supersample": args.supersample, "msaa": bool(cam_cfg["msaa"]),
         "render_width": scene.render_camera.width, "render_height": scene.render_camera.height,
         "setup_s": round(t_setup, 2),
         "images_per_s": round(args.views / t_render, 2),
