@@ -18,6 +18,7 @@ import logging
 import os
 import sys
 import textwrap
+import threading
 from collections.abc import Callable, Iterator, Mapping
 from datetime import datetime
 from pathlib import Path
@@ -168,19 +169,42 @@ def lock_run_dir(out: Path) -> None:
     _LOCKS[path.resolve()] = fd
 
 
-def save_hydra_configs(cfg, out: Path) -> None:
+def save_hydra_configs(cfg, out: Path) -> Callable[[], None]:
     """``.hydra/config.yaml``, ``hydra.yaml`` and ``overrides.yaml`` as Hydra writes them, but
     only once the run holds its folder (configs/rmc_*.yaml set ``hydra.output_subdir: null``,
-    so that a refused run cannot overwrite a live run's record)."""
+    so that a refused run cannot overwrite a live run's record).
+
+    The texts are made here, the files written by a thread (each write waits for its fsync,
+    4 ms to 0.1 s on a busy disk, which the run need not wait for); call the returned
+    function before the job ends: it waits for them and raises what the writes raised.
+    """
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
 
     from ..dataset import atomic_write_text
 
     hydra_cfg = HydraConfig.instance().cfg
-    for name, node in (("config.yaml", cfg), ("hydra.yaml", hydra_cfg),
-                       ("overrides.yaml", hydra_cfg.hydra.overrides.task)):
-        atomic_write_text(out / ".hydra" / name, OmegaConf.to_yaml(node))
+    texts = [(out / ".hydra" / name, OmegaConf.to_yaml(node))
+             for name, node in (("config.yaml", cfg), ("hydra.yaml", hydra_cfg),
+                                ("overrides.yaml", hydra_cfg.hydra.overrides.task))]
+    errors: list[BaseException] = []
+
+    def write() -> None:
+        try:
+            for path, text in texts:
+                atomic_write_text(path, text)
+        except BaseException as exc:  # re-raised by wait() in the job's thread
+            errors.append(exc)
+
+    writer = threading.Thread(target=write, name="rmc-hydra-record")
+    writer.start()
+
+    def wait() -> None:
+        writer.join()
+        if errors:
+            raise errors[0]
+
+    return wait
 
 
 def settings_of(cfg) -> dict:
@@ -275,7 +299,7 @@ def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | 
                 lock_run_dir(run_dir())
             except RmcError as exc:  # not logged: the log file is the live run's
                 _fail(prog, str(exc), log=False)
-            save_hydra_configs(cfg, run_dir())
+            recorded = save_hydra_configs(cfg, run_dir())
             log.info(f"{prog} {' '.join(_task_overrides())}")
             real = sys.stdout
             sys.stdout = _Tee(real, log)
@@ -284,6 +308,7 @@ def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | 
             finally:
                 sys.stdout.flush()
                 sys.stdout = real
+                recorded()
 
         hydra_main = hydra.main(version_base="1.3", config_path=CONFIG_PATH,
                                 config_name=config_name)(job)
