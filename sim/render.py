@@ -123,8 +123,9 @@ class BoardRenderer:
         finally:
             r.scene.flags[skybox] = True
         mujoco.mjr_readPixels(rgb, depth, rect, ctx)
-        # nothing drawn: the depth is still the far plane's, 0 (the renderer's mjDEPTH_ZEROFAR)
-        np.copyto(rgb, self._sky, where=(depth == 0)[..., None])
+        # nothing drawn: the depth is still the far plane's, 0 (the renderer's mjDEPTH_ZEROFAR);
+        # OpenCV's masked copy takes 0.5 ms, numpy's 10 ms
+        rgb = cv2.copyTo(self._sky, cv2.compare(depth, 0.0, cv2.CMP_EQ), rgb)
         return np.ascontiguousarray(rgb[::-1])  # GL's rows run bottom-up
 
     def render_batch(self, q_rad: np.ndarray, noise: NoiseSpec | None = None,
