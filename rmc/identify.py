@@ -22,7 +22,7 @@ degrees on rows and columns alike (`condition_number_mm_deg`, the units of the p
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -31,7 +31,7 @@ from .exceptions import ConfigError, RankDeficiencyError, TooFewPosesError
 from .kinematics import board_pose
 from .metrics import error_rms
 from .parameters import JOINT_MODELS, Parameters, as_parameters, joint_block
-from .pixels import INTRINSICS, CornerObservations, Pixels
+from .pixels import INTRINSICS, CornerObservations, OutlierCorners, Pixels
 from .pose_errors import absolute_errors
 from .residuals import (
     MODES,
@@ -122,8 +122,10 @@ class IdentifyOptions:
 
     @property
     def kind(self) -> PoseResidual | Pixels:
-        """The residual kind of ``mode``, ``pairs``, ``residual`` and ``intrinsics``."""
-        return residual_kind(self.mode, self.pairs, self.residual, self.intrinsics)
+        """The residual kind of ``mode``, ``pairs``, ``residual`` and ``intrinsics`` (pixels:
+        with ``outlier_p`` for its corner test)."""
+        kind = residual_kind(self.mode, self.pairs, self.residual, self.intrinsics)
+        return replace(kind, outlier_p=self.outlier_p) if isinstance(kind, Pixels) else kind
 
     def parameters(self, nominal: DHTable | Parameters) -> Parameters:
         """The parameter set to identify: the nominal table and the joint model's block."""
@@ -199,6 +201,9 @@ class Identification:
         ``s^2 = |W e|^2 / (m - r)`` of a weighted fit (NaN unweighted).
     outlier_views : tuple of OutlierView
         Views left out by the outlier test, in the order they were found.
+    outlier_corners : tuple of OutlierCorners
+        Pixels, weighted: corners left out by the corner test (`rmc.pixels.screen_corners`),
+        per view of the final fit.
     condition_number_mm_deg : float
         kappa with rows and columns in mm and degrees (px and unit-1 columns as they are).
     measurement_scale, joint_sigma_rad : float
@@ -236,6 +241,7 @@ class Identification:
     residual: str = "pose"
     variance_factor: float = float("nan")
     outlier_views: tuple[OutlierView, ...] = ()
+    outlier_corners: tuple[OutlierCorners, ...] = ()
     condition_number_mm_deg: float = float("nan")
     measurement_scale: float = float("nan")
     joint_sigma_rad: float = float("nan")
@@ -703,6 +709,8 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
         covariance=cov, nominal_parameters=params0, calibrated_parameters=x,
         weighting=weighting, residual=options.residual, variance_factor=variance_factor,
         outlier_views=outliers,
+        outlier_corners=kind.outlier_corners(fit.obs, fit.whitening)
+        if isinstance(kind, Pixels) else (),
         measurement_scale=float("nan") if fit.components is None else float(fit.components[0]),
         joint_sigma_rad=float("nan") if fit.components is None
         else float(np.sqrt(fit.components[1])),

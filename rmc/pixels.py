@@ -57,7 +57,7 @@ motion give the same test).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -246,9 +246,14 @@ class Pixels:
     ----------
     intrinsics : {'fixed', 'free'}
         ``free`` estimates the ``intrinsics`` block jointly with the kinematics.
+    outlier_p : float
+        False-alarm probability of the corner-level test of a weighted fit (chi^2, 2 dof,
+        `screen_corners`; ``identify.outlier_p``, which the view-level test shares); 0 keeps
+        every corner.
     """
 
     intrinsics: str = "fixed"
+    outlier_p: float = 1e-3
 
     name = "pixels"
     #: The pose degrees of freedom one view fixes (its rows are 2 per corner).
@@ -348,16 +353,40 @@ class Pixels:
 
     def variance_components(self, params, obs, J: np.ndarray, e: np.ndarray,
                             keep: np.ndarray) -> tuple[CornerWhitening, np.ndarray]:
-        """Weights of the corner rows from the two components at a fit (module docstring):
-        ``(whitening, (s px^2, b rad^2))``."""
+        """Weights of the corner rows at a fit (module docstring): the corner test and each
+        view's own corner noise (`screen_corners`), then the two components on the corners
+        kept; ``(whitening, (s px^2, b rad^2))``. The whitening leaves out the rows of the
+        corners that failed the test."""
         c = self._corners(obs)
-        Jk = J[:, keep]
+        n = len(obs)
+        B = J[:, _JOINT_THETA_COLUMNS]
+        screen = screen_corners(B, e, c.view, n, self.outlier_p)
+        rows = np.flatnonzero(np.repeat(screen.keep, 2))
+        Jk, ek, Bk = J[rows][:, keep], e[rows], B[rows]
         dof = max(Jk.shape[0] - Jk.shape[1], 1)
-        r = e - Jk @ np.linalg.lstsq(Jk, e, rcond=None)[0]
-        theta, W, _ = estimate_corner_components(
-            Jk, e, np.repeat(c.view, 2), J[:, _JOINT_THETA_COLUMNS], len(obs),
-            np.array([max(float(r @ r) / dof, PIXEL_VARIANCE_FLOOR), 1e-8]))
-        return W, theta
+        r = ek - Jk @ np.linalg.lstsq(Jk, ek, rcond=None)[0]
+        s0 = max(float(r @ r) / dof, PIXEL_VARIANCE_FLOOR)
+        theta, W, _ = estimate_corner_components(Jk, ek, np.repeat(c.view, 2)[rows], Bk, n,
+                                                 np.array([s0, 1e-8, s0]))
+        return replace(W, rows=rows, screen=screen), theta
+
+    def outlier_corners(self, obs, whitening) -> tuple[OutlierCorners, ...]:
+        """The corners a weighted fit left out (`screen_corners`), per view; () unweighted."""
+        screen = getattr(whitening, "screen", None)
+        if screen is None or screen.keep.all():
+            return ()
+        c = self._corners(obs)
+        out = ~screen.keep
+        counts = np.bincount(c.view, minlength=len(obs))
+        result = []
+        for v in np.unique(c.view[out]):      # once per view that lost corners: reporting
+            k = out & (c.view == v)
+            order = np.argsort(-screen.statistic[k])
+            result.append(OutlierCorners(
+                int(obs.pose_id[v]), tuple(int(i) for i in c.corner_id[k][order]),
+                tuple(float(np.sqrt(t)) for t in screen.statistic[k][order]), int(counts[v]),
+                float(np.sqrt(screen.view_variance_px2[v]))))
+        return tuple(result)
 
     def view_terms(self, params, obs, keep: np.ndarray, e: np.ndarray, J: np.ndarray,
                    whitening=None) -> ViewTerms:
@@ -406,18 +435,44 @@ PIXEL_VARIANCE_FLOOR = 1e-6
 _JOINT_THETA_COLUMNS = np.arange(1, 8) * 4 + THETA
 
 
+def _view_basis(row_view: np.ndarray, B: np.ndarray, n_views: int
+                ) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
+    """Per view, the orthonormal basis ``U_v = B_v V L^-1/2`` of the span of its joint columns
+    (its board's rigid motions) from ``B_v^T B_v = V L V^T``: block-sparse ``U`` (m, 7 n),
+    ``L`` (n, 7) and which eigenvalues count (the view's rank)."""
+    Gram = _view_sum(row_view, n_views, B[:, :, None] * B[:, None, :])
+    lam, V = np.linalg.eigh(Gram)
+    lam = np.maximum(lam, 0.0)
+    ok = lam > 1e-12 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
+    scale = np.where(ok, 1.0 / np.sqrt(np.where(ok, lam, 1.0)), 0.0)
+    Urows = np.einsum("mj,mjk->mk", B, V[row_view]) * scale[row_view]   # (m, 7)
+    cols = 7 * row_view[:, None] + np.arange(7)[None, :]
+    U = sp.csr_matrix((Urows.ravel(), (np.repeat(np.arange(B.shape[0]), 7), cols.ravel())),
+                      shape=(B.shape[0], 7 * n_views))
+    return U, lam, ok
+
+
 @dataclass(frozen=True)
 class CornerWhitening:
-    """``W`` (symmetric, per view) with ``W C W = I`` for ``C_v = s I + b B_v B_v^T``.
+    """``W`` (symmetric, per view) with ``W C W = I`` for ``C_v = s I + b B_v B_v^T + c P_v``.
+
+    ``P_v = U_v U_v^T`` projects on the span of the view's joint columns (its board's rigid
+    motions). With ``rows`` (a screened fit, `Pixels.variance_components`) it first takes the
+    rows of the corners kept: ``W e`` has only their rows.
 
     Attributes
     ----------
     row_view : array of int, shape (m,)
-        View of every row.
+        View of every (kept) row.
     B : array, shape (m, 7)
-        The joint-angle columns of J (px/rad).
-    theta : array, shape (2,)
-        ``(s, b)``: pixel variance (px^2) and joint variance (rad^2).
+        The joint-angle columns of J (px/rad), of the kept rows, scaled.
+    theta : array, shape (3,)
+        ``(s, b, c)``: pixel variance (px^2), joint variance (rad^2) and the variance (px^2)
+        a view's corners share along its rigid motions.
+    rows : array of int, shape (m,), optional
+        Rows of the full errors that are kept (default: all, unscaled).
+    screen : CornerScreen, optional
+        The corner test that chose ``rows``.
     """
 
     row_view: np.ndarray
@@ -427,26 +482,25 @@ class CornerWhitening:
     _U: sp.csr_matrix = None          # (m, 7 n) block-sparse eigenvectors
     _f: np.ndarray = None             # (7 n,) W's factors on them
     _g: np.ndarray = None             # (7 n,) C^-1's
+    rows: np.ndarray | None = None
+    screen: CornerScreen | None = None
+    lam: np.ndarray = None            # (7 n,) eigenvalues of B_v^T B_v
+    ok: np.ndarray = None             # (7 n,) those of the view's rank
 
     @classmethod
     def build(cls, row_view: np.ndarray, B: np.ndarray, theta: np.ndarray, n_views: int
               ) -> CornerWhitening:
-        s, b = float(theta[0]), float(theta[1])
-        Gram = _view_sum(row_view, n_views, B[:, :, None] * B[:, None, :])
-        lam, V = np.linalg.eigh(Gram)
-        lam = np.maximum(lam, 0.0)
-        ok = lam > 1e-12 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
-        scale = np.where(ok, 1.0 / np.sqrt(np.where(ok, lam, 1.0)), 0.0)
-        Urows = np.einsum("mj,mjk->mk", B, V[row_view]) * scale[row_view]   # (m, 7)
-        cols = 7 * row_view[:, None] + np.arange(7)[None, :]
-        U = sp.csr_matrix((Urows.ravel(), (np.repeat(np.arange(B.shape[0]), 7), cols.ravel())),
-                          shape=(B.shape[0], 7 * n_views))
-        ratio = b / s
-        f = np.where(ok, 1.0 / np.sqrt(1.0 + ratio * lam) - 1.0, 0.0).ravel()
-        g = np.where(ok, 1.0 / (1.0 + ratio * lam) - 1.0, 0.0).ravel()
-        return cls(row_view, B, np.array([s, b]), n_views, U, f, g)
+        """From ``theta = (s, b)`` or ``(s, b, c)`` (``c``: the view component, default 0)."""
+        U, lam, ok = _view_basis(row_view, B, n_views)
+        theta = np.r_[np.asarray(theta, dtype=float), 0.0][:3]
+        s = float(theta[0])
+        d = np.where(ok, 1.0 + (theta[2] + theta[1] * lam) / s, 1.0).ravel()  # d_vj / s
+        return cls(row_view, B, theta, n_views, U, 1.0 / np.sqrt(d) - 1.0, 1.0 / d - 1.0,
+                   lam=lam.ravel(), ok=ok.ravel())
 
     def _op(self, M: np.ndarray, h: np.ndarray, power: float) -> np.ndarray:
+        if self.rows is not None:     # the kept corners' rows
+            M = M[self.rows]
         UtM = self._U.T @ M
         UtM = UtM * (h if M.ndim == 1 else h[:, None])
         return self.theta[0] ** power * (M + self._U @ UtM)
@@ -456,19 +510,197 @@ class CornerWhitening:
         return self._op(M, self._f, -0.5)
 
     def solve(self, M: np.ndarray) -> np.ndarray:
-        """``C^-1 M``."""
+        """``C^-1 M`` (without ``rows``; with them, of the kept rows)."""
         return self._op(M, self._g, -1.0)
 
     def view_sum(self, M: np.ndarray) -> np.ndarray:
-        """Row blocks summed per view: ``(n_views,) + M.shape[1:]``."""
+        """Row blocks (kept rows) summed per view: ``(n_views,) + M.shape[1:]``."""
         return _view_sum(self.row_view, self.n_views, M)
+
+
+#: Largest share of a view's corners the corner test may leave out: beyond it the view is
+#: not a few bad corners but inconsistent as a whole (the view-level test's business).
+MAX_CORNER_SHARE = 0.5
+#: Fewest residual degrees of freedom for a view's own corner noise; views with fewer take
+#: the median of the others.
+_MIN_VIEW_DOF = 6
+#: chi^2_2: median 2 ln 2; the mean below c of a chi^2_2 variable, c = 2h: 2 (1 - e^-h (1 + h))
+#: / (1 - e^-h) (for the trimmed-mean refinement of each view's noise).
+_CHI2_2_MEDIAN = 2.0 * np.log(2.0)
+
+
+@dataclass(frozen=True)
+class CornerScreen:
+    """Result of `screen_corners`.
+
+    Attributes
+    ----------
+    keep : array of bool, shape (k,)
+        Corners kept.
+    statistic : array, shape (k,)
+        ``q_j / s_v``: each corner's squared residual off its view's joint motions, in its
+        view's noise (chi^2, 2 dof, for a good corner); for a left-out corner, of its
+        prediction from the others.
+    view_variance_px2 : array, shape (n_views,)
+        Each view's corner variance ``s_v`` (px^2, per image coordinate) from its kept corners.
+    threshold : array, shape (n_views,)
+        Each view's chi^2_2 quantile of ``1 - outlier_p / n_v`` (``n_v`` its corners; inf when
+        the test is off).
+    """
+
+    keep: np.ndarray
+    statistic: np.ndarray
+    view_variance_px2: np.ndarray
+    threshold: np.ndarray
+
+
+def screen_corners(B: np.ndarray, e: np.ndarray, view: np.ndarray, n_views: int,
+                   outlier_p: float, max_share: float = MAX_CORNER_SHARE) -> CornerScreen:
+    """Corner-level outlier test and each view's corner noise (module docstring).
+
+    Parameters
+    ----------
+    B : array, shape (2 k, 7)
+        The joint-angle columns of the corner rows' Jacobian at the fit (px/rad): they span
+        the rigid motions of each view's board.
+    e : array, shape (2 k,)
+        Corner errors at the fit (px).
+    view : array of int, shape (k,)
+    n_views : int
+    outlier_p : float
+        False-alarm probability per corner; 0: none is left out.
+    max_share : float
+        Most of a view's corners that may be left out.
+
+    Returns
+    -------
+    CornerScreen
+    """
+    k = view.size
+    B3, E = B.reshape(k, 2, 7), e.reshape(k, 2)
+    S = sp.csr_matrix((np.ones(k), (view, np.arange(k))), shape=(n_views, k))
+    gram = np.einsum("kai,kaj->kij", B3, B3).reshape(k, 49)
+    n_corners = np.bincount(view, minlength=n_views)
+    cap = np.floor(max_share * n_corners)
+    # chi^2_2 quantile of 1 - outlier_p / n_v: a good view has a corner beyond it with
+    # probability outlier_p, the view test's false-alarm rate (Bonferroni over its corners)
+    threshold = -2.0 * np.log(outlier_p / np.maximum(n_corners, 1)) if outlier_p > 0 \
+        else np.full(n_views, np.inf)
+    keep = np.ones(k, dtype=bool)
+    # one corner per view and pass, the worst: a gross corner pulls its view's fit, so its
+    # neighbours are tested again without it (data snooping)
+    for _ in range(int(cap.max(initial=0)) + 1):
+        q, s_robust, s_mean = _corner_residuals(B3, E, view, keep, S, gram, threshold)
+        t = q / s_robust[view]
+        left = n_corners - np.bincount(view[keep], minlength=n_views)
+        cand = keep & (t > threshold[view]) & (left < cap)[view]
+        if not cand.any():
+            break
+        score = np.where(cand, t, -1.0)
+        order = np.lexsort((score, view))
+        last = order[np.r_[np.flatnonzero(np.diff(view[order])), k - 1]]   # worst per view
+        keep[last[cand[last]]] = False
+    return CornerScreen(keep, t, s_mean, threshold)
+
+
+def _corner_residuals(B3, E, view, keep, S, gram, threshold):
+    """Each corner's squared residual off its view's joint motions fitted to the kept corners,
+    ``q_j = r_j^T (I -+ H_jj)^-1 r_j`` (px^2; minus for kept corners, plus for the predicted
+    left-out ones), and each view's corner variance (px^2) twice: robust from the kept ``q``
+    (median, then a trimmed mean; the test's) and the mean square of the kept residuals over
+    their degrees of freedom (the weights', once the test has passed)."""
+    n_views = S.shape[0]
+    w = keep.astype(float)
+    lam, V = np.linalg.eigh((S @ (gram * w[:, None])).reshape(n_views, 7, 7))
+    lam = np.maximum(lam, 0.0)
+    ok = lam > 1e-12 * np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
+    scale = np.where(ok, 1.0 / np.sqrt(np.where(ok, lam, 1.0)), 0.0)
+    U = np.einsum("kai,kij->kaj", B3, V[view]) * scale[view][:, None, :]  # orthonormal on kept
+    coef = S @ (np.einsum("kaj,ka->kj", U, E) * w[:, None])
+    R = E - np.einsum("kaj,kj->ka", U, coef[view])
+    H = np.einsum("kaj,kbj->kab", U, U)
+    sign = np.where(keep, -1.0, 1.0)
+    a, b, d = 1.0 + sign * H[:, 0, 0], sign * H[:, 0, 1], 1.0 + sign * H[:, 1, 1]
+    det = np.maximum(a * d - b * b, 1e-12)
+    q = (d * R[:, 0] ** 2 - 2 * b * R[:, 0] * R[:, 1] + a * R[:, 1] ** 2) / det
+    kept = np.bincount(view[keep], minlength=n_views)
+    dof = 2 * kept - ok.sum(axis=1)
+    ssq = np.bincount(view[keep], weights=np.sum(R[keep] ** 2, axis=1), minlength=n_views)
+    s_mean = ssq / np.maximum(dof, 1)
+    s_robust = _robust_view_variance(q[keep], view[keep], n_views, threshold)
+    good = dof >= _MIN_VIEW_DOF
+    out = []
+    for s_view in (s_robust, s_mean):    # views with too few corners: the others' median
+        fill = float(np.median(s_view[good])) if good.any() else 1.0
+        out.append(np.maximum(np.where(good, s_view, fill), PIXEL_VARIANCE_FLOOR))
+    return q, out[0], out[1]
+
+
+def _robust_view_variance(q: np.ndarray, view: np.ndarray, n_views: int, threshold: np.ndarray,
+                          iterations: int = 10) -> np.ndarray:
+    """``s_v`` of ``q ~ s_v chi^2_2`` per view, contaminated: the median over ``2 ln 2``, then
+    the mean of those below ``threshold s_v`` over the mean of a chi^2_2 truncated there."""
+    order = np.lexsort((q, view))
+    qs, vs = q[order], view[order]
+    counts = np.bincount(vs, minlength=n_views)
+    start = np.r_[0, np.cumsum(counts)[:-1]]
+    lo = start + np.maximum(counts - 1, 0) // 2
+    hi = start + counts // 2
+    med = np.where(counts > 0, 0.5 * (qs[np.minimum(lo, qs.size - 1)]
+                                      + qs[np.minimum(hi, qs.size - 1)]), 0.0)
+    s = np.maximum(med / _CHI2_2_MEDIAN, PIXEL_VARIANCE_FLOOR)
+    if not np.isfinite(threshold).all():
+        return s
+    h = threshold / 2.0
+    truncated_mean = 2.0 * (1.0 - np.exp(-h) * (1.0 + h)) / (1.0 - np.exp(-h))
+    for _ in range(iterations):
+        inside = q <= (threshold * s)[view]
+        num = np.bincount(view[inside], weights=q[inside], minlength=n_views)
+        cnt = np.bincount(view[inside], minlength=n_views)
+        s_new = np.where(cnt > 0, num / np.maximum(cnt, 1) / truncated_mean, s)
+        s_new = np.maximum(s_new, PIXEL_VARIANCE_FLOOR)
+        if np.all(np.abs(s_new - s) <= 1e-6 * s):
+            return s_new
+        s = s_new
+    return s
+
+
+@dataclass(frozen=True)
+class OutlierCorners:
+    """Corners of one view left out by the corner test (`screen_corners`).
+
+    Attributes
+    ----------
+    pose_id : int
+    corner_ids : tuple of int
+        Left out, worst first (rows of the target's ``object_points``).
+    normalised_residuals : tuple of float
+        ``sqrt(q_j / s_v)`` of each (beyond ``sqrt(-2 ln(outlier_p / corners_in_view))``, 4.8
+        with 88 corners at 1e-3).
+    corners_in_view : int
+        Corners the view had.
+    view_sigma_px : float
+        The view's own corner noise ``sqrt(s_v)`` from its kept corners.
+    """
+
+    pose_id: int
+    corner_ids: tuple[int, ...]
+    normalised_residuals: tuple[float, ...]
+    corners_in_view: int
+    view_sigma_px: float
+
+    def as_dict(self) -> dict:
+        return {"pose_id": int(self.pose_id), "corner_ids": [int(i) for i in self.corner_ids],
+                "normalised_residuals": [round(float(t), 3) for t in self.normalised_residuals],
+                "corners_in_view": int(self.corners_in_view),
+                "view_sigma_px": float(self.view_sigma_px)}
 
 
 def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarray,
                                B: np.ndarray, n_views: int, theta0: np.ndarray,
                                max_iterations: int = 8, rtol: float = 1e-2
                                ) -> tuple[np.ndarray, CornerWhitening, int]:
-    """Iterated MINQUE of ``(s, b)`` for corner rows (module docstring).
+    """Iterated MINQUE of ``(s, b, c)`` for corner rows (module docstring).
 
     Parameters
     ----------
@@ -479,52 +711,50 @@ def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarra
     B : array, shape (m, 7)
         Joint-angle columns of the full Jacobian.
     n_views : int
-    theta0 : array, shape (2,)
-        Start ``(s, b)``, positive.
+    theta0 : array, shape (3,)
+        Start ``(s, b, c)``; ``s`` positive.
 
     Returns
     -------
-    theta : array, shape (2,)
+    theta : array, shape (3,)
     whitening : CornerWhitening
         Built from ``theta``.
     iterations : int
     """
     theta = np.asarray(theta0, dtype=float).copy()
     m = J.shape[0]
-    rows_per_view = np.bincount(row_view, minlength=n_views)
+    U, lam, ok = _view_basis(row_view, B, n_views)
+    lam, ok = lam.ravel(), ok.ravel()
+    n_complement = float(m - ok.sum())                # rows outside every view's span
+    # the components' coefficients on the U directions (V_k = gamma_k (I - U U^T) + U a_k U^T)
+    gamma = np.array([1.0, 0.0, 0.0])
+    a = np.stack([ok * 1.0, lam * ok, ok * 1.0])
+    size = np.array([m, float(np.sum(B**2)), float(ok.sum())])     # tr(V_k)
     for it in range(1, max_iterations + 1):
         W = CornerWhitening.build(row_view, B, theta, n_views)
-        Jw = W.apply(J)
-        Q, _ = np.linalg.qr(Jw)
+        s = theta[0]
+        dj = np.where(ok, s + theta[2] + theta[1] * lam, 1.0)       # C's eigenvalues on U
+        Q, _ = np.linalg.qr(W.apply(J))
         ew = W.apply(e)
         r = ew - Q @ (Q.T @ ew)
-        Bw = W.apply(B)                                   # W B, rows of each view
-        # V~_1 = C^-1 = W W, V~_2 = (W B)(W B)^T per view; products with Q and r
-        A1Q = W.solve(Q)
-        BtQ = W.view_sum(Bw[:, :, None] * Q[:, None, :])          # (n, 7, r)
-        A2Q = np.einsum("mj,mjr->mr", Bw, BtQ[row_view])
-        Btr = W.view_sum(Bw * r[:, None])                          # (n, 7)
-        rhs = np.array([r @ W.solve(r), float(np.sum(Btr**2))])
-        # tr(V~_k V~_l): C^-2, (W B)^T C^-1 (W B), |(W B)^T (W B)|_F^2, per view
-        g = W._g.reshape(n_views, 7)
-        t11 = float(np.sum(rows_per_view + np.sum((1.0 + g) ** 2 - 1.0, axis=1))) / theta[0]**2
-        t12 = float(np.sum(Bw * W.solve(Bw)))
-        BtB = W.view_sum(Bw[:, :, None] * Bw[:, None, :])
-        t22 = float(np.sum(BtB**2))
-        AQ = (A1Q, A2Q)
-        QAQ = [Q.T @ a for a in AQ]
-        F = np.empty((2, 2))
-        T = ((t11, t12), (t12, t22))
-        for k in range(2):
-            for l in range(2):
-                # tr(Q^T V_k V_l Q) = <V_k Q, V_l Q> (both symmetric)
-                F[k, l] = T[k][l] - 2.0 * float(np.sum(AQ[k] * AQ[l])) \
+        UtQ, Utr = U.T @ Q, U.T @ r
+        # V~_k = W V_k W = (gamma_k / s) (I - U U^T) + U (a_k / d) U^T
+        alpha = a / dj * ok                                          # (3, 7 n) on U
+        beta = alpha - (gamma / s)[:, None] * ok                     # the change from gamma/s
+        AQ = [gamma[k] / s * Q + U @ (beta[k][:, None] * UtQ) for k in range(3)]
+        QAQ = [Q.T @ A for A in AQ]
+        rhs = np.array([gamma[k] / s * float(r @ r) + float(np.sum(beta[k] * Utr**2))
+                        for k in range(3)])
+        F = np.empty((3, 3))
+        for k in range(3):
+            for l in range(3):
+                trace = gamma[k] * gamma[l] / s**2 * n_complement + float(alpha[k] @ alpha[l])
+                F[k, l] = trace - 2.0 * float(np.sum(AQ[k] * AQ[l])) \
                     + float(np.sum(QAQ[k] * QAQ[l]))
         from .weighting import _nonnegative_solve
 
         new = _nonnegative_solve(F, rhs)
         new[0] = max(new[0], PIXEL_VARIANCE_FLOOR)
-        size = np.array([m, float(np.sum(B**2))])
         done = np.max(np.abs(new - theta) * size) <= rtol * np.max(new * size)
         if done:
             return theta, W, it
@@ -533,4 +763,5 @@ def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarra
 
 
 __all__ = ["CornerObservations", "Pixels", "INTRINSICS", "camera_values", "project_corners",
-           "CornerWhitening", "estimate_corner_components"]
+           "CornerWhitening", "estimate_corner_components", "CornerScreen", "screen_corners",
+           "OutlierCorners", "MAX_CORNER_SHARE"]
