@@ -33,7 +33,10 @@ def calibration_record(ident: Identification, validation: Validation | None = No
         "variance_factor": float(ident.variance_factor),
         "measurement_scale": float(ident.measurement_scale),
         "joint_sigma_rad": float(ident.joint_sigma_rad),
+        "view_sigma_px": float(ident.view_sigma_px),
         "outlier_views": [o.as_dict() for o in ident.outlier_views],
+        # pixels: corners the corner test left out, per view (rmc.pixels.screen_corners)
+        "outlier_corners": [o.as_dict() for o in ident.outlier_corners],
         "iterations": int(ident.iterations),
         "converged": bool(ident.converged),
         "stop_reason": ident.stop_reason,
@@ -68,6 +71,16 @@ def _mode_label(ident: Identification) -> str:
     return ident.mode if ident.mode == "absolute" else f"{ident.mode} ({ident.pairs} pairs)"
 
 
+def _outlier_corners_line(ident: Identification) -> str:
+    out = ident.outlier_corners
+    if not out:
+        return "outlier corners left out: none"
+    n = sum(len(o.corner_ids) for o in out)
+    of = sum(o.corners_in_view for o in out)
+    return (f"outlier corners left out: {n} in {len(out)} views ({of} corners), off their view's "
+            "joint motions beyond the view's own noise (identify.outlier_p per view)")
+
+
 def summary(ident: Identification, validation: Validation | None = None) -> str:
     """A few readable lines: rank, kappa, unidentified parameters, RMS before/after."""
     lines = [
@@ -80,6 +93,7 @@ def summary(ident: Identification, validation: Validation | None = None) -> str:
         "outlier views left out: " + (", ".join(
             f"{o.pose_id} ({o.normalised_residual:.1f} sigma, {o.position_mm:.3f} mm, "
             f"{o.orientation_deg:.4f} deg)" for o in ident.outlier_views) or "none"),
+        *([_outlier_corners_line(ident)] if ident.residual == "pixels" else []),
         f"stopped: {ident.stop_reason} after {ident.iterations} iterations",
         f"residual RMS ({ident.mode}): {ident.rms_before[0]:.4g} mm, {ident.rms_before[1]:.4g} deg"
         f" -> {ident.rms_after[0]:.4g} mm, {ident.rms_after[1]:.4g} deg",

@@ -204,6 +204,9 @@ class Identification:
     outlier_corners : tuple of OutlierCorners
         Pixels, weighted: corners left out by the corner test (`rmc.pixels.screen_corners`),
         per view of the final fit.
+    view_sigma_px : float
+        Pixels, weighted: ``sqrt(c)``, the noise (px) a view's corners share along its rigid
+        motions (`rmc.pixels`); NaN otherwise.
     condition_number_mm_deg : float
         kappa with rows and columns in mm and degrees (px and unit-1 columns as they are).
     measurement_scale, joint_sigma_rad : float
@@ -242,6 +245,7 @@ class Identification:
     variance_factor: float = float("nan")
     outlier_views: tuple[OutlierView, ...] = ()
     outlier_corners: tuple[OutlierCorners, ...] = ()
+    view_sigma_px: float = float("nan")
     condition_number_mm_deg: float = float("nan")
     measurement_scale: float = float("nan")
     joint_sigma_rad: float = float("nan")
@@ -711,6 +715,8 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
         outlier_views=outliers,
         outlier_corners=kind.outlier_corners(fit.obs, fit.whitening)
         if isinstance(kind, Pixels) else (),
+        view_sigma_px=float(np.sqrt(fit.components[2])) if isinstance(kind, Pixels)
+        and fit.components is not None else float("nan"),
         measurement_scale=float("nan") if fit.components is None else float(fit.components[0]),
         joint_sigma_rad=float("nan") if fit.components is None
         else float(np.sqrt(fit.components[1])),

@@ -480,6 +480,16 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
                f"{o.orientation_deg:.4f} |" for o in ident.outlier_views]
     else:
         md += ["None."]
+    if ident.outlier_corners:
+        md += ["", "## Outlier corners", "",
+               "Corners left out by the corner test (pixels; identify.outlier_p per view): each "
+               "corner against its view's joint motions fitted to the others, in the view's own "
+               "corner noise; the normalised residual in standard deviations (chi^2, 2 dof).", "",
+               "| pose_id | left out / corners | view noise [px] | largest normalised residual "
+               "| corner ids |", "|---|---|---|---|---|"]
+        md += [f"| {o.pose_id} | {len(o.corner_ids)} / {o.corners_in_view} | "
+               f"{o.view_sigma_px:.4f} | {o.normalised_residuals[0]:.1f} | "
+               f"{', '.join(str(i) for i in o.corner_ids)} |" for o in ident.outlier_corners]
     md += ["", "## Rejected views", ""]
     if inp.rejections:
         md += ["| pose_id | reason |", "|---|---|"]

@@ -98,13 +98,15 @@ def test_noise_free_corners_recover_the_errors(nominal, wam, free):
     assert res.sigma_hat < 1e-6 and res.outlier_views == ()
 
 
+@pytest.mark.parametrize("outlier_p", [0.0, 1e-3])
 @pytest.mark.parametrize("free", [False, True])
 @pytest.mark.parametrize("seeds,views", [(8, 12), pytest.param(25, 20, marks=pytest.mark.slow)])
-def test_pixel_sigma_is_honest(nominal, wam, free, seeds, views):
+def test_pixel_sigma_is_honest(nominal, wam, free, seeds, views, outlier_p):
     """0.1 px corner noise over seeded simulations: >= 95% of identified errors within 3
     sigma and normalised RMS in 0.8-1.25; the pixel noise is estimated from the residual.
     The fast variant (8 seeds x 12 views: about 300 normalised errors, the RMS known to
-    +-5%) catches a sigma wrong by a third; the slow one has the full statistics."""
+    +-5%) catches a sigma wrong by a third; the slow one has the full statistics. With the
+    corner and view tests on (``outlier_p`` 1e-3) clean data keep the same sigma."""
     keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
     z = []
     for seed in range(seeds):
@@ -115,8 +117,9 @@ def test_pixel_sigma_is_honest(nominal, wam, free, seeds, views):
                                      true_camera=cam_true)
         res = identify(nominal, q, forward_kinematics(nominal, q),
                        IdentifyOptions(residual="pixels", intrinsics="free" if free else "fixed",
-                                       outlier_p=0.0), corners=corners)
+                                       outlier_p=outlier_p), corners=corners)
         assert res.sigma_hat == pytest.approx(0.1, rel=0.1)
+        assert sum(len(o.corner_ids) for o in res.outlier_corners) <= 2
         truth = np.r_[delta, c_true - camera_values(DISTORTED)] if free else delta
         z.append(((res.error - truth) / res.std)[res.identified])
     z = np.concatenate(z)
@@ -287,3 +290,140 @@ def test_user_mistakes_are_one_line_errors(nominal, wam):
         identify(nominal, q, T, IdentifyOptions(residual="pixels"))
     with pytest.raises(ConfigError, match="identify.weighting=per_view needs pose covariances"):
         identify(nominal, q, T, IdentifyOptions(weighting="per_view"))
+
+
+def _board_twist_rows(corners, T):
+    """Each corner's image motion per board twist ``[dp, dphi]`` (camera frame), (k, 2, 6):
+    a second route to the view's rigid motions (the screen uses the joint columns)."""
+    from rmc.geometry import skew
+    from rmc.pixels import project_corners
+
+    pr = project_corners(camera_values(corners.camera), 0.0, T, corners.view,
+                         corners.object_points_m[corners.corner_id])
+    return np.concatenate([pr.duv_dX, -pr.duv_dX @ skew(pr.X_rel)], axis=2)
+
+
+def test_corner_screen_against_each_views_own_fit(nominal, wam):
+    """Noise of each view from its own rigid fit (least squares on the board twist, not the
+    joint columns the screen uses), one gross corner found and predicted from the others."""
+    from rmc.pixels import screen_corners
+
+    rng = np.random.default_rng(31)
+    true = nominal + _errors(rng)
+    q, T, corners = corner_views(rng, wam, true, PINHOLE, BOARD, 8, 0.1)
+    uv = corners.uv_px.copy()
+    bad = np.flatnonzero(corners.view == 3)[20]
+    uv[bad] += [0.8, -0.6]                           # 10 sigma off
+    moved = type(corners)(corners.view, corners.corner_id, uv, corners.object_points_m,
+                          corners.camera)
+    obs = Observations(q, forward_kinematics(true, q), corners=moved)
+    e, J = Pixels().errors_and_jacobian(Parameters.from_dh(true), obs)
+    B = J[:, np.arange(1, 8) * 4]                     # theta of joints 1..7
+    off = screen_corners(B, e, moved.view, 8, 0.0)
+    on = screen_corners(B, e, moved.view, 8, 1e-3)
+    assert off.keep.all() and np.flatnonzero(~on.keep).tolist() == [bad]
+    Z = _board_twist_rows(moved, T)
+    E = e.reshape(-1, 2)
+    for v in range(8):
+        k = np.flatnonzero((moved.view == v) & on.keep)
+        Zv, ev = Z[k].reshape(-1, 6), E[k].ravel()
+        d, *_ = np.linalg.lstsq(Zv, ev, rcond=None)
+        r = ev - Zv @ d
+        assert on.view_variance_px2[v] == pytest.approx(r @ r / (ev.size - 6), rel=1e-6)
+        if v == 3:                                    # the gross corner from the others
+            rb = E[bad] - Z[bad] @ d
+            Hb = Z[bad] @ np.linalg.inv(Zv.T @ Zv) @ Z[bad].T
+            s_rob = on.view_variance_px2[v]           # robust and mean agree within 10%
+            t = rb @ np.linalg.solve(np.eye(2) + Hb, rb) / s_rob
+            assert on.statistic[bad] == pytest.approx(t, rel=0.1)
+            assert np.sqrt(on.statistic[bad]) > 8
+
+
+def _shared_view_errors(rng, corners, T, sigma_px):
+    """A rigid error of each view's board with covariance ``sigma^2 (Z^T Z)^-1`` (the pose
+    error of a fit to its corners at sigma px): image motion ``Z nabla`` per corner."""
+    Z = _board_twist_rows(corners, T)
+    shift = np.empty((len(corners), 2))
+    for v in range(T.shape[0]):
+        k = corners.view == v
+        Zv = Z[k].reshape(-1, 6)
+        L = np.linalg.cholesky(sigma_px**2 * np.linalg.inv(Zv.T @ Zv))
+        shift[k] = (Zv @ (L @ rng.normal(size=6))).reshape(-1, 2)
+    return shift
+
+
+def test_a_view_component_keeps_sigma_honest(nominal, wam):
+    """Each view's corners share a rigid error as large as their own scatter twice over
+    (0.2 px against 0.1 px, through the pose's covariance shape): the view component comes
+    out (0.2 px), sigma stays honest over 8 seeds, and no view or corner is called an
+    outlier."""
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
+    z, view_sigma = [], []
+    for seed in range(8):
+        rng = np.random.default_rng(1300 + seed)
+        delta = _errors(rng, keep)
+        q, T, corners = corner_views(rng, wam, nominal + delta, PINHOLE, BOARD, 30, 0.1)
+        uv = corners.uv_px + _shared_view_errors(rng, corners, T, 0.2)
+        shared = type(corners)(corners.view, corners.corner_id, uv, corners.object_points_m,
+                               corners.camera)
+        res = identify(nominal, q, forward_kinematics(nominal, q),
+                       IdentifyOptions(residual="pixels"), corners=shared)
+        assert res.outlier_views == () and res.outlier_corners == ()
+        z.append(((res.error - delta) / res.std)[res.identified])
+        view_sigma.append(res.view_sigma_px)
+    z = np.concatenate(z)
+    assert np.mean(np.abs(z) < 3) >= 0.95 and 0.8 < np.sqrt(np.mean(z**2)) < 1.25
+    assert np.median(view_sigma) == pytest.approx(0.2, rel=0.15)
+
+
+def test_bad_corners_leave_their_views_in(nominal, wam, tmp_path):
+    """Three neighbouring corners 2-4 px off in each of 10 views (an occluder's edge): the
+    corners are listed (and only they), no view is left out, the calibration is that of the
+    clean corners, and far better than with them in; calibration.yaml, the summary and the
+    report say so."""
+    import yaml
+
+    from rmc.calibration import summary, write_calibration
+    from rmc.metrics import validate
+    from rmc.report import ReportInputs, write_report
+
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
+    rng = np.random.default_rng(41)
+    delta = _errors(rng, keep)
+    q, _, corners = corner_views(rng, wam, nominal + delta, PINHOLE, BOARD, 40, 0.1)
+    uv = corners.uv_px.copy()
+    bad = {}
+    for v in range(2, 40, 4):
+        rows = np.flatnonzero(corners.view == v)[[30, 31, 32]]
+        uv[rows] += rng.uniform(2.0, 4.0, 3)[:, None] * rng.choice([-1, 1], (3, 2)) / np.sqrt(2)
+        bad[v + 100] = sorted(corners.corner_id[rows].tolist())
+    moved = type(corners)(corners.view, corners.corner_id, uv, corners.object_points_m,
+                          corners.camera)
+    T0 = forward_kinematics(nominal, q)
+    pid = np.arange(40) + 100
+    res = identify(nominal, q, T0, IdentifyOptions(residual="pixels"), wam.joint_limits_rad,
+                   corners=moved, pose_id=pid)
+    assert res.outlier_views == ()
+    assert {o.pose_id: sorted(o.corner_ids) for o in res.outlier_corners} == bad
+    assert all(o.corners_in_view == 54 and min(o.normalised_residuals) > 4.8
+               for o in res.outlier_corners)
+    clean_rows = uv[:, 0] == corners.uv_px[:, 0]
+    clean = type(corners)(moved.view[clean_rows], moved.corner_id[clean_rows],
+                          moved.uv_px[clean_rows], moved.object_points_m, moved.camera)
+    ref = identify(nominal, q, T0, IdentifyOptions(residual="pixels"), wam.joint_limits_rad,
+                   corners=clean, pose_id=pid)
+    ok = res.identified
+    assert np.max(np.abs(res.error - ref.error)[ok] / ref.std[ok]) < 0.05
+    kept_in = identify(nominal, q, T0, IdentifyOptions(residual="pixels", outlier_p=0.0),
+                       wam.joint_limits_rad, corners=moved, pose_id=pid)
+    rms = {k: np.sqrt(np.mean(((r.error - delta) / ref.std)[ok] ** 2))
+           for k, r in (("screened", res), ("kept", kept_in))}
+    assert rms["screened"] < 1.25 and rms["kept"] > 1.8 * rms["screened"]
+    write_calibration(tmp_path / "calibration.yaml", res)
+    rec = yaml.safe_load((tmp_path / "calibration.yaml").read_text())
+    assert {o["pose_id"]: sorted(o["corner_ids"]) for o in rec["outlier_corners"]} == bad
+    assert rec["view_sigma_px"] >= 0.0
+    assert "outlier corners left out: 30 in 10 views (540 corners)" in summary(res)
+    md = write_report(tmp_path, ReportInputs(res, validate(nominal, res.calibrated, q, T0), q,
+                                             T0)).read_text()
+    assert "## Outlier corners" in md and "| 102 | 3 / 54 |" in md
