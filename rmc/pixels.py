@@ -35,24 +35,48 @@ All of it is vectorised over the corners.
 Noise (``identify.weighting: none``): independent corners with one pixel variance,
 ``s^2 = |e|^2 / (m - r)``, and the covariance of the estimate ``s^2 (J^T J)^-1``. Weighted
 (``per_view``, the default; docs/method.md §11): the joints' repeatability moves all of a
-view's corners together, so view v's rows have the covariance
+view's corners together, and so does whatever moves a view's board as a whole beyond its
+corners' scatter (rendering, lens and detection errors shared by a view: on the ChArUco views
+through a distorted lens the PnP poses scatter about the robot 3-5 times more than their
+corners' scatter implies), so view v's rows have the covariance
 
-    C_v = s I + b B_v B_v^T,       B_v = the rows' columns of J for the joint angles
-                                   (the theta columns of rows 1..7; rank <= 6),
+    C_v = s I + b B_v B_v^T + c P_v,   B_v = the rows' columns of J for the joint angles
+                                       (the theta columns of rows 1..7; rank <= 6),
+                                       P_v = U_v U_v^T, the projector on their span,
 
-and ``(s, b)`` (px^2, rad^2) are estimated by the MINQUE equations of `rmc.weighting`, in
-whitened form: with ``W C W = I`` (``W_v = s^-1/2 (I + U_v ((1 + (b/s) L_v)^-1/2 - 1) U_v^T)``
-from the eigen-decomposition ``B_v^T B_v = V L V^T``, ``U_v = B_v V L^-1/2``), ``Q`` an
-orthonormal basis of ``W J``, ``r~ = (I - Q Q^T) W e`` and ``V~_k = W V_k W``,
+with the eigen-decomposition ``B_v^T B_v = V L V^T`` and ``U_v = B_v V L^-1/2``. The joint
+columns span the rigid motions of the view's board (rank 6 away from singular poses), so
+``c P_v`` is a pose error of the view with the covariance ``c (Z_v^T Z_v)^-1`` of a fit to its
+corners, c px^2 at each: PnP's covariance at a scale (``s + c`` against ``s``), as weighted
+pose errors have it. ``(s, b, c)`` (px^2, rad^2, px^2) are estimated by the MINQUE equations
+of `rmc.weighting`, in whitened form: ``C_v`` is ``s`` off the span and ``d_vj = s + c + b
+L_vj`` on ``U_v``, so ``W_v = s^-1/2 (I + U_v ((d_v / s)^-1/2 - 1) U_v^T)``; with ``Q`` an
+orthonormal basis of ``W J``, ``r~ = (I - Q Q^T) W e`` and ``V~_k = W V_k W`` (``V_1 = I``,
+``V_2 = B B^T``, ``V_3 = P``: each ``gamma_k/s`` off the span and diagonal on ``U``),
 
     sum_l [tr(V~_k V~_l) - 2 tr(Q^T V~_k V~_l Q) + tr(Q^T V~_k Q Q^T V~_l Q)] theta_l
         = r~^T V~_k r~,
 
-every term a sum over views (block-sparse ``U`` and ``W B``). The view-level outlier test
-(`rmc.robust`) frees a rigid displacement of view i's board: ``Z_i`` is its corner rows'
-derivative with respect to the board twist, ``d pi / d X_cam [I, -[X_cam - p_i]x]`` (through
-the weights when weighted; in either setup: any six free coordinates of the view's rigid
-motion give the same test).
+every term a sum over views (block-sparse ``U``). With fixed intrinsics only the ``U``
+directions carry the kinematics (every column of J is a rigid motion of each board), so ``s``
+is learnt from each view's scatter about its own rigid fit and ``c + b L`` from the views'
+disagreement with the robot.
+
+Corner test (weighted fits, `screen_corners`, before the components): corner j of view v
+against the view's joint motions fitted to its other kept corners, ``r = (I - P_v) e`` on the
+kept rows, ``q_j = r_j^T (I - H_jj)^-1 r_j`` with ``H_jj`` the corner's 2x2 block of ``P_v``
+(joint noise, view errors and the kinematics all lie in the span, so the test sees the corner
+alone), in the view's own corner variance ``s_v`` (robust: median of ``q / (2 ln 2)``, then a
+trimmed mean), is ``chi^2_2`` for a good corner. The worst corner of each view beyond the
+``1 - outlier_p / n_v`` quantile (``n_v`` the view's corners: a good view loses a corner with
+probability ``outlier_p``, the view test's rate) is left out and the view refitted, until none
+is, at most half of a view's corners (a view worse than that is the view test's). The corners
+left out are listed per view (`OutlierCorners`); the fit and the components use the rest.
+
+The view-level outlier test (`rmc.robust`) frees a rigid displacement of view i's board:
+``Z_i`` is its corner rows' derivative with respect to the board twist, ``d pi / d X_cam [I,
+-[X_cam - p_i]x]`` (through the weights when weighted; in either setup: any six free
+coordinates of the view's rigid motion give the same test).
 """
 
 from __future__ import annotations
@@ -484,8 +508,6 @@ class CornerWhitening:
     _g: np.ndarray = None             # (7 n,) C^-1's
     rows: np.ndarray | None = None
     screen: CornerScreen | None = None
-    lam: np.ndarray = None            # (7 n,) eigenvalues of B_v^T B_v
-    ok: np.ndarray = None             # (7 n,) those of the view's rank
 
     @classmethod
     def build(cls, row_view: np.ndarray, B: np.ndarray, theta: np.ndarray, n_views: int
@@ -495,8 +517,7 @@ class CornerWhitening:
         theta = np.r_[np.asarray(theta, dtype=float), 0.0][:3]
         s = float(theta[0])
         d = np.where(ok, 1.0 + (theta[2] + theta[1] * lam) / s, 1.0).ravel()  # d_vj / s
-        return cls(row_view, B, theta, n_views, U, 1.0 / np.sqrt(d) - 1.0, 1.0 / d - 1.0,
-                   lam=lam.ravel(), ok=ok.ravel())
+        return cls(row_view, B, theta, n_views, U, 1.0 / np.sqrt(d) - 1.0, 1.0 / d - 1.0)
 
     def _op(self, M: np.ndarray, h: np.ndarray, power: float) -> np.ndarray:
         if self.rows is not None:     # the kept corners' rows
@@ -539,10 +560,11 @@ class CornerScreen:
         Corners kept.
     statistic : array, shape (k,)
         ``q_j / s_v``: each corner's squared residual off its view's joint motions, in its
-        view's noise (chi^2, 2 dof, for a good corner); for a left-out corner, of its
+        view's robust noise (chi^2, 2 dof, for a good corner); for a left-out corner, of its
         prediction from the others.
     view_variance_px2 : array, shape (n_views,)
-        Each view's corner variance ``s_v`` (px^2, per image coordinate) from its kept corners.
+        Each view's corner variance (px^2, per image coordinate): the mean square of its kept
+        corners' residuals over their degrees of freedom.
     threshold : array, shape (n_views,)
         Each view's chi^2_2 quantile of ``1 - outlier_p / n_v`` (``n_v`` its corners; inf when
         the test is off).
