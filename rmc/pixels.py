@@ -37,8 +37,8 @@ Noise (``identify.weighting: none``): independent corners with one pixel varianc
 (``per_view``, the default; docs/method.md §11): the joints' repeatability moves all of a
 view's corners together, and so does whatever moves a view's board as a whole beyond its
 corners' scatter (rendering, lens and detection errors shared by a view: on the ChArUco views
-through a distorted lens the PnP poses scatter about the robot 3-5 times more than their
-corners' scatter implies), so view v's rows have the covariance
+through a distorted lens a view's rigid motions carry 3-9 times the variance of its corners'
+scatter, on the default chessboard views 1-1.1 times), so view v's rows have the covariance
 
     C_v = s I + b B_v B_v^T + c P_v,   B_v = the rows' columns of J for the joint angles
                                        (the theta columns of rows 1..7; rank <= 6),
