@@ -8,8 +8,12 @@ validation, written atomically.
     poses.csv          pose_id,q1..q7[,image][,tau1..tau7]    (rad; N m)
     images/            one PNG per pose                        (optional)
     measurements.csv   pose_id,tx,ty,tz,rx,ry,rz[,reproj_rms_px][,cov_tx_tx,...,cov_rz_rz]
+                       [,corners_detected,corners_used,left_out_foreign_pixels,
+                       left_out_off_plane,left_out_off_pose]
                        (m, rotation vector; the 21 upper-triangle entries of each pose's 6x6
-                       covariance in the order tx,ty,tz,rx,ry,rz: m^2, m rad, rad^2)
+                       covariance in the order tx,ty,tz,rx,ry,rz: m^2, m rad, rad^2; the
+                       corners each view's detector found, its pose used, and left out by
+                       reason: `CornerCounts`)
     corners.csv        pose_id,corner_id,u_px,v_px   the corners each measured view gave
                        (optional; corner ids of the target, `rmc.targets`)
     truth.yaml         simulated datasets only
@@ -47,6 +51,15 @@ _POSE_PARAMS = MEASUREMENT_COLUMNS[1:]
 COVARIANCE_COLUMNS = tuple(f"cov_{a}_{b}" for i, a in enumerate(_POSE_PARAMS)
                            for b in _POSE_PARAMS[i:])
 CORNER_COLUMNS = ("pose_id", "corner_id", "u_px", "v_px")
+#: Why a corner the detector found in a measured view is not among those its pose used:
+#: ``foreign_pixels`` (ChArUco: the edge fit and the clean window both touched pixels that are
+#: not the board: the arm, glare, the plate's edge), ``off_plane`` (ChArUco: a fit free of
+#: foreign pixels, but off the view's plane), ``off_pose`` (off the robust PnP refit:
+#: `rmc.measure.pose`). The keys of calibration.yaml's ``corners_left_out``.
+LEFT_OUT_REASONS = ("foreign_pixels", "off_plane", "off_pose")
+#: Optional per-view corner counts of measurements.csv: all of them or none.
+CORNER_COUNT_COLUMNS = ("corners_detected", "corners_used") + tuple(
+    f"left_out_{r}" for r in LEFT_OUT_REASONS)
 FILES = ("dataset.yaml", "poses.csv", "measurements.csv", "corners.csv", "truth.yaml")
 
 
@@ -113,6 +126,82 @@ class Corners:
 
 
 @dataclass(frozen=True)
+class CornerCounts:
+    """Per measured view: the corners its detector found, those its pose used, and those left
+    out by reason (the ``corners_detected,corners_used,left_out_*`` columns of
+    measurements.csv). Corners the detector never found (hidden, outside the frame) are not
+    counted: ``board.n_corners - detected`` of them.
+
+    Attributes
+    ----------
+    detected : array of int, shape (m,)
+    used : array of int, shape (m,)
+        The corners in corners.csv and in the view's pose.
+    left_out : array of int, shape (m, 3)
+        By reason, in the order of `LEFT_OUT_REASONS`; ``detected == used +
+        left_out.sum(axis=1)``.
+    """
+
+    detected: np.ndarray
+    used: np.ndarray
+    left_out: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.detected.size)
+
+    @classmethod
+    def stack(cls, detected, used, left_out) -> CornerCounts:
+        """From per-view values: ``detected`` (m,), ``used`` (m,), ``left_out`` (m, 3)."""
+        return cls(np.asarray(detected, dtype=np.int64).reshape(-1),
+                   np.asarray(used, dtype=np.int64).reshape(-1),
+                   np.asarray(left_out, dtype=np.int64).reshape(-1, len(LEFT_OUT_REASONS)))
+
+    def select(self, rows) -> CornerCounts:
+        """The views ``rows`` (an index or boolean mask over the m views)."""
+        return CornerCounts(self.detected[rows], self.used[rows], self.left_out[rows])
+
+    def summary(self, pose_id: np.ndarray, most: int = 5) -> dict:
+        """For calibration.yaml, metrics.json and the report (plain values).
+
+        Returns
+        -------
+        dict
+            ``corners_detected``, ``corners_used`` (totals over the views),
+            ``corners_left_out`` (``{reason: total}`` over `LEFT_OUT_REASONS`) and
+            ``corners_left_out_views``: the ``most`` views with the largest share of their
+            detected corners left out (any left out at all), each ``{pose_id, detected,
+            used, left_out: {reason: count}}``.
+        """
+        n_out = self.left_out.sum(axis=1)
+        share = n_out / np.maximum(self.detected, 1)
+        order = [k for k in np.lexsort((-n_out, -share)) if n_out[k] > 0][:most]
+        return {
+            "corners_detected": int(self.detected.sum()),
+            "corners_used": int(self.used.sum()),
+            "corners_left_out": {r: int(v) for r, v in
+                                 zip(LEFT_OUT_REASONS, self.left_out.sum(axis=0))},
+            "corners_left_out_views": [
+                {"pose_id": int(pose_id[k]), "detected": int(self.detected[k]),
+                 "used": int(self.used[k]),
+                 "left_out": {r: int(v) for r, v in zip(LEFT_OUT_REASONS, self.left_out[k])
+                              if v}} for k in order]}
+
+
+def corners_line(summary: dict) -> str:
+    """One line of `CornerCounts.summary` for a command's printout."""
+    out = summary["corners_left_out"]
+    total = sum(out.values())
+    line = (f"corners: {summary['corners_detected']} detected, {summary['corners_used']} used, "
+            f"{total} left out")
+    if total:
+        line += " (" + ", ".join(f"{r} {v}" for r, v in out.items() if v) + ")"
+        worst = summary["corners_left_out_views"][0]
+        line += (f"; most in view {worst['pose_id']}: {worst['detected'] - worst['used']} of "
+                 f"{worst['detected']}")
+    return line
+
+
+@dataclass(frozen=True)
 class Measurements:
     """Measured board poses in the camera frame.
 
@@ -126,6 +215,9 @@ class Measurements:
     covariance : array, shape (m, 6, 6) or None
         Per pose, the covariance of ``[tx, ty, tz, rx, ry, rz]`` (the columns of
         measurements.csv: m and rotation vector, rad), m^2, m rad, rad^2.
+    corner_counts : CornerCounts or None
+        Per pose, the corners detected, used and left out by reason (None: not recorded,
+        e.g. a measurements.csv without those columns).
     """
 
     pose_id: np.ndarray
@@ -133,6 +225,7 @@ class Measurements:
     reproj_rms_px: np.ndarray | None = None
     corners: Corners | None = None
     covariance: np.ndarray | None = None
+    corner_counts: CornerCounts | None = None
 
     def __len__(self) -> int:
         return int(self.pose_id.size)
@@ -448,7 +541,8 @@ def check_joint_limits(path: Path, lines: list[int], q_rad: np.ndarray,
 def read_measurements(path: Path, known_ids: np.ndarray | None = None) -> Measurements:
     """measurements.csv (and corners.csv beside it, when present); every pose_id must be one of
     ``known_ids`` when given."""
-    header, rows = _read_csv(path, MEASUREMENT_COLUMNS, ("reproj_rms_px", "cov_tx_tx", "..."))
+    header, rows = _read_csv(path, MEASUREMENT_COLUMNS, ("reproj_rms_px", "cov_tx_tx", "...",
+                                                         "corners_detected", "..."))
     pose_id = _pose_ids(path, rows, header.index("pose_id"))
     if known_ids is not None:
         known = {int(p) for p in known_ids}
@@ -474,7 +568,35 @@ def read_measurements(path: Path, known_ids: np.ndarray | None = None) -> Measur
                                    "expected a positive variance")
     cpath = path.with_name("corners.csv")
     corners = read_corners(cpath, pose_id) if cpath.is_file() else None
-    return Measurements(pose_id, pose_from_vector(x), rms, corners, cov)
+    return Measurements(pose_id, pose_from_vector(x), rms, corners, cov,
+                        _read_corner_counts(path, header, rows))
+
+
+def _read_corner_counts(path: Path, header: list[str], rows: list[tuple[int, list[str]]]
+                        ) -> CornerCounts | None:
+    """The ``CORNER_COUNT_COLUMNS`` of measurements.csv (None when it has none of them)."""
+    if not any(c in header for c in CORNER_COUNT_COLUMNS):
+        return None
+    missing = [c for c in CORNER_COUNT_COLUMNS if c not in header]
+    if missing:
+        raise DatasetError(f"{path}: line 1: missing column '{missing[0]}' (the corner counts "
+                           f"take all of {','.join(CORNER_COUNT_COLUMNS)} or none)")
+    idx = [header.index(c) for c in CORNER_COUNT_COLUMNS]
+    n = np.zeros((len(rows), len(idx)), dtype=np.int64)
+    for k, (line, fields) in enumerate(rows):
+        for j, (col, i) in enumerate(zip(CORNER_COUNT_COLUMNS, idx)):
+            try:
+                n[k, j] = int(fields[i])
+            except ValueError:
+                raise DatasetError(f"{path}: line {line}: field '{col}': expected an integer "
+                                   f"count, got {fields[i]!r}") from None
+            if n[k, j] < 0:
+                raise DatasetError(f"{path}: line {line}: field '{col}': expected a count "
+                                   f">= 0, got {n[k, j]}")
+        if n[k, 0] != n[k, 1:].sum():
+            raise DatasetError(f"{path}: line {line}: field 'corners_detected': {n[k, 0]}, "
+                               f"expected corners_used + left_out_* = {n[k, 1:].sum()}")
+    return CornerCounts(n[:, 0], n[:, 1], n[:, 2:])
 
 
 def covariance_from_columns(c: np.ndarray) -> np.ndarray:
@@ -640,7 +762,8 @@ def write_measurements(path: Path | str, m: Measurements) -> None:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(MEASUREMENT_COLUMNS + (("reproj_rms_px",) if m.reproj_rms_px is not None else ())
-               + (COVARIANCE_COLUMNS if m.covariance is not None else ()))
+               + (COVARIANCE_COLUMNS if m.covariance is not None else ())
+               + (CORNER_COUNT_COLUMNS if m.corner_counts is not None else ()))
     x = pose_vector(m.T_cam_board) if len(m) else np.zeros((0, 6))
     iu = np.triu_indices(6)
     for k, pid in enumerate(m.pose_id):
@@ -649,6 +772,9 @@ def write_measurements(path: Path | str, m: Measurements) -> None:
             row.append(_fmt(m.reproj_rms_px[k]))
         if m.covariance is not None:
             row += [_fmt(v) for v in m.covariance[k][iu]]
+        if m.corner_counts is not None:
+            c = m.corner_counts
+            row += [int(c.detected[k]), int(c.used[k])] + [int(v) for v in c.left_out[k]]
         w.writerow(row)
     atomic_write_text(path, buf.getvalue())
     if m.corners is not None:

@@ -315,6 +315,9 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         extra["setup"] = ds.setup
     if inp.settings:
         extra["settings"] = dict(inp.settings)
+    corner_summary = None if ds.measurements.corner_counts is None else \
+        ds.measurements.corner_counts.summary(ds.measurements.pose_id)
+    extra.update(corner_summary or {})  # corners_detected, _used, _left_out, _left_out_views
     extra.update(inp.record)
     if inp.truth is not None:
         extra["injected_errors"] = {n: float(v) for n, v in zip(PARAMETER_NAMES,
@@ -339,7 +342,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         estimated_camera=inp.record.get("estimated_camera"),
         board_phase=inp.record.get("board_phase"),
         dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera),
-        tau_cal_Nm=tau_cal, reference_frame=_FRAMES[ds.setup][0]),
+        tau_cal_Nm=tau_cal, reference_frame=_FRAMES[ds.setup][0],
+        corners_left_out=corner_summary),
         options.sv_floor)
     timings["report (markdown, html, figures)"] = time.perf_counter() - t
 
@@ -382,6 +386,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     }
     if ds.setup != DEFAULT_SETUP:
         metrics["setup"] = ds.setup
+    metrics.update(corner_summary or {})
     metrics.update({k: v for k, v in inp.record.items() if k not in metrics})
     metrics.update(inp.metrics_extra)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")

@@ -67,6 +67,9 @@ class ReportInputs:
     truth : TruthComparison, optional
     measurement_accuracy : MeasurementAccuracy, optional
     rejections : list of (pose_id, reason)
+    corners_left_out : dict, optional
+        `rmc.dataset.CornerCounts.summary` of the measured views: the corners detected, used
+        and left out by reason, and the views most affected.
     timings_s : dict of str -> float
     title : str
     reference_frame : str
@@ -92,6 +95,7 @@ class ReportInputs:
     dataset_camera: dict | None = None
     tau_cal_Nm: np.ndarray | None = None
     reference_frame: str = "camera"
+    corners_left_out: dict | None = None
 
 
 _PNG = {"compress_level": 1}  # fast to write; the figures are small anyway
@@ -493,6 +497,8 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
         md += [f"| {pid} | {reason} |" for pid, reason in inp.rejections]
     else:
         md += ["None."]
+    if inp.corners_left_out is not None:
+        md += ["", *_corners_left_out_section(inp.corners_left_out)]
     if inp.timings_s:
         md += ["", "## Timings", "", "| stage | s |", "|---|---|"]
         md += [f"| {k} | {v:.2f} |" for k, v in inp.timings_s.items()]
@@ -500,6 +506,27 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     atomic_write_text(folder / "report.md", text)
     atomic_write_text(folder / "report.html", markdown_to_html(text, inp.title))
     return folder / "report.md"
+
+
+def _corners_left_out_section(c: dict) -> list[str]:
+    """Corners the measured views' detectors found but their poses did not use, by reason
+    (`rmc.dataset.LEFT_OUT_REASONS`), and the views most affected."""
+    out = c["corners_left_out"]
+    total = sum(out.values())
+    md = ["## Corners left out", "",
+          f"Of the {c['corners_detected']} corners found in the measured views, "
+          f"{c['corners_used']} entered their poses and {total} were left out "
+          "(foreign_pixels: the arm, glare or the plate's edge touched both of a ChArUco "
+          "corner's fits; off_plane: its fit lay off the view's plane; off_pose: off the "
+          "robust PnP refit).", "",
+          "| reason | corners |", "|---|---|", *[f"| {r} | {v} |" for r, v in out.items()]]
+    if c["corners_left_out_views"]:
+        md += ["", "Views with the largest share left out:", "",
+               "| pose_id | detected | used | left out |", "|---|---|---|---|"]
+        md += [f"| {v['pose_id']} | {v['detected']} | {v['used']} | "
+               + ", ".join(f"{r} {n}" for r, n in v["left_out"].items()) + " |"
+               for v in c["corners_left_out_views"]]
+    return md
 
 
 def replace_report_section(folder: Path | str, heading: str, lines: list[str]) -> Path:

@@ -120,6 +120,10 @@ def main(cfg: DictConfig) -> None:
         acc = m["measurement_accuracy"]
         print(f"measured board poses vs truth: median {acc['median_position_mm']:.3f} mm, "
               f"{acc['median_orientation_deg']:.4f} deg")
+        if m.get("corners_left_out") is not None:
+            from ..dataset import corners_line
+
+            print(corners_line(m))
         if m.get("results_from_cache"):
             print(f"wrote {res.out_dir / 'report.md'}: the same job ran before, its results "
                   f"restored from the cache in {m['restore_s']:.2f} s (views from the cache)")

@@ -10,7 +10,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from ..calibration import summary
-from ..dataset import camera_to_yaml, read_dataset, write_measurements
+from ..dataset import camera_to_yaml, corners_line, read_dataset, write_measurements
 from ..identify import IdentifyOptions
 from ..measure import INTRINSICS, measure_dataset
 from ..pipeline import PipelineInputs, PipelineResult, run_pipeline, truth_from_dataset
@@ -81,6 +81,8 @@ def main(cfg: DictConfig) -> None:
                   f"cy {K[1, 2]:.2f} px, dist {np.round(estimated.dist, 4).tolist()}")
         for pid, reason in rejections:
             print(f"rejected view {pid}: {reason}")
+        if res.metrics.get("corners_left_out") is not None:
+            print(corners_line(res.metrics))
         if res.unmeasured and not rejections:
             print(f"poses without a measurement (not used): {res.unmeasured}")
         print(f"wrote {out / 'calibration.yaml'} and {out / 'report.md'}")

@@ -36,6 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..camera import CameraIntrinsics, project
+from ..dataset import LEFT_OUT_REASONS, CornerCounts
 from ..exceptions import RmcError
 from ..geometry import pose_vector
 from ..processes import in_worker, pool_context
@@ -54,6 +55,7 @@ _VOTE_MARGIN = 2.0                # the winning phase needs this many times the 
 # 0.015 px median, 0.05 px p95 on synthetic views, but by up to 0.2 px next to an occluder:
 # 0.05 px keeps every benchmark view within 3 sigma (0.03 left 1 of 12 occluded ones out)
 _CHARUCO_SIGMA_FLOOR_PX = 0.05
+_OFF_POSE = LEFT_OUT_REASONS.index("off_pose")
 
 
 class PhaseUndecided(RmcError):
@@ -105,6 +107,9 @@ class MeasurementResult:
         One per view that was not measured, in input order.
     phase : PhaseVote or None
         The chessboard's phase (None for ChArUco, or when no board was found).
+    corner_counts : CornerCounts or None
+        Per measured view (M), the corners detected, used by its pose (the finite rows of
+        ``corners_px``) and left out by reason (`rmc.dataset.LEFT_OUT_REASONS`).
     """
 
     pose_id: np.ndarray
@@ -114,6 +119,7 @@ class MeasurementResult:
     rejections: tuple[Rejection, ...]
     covariance: np.ndarray | None = None
     phase: PhaseVote | None = None
+    corner_counts: CornerCounts | None = None
 
     @property
     def pose_vectors(self) -> np.ndarray:
@@ -330,7 +336,10 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target
                            max_position_sigma_m)
             corners = np.array(det.corners_px, dtype=float)
             corners[fit.corner_ids[~fit.used]] = np.nan
-            outcomes[i] = ((fit, corners), None)
+            left_out = det.left_out_counts.copy()
+            left_out[_OFF_POSE] += fit.n_left_out
+            outcomes[i] = ((fit, corners, (det.n_detected, int(fit.used.sum()), left_out)),
+                           None)
         except ViewRejected as e:
             outcomes[i] = (None, e)
 
@@ -349,4 +358,6 @@ def measure_views(views: Sequence[np.ndarray | str | os.PathLike], board: Target
             -1, board.n_corners, 2),
         rejections=rejections,
         covariance=np.array([f.covariance for f in fits]).reshape(-1, 6, 6),
-        phase=phase)
+        phase=phase,
+        corner_counts=CornerCounts.stack(*zip(*[outcomes[i][0][2] for i in measured])) if
+        measured else CornerCounts.stack([], [], []))

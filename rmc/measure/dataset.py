@@ -8,7 +8,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..camera import CameraIntrinsics
-from ..dataset import Corners, Dataset, Measurements
+from ..dataset import LEFT_OUT_REASONS, Corners, Dataset, Measurements
 from ..dh import forward_kinematics
 from ..exceptions import DatasetError
 from ..setup import camera_view
@@ -28,8 +28,9 @@ class MeasuredDataset:
     Attributes
     ----------
     dataset : Dataset
-        With ``measurements`` filled in (poses, RMS, covariance, corners; and ``camera``
-        replaced when estimated).
+        With ``measurements`` filled in (poses, RMS, covariance, corners, the corners
+        detected, used and left out by reason per view; and ``camera`` replaced when
+        estimated).
     rejections : list of (pose_id, reason)
     estimated_camera : CameraIntrinsics or None
         The intrinsics estimated from the views (``intrinsics="estimate"``).
@@ -89,7 +90,7 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
                   for r in res.rejections]
     pose_id, T, rms, cov = np.asarray(res.pose_id, dtype=np.int64), res.T_cam_board, \
         res.reproj_rms_px, res.covariance
-    corners_px = res.corners_px
+    corners_px, counts = res.corners_px, res.corner_counts
     camera = None
     if intrinsics == "estimate":
         camera = calibrate_intrinsics(list(res.corners_px), ds.board,
@@ -104,14 +105,22 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
         corners_px = res.corners_px.copy()
         for k, f in enumerate(fits):
             corners_px[k, f.corner_ids[~f.used]] = np.nan
+        if counts is not None:
+            # the refit with the estimated camera may leave out more corners off its pose
+            left_out = counts.left_out.copy()
+            left_out[:, LEFT_OUT_REASONS.index("off_pose")] += [f.n_left_out for f in fits]
+            counts = replace(counts, used=np.array([int(f.used.sum()) for f in fits],
+                                                   dtype=np.int64).reshape(-1),
+                             left_out=left_out)
         bad = rms > max_reproj_px
         rejections += [(int(p), f"reprojection error too large: rms {r:.2f} px > "
                         f"{max_reproj_px:.2f} px (estimated intrinsics)")
                        for p, r in zip(pose_id[bad], rms[bad])]
         pose_id, T, rms, cov, corners_px = pose_id[~bad], T[~bad], rms[~bad], cov[~bad], \
             corners_px[~bad]
+        counts = None if counts is None else counts.select(~bad)
         ds = replace(ds, camera=camera)
     ids = [np.flatnonzero(np.isfinite(c).all(axis=1)) for c in corners_px]
     corners = Corners.from_views(pose_id, ids, [c[i] for c, i in zip(corners_px, ids)])
-    meas = Measurements(pose_id, T, rms, corners, cov)
+    meas = Measurements(pose_id, T, rms, corners, cov, counts)
     return MeasuredDataset(replace(ds, measurements=meas), rejections, camera, res.phase)

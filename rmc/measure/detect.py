@@ -50,6 +50,7 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 
 from ..camera import BoardSpec, CameraIntrinsics, project
+from ..dataset import LEFT_OUT_REASONS
 from ..targets import CharucoSpec, Target
 from .images import _blank_std, _to_gray_u8
 from .order import OrderEvidence, decide_order, order_evidence, right_handed
@@ -85,6 +86,10 @@ class CornerDetection:
     colour_agrees : bool or None
         With a prediction: whether the colour rule gives the same order (None when it is
         inconclusive or there is no prediction).
+    left_out : array of int, shape (3,), or None
+        Corners the detector found but left out of ``corners_px`` (NaN there), by reason in
+        the order of `rmc.dataset.LEFT_OUT_REASONS` (ChArUco: `refine_charuco_why`); None:
+        none left out.
     """
 
     corners_px: np.ndarray
@@ -92,6 +97,18 @@ class CornerDetection:
     order_source: str
     order_margin: float
     colour_agrees: bool | None = None
+    left_out: np.ndarray | None = None
+
+    @property
+    def left_out_counts(self) -> np.ndarray:
+        """``left_out`` with None as zeros, shape (3,), int."""
+        return np.zeros(len(LEFT_OUT_REASONS), np.int64) if self.left_out is None \
+            else np.asarray(self.left_out, dtype=np.int64)
+
+    @property
+    def n_detected(self) -> int:
+        """Corners the detector found: those given and those it left out."""
+        return int(len(self.corner_ids) + self.left_out_counts.sum())
 
     @property
     def corner_ids(self) -> np.ndarray:
@@ -480,13 +497,36 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     Returns
     -------
     corners_px : array, shape (k, 2)
-        NaN for the corners left out.
+        NaN for the corners left out (why: `refine_charuco_why`).
     """
+    return refine_charuco_why(gray, board, ids, corners_px, camera)[0]
+
+
+#: `refine_charuco_why`'s codes: indices into `rmc.dataset.LEFT_OUT_REASONS`
+_KEPT, _FOREIGN, _OFF_PLANE = -1, LEFT_OUT_REASONS.index("foreign_pixels"), \
+    LEFT_OUT_REASONS.index("off_plane")
+
+
+def refine_charuco_why(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
+                       corners_px: np.ndarray, camera: CameraIntrinsics | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """`refine_charuco`, and why each corner left out was.
+
+    Returns
+    -------
+    corners_px : array, shape (k, 2)
+        NaN for the corners left out.
+    why : array of int, shape (k,)
+        -1 for a corner kept; else its reason's index in `rmc.dataset.LEFT_OUT_REASONS`:
+        ``foreign_pixels`` when foreign pixels touched both the edge fit's strips and the
+        clean window, ``off_plane`` when one of the two was free of them but off the plane.
+    """
+    k = len(ids)
     X = board.object_points()[ids, :2]
     H, _ = cv2.findHomography(X.astype(np.float32), corners_px.astype(np.float32),
                               cv2.RANSAC, 3.0)
     if H is None:
-        return corners_px
+        return corners_px, np.full(k, _KEPT)
     g = (board.square_m - board.marker_m) / 2
     ph = np.c_[X, np.ones(len(X))] @ H.T
     uv, w = ph[:, :2] / ph[:, 2:], ph[:, 2:]
@@ -505,7 +545,7 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     base_pin, D = _local_pinhole(base, camera)
     H_pin, _ = cv2.findHomography(X, _local_pinhole(clean, camera)[0], cv2.RANSAC, 3.0)
     if H_pin is None:
-        return clean
+        return clean, np.full(k, _KEPT)
     fitted, clean_hit, touched = _masked_corner_fit(
         gray, board, X, clean, base.astype(int), base_pin, D, H_pin,
         np.where(sel, np.minimum(half, 30), 0))
@@ -513,7 +553,8 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     fit_ok = (r_fit <= _charuco_plane_tol_px(r_fit)) & ~touched
     clean_ok = (r_clean <= _charuco_plane_tol_px(r_fit)) & ~clean_hit
     out = np.where(fit_ok[:, None], fitted, np.where(clean_ok[:, None], clean, np.nan))
-    return out
+    why = np.where(fit_ok | clean_ok, _KEPT, np.where(touched & clean_hit, _FOREIGN, _OFF_PLANE))
+    return out, why
 
 
 def _pinhole(uv: np.ndarray, camera: CameraIntrinsics | None) -> np.ndarray:
@@ -714,7 +755,7 @@ def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
     """The ChArUco corners a grey view shows, by OpenCV's corner ids (module docstring).
 
     ``camera`` (its distortion) makes the plane test of `refine_charuco` exact; the corners it
-    leaves out are logged and count as not seen.
+    leaves out are logged, NaN in ``corners_px`` and counted by reason in ``left_out``.
 
     Raises
     ------
@@ -732,8 +773,8 @@ def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
                            "needed)")
     ids = np.asarray(ch_ids, dtype=np.int64).reshape(-1)
     _check_spread(board, ids, n)
-    refined = refine_charuco(gray, board, ids,
-                             np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2), camera)
+    refined, why = refine_charuco_why(
+        gray, board, ids, np.asarray(ch_corners, dtype=np.float64).reshape(-1, 2), camera)
     off = ~np.isfinite(refined).all(axis=1)
     if off.any():
         log.info("ChArUco corners %s off the view's plane (arm, glare or an edge in their "
@@ -747,7 +788,8 @@ def detect_charuco(gray: np.ndarray, board: CharucoSpec, *,
     corners_px = np.full((board.n_corners, 2), np.nan)
     corners_px[ids] = refined
     corners_px.setflags(write=False)
-    return CornerDetection(corners_px, "charuco", "ids", float("inf"), None)
+    left_out = np.bincount(why[off], minlength=len(LEFT_OUT_REASONS))
+    return CornerDetection(corners_px, "charuco", "ids", float("inf"), None, left_out)
 
 
 def _check_spread(board: CharucoSpec, ids: np.ndarray, n_seen: int) -> None:

@@ -347,7 +347,8 @@ def test_charuco_corners_all_on_one_line_are_too_few(monkeypatch):
 
     monkeypatch.setattr(detect, "_charuco_detector", lambda board: (None, OneRow()))
     # the corners as given (no refinement on the image), so that the pose must be exact
-    monkeypatch.setattr(detect, "refine_charuco", lambda gray, board, ids, uv, cam: uv)
+    monkeypatch.setattr(detect, "refine_charuco_why",
+                        lambda gray, board, ids, uv, cam: (uv, np.full(len(ids), -1)))
     img = synth.render_view(CAMERA, spec, T, noise_sigma=1.0, supersample=2)
     res = measure_views([img], spec, CAMERA, workers=1, progress=False)
     (r,) = res.rejections
