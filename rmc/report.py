@@ -515,7 +515,8 @@ def _corners_left_out_section(c: dict) -> list[str]:
     total = sum(out.values())
     md = ["## Corners left out", "",
           f"Of the {c['corners_detected']} corners found in the measured views, "
-          f"{c['corners_used']} entered their poses and {total} were left out "
+          f"{c['corners_used']} entered their poses and {total} "
+          f"{'was' if total == 1 else 'were'} left out "
           "(foreign_pixels: the arm, glare or the plate's edge touched both of a ChArUco "
           "corner's fits; off_plane: its fit lay off the view's plane; off_pose: off the "
           "robust PnP refit).", "",

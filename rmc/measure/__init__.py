@@ -15,7 +15,8 @@ The pipeline per view:
    6x6 covariance (`fit_pose`).
 5. `batch`: `measure_views` runs 1-4 over many views on all cores and returns the poses and,
    for every view it could not measure, a `Rejection` with its reason. No view is dropped
-   silently.
+   silently, and the corners a measured view left out are counted by reason
+   (`rmc.dataset.CornerCounts`).
 
 `intrinsics` estimates the camera from the views (`calibrate_intrinsics`); `dataset` measures
 a dataset folder (`measure_dataset`).

@@ -20,6 +20,11 @@ corners off the fit is rejected as ``CORNERS HIDDEN``, a ChArUco view keeps the 
 fit when at least ``min_corners`` of them remain. A view whose pose is less certain than
 `rmc.measure.pose.MAX_POSITION_SIGMA_M` along its worst direction is rejected as ``POSE
 UNCERTAIN``.
+
+Corners left out inside a measured view are counted, never only logged: per view the corners
+the detector found, those the pose used, and the others by reason (`rmc.dataset.CornerCounts`:
+``foreign_pixels`` and ``off_plane`` from `rmc.measure.detect.refine_charuco_why`,
+``off_pose`` from the robust refit).
 """
 
 from __future__ import annotations

@@ -256,3 +256,48 @@ def test_glare_on_charuco_corners_is_counted_as_foreign_pixels(monkeypatch):
         assert to_glare[uv[:, 1], uv[:, 0]].max() <= 3.0
         checked += int(gone.sum())
     assert checked >= 5
+
+
+def test_the_pipeline_summarises_them_in_calibration_yaml_metrics_and_report(tmp_path, nominal,
+                                                                            wam):
+    import json
+
+    import yaml
+
+    from conftest import random_q
+    from rmc.dh import forward_kinematics
+    from rmc.geometry import pose_from_vector
+    from rmc.identify import IdentifyOptions
+    from rmc.pipeline import PipelineInputs, run_pipeline
+
+    rng = np.random.default_rng(4)
+    n = 24
+    q = random_q(wam, n, rng)
+    T = forward_kinematics(nominal + rng.normal(0, 1e-3, 36), q) @ pose_from_vector(
+        rng.normal(0, 5e-5, (n, 6)))
+    left = np.zeros((n, 3), np.int64)
+    left[5], left[9] = [6, 1, 0], [0, 0, 2]
+    counts = CornerCounts.stack(np.full(n, 54), 54 - left.sum(axis=1), left)
+    ids = np.arange(n)
+    for name, c in (("with", counts), ("without", None)):
+        write_dataset(tmp_path / name, nominal_dh=nominal, joint_limits_rad=wam.joint_limits_rad,
+                      poses=Poses(ids, q), measurements=Measurements(ids, T, corner_counts=c),
+                      extra={"validation_pose_ids": list(range(18, n))})
+        run_pipeline(PipelineInputs(read_dataset(tmp_path / name), IdentifyOptions()),
+                     tmp_path / name / "out")
+    out = tmp_path / "with" / "out"
+    cal = yaml.safe_load((out / "calibration.yaml").read_text())
+    assert cal["corners_left_out"] == {"foreign_pixels": 6, "off_plane": 1, "off_pose": 2}
+    assert (cal["corners_detected"], cal["corners_used"]) == (54 * n, 54 * n - 9)
+    assert [v["pose_id"] for v in cal["corners_left_out_views"]] == [5, 9]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert corners_line(metrics) == ("corners: 1296 detected, 1287 used, 9 left out "
+                                     "(foreign_pixels 6, off_plane 1, off_pose 2); most in "
+                                     "view 5: 7 of 54")
+    md = (out / "report.md").read_text()
+    assert "## Corners left out" in md and "| foreign_pixels | 6 |" in md
+    assert "| 5 | 54 | 47 | foreign_pixels 6, off_plane 1 |" in md
+    # measurements without counts: nothing is made up
+    cal = yaml.safe_load((tmp_path / "without" / "out" / "calibration.yaml").read_text())
+    assert "corners_left_out" not in cal
+    assert "## Corners left out" not in (tmp_path / "without" / "out" / "report.md").read_text()
