@@ -203,7 +203,10 @@ def _figures(res, truth: np.ndarray, camera: CameraIntrinsics, X: np.ndarray, n_
             "pose_err_deg": _quantiles(da, 1.0, 4),
             "within_3sigma": round(float(np.mean(within)), 3) if within else None,
             "ms_per_view": round(ms, 1), "cpu_ms_per_view": round(cpu_ms, 1),
-            "phase": None if res.phase is None else res.phase.to_mapping()}
+            "phase": None if res.phase is None else res.phase.to_mapping(),
+            # corners the detector found in the measured views but their poses left out
+            "corners_left_out": None if res.corner_counts is None else
+            res.corner_counts.summary(res.pose_id)["corners_left_out"]}
 
 
 RENDERED = ("default", "hard_sharp", "hard_lens", "hard_charuco")
