@@ -99,14 +99,28 @@ def plate_spec(cfg: Mapping[str, Any]) -> PlateSpec:
 
 
 def render_spec(cfg: Mapping[str, Any]) -> RenderSpec:
-    """configs/camera: how its views are rendered (``msaa``, ``supersample``, ``light_*``)."""
+    """configs/camera: how its views are rendered (``msaa``, ``supersample``, ``light_*``,
+    ``glare_*``)."""
     c = Section(cfg, "camera")
     light_dir = c.mapping.get("light_dir_base")
     return RenderSpec(msaa_samples=8 if c.bool("msaa", True) else 0,
                       supersample=c.int("supersample", 2, min=1),
                       light_dir_base=None if light_dir is None else
                       tuple(c.array("light_dir_base", (3,))),
-                      light_scale=c.float("light_scale", 1.0, positive=True))
+                      light_scale=c.float("light_scale", 1.0, positive=True),
+                      glare_share=c.float("glare_share", 0.0, min=0.0, max=1.0),
+                      glare_radius_m=_glare_radius(c))
+
+
+def _glare_radius(c: Section) -> tuple[float, float]:
+    """``camera.glare_radius_m``: [min, max] m, 0 < min <= max (default [0.03, 0.08])."""
+    if c.mapping.get("glare_radius_m") is None:
+        return (0.03, 0.08)
+    lo, hi = c.array("glare_radius_m", (2,))
+    if not 0 < lo <= hi:
+        raise ConfigError(f"camera.glare_radius_m: expected [min, max] with 0 < min <= max, "
+                          f"got [{lo}, {hi}]")
+    return (float(lo), float(hi))
 
 
 def occlusion_spec(cfg: Mapping[str, Any]) -> OcclusionSpec:

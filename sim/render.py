@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 from . import _mujoco as mj
+from .glare import GlareSpot, glare_geom_ids, place_glare
 from .lens import has_distortion, lens_resampler
 from .noise import NoiseSpec, corrupt_image, light_scales
 from .scene import Scene, set_joints
@@ -47,6 +48,7 @@ class BoardRenderer:
         model = scene.model
         self._light_diffuse = model.light_diffuse.copy()
         self._headlight = (model.vis.headlight.ambient.copy(), model.vis.headlight.diffuse.copy())
+        self._glare_ids = glare_geom_ids(model)
 
     def _set_light(self, scale: float) -> None:
         model = self.scene.model
@@ -54,7 +56,8 @@ class BoardRenderer:
         model.vis.headlight.ambient[:] = self._headlight[0] * scale
         model.vis.headlight.diffuse[:] = self._headlight[1] * scale
 
-    def render(self, q_rad: np.ndarray, light_scale: float = 1.0) -> np.ndarray:
+    def render(self, q_rad: np.ndarray, light_scale: float = 1.0,
+               glare: GlareSpot | None = None) -> np.ndarray:
         """One noise-free view.
 
         Parameters
@@ -63,11 +66,17 @@ class BoardRenderer:
             Joint angles of the arm.
         light_scale : float
             Relative intensity of every light (times the scene's ``render.light_scale``).
+        glare : GlareSpot, optional
+            The view's highlight (`sim.glare`; a scene built with ``glare_share > 0``).
 
         Returns
         -------
         image : array of uint8, shape (H, W) or (H, W, 3)
         """
+        if self._glare_ids is not None:
+            place_glare(self.scene.model, self._glare_ids, glare)
+        elif glare is not None:
+            raise ValueError("a glare spot needs a scene built with render glare_share > 0")
         set_joints(self.scene, self.data, q_rad)
         self._set_light(light_scale * self.scene.render.light_scale)
         try:

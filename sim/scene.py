@@ -45,6 +45,7 @@ from rmc.setup import check_setup
 from rmc.targets import CharucoSpec, Target
 
 from . import _mujoco as mj
+from .glare import glare_assets, glare_geoms
 
 CAMERA_NAME = "metrology"
 BOARD_BODY = "board"
@@ -122,18 +123,31 @@ class RenderSpec:
         the base.
     light_scale : float
         Intensity of every light relative to the scene's (the per-view jitter multiplies it).
+    glare_share : float
+        Share of the views with a saturating highlight on the board (`sim.glare`), drawn per
+        view from its seeded stream; 0 (the default) builds no veil at all.
+    glare_radius_m : (float, float)
+        Range of the highlight's radius on the board, m.
     """
 
     msaa_samples: int = 8
     supersample: int = 2
     light_dir_base: tuple[float, float, float] | None = None
     light_scale: float = 1.0
+    glare_share: float = 0.0
+    glare_radius_m: tuple[float, float] = (0.03, 0.08)
 
     def __post_init__(self) -> None:
         if int(self.msaa_samples) < 0 or int(self.supersample) < 1:
             raise ValueError("render msaa_samples >= 0 and supersample >= 1 are required")
         if not self.light_scale > 0:
             raise ValueError("render light_scale must be positive")
+        if not 0.0 <= self.glare_share <= 1.0:
+            raise ValueError("render glare_share must be in [0, 1]")
+        r = tuple(float(x) for x in self.glare_radius_m)
+        if len(r) != 2 or not 0 < r[0] <= r[1]:
+            raise ValueError("render glare_radius_m must be [min, max] with 0 < min <= max")
+        object.__setattr__(self, "glare_radius_m", r)
         if self.light_dir_base is not None:
             d = np.asarray(self.light_dir_base, dtype=float)
             if d.shape != (3,) or not np.linalg.norm(d) > 0:
@@ -314,14 +328,18 @@ def _link_inertial(k: int, dh: DHTable, robot: RobotSpec) -> str | None:
 
 
 def _board_geoms(board: Target, plate: PlateSpec, texture: BoardTexture,
-                 T_board_flange: np.ndarray | None, r7: float) -> list[str]:
-    """Geoms of the board body (frame = board frame): the plate and its mount to the flange
-    (none when ``T_board_flange`` is None: a fixed board)."""
+                 T_board_flange: np.ndarray | None, r7: float, glare: bool = False
+                 ) -> list[str]:
+    """Geoms of the board body (frame = board frame): the plate, the glare veil
+    (`sim.glare`, when ``glare``) and its mount to the flange (none when ``T_board_flange``
+    is None: a fixed board)."""
     t = plate.thickness_m
     cx, cy = texture.center_m
     hx, hy = texture.size_m / 2.0
     geoms = [f'<geom name="plate" class="visual" type="box" pos="{_vec((cx, cy, t / 2))}" '
              f'size="{_vec((hx, hy, t / 2))}" material="board"/>']
+    if glare:
+        geoms += glare_geoms()
     if T_board_flange is None:
         return geoms
     # A post from the flange face to the back of the plate, along the flange axis.
@@ -360,7 +378,8 @@ def wam_mjcf(dh: DHTable, robot: RobotSpec, board: Target, plate: PlateSpec,
         Given: an eye-in-hand arm (`rmc.setup`; ``dh`` in the board frame), whose flange
         carries this camera at row ``n`` instead of the board (the scene places the board).
     render : RenderSpec
-        With ``camera``: how it renders (`render_camera`).
+        With ``camera``: how it renders (`render_camera`). ``glare_share > 0``: the board
+        carries the glare veil (`sim.glare`).
 
     Returns
     -------
@@ -385,6 +404,7 @@ def wam_mjcf(dh: DHTable, robot: RobotSpec, board: Target, plate: PlateSpec,
         f'    <material name="link" rgba="{_STYLE.link_rgba}" specular="0.1" shininess="0.2"/>',
         f'    <material name="joint" rgba="{_STYLE.joint_rgba}" specular="0.1" '
         'shininess="0.2"/>',
+        *(["    " + x for x in glare_assets()] if render.glare_share > 0 else []),
         '  </asset>',
         '  <worldbody>',
     ]
@@ -421,7 +441,7 @@ def wam_mjcf(dh: DHTable, robot: RobotSpec, board: Target, plate: PlateSpec,
         lines.append(f'{indent}<body name="{BOARD_BODY}" {_pose_attrs(T_flange @ L_n)}>')
         lines.append(f'{indent}  <site name="board_frame" size="0.005" group="4"/>')
         lines += [f"{indent}  {g}" for g in _board_geoms(board, plate, texture, invert(L_n),
-                                                         r7)]
+                                                         r7, render.glare_share > 0)]
         lines.append(f"{indent}</body>")
     for _ in range(N_JOINTS):
         indent = indent[:-2]
@@ -454,14 +474,15 @@ def _wrist_camera(T_link7_cam: np.ndarray, T_cam_flange: np.ndarray, camera: Cam
     return lines + ["</body>"]
 
 
-def _fixed_board(T_base_board: np.ndarray, board: Target, plate: PlateSpec) -> list[str]:
+def _fixed_board(T_base_board: np.ndarray, board: Target, plate: PlateSpec,
+                 glare: bool = False) -> list[str]:
     """Body ``board`` fixed in the world (eye-in-hand) at the table's reference frame, and a
     stand from the back of the plate to the floor when the face looks up (it then stays
     behind the plate)."""
     texture = board_texture(board, plate)
     lines = [f'<body name="{BOARD_BODY}" {_pose_attrs(T_base_board)}>',
              '  <site name="board_frame" size="0.005" group="4"/>']
-    lines += ["  " + g for g in _board_geoms(board, plate, texture, None, 0.0)]
+    lines += ["  " + g for g in _board_geoms(board, plate, texture, None, 0.0, glare)]
     back = np.array([*texture.center_m, plate.thickness_m])
     R, p = T_base_board[:3, :3], T_base_board[:3, 3]
     back_world = R @ back + p
@@ -576,7 +597,8 @@ def scene_mjcf(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics,
         f'{_f(s.floor_half_size_m)} 0.05" material="floor" group="0"/>',
     ]
     if fixed_board is not None:
-        lines += ["    " + x for x in _fixed_board(T_base_cam, *fixed_board)]
+        lines += ["    " + x for x in _fixed_board(T_base_cam, *fixed_board,
+                                                     render.glare_share > 0)]
         return "\n".join(lines + ['  </worldbody>', '</mujoco>', ''])
     lines += [
         f'    <body name="camera" {_pose_attrs(T_base_cam)}>',
@@ -610,7 +632,7 @@ def asset_files(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: 
             BOARD_TEXTURE_FILE: texture_png(board_texture(board, plate)),
         }
     return {
-        "wam.xml": wam_mjcf(dh, robot, board, plate).encode(),
+        "wam.xml": wam_mjcf(dh, robot, board, plate, render=render).encode(),
         "scene.xml": scene_mjcf(dh, robot, camera, render=render).encode(),
         BOARD_TEXTURE_FILE: texture_png(board_texture(board, plate)),
     }

@@ -4,7 +4,8 @@ Seeded streams (`numpy.random.SeedSequence` spawn keys): ``(0,)`` draws the trut
 placement and parameter errors); every view has its own three streams, ``(1, k, j)`` for
 calibration view ``k`` and ``(2, k, j)`` for validation (held-out) view ``k``, with ``j`` = 0
 its random joint configuration (candidates until one gives a usable view), 1 its joint
-repeatability and 2 its light scale and image noise. So the true robot of a seed does not
+repeatability, 2 its light scale and image noise and 3 its glare (`glare_spots`, drawn only
+with ``glare_share > 0``). So the true robot of a seed does not
 change with the number of poses or the noise settings, the poses not with the noise, the
 held-out views not with the number of calibration poses, and the first N calibration views
 (poses, joint noise and images) of a larger count are those of count N: curves of an error
@@ -26,12 +27,13 @@ from rmc.robot import RobotSpec
 from rmc.setup import camera_view
 from rmc.targets import Target
 
+from .glare import GlareSpot, draw_glare
 from .gravity import GravityModel, joint_equilibrium, joint_torques_at_rest
 from .noise import NoiseSpec, actual_joints, corrupt_image, light_scales
 from .occlusion import OcclusionSpec, hidden_corners
 from .poses import ViewLimits, sample_visible_configurations
 from .render import BoardRenderer
-from .scene import PlateSpec, RenderSpec, build_scene_for
+from .scene import PlateSpec, RenderSpec, board_texture, build_scene_for
 from .truth import BoardPlacement, CameraPlacement, ErrorModel, TrueRobot, setup_of, true_robot
 
 
@@ -203,9 +205,10 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement | BoardPlaceme
         if progress:
             from tqdm import tqdm
             streams = tqdm(streams, total=len(q_act), desc="render", unit="view")
+        spots = glare_spots(seed, len(q_act), render_spec, board, plate, n_validation)
         with BoardRenderer(scene, grayscale=grayscale) as renderer:
-            images = tuple(corrupt_image(renderer.render(q, light), noise, rng)
-                           for q, (light, rng) in zip(q_act, streams))
+            images = tuple(corrupt_image(renderer.render(q, light, spot), noise, rng)
+                           for q, (light, rng), spot in zip(q_act, streams, spots))
     hidden = hidden_corners(scene, q_act)
     hidden.setflags(write=False)
     for a in (q_cmd, q_act, tau_true, tau_nominal):
@@ -223,7 +226,7 @@ def simulate_dataset(robot: RobotSpec, placement: CameraPlacement | BoardPlaceme
 
 
 #: The streams of a view (the last element of its spawn key).
-POSE, JOINTS, IMAGE = 0, 1, 2
+POSE, JOINTS, IMAGE, GLARE = 0, 1, 2, 3
 
 #: Candidate configurations a view draws at a time (about 4% of random ones are usable).
 POSE_BATCH = 64
@@ -265,6 +268,19 @@ def image_streams(seed: int, n_views: int, noise: NoiseSpec, n_validation: int =
     for key in view_keys(n_views, n_validation):
         rng = view_rng(seed, key, IMAGE)
         yield float(light_scales(1, noise, rng)[0]), rng
+
+
+def glare_spots(seed: int, n_views: int, render: RenderSpec, board: Target, plate: PlateSpec,
+                n_validation: int = 0) -> list[GlareSpot | None]:
+    """Each view's highlight (`sim.glare.draw_glare`, from its own `GLARE` stream, so the
+    image noise is the same with glare or without), in view order; all None when
+    ``render.glare_share`` is 0 (nothing drawn)."""
+    if render.glare_share == 0:
+        return [None] * n_views
+    tex = board_texture(board, plate)
+    return [draw_glare(render.glare_share, render.glare_radius_m, tex.origin_m,
+                       tex.origin_m + tex.size_m, view_rng(seed, key, GLARE))
+            for key in view_keys(n_views, n_validation)]
 
 
 def _commanded_truth(truth, scene, q_cmd_rad: np.ndarray) -> np.ndarray:

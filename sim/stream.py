@@ -30,10 +30,18 @@ from rmc.processes import in_worker, pool_context
 from rmc.robot import RobotSpec
 from rmc.targets import Target
 
+from .glare import GlareSpot
 from .noise import NoiseSpec, corrupt_image
 from .render import BoardRenderer
 from .scene import PlateSpec, RenderSpec, build_scene_for
-from .simulate import ContactSheet, SimulatedDataset, image_streams, sheet_layout, thumbnail
+from .simulate import (
+    ContactSheet,
+    SimulatedDataset,
+    glare_spots,
+    image_streams,
+    sheet_layout,
+    thumbnail,
+)
 from .truth import CameraPlacement
 from .writer import encode_png, write_simulated_dataset
 
@@ -70,6 +78,8 @@ class ViewJob:
         The view's image-noise generator, positioned at its first draw.
     image : str
         Path of its PNG under the dataset folder.
+    glare : GlareSpot, optional
+        Its highlight (`sim.simulate.glare_spots`).
     """
 
     index: int
@@ -77,6 +87,7 @@ class ViewJob:
     light_scale: float
     rng: np.random.Generator
     image: str
+    glare: GlareSpot | None = None
 
 
 @dataclass(frozen=True)
@@ -105,8 +116,8 @@ class _Worker:
         self.thumb_width_px = thumb_width_px
 
     def run(self, job: ViewJob) -> tuple[int, np.ndarray]:
-        image = corrupt_image(self.renderer.render(job.q_rad, job.light_scale), self.noise,
-                              job.rng)
+        image = corrupt_image(self.renderer.render(job.q_rad, job.light_scale, job.glare),
+                              self.noise, job.rng)
         atomic_write_bytes(self.root / job.image, encode_png(image))
         return job.index, thumbnail(image, self.thumb_width_px)
 
@@ -253,7 +264,9 @@ def render_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpe
                             streamed=True)
     ds = read_dataset(root)
     streams = image_streams(sim.seed, sim.n_poses, sim.noise, sim.n_validation)
-    jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k])
+    spots = glare_spots(sim.seed, sim.n_poses, sim.render, sim.board, sim.plate,
+                        sim.n_validation)
+    jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k], spots[k])
             for k, (light, rng) in enumerate(streams))
     out = stream_views(root, SceneSource(sim.true_dh, robot, sim.camera, sim.board, sim.plate,
                                          sim.render, setup=sim.setup), sim.noise, jobs,

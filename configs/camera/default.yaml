@@ -17,3 +17,6 @@ supersample: 2              # a lens with distortion: render this much finer, th
 light_dir_base: null        # key light direction [x, y, z] in the base frame; null: from above
                             # the camera towards the base
 light_scale: 1.0            # intensity of every light (noise.light_jitter varies it per view)
+glare_share: 0.0            # share of views with a saturating highlight on the board (seeded per
+                            # view; 0: none, the scene has no veil)
+glare_radius_m: [0.03, 0.08]  # range of the highlight's radius on the board, m
