@@ -27,11 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 
 #: Discs of the veil, outermost first: radius as a fraction of R (1 down to the saturated
-#: core's 1/4) and opacity ``1 / (N - i)``, so that a black square's grey level rises in
-#: equal steps, ``(i + 1) / N`` of white inside disc i.
+#: core's 1/4) and opacity such that a black square inside disc i shows ``b_i = ((i + 1) /
+#: N)^2`` of white: ``a_i = 1 - (1 - b_i) / (1 - b_{i-1})``. The steps start small (1/576 of
+#: white at R, so no edge there) and grow towards the core, as a lamp's blurred image does.
 N_LAYERS = 24
 LAYER_RADIUS = tuple(1.0 - 0.75 * i / (N_LAYERS - 1) for i in range(N_LAYERS))
-LAYER_ALPHA = tuple(1.0 / (N_LAYERS - i) for i in range(N_LAYERS))
+_WHITE = tuple(((i + 1) / N_LAYERS) ** 2 for i in range(N_LAYERS))
+LAYER_ALPHA = tuple(1.0 - (1.0 - b) / (1.0 - p) for b, p in zip(_WHITE, (0.0,) + _WHITE[:-1]))
 #: Offset of each layer in front of the printed face (along board -z), m.
 LAYER_STEP_M = 1e-4
 #: Half-thickness of a disc, m.
