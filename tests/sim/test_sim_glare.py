@@ -105,3 +105,15 @@ def test_glared_views_are_measured_within_their_sigma_or_rejected(
         e = pose_vector(res.T_cam_board[k]) - pose_vector(T)
         assert e @ np.linalg.solve(res.covariance[k], e) <= CHI2_6_3SIGMA, pid
         assert np.linalg.norm(res.T_cam_board[k][:3, 3] - T[:3, 3]) < 5e-4
+
+
+def test_glare_keys_are_checked_with_one_line_naming_the_key():
+    from rmc.exceptions import ConfigError
+
+    cfg = config.load_group("camera", "default")
+    assert config.render_spec({**cfg, "glare_share": 0.25, "glare_radius_m": [0.02, 0.05]}) \
+        == RenderSpec(glare_share=0.25, glare_radius_m=(0.02, 0.05))
+    with pytest.raises(ConfigError, match="camera.glare_radius_m"):
+        config.render_spec({**cfg, "glare_radius_m": [0.05, 0.01]})
+    with pytest.raises(ConfigError, match="camera.glare_share"):
+        config.render_spec({**cfg, "glare_share": 1.5})
