@@ -74,7 +74,8 @@ def test_hard_sharp_small_black_phase_and_hidden_corners(tmp_path):
 
 
 # The done-when figures: (translation mm, rotation deg) held-out against the truth.
-TARGETS = {"hard_sharp": (0.12, 0.015), "hard_lens": (0.2, 0.03), "hard_charuco": (0.15, 0.02)}
+TARGETS = {"hard_sharp": (0.12, 0.015), "hard_lens": (0.2, 0.03), "hard_charuco": (0.15, 0.02),
+           "hard_glare": (0.15, 0.02)}  # hard_charuco with glare in half of the views
 _RUNS: dict[str, tuple[Path, dict]] = {}
 
 
@@ -98,7 +99,7 @@ def test_hard_scenario_meets_its_targets(scenario, scenario_run):
     assert t["relative_position_mm"] <= mm
     assert t["relative_orientation_deg"] <= deg
     per_view = views(out)
-    if scenario == "hard_charuco":
+    if scenario in ("hard_charuco", "hard_glare"):
         showing = [p for p, (k, _) in per_view.items() if n_corners(out) - k >= 12]
         measured = [p for p in showing if per_view[p][1] is None]
         assert len(measured) >= 0.9 * len(showing)
