@@ -45,10 +45,18 @@ from rmc.processes import in_worker, pool_context, start_server
 from rmc.robot import RobotSpec
 from rmc.targets import Target
 
+from .glare import GlareSpot
 from .noise import NoiseSpec, corrupt_image
 from .render import BoardRenderer
 from .scene import PlateSpec, RenderSpec, build_scene_for
-from .simulate import ContactSheet, SimulatedDataset, image_streams, sheet_layout, thumbnail
+from .simulate import (
+    ContactSheet,
+    SimulatedDataset,
+    glare_spots,
+    image_streams,
+    sheet_layout,
+    thumbnail,
+)
 from .truth import CameraPlacement
 from .writer import encode_png, write_simulated_dataset
 
@@ -98,6 +106,8 @@ class ViewJob:
     T_cam_board_pred : array, shape (4, 4), optional
         The nominal prediction of the board pose (`rmc.measure.dataset.predicted_board_poses`)
         for the detection, m.
+    glare : GlareSpot, optional
+        Its highlight (`sim.simulate.glare_spots`).
     """
 
     index: int
@@ -106,6 +116,7 @@ class ViewJob:
     rng: np.random.Generator
     image: str
     T_cam_board_pred: np.ndarray | None = None
+    glare: GlareSpot | None = None
 
 
 @dataclass(frozen=True)
@@ -141,8 +152,8 @@ class _Worker:
         self._io = ThreadPoolExecutor(1)
 
     def run(self, job: ViewJob) -> tuple[int, np.ndarray, ViewDetection | None]:
-        image = corrupt_image(self.renderer.render(job.q_rad, job.light_scale), self.noise,
-                              job.rng)
+        image = corrupt_image(self.renderer.render(job.q_rad, job.light_scale, job.glare),
+                              self.noise, job.rng)
         written = self._io.submit(atomic_write_bytes, self.root / job.image, encode_png(image))
         d, det = self.detect, None
         if d is not None:  # on the array as the file holds it (BGR when in colour)
@@ -310,7 +321,10 @@ def render_dataset(folder: Path | str, sim: SimulatedDataset, *, robot: RobotSpe
     if detect_min_corners is not None:
         detect = DetectSource(ds.board, ds.camera, int(detect_min_corners))
         T_pred = predicted_board_poses(ds)
-    jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k], T_pred[k])
+    spots = glare_spots(sim.seed, sim.n_poses, sim.render, sim.board, sim.plate,
+                        sim.n_validation)
+    jobs = (ViewJob(k, sim.q_actual_rad[k], light, rng, ds.poses.image[k], T_pred[k],
+                    spots[k])
             for k, (light, rng) in enumerate(streams))
     out = stream_views(root, SceneSource(sim.true_dh, robot, sim.camera, sim.board, sim.plate,
                                          sim.render, setup=sim.setup), sim.noise, jobs,
