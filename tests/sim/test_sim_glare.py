@@ -28,7 +28,7 @@ def test_glare_is_off_by_default(nominal_dh, robot, camera, board, plate, nomina
     assert glare_geom_ids(nominal_scene.model) is None
     assert glare_spots(0, 5, RenderSpec(), board, plate) == [None] * 5
     cfg = config.load_group("camera", "default")
-    assert config.render_spec(cfg) == RenderSpec()
+    assert config.render_spec(cfg) == RenderSpec(msaa_samples=0)  # camera.msaa: false
 
 
 def test_glare_spots_are_seeded_on_the_plate_and_take_the_share(board, plate):
@@ -112,7 +112,7 @@ def test_glare_keys_are_checked_with_one_line_naming_the_key():
 
     cfg = config.load_group("camera", "default")
     assert config.render_spec({**cfg, "glare_share": 0.25, "glare_radius_m": [0.02, 0.05]}) \
-        == RenderSpec(glare_share=0.25, glare_radius_m=(0.02, 0.05))
+        == RenderSpec(msaa_samples=0, glare_share=0.25, glare_radius_m=(0.02, 0.05))
     with pytest.raises(ConfigError, match="camera.glare_radius_m"):
         config.render_spec({**cfg, "glare_radius_m": [0.05, 0.01]})
     with pytest.raises(ConfigError, match="camera.glare_share"):
