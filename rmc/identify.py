@@ -4,7 +4,10 @@ Gauss-Newton on ``J dx = e``: SVD of the analytic Jacobian of a residual kind
 (`rmc.residuals`), the Eq. 13 threshold ``sigma_i / sigma_max < n eps`` (with a configurable
 floor), removal of the parameters that span the null space (the latest in the order of the
 parameter set — ``b, 1..7, n`` for the DH block, then further blocks — of each dependent set),
-the pseudo-inverse step on the rest, until the step is below tolerance. The parameters are
+the pseudo-inverse step on the rest, until the step is below tolerance. A step predicted to
+lower the cost by less than 1e-6 of it is the last: the next would be O(step^2), so the errors
+after it are their linear prediction ``e - J dx`` and J is kept (one evaluation and one
+factorisation fewer; the parameters are those of the full iteration). The parameters are
 named blocks (`rmc.parameters`): the DH table, and optionally a joint model or the camera.
 
 Weighting and outliers (docs/method.md §11). With ``weighting='per_view'`` the solver runs on
@@ -60,6 +63,9 @@ PAPER_CONDITION_NUMBER = 208.88
 EPS = np.finfo(float).eps
 #: Converged when the predicted decrease is below this fraction of the cost.
 _STATIONARY = 1e-10
+#: A step predicted to lower the cost by less than this fraction of it is the last: the
+#: errors after it are predicted linearly, the Jacobian kept (the next step is O(step^2)).
+_LINEAR_FINISH = 1e-6
 
 
 @dataclass(frozen=True)
@@ -639,7 +645,7 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     if weighting == "per_view":
         W, theta = kind.variance_components(params0, obs, J0, e0, keep)
         x, (e0, J0, e, J), history_w, it_w, stop_reason, svd = _gauss_newton(
-            x, (e0, J0, W.apply(e0), W.apply(J0)), _evaluator(kind, obs, W), keep, options)
+            x, (e0, J0, *_whiten(W, e0, J0)), _evaluator(kind, obs, W), keep, options)
         history, iterations = history + history_w, iterations + it_w
     elif svd is None:          # the unweighted noise model and kappa share J's SVD at x
         svd = np.linalg.svd(J[:, keep], full_matrices=False)
@@ -655,8 +661,14 @@ def _evaluator(kind, obs: Observations, W):
         e, J = kind.errors_and_jacobian(x, obs)
         if W is None:
             return e, J, e, J
-        return e, J, W.apply(e), W.apply(J)
+        return (e, J, *_whiten(W, e, J))
     return evaluate
+
+
+def _whiten(W, e: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(W e, W J)`` by one application of ``W`` to ``[J | e]``."""
+    WJe = W.apply(np.column_stack([J, e]))
+    return WJe[:, -1], WJe[:, :-1]
 
 
 def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
@@ -682,6 +694,19 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
             stop_reason = "converged"
             break
         svd = None             # of the Jacobian before the step
+        if predicted <= _LINEAR_FINISH * cost and stationary <= _STATIONARY:
+            # the last step: the next one would be O(step^2) (far below stationary), so the
+            # errors at x + step are their linear prediction and J is kept (module docstring)
+            x = x + step
+            e_u, J_u, ew, Jw = state
+            e_u = e_u - J_u[:, keep] @ step_k
+            ew = e_u if Jw is J_u else ew - Jw[:, keep] @ step_k    # unweighted: the same
+            state = (e_u, J_u, ew, Jw)
+            cost = float(ew @ ew)
+            history.append(cost)
+            iterations += 1        # the convergence check the prediction stands for
+            stop_reason = "converged"
+            break
         # Backtracking keeps Gauss-Newton monotone from far starts (7.theta ~ 60 deg).
         t = 1.0
         for _ in range(20):

@@ -211,11 +211,11 @@ class _PoseKind:
                    J: np.ndarray, whitening: Whitening) -> ViewTerms:
         """Data snooping of each view through D and the whitening (`rmc.robust`)."""
         Jk = J[:, keep]
-        CJ = whitening.solve(Jk)                       # C_e^-1 J
+        CJe = whitening.solve(np.column_stack([Jk, e]))  # C_e^-1 [J | e], one solve
+        CJ, Ce = CJe[:, :-1], CJe[:, -1]
         info = Jk.T @ CJ                               # Jw^T Jw (kept columns: full rank)
         delta = np.linalg.solve(info, CJ.T @ e)        # the weighted step of the linear model
-        r = e - Jk @ delta
-        g = whitening.apply_Dt(whitening.solve(r))
+        g = whitening.apply_Dt(Ce - CJ @ delta)        # D^T C_e^-1 (e - J delta)
         G = whitening.apply_Dt(CJ)
         return ViewTerms(g, G, whitening.view_information(), info)
 

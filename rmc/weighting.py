@@ -413,10 +413,12 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
     r = J.shape[1]
     for it in range(1, max_iterations + 1):
         W = build(np.tensordot(theta, S, 1))
-        CJ = W.solve(J)
+        # C^-1 [J | e] in one solve; C^-1 (e - J delta) = C^-1 e - (C^-1 J) delta
+        CJe = W.solve(np.column_stack([J, e]))
+        CJ, Ce = CJe[:, :r], CJe[:, r]
         Lc_inv, _ = dtrtri(np.linalg.cholesky(J.T @ CJ), lower=1)     # (J^T C^-1 J)^-1/2
         delta = Lc_inv.T @ (Lc_inv @ (CJ.T @ e))
-        u = W.apply_Dt(W.solve(e - J @ delta))                        # (n, 6)
+        u = W.apply_Dt(Ce - CJ @ delta)                               # (n, 6)
         G = W.apply_Dt(CJ)                                            # (n, 6, r)
         B, LN = W.information_factors()
         L = (G.reshape(-1, r) @ Lc_inv.T).reshape(G.shape)            # G Lc^-T: (n, 6, r)
