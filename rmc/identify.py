@@ -801,7 +801,9 @@ def _view_terms(fit: _Fit, obs: Observations, kind, noise):
     W = fit.whitening
     if W is None:
         W = kind.whitening(obs, isotropic_noise_covariance(len(obs), noise[1], noise[2]))
-    return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, W)
+        return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, W)
+    return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, W,
+                           whitened=(fit.ew, fit.Jw[:, fit.keep]))
 
 
 def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,

@@ -28,7 +28,7 @@ from typing import Literal, Protocol
 import numpy as np
 
 from .dh import THETA, DHTable
-from .kinematics import JOINT_ROWS, board_motion, board_pose, board_twists
+from .kinematics import JOINT_ROWS, BoardMotion, board_motion, board_pose, board_twists
 from .metrics import error_rms
 from .parameters import Parameters, as_parameters
 from .pixels import CornerObservations, Pixels
@@ -167,6 +167,30 @@ class ResidualKind(Protocol):
         """Factor per row to mm and degrees (kappa comparable with the paper)."""
 
 
+#: The first board motion of the observations at hand (the fit's start) and the last one.
+_MOTIONS: dict[str, tuple] = {}
+
+
+def _board_motion(params, obs: Observations) -> BoardMotion:
+    """`rmc.kinematics.board_motion` of ``obs`` at ``params``; the first one of each ``obs``
+    and the last one are kept (the variance components need the joint twists at the start of
+    the fit, which evaluated them there). Read-only arrays."""
+    if not isinstance(params, Parameters):
+        return board_motion(params, obs.q_rad, obs.tau_Nm)
+    for p, o, q, tau, m in _MOTIONS.values():
+        if (o is obs and p.names == params.names and np.array_equal(p.values, params.values)
+                and np.array_equal(q, obs.q_rad)
+                and (tau is None if obs.tau_Nm is None else np.array_equal(tau, obs.tau_Nm))):
+            return m
+    m = board_motion(params, obs.q_rad, obs.tau_Nm)
+    for a in (m.T_cam_board, m.dp, m.dphi):
+        a.flags.writeable = False
+    first = _MOTIONS.get("first")
+    _MOTIONS["first" if first is None or first[1] is not obs else "last"] = (
+        params, obs, obs.q_rad.copy(), None if obs.tau_Nm is None else obs.tau_Nm.copy(), m)
+    return m
+
+
 class _PoseKind:
     """What absolute and relative pose errors share: weights and the view test."""
 
@@ -191,7 +215,7 @@ class _PoseKind:
         if obs.covariance is None:
             raise ValueError("identify.weighting=per_view needs pose covariances; the "
                              "measurements have none")
-        m = board_motion(params, obs.q_rad, obs.tau_Nm)
+        m = _board_motion(params, obs)
         cols = JOINT_ROWS * 4 + THETA
         return np.stack([error_noise_covariance(obs.T_cam_board, obs.covariance),
                          joint_noise_covariance(obs.T_cam_board, m.dp[:, cols],
@@ -208,10 +232,15 @@ class _PoseKind:
         return comp.whitening, comp.theta
 
     def view_terms(self, params, obs: Observations, keep: np.ndarray, e: np.ndarray,
-                   J: np.ndarray, whitening: Whitening) -> ViewTerms:
-        """Data snooping of each view through D and the whitening (`rmc.robust`)."""
+                   J: np.ndarray, whitening: Whitening,
+                   whitened: tuple[np.ndarray, np.ndarray] | None = None) -> ViewTerms:
+        """Data snooping of each view through D and the whitening (`rmc.robust`);
+        ``whitened``: ``(W e, W J[:, keep])`` when the fit has them."""
         Jk = J[:, keep]
-        CJe = whitening.solve(np.column_stack([Jk, e]))  # C_e^-1 [J | e], one solve
+        if whitened is None:                           # C_e^-1 [J | e], one solve
+            CJe = whitening.solve(np.column_stack([Jk, e]))
+        else:
+            CJe = whitening.solve_whitened(np.column_stack([whitened[1], whitened[0]]))
         CJ, Ce = CJe[:, :-1], CJe[:, -1]
         info = Jk.T @ CJ                               # Jw^T Jw (kept columns: full rank)
         delta = np.linalg.solve(info, CJ.T @ e)        # the weighted step of the linear model
@@ -253,7 +282,7 @@ class AbsolutePoses(_PoseKind):
         return absolute_errors(T, obs.T_cam_board).reshape(-1)
 
     def errors_and_jacobian(self, params, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
-        m = board_motion(params, obs.q_rad, obs.tau_Nm)
+        m = _board_motion(params, obs)
         e = absolute_errors(m.T_cam_board, obs.T_cam_board)
         J = absolute_jacobian(m.T_cam_board, m.dp, m.dphi, e)
         return e.reshape(-1), J.reshape(-1, J.shape[2])
@@ -293,7 +322,7 @@ class RelativePoses(_PoseKind):
 
     def errors_and_jacobian(self, params, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
         ij = self.pairing.pairs(len(obs))
-        m = board_motion(params, obs.q_rad, obs.tau_Nm)
+        m = _board_motion(params, obs)
         e = relative_errors(m.T_cam_board, obs.T_cam_board, ij)
         J = relative_jacobian(m.T_cam_board, m.dp, m.dphi, e, ij)
         return e.reshape(-1), J.reshape(-1, J.shape[2])

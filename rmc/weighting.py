@@ -269,6 +269,16 @@ class Whitening:
         Y = Y - Uv @ (g * (Uv.T @ Y))
         return _blocks_apply(np.swapaxes(LBinv, 1, 2), Y)
 
+    def solve_whitened(self, Mw: np.ndarray) -> np.ndarray:
+        """``C_e^-1 M`` from ``W M`` (m,) or (m, k): ``W^T (W M)``, half of `solve`."""
+        if self.structure == "absolute":
+            return _blocks_apply(np.swapaxes(self._factors[0], 1, 2), Mw)
+        if self.structure == "consecutive":
+            return _banded_triangular_solve(self._factors[1], Mw, False)
+        LBinv, Uv, s = self._factors    # W^T = LB^-T (I + U f U^T), W's factor symmetric
+        f = (1.0 / np.sqrt(1.0 + s**2) - 1.0).reshape((-1,) + (1,) * (Mw.ndim - 1))
+        return _blocks_apply(np.swapaxes(LBinv, 1, 2), Mw + Uv @ (f * (Uv.T @ Mw)))
+
     def apply_Dt(self, M: np.ndarray) -> np.ndarray:
         """``D^T M`` for M (m,) or (m, k): shape (n_views, 6) or (n_views, 6, k)."""
         n = self.view_cov.shape[0]
