@@ -54,7 +54,11 @@ estimate (`estimate_components`). In noise coordinates ``P e = C_e^-1 r`` with `
 residual of the weighted linear fit, so the right side is ``sum_i u_i^T S_k,i u_i`` with
 ``u = D^T C_e^-1 r``, and ``D^T P D = B - L L^T`` with ``B = blockdiag(C_i^-1)`` and a low-rank
 ``L`` (the null-space term above and ``D^T C_e^-1 J`` times the inverse Cholesky factor of
-``J^T C_e^-1 J``), so every trace is a sum over views: O(n).
+``J^T C_e^-1 J``), so every trace is a sum over views: O(n). Neither needs ``C_e`` factorised:
+with ``[J | e] = D K`` (a preimage ``K`` in noise coordinates, once: for consecutive pairs
+cumulative sums of the rows from pose 0, which gets 0), ``D^T C_e^-1 [J | e] = (B - L_N L_N^T)
+K`` and ``J^T C_e^-1 J = K_J^T D^T C_e^-1 J``, so an iteration costs one 6x6 inverse per view;
+only the weights of the result are factorised.
 """
 
 from __future__ import annotations
@@ -304,11 +308,37 @@ class Whitening:
             np.add.at(out, i, AtM)
         return out
 
+    def noise_preimage(self, M: np.ndarray) -> np.ndarray:
+        """A ``K`` with ``D K = M`` for M (m,) or (m, k): shape (n_views, 6) or (n_views, 6, k).
+
+        Absolute: ``K = M``. Pairs: pose ``i`` of the first pair (the reference of a star) gets
+        0 and each pair's pose ``j`` what its row leaves: consecutive, ``K_j^pos`` the sum of
+        the position rows so far and ``R_j K_j^rot`` the sum of the camera-frame rotation rows
+        ``R_j M^rot`` (``K_j^rot = M^rot + Q^T K_i^rot``, ``Q^T = R_j^T R_i``).
+        """
+        Mb = M.reshape(-1, 6, *M.shape[1:])
+        if self.ij is None:
+            return Mb.copy()
+        n = self.view_cov.shape[0]
+        K = np.zeros((n,) + Mb.shape[1:])
+        R = self.T_cam_board[:, :3, :3]
+        j = self.ij[:, 1]
+        if self.structure == "star":             # K_ref = 0: each pose j is its own row
+            K[j] = Mb
+            return K
+        Rj = R[1:]
+        rot = Rj @ Mb[:, 3:] if Mb.ndim == 3 else (Rj @ Mb[:, 3:, None])[..., 0]
+        K[1:, :3] = np.cumsum(Mb[:, :3], axis=0)
+        y = np.cumsum(rot, axis=0)                # R_j K_j^rot
+        K[1:, 3:] = (np.swapaxes(Rj, 1, 2) @ y if Mb.ndim == 3
+                     else (np.swapaxes(Rj, 1, 2) @ y[..., None])[..., 0])
+        return K
+
     def _view_inverse(self) -> np.ndarray:
         """``C_i^-1`` of every view, (n, 6, 6), computed once per whitening."""
         if "view_inverse" not in self._cache:
             self._cache["view_inverse"] = (self._factors[1] if self.structure == "absolute"
-                                           else np.linalg.inv(self.view_cov))
+                                           and self._factors else np.linalg.inv(self.view_cov))
         return self._cache["view_inverse"]
 
     def _null_space_terms(self) -> tuple[np.ndarray, np.ndarray]:
@@ -421,16 +451,23 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
     # a component's size: the mean trace of its share, to compare changes across units
     size = np.einsum("knii->k", S) / S.shape[1]
     r = J.shape[1]
+    W = build(np.tensordot(theta, S, 1))
+    # [J | e] = D K: then D^T C_e^-1 [J | e] = (B - L_N L_N^T) K, O(n) per weight (no solve)
+    K = W.noise_preimage(np.column_stack([J, e]))                     # (n, 6, r + 1)
+    Kf = K.reshape(-1, r + 1)
     for it in range(1, max_iterations + 1):
-        W = build(np.tensordot(theta, S, 1))
-        # C^-1 [J | e] in one solve; C^-1 (e - J delta) = C^-1 e - (C^-1 J) delta
-        CJe = W.solve(np.column_stack([J, e]))
-        CJ, Ce = CJe[:, :r], CJe[:, r]
-        Lc_inv, _ = dtrtri(np.linalg.cholesky(J.T @ CJ), lower=1)     # (J^T C^-1 J)^-1/2
-        delta = Lc_inv.T @ (Lc_inv @ (CJ.T @ e))
-        u = W.apply_Dt(Ce - CJ @ delta)                               # (n, 6)
-        G = W.apply_Dt(CJ)                                            # (n, 6, r)
+        if it > 1:             # the weights' view blocks; factorised only for the result
+            W = Whitening(W.structure, np.tensordot(theta, S, 1), W.T_cam_board, W.ij)
         B, LN = W.information_factors()
+        DCJe = B @ K                                                  # D^T C_e^-1 [J | e]
+        if LN is not None:
+            LNf = LN.reshape(-1, LN.shape[2])
+            DCJe -= (LNf @ (LNf.T @ Kf)).reshape(DCJe.shape)
+        G, u_e = DCJe[..., :r], DCJe[..., r]                          # (n, 6, r), (n, 6)
+        info = Kf[:, :r].T @ G.reshape(-1, r)                         # J^T C_e^-1 J
+        Lc_inv, _ = dtrtri(np.linalg.cholesky(0.5 * (info + info.T)), lower=1)
+        delta = Lc_inv.T @ (Lc_inv @ (G.reshape(-1, r).T @ Kf[:, r]))
+        u = u_e - G @ delta                                           # D^T C_e^-1 (e - J delta)
         L = (G.reshape(-1, r) @ Lc_inv.T).reshape(G.shape)            # G Lc^-T: (n, 6, r)
         if LN is not None:
             L = np.concatenate([LN, L], axis=2)
@@ -450,7 +487,7 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
         done = np.max(np.abs(new - theta) * size) <= rtol * share.max()
         if done:
             # converged: keep the weights just used (the update is within rtol of them)
-            return VarianceComponents(theta, W, it)
+            return VarianceComponents(theta, W if it == 1 else build(W.view_cov), it)
         theta = new
     return VarianceComponents(theta, build(np.tensordot(theta, S, 1)), max_iterations)
 

@@ -52,6 +52,15 @@ def test_whitening_against_dense_covariance(structure):
     full = D.T @ np.linalg.solve(Ce, D)
     blocks = np.stack([full[6 * k:6 * k + 6, 6 * k:6 * k + 6] for k in range(n)])
     np.testing.assert_allclose(W.view_information(), blocks, atol=1e-10)
+    # C_e^-1 M from W M; a preimage K of M under D; D^T C_e^-1 D = B - L_N L_N^T in full
+    np.testing.assert_allclose(W.solve_whitened(W.apply(M)), np.linalg.solve(Ce, M), atol=1e-10)
+    K = W.noise_preimage(M)
+    assert K.shape == (n, 6, 4)
+    np.testing.assert_allclose(D @ K.reshape(-1, 4), M, atol=1e-12)
+    np.testing.assert_allclose(D @ W.noise_preimage(M[:, 0]).reshape(-1), M[:, 0], atol=1e-12)
+    B, LN = W.information_factors()
+    LNf = np.zeros((6 * n, 0)) if LN is None else LN.reshape(6 * n, -1)
+    np.testing.assert_allclose(block_diag(*B) - LNf @ LNf.T, full, atol=1e-10)
 
 
 def test_right_jacobian_and_the_noise_mapping():
