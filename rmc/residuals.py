@@ -227,8 +227,10 @@ class _PoseKind:
         the fit ``(e, J)`` (`rmc.weighting.estimate_components`): ``(whitening, (a, b))``."""
         S = self.noise_components(params, obs)
         # start: the camera's covariance as stated, the joints at the WAM's repeatability
+        layout = Whitening.layout(S[0], obs.T_cam_board, self.pair_indices(len(obs)),
+                                  "consecutive" if self.pairing is None else self.pairing.kind)
         comp = estimate_components(J[:, keep], e, S, lambda C: self.whitening(obs, C),
-                                   np.array([1.0, JOINT_SIGMA0_RAD**2]))
+                                   np.array([1.0, JOINT_SIGMA0_RAD**2]), layout=layout)
         return comp.whitening, comp.theta
 
     def view_terms(self, params, obs: Observations, keep: np.ndarray, e: np.ndarray,

@@ -242,6 +242,14 @@ class Whitening:
         Uv, s, _ = np.linalg.svd(V, full_matrices=False)
         return cls("star", C, T_cam_board, ij, (LBinv, Uv, s), {"pair_blocks": A})
 
+    @classmethod
+    def layout(cls, view_cov: np.ndarray, T_cam_board: np.ndarray, ij: np.ndarray | None,
+               pairing: str = "consecutive") -> Whitening:
+        """The structure of `build` without factorising ``C_e``: for `noise_preimage`,
+        `information_factors` and `view_information` only."""
+        structure = "absolute" if ij is None else pairing
+        return cls(structure, np.asarray(view_cov, dtype=float), T_cam_board, ij)
+
     # ------------------------------------------------------------------------- operators
     def apply(self, M: np.ndarray) -> np.ndarray:
         """``W M`` for M of shape (m,) or (m, k)."""
@@ -344,12 +352,15 @@ class Whitening:
     def _null_space_terms(self) -> tuple[np.ndarray, np.ndarray]:
         """``C^-1 N`` (n, 6, 6) and ``N^T C^-1 N`` (6, 6) of the pairs' null space
         ``N_i = blockdiag(I_3, R_i^T)`` (module docstring)."""
+        if "null_space" in self._cache:
+            return self._cache["null_space"]
         Cinv = self._view_inverse()
         # C^-1 N by halves: the first three columns are C^-1's, the last C^-1's times R^T
         R_t = np.swapaxes(self.T_cam_board[:, :3, :3], 1, 2)
         CN = np.concatenate([Cinv[:, :, :3], Cinv[:, :, 3:] @ R_t], axis=2)
         N_top = np.concatenate([CN[:, :3].sum(axis=0),
                                 np.einsum("nji,njk->ik", R_t, CN[:, 3:])], axis=0)
+        self._cache["null_space"] = CN, N_top
         return CN, N_top
 
     def information_factors(self) -> tuple[np.ndarray, np.ndarray | None]:
@@ -418,7 +429,8 @@ MEASUREMENT_SCALE_FLOOR = 1e-4
 
 def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
                         build, theta0: np.ndarray, max_iterations: int = 8,
-                        rtol: float = 1e-2) -> VarianceComponents:
+                        rtol: float = 1e-2, layout: Whitening | None = None
+                        ) -> VarianceComponents:
     """Iterated MINQUE (REML) of ``C_i = sum_k theta_k S_k,i`` on the linearised model.
 
     Parameters
@@ -434,6 +446,9 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
     theta0 : array, shape (k,)
         Start (any positive values: each step is unbiased whatever the weights).
     max_iterations : int
+    layout : Whitening, optional
+        `Whitening.layout` of the views (default: from ``build`` at ``theta0``); only the
+        result's weights are factorised.
     rtol : float
         Stop when an update changes no component by more than this fraction of the larger
         one's share (of the mean trace); the weights then are those of the last step, and
@@ -451,13 +466,15 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
     # a component's size: the mean trace of its share, to compare changes across units
     size = np.einsum("knii->k", S) / S.shape[1]
     r = J.shape[1]
-    W = build(np.tensordot(theta, S, 1))
+    if layout is None:
+        layout = build(np.tensordot(theta, S, 1))
     # [J | e] = D K: then D^T C_e^-1 [J | e] = (B - L_N L_N^T) K, O(n) per weight (no solve)
-    K = W.noise_preimage(np.column_stack([J, e]))                     # (n, 6, r + 1)
+    K = layout.noise_preimage(np.column_stack([J, e]))                # (n, 6, r + 1)
     Kf = K.reshape(-1, r + 1)
     for it in range(1, max_iterations + 1):
-        if it > 1:             # the weights' view blocks; factorised only for the result
-            W = Whitening(W.structure, np.tensordot(theta, S, 1), W.T_cam_board, W.ij)
+        # the weights' view blocks; factorised only for the result
+        W = Whitening(layout.structure, np.tensordot(theta, S, 1), layout.T_cam_board,
+                      layout.ij)
         B, LN = W.information_factors()
         DCJe = B @ K                                                  # D^T C_e^-1 [J | e]
         if LN is not None:
@@ -487,7 +504,9 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
         done = np.max(np.abs(new - theta) * size) <= rtol * share.max()
         if done:
             # converged: keep the weights just used (the update is within rtol of them)
-            return VarianceComponents(theta, W if it == 1 else build(W.view_cov), it)
+            result = build(W.view_cov)
+            result._cache.update(W._cache)   # its view blocks and null-space terms
+            return VarianceComponents(theta, result, it)
         theta = new
     return VarianceComponents(theta, build(np.tensordot(theta, S, 1)), max_iterations)
 
