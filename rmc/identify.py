@@ -616,8 +616,9 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
          fixed: np.ndarray | None = None) -> _Fit:
     """Gauss-Newton with the SVD on the errors of ``obs``; weighted: then the variance
     components at that fit (`rmc.weighting.estimate_components`) and Gauss-Newton on the
-    whitened errors from there. ``fixed`` (bool, n_params): columns held at their start
-    (joint terms the significance test fixed), after the rank check."""
+    whitened errors from there (its first step the estimate's own weighted linear fit).
+    ``fixed`` (bool, n_params): columns held at their start (joint terms the significance test
+    fixed), after the rank check."""
     names = params0.names
     n_params = params0.size
     e0, J0 = kind.errors_and_jacobian(params0, obs)
@@ -643,9 +644,11 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
         _STATIONARY if weighting != "per_view" else _STAGE_STATIONARY)
     W, theta = None, None
     if weighting == "per_view":
-        W, theta = kind.variance_components(params0, obs, J0, e0, keep)
+        W, theta, *linear_fit = kind.variance_components(params0, obs, J0, e0, keep)
         x, (e0, J0, e, J), history_w, it_w, stop_reason, svd = _gauss_newton(
-            x, (e0, J0, *_whiten(W, e0, J0)), _evaluator(kind, obs, W), keep, options)
+            x, (e0, J0, None, None), _evaluator(kind, obs, W), keep, options,
+            first=linear_fit[0] if linear_fit else None,
+            whiten=lambda st: (st[0], st[1], *_whiten(W, st[0], st[1])))
         history, iterations = history + history_w, iterations + it_w
     elif svd is None:          # the unweighted noise model and kappa share J's SVD at x
         svd = np.linalg.svd(J[:, keep], full_matrices=False)
@@ -672,20 +675,33 @@ def _whiten(W, e: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
-                  options: IdentifyOptions, stationary: float = _STATIONARY) -> tuple:
+                  options: IdentifyOptions, stationary: float = _STATIONARY,
+                  first: tuple | None = None, whiten=None) -> tuple:
     """Gauss-Newton steps on the kept columns from ``x`` (``state = evaluate(x)``).
+
+    ``first``: ``(step, predicted, cost, condition_bound)`` of the first iteration when the
+    caller has it (`rmc.weighting.VarianceComponents.linear_fit`); then ``state``'s whitened
+    half may be None and ``whiten(state)`` completes it when it is needed.
 
     Returns ``(x, state, cost_history, iterations, stop_reason, svd)``, ``svd`` the thin SVD
     of the final (weighted) Jacobian's kept columns when the last iteration computed it, else
     None.
     """
     n_params = keep.size
+    r = int(keep.sum())
+    if first is not None and first[3] * singular_threshold(r, options.sv_floor) >= 1.0:
+        first = None           # a singular value may be below Eq. 13's threshold: the SVD
+    if first is None and state[2] is None:
+        state = whiten(state)
     e, J = state[2], state[3]
-    cost = float(e @ e)
+    cost = float(e @ e) if first is None else first[2]
     history = [cost]
     stop_reason, iterations, svd = "max_iterations", 0, None
     for iterations in range(1, options.max_iterations + 1):
-        step_k, predicted, svd = _pseudo_inverse_step(J[:, keep], e, options.sv_floor)
+        if iterations == 1 and first is not None:
+            step_k, predicted, svd = first[0], first[1], None
+        else:
+            step_k, predicted, svd = _pseudo_inverse_step(J[:, keep], e, options.sv_floor)
         step = np.zeros(n_params)
         step[keep] = step_k
         # Gauss-Newton's predicted decrease |U^T e|^2 vanishes at the least-squares minimum;
@@ -697,6 +713,8 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
         if predicted <= _LINEAR_FINISH * cost and stationary <= _STATIONARY:
             # the last step: the next one would be O(step^2) (far below stationary), so the
             # errors at x + step are their linear prediction and J is kept (module docstring)
+            if state[2] is None:
+                state = whiten(state)
             x = x + step
             e_u, J_u, ew, Jw = state
             e_u = e_u - J_u[:, keep] @ step_k
@@ -725,6 +743,8 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
         if t * np.abs(step).max() < options.step_tol:
             stop_reason = "converged"
             break
+    if state[2] is None:       # stopped at the start
+        state = whiten(state)
     return x, state, history, iterations, stop_reason, svd
 
 

@@ -222,16 +222,17 @@ class _PoseKind:
                                                 m.dphi[:, cols])])
 
     def variance_components(self, params, obs: Observations, J: np.ndarray, e: np.ndarray,
-                            keep: np.ndarray) -> tuple[Whitening, np.ndarray]:
+                            keep: np.ndarray) -> tuple[Whitening, np.ndarray, tuple | None]:
         """Weights from the measured covariance at a scale plus joint noise, both estimated at
-        the fit ``(e, J)`` (`rmc.weighting.estimate_components`): ``(whitening, (a, b))``."""
+        the fit ``(e, J)`` (`rmc.weighting.estimate_components`): ``(whitening, (a, b),
+        linear_fit)``, the last the weighted step from the fit when the estimate has it."""
         S = self.noise_components(params, obs)
         # start: the camera's covariance as stated, the joints at the WAM's repeatability
         layout = Whitening.layout(S[0], obs.T_cam_board, self.pair_indices(len(obs)),
                                   "consecutive" if self.pairing is None else self.pairing.kind)
         comp = estimate_components(J[:, keep], e, S, lambda C: self.whitening(obs, C),
                                    np.array([1.0, JOINT_SIGMA0_RAD**2]), layout=layout)
-        return comp.whitening, comp.theta
+        return comp.whitening, comp.theta, comp.linear_fit
 
     def view_terms(self, params, obs: Observations, keep: np.ndarray, e: np.ndarray,
                    J: np.ndarray, whitening: Whitening,

@@ -416,11 +416,17 @@ class VarianceComponents:
     whitening : Whitening
         Of ``sum_k theta_k S_k``.
     iterations : int
+    linear_fit : tuple or None
+        ``(delta, predicted, cost, condition_bound)`` of the result's weights, when they are
+        an iteration's: the weighted least-squares step ``(J^T C_e^-1 J)^-1 J^T C_e^-1 e``,
+        its decrease of the cost ``|Lc^-1 J^T C_e^-1 e|^2``, the cost ``e^T C_e^-1 e`` and
+        ``||Lc||_F ||Lc^-1||_F`` (``Lc Lc^T = J^T C_e^-1 J``; bounds kappa of ``W J``).
     """
 
     theta: np.ndarray
     whitening: Whitening
     iterations: int
+    linear_fit: tuple | None = None
 
 
 #: Smallest scale of the measured covariance (the camera is never believed 100x better).
@@ -483,7 +489,8 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
         G, u_e = DCJe[..., :r], DCJe[..., r]                          # (n, 6, r), (n, 6)
         info = Kf[:, :r].T @ G.reshape(-1, r)                         # J^T C_e^-1 J
         Lc_inv, _ = dtrtri(np.linalg.cholesky(0.5 * (info + info.T)), lower=1)
-        delta = Lc_inv.T @ (Lc_inv @ (G.reshape(-1, r).T @ Kf[:, r]))
+        z = Lc_inv @ (G.reshape(-1, r).T @ Kf[:, r])
+        delta = Lc_inv.T @ z
         u = u_e - G @ delta                                           # D^T C_e^-1 (e - J delta)
         L = (G.reshape(-1, r) @ Lc_inv.T).reshape(G.shape)            # G Lc^-T: (n, 6, r)
         if LN is not None:
@@ -506,7 +513,10 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
             # converged: keep the weights just used (the update is within rtol of them)
             result = build(W.view_cov)
             result._cache.update(W._cache)   # its view blocks and null-space terms
-            return VarianceComponents(theta, result, it)
+            bound = float(np.sqrt(np.trace(info)) * np.linalg.norm(Lc_inv))
+            return VarianceComponents(theta, result, it,
+                                      (delta, float(z @ z), float(Kf[:, r] @ u_e.ravel()),
+                                       bound))
         theta = new
     return VarianceComponents(theta, build(np.tensordot(theta, S, 1)), max_iterations)
 
