@@ -85,10 +85,10 @@ def dh_link(theta: np.ndarray, d: np.ndarray, a: np.ndarray, alpha: np.ndarray) 
     -------
     T : array, shape (..., 4, 4)
     """
-    theta, d, a, alpha = np.broadcast_arrays(*(np.asarray(x, dtype=float)
-                                               for x in (theta, d, a, alpha)))
+    theta, d, a, alpha = (np.asarray(x, dtype=float) for x in (theta, d, a, alpha))
+    # each input at its own shape (a row's d, a, alpha once); the entries broadcast
     ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
-    T = np.zeros(theta.shape + (4, 4))
+    T = np.zeros(np.broadcast_shapes(theta.shape, d.shape, a.shape, alpha.shape) + (4, 4))
     T[..., 0, 0] = ct
     T[..., 0, 1] = -st * ca
     T[..., 0, 2] = st * sa
@@ -109,7 +109,8 @@ def _joint_thetas(dh: DHTable, q_rad: np.ndarray) -> np.ndarray:
     q = np.atleast_2d(np.asarray(q_rad, dtype=float))
     if q.ndim != 2 or q.shape[1] != N_JOINTS:
         raise ValueError(f"q_rad must have shape (n_poses, {N_JOINTS}), got {np.shape(q_rad)}")
-    theta = np.broadcast_to(dh.values[:, THETA], (q.shape[0], N_ROWS)).copy()
+    theta = np.empty((q.shape[0], N_ROWS))
+    theta[:] = dh.values[:, THETA]
     theta[:, 1:1 + N_JOINTS] += q
     return theta
 
