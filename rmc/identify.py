@@ -4,10 +4,11 @@ Gauss-Newton on ``J dx = e``: SVD of the analytic Jacobian of a residual kind
 (`rmc.residuals`), the Eq. 13 threshold ``sigma_i / sigma_max < n eps`` (with a configurable
 floor), removal of the parameters that span the null space (the latest in the order of the
 parameter set — ``b, 1..7, n`` for the DH block, then further blocks — of each dependent set),
-the pseudo-inverse step on the rest, until the step is below tolerance. A step predicted to
-lower the cost by less than 1e-6 of it is the last: the next would be O(step^2), so the errors
-after it are their linear prediction ``e - J dx`` and J is kept (one evaluation and one
-factorisation fewer; the parameters are those of the full iteration). The parameters are
+the pseudo-inverse step on the rest, until the step is below tolerance. A step shorter than
+0.001 sigma of the estimate (``|U^T e|^2 (m - r) / |e|^2 < 1e-6``) is the last: the next would be
+O(step^2), so the errors after it are their linear prediction ``e - J dx`` and J is kept (one
+evaluation and one factorisation fewer; the parameters are those of the full iteration). The
+parameters are
 named blocks (`rmc.parameters`): the DH table, and optionally a joint model or the camera.
 
 Weighting and outliers (docs/method.md §11). With ``weighting='per_view'`` the solver runs on
@@ -63,9 +64,9 @@ PAPER_CONDITION_NUMBER = 208.88
 EPS = np.finfo(float).eps
 #: Converged when the predicted decrease is below this fraction of the cost.
 _STATIONARY = 1e-10
-#: A step predicted to lower the cost by less than this fraction of it is the last: the
-#: errors after it are predicted linearly, the Jacobian kept (the next step is O(step^2)).
-_LINEAR_FINISH = 1e-6
+#: A step shorter than this many sigma of the estimate (Mahalanobis) is the last: the errors
+#: after it are predicted linearly, the Jacobian kept (the next step is O(step^2)).
+_LINEAR_FINISH_SIGMA = 1e-3
 
 
 @dataclass(frozen=True)
@@ -710,7 +711,9 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
             stop_reason = "converged"
             break
         svd = None             # of the Jacobian before the step
-        if predicted <= _LINEAR_FINISH * cost and stationary <= _STATIONARY:
+        # |step|^2 in units of the estimate's covariance s^2 (Jw^T Jw)^-1, s^2 = cost/(m - r)
+        if (predicted * (state[0].size - step_k.size) <= _LINEAR_FINISH_SIGMA**2 * cost
+                and stationary <= _STATIONARY):
             # the last step: the next one would be O(step^2) (far below stationary), so the
             # errors at x + step are their linear prediction and J is kept (module docstring)
             if state[2] is None:
