@@ -610,6 +610,7 @@ class _Fit:
     obs: Observations
     components: np.ndarray | None = None   # (a, b) of a weighted fit
     svd: tuple | None = None               # of Jw[:, keep] at x, when the fit has it
+    full_rank: bool = False                # Jw[:, keep] at x: kappa below Eq. 13's bound
 
 
 def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
@@ -639,14 +640,14 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     rms_before = _pose_rms(kind, params0, obs, e0)
     # unweighted first: the components are estimated at a fit, and the weighted fit
     # starts there (one or two steps)
-    x, (e0, J0, e, J), history, iterations, stop_reason, svd = _gauss_newton(
+    x, (e0, J0, e, J), history, iterations, stop_reason, svd, full_rank = _gauss_newton(
         params0, (e0, J0, e0, J0), _evaluator(kind, obs, None), keep, options,
         # the weighted fit goes on from here: near the minimum is enough
         _STATIONARY if weighting != "per_view" else _STAGE_STATIONARY)
     W, theta = None, None
     if weighting == "per_view":
         W, theta, *linear_fit = kind.variance_components(params0, obs, J0, e0, keep)
-        x, (e0, J0, e, J), history_w, it_w, stop_reason, svd = _gauss_newton(
+        x, (e0, J0, e, J), history_w, it_w, stop_reason, svd, full_rank = _gauss_newton(
             x, (e0, J0, None, None), _evaluator(kind, obs, W), keep, options,
             first=linear_fit[0] if linear_fit else None,
             whiten=lambda st: (st[0], st[1], *_whiten(W, st[0], st[1])))
@@ -654,7 +655,7 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     elif svd is None:          # the unweighted noise model and kappa share J's SVD at x
         svd = np.linalg.svd(J[:, keep], full_matrices=False)
     return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
-                stop_reason, history, rms_before, obs, theta, svd)
+                stop_reason, history, rms_before, obs, theta, svd, full_rank)
 
 
 #: The unweighted fit before a weighted one stops at this predicted decrease (of the cost).
@@ -684,9 +685,10 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
     caller has it (`rmc.weighting.VarianceComponents.linear_fit`); then ``state``'s whitened
     half may be None and ``whiten(state)`` completes it when it is needed.
 
-    Returns ``(x, state, cost_history, iterations, stop_reason, svd)``, ``svd`` the thin SVD
-    of the final (weighted) Jacobian's kept columns when the last iteration computed it, else
-    None.
+    Returns ``(x, state, cost_history, iterations, stop_reason, svd, full_rank)``, ``svd`` the
+    thin SVD of the final (weighted) Jacobian's kept columns when the last iteration computed
+    it, else None; ``full_rank`` when the final Jacobian's condition bound was below Eq. 13's
+    threshold (its rank is its column count).
     """
     n_params = keep.size
     r = int(keep.sum())
@@ -703,6 +705,7 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
             step_k, predicted, svd = first[0], first[1], None
         else:
             step_k, predicted, svd = _pseudo_inverse_step(J[:, keep], e, options.sv_floor)
+        full_rank = svd is None    # the QR's (or first's) bound held for this state's J
         step = np.zeros(n_params)
         step[keep] = step_k
         # Gauss-Newton's predicted decrease |U^T e|^2 vanishes at the least-squares minimum;
@@ -742,13 +745,14 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
             break
         x, state, cost = trial, ev_trial, cost_trial
         e, J = state[2], state[3]
+        full_rank = False          # this J is not factorised yet
         history.append(cost)
         if t * np.abs(step).max() < options.step_tol:
             stop_reason = "converged"
             break
     if state[2] is None:       # stopped at the start
         state = whiten(state)
-    return x, state, history, iterations, stop_reason, svd
+    return x, state, history, iterations, stop_reason, svd, full_rank
 
 
 def _pseudo_inverse_step(Jk: np.ndarray, e: np.ndarray, sv_floor: float
@@ -836,8 +840,11 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
     n_params = params0.size
     m = fit.ew.size
     Jw = fit.Jw[:, keep]
-    s = np.linalg.svd(Jw, compute_uv=False) if fit.svd is None else fit.svd[1]
-    rank = int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0]))
+    if fit.svd is None and fit.full_rank:      # kappa bounded below the threshold
+        s, rank = None, int(keep.sum())
+    else:
+        s = np.linalg.svd(Jw, compute_uv=False) if fit.svd is None else fit.svd[1]
+        rank = int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0]))
     cov_k, sigma_p, sigma_r, variance_factor, sigma_hat2 = noise
     cov = np.full((n_params, n_params), np.nan)
     cov[np.ix_(keep, keep)] = cov_k
