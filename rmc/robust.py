@@ -119,9 +119,13 @@ def view_statistics(terms: ViewTerms, outlier_p: float) -> ViewTest:
     A view whose 6-vector is not estimable from the others (``N_i`` singular, e.g. a pose
     that alone fixes a parameter) gets statistic 0: it cannot be tested.
     """
+    from scipy.linalg.lapack import dtrtri  # here: scipy.linalg costs 0.15 s to import
+
     try:                       # the kept columns have full rank: Cholesky is enough
-        L = np.linalg.cholesky(terms.information)
-        inv_info = np.linalg.inv(L).T @ np.linalg.inv(L)
+        L_inv, info = dtrtri(np.linalg.cholesky(terms.information), lower=1)
+        if info != 0:
+            raise np.linalg.LinAlgError("singular Cholesky factor")
+        inv_info = L_inv.T @ L_inv
     except np.linalg.LinAlgError:
         inv_info = np.linalg.pinv(terms.information)
     N = terms.ZtZ - terms.G @ inv_info @ np.swapaxes(terms.G, 1, 2)
