@@ -4,7 +4,11 @@ Gauss-Newton on ``J dx = e``: SVD of the analytic Jacobian of a residual kind
 (`rmc.residuals`), the Eq. 13 threshold ``sigma_i / sigma_max < n eps`` (with a configurable
 floor), removal of the parameters that span the null space (the latest in the order of the
 parameter set — ``b, 1..7, n`` for the DH block, then further blocks — of each dependent set),
-the pseudo-inverse step on the rest, until the step is below tolerance. The parameters are
+the pseudo-inverse step on the rest, until the step is below tolerance. A step shorter than
+0.001 sigma of the estimate (``|U^T e|^2 (m - r) / |e|^2 < 1e-6``) is the last: the next would be
+O(step^2), so the errors after it are their linear prediction ``e - J dx`` and J is kept (one
+evaluation and one factorisation fewer; the parameters are those of the full iteration). The
+parameters are
 named blocks (`rmc.parameters`): the DH table, and optionally a joint model or the camera.
 
 Weighting and outliers (docs/method.md §11). With ``weighting='per_view'`` the solver runs on
@@ -60,6 +64,9 @@ PAPER_CONDITION_NUMBER = 208.88
 EPS = np.finfo(float).eps
 #: Converged when the predicted decrease is below this fraction of the cost.
 _STATIONARY = 1e-10
+#: A step shorter than this many sigma of the estimate (Mahalanobis) is the last: the errors
+#: after it are predicted linearly, the Jacobian kept (the next step is O(step^2)).
+_LINEAR_FINISH_SIGMA = 1e-3
 
 
 @dataclass(frozen=True)
@@ -613,6 +620,7 @@ class _Fit:
     obs: Observations
     components: np.ndarray | None = None   # (a, b) of a weighted fit
     svd: tuple | None = None               # of Jw[:, keep] at x, when the fit has it
+    full_rank: bool = False                # Jw[:, keep] at x: kappa below Eq. 13's bound
 
 
 def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
@@ -620,8 +628,9 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
          fixed: np.ndarray | None = None) -> _Fit:
     """Gauss-Newton with the SVD on the errors of ``obs``; weighted: then the variance
     components at that fit (`rmc.weighting.estimate_components`) and Gauss-Newton on the
-    whitened errors from there. ``fixed`` (bool, n_params): columns held at their start
-    (joint terms the significance test fixed), after the rank check."""
+    whitened errors from there (its first step the estimate's own weighted linear fit).
+    ``fixed`` (bool, n_params): columns held at their start (joint terms the significance test
+    fixed), after the rank check."""
     names = params0.names
     n_params = params0.size
     e0, J0 = kind.errors_and_jacobian(params0, obs)
@@ -641,20 +650,22 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     rms_before = _pose_rms(kind, params0, obs, e0)
     # unweighted first: the components are estimated at a fit, and the weighted fit
     # starts there (one or two steps)
-    x, (e0, J0, e, J), history, iterations, stop_reason, svd = _gauss_newton(
+    x, (e0, J0, e, J), history, iterations, stop_reason, svd, full_rank = _gauss_newton(
         params0, (e0, J0, e0, J0), _evaluator(kind, obs, None), keep, options,
         # the weighted fit goes on from here: near the minimum is enough
         _STATIONARY if weighting != "per_view" else _STAGE_STATIONARY)
     W, theta = None, None
     if weighting == "per_view":
-        W, theta = kind.variance_components(params0, obs, J0, e0, keep)
-        x, (e0, J0, e, J), history_w, it_w, stop_reason, svd = _gauss_newton(
-            x, (e0, J0, W.apply(e0), W.apply(J0)), _evaluator(kind, obs, W), keep, options)
+        W, theta, *linear_fit = kind.variance_components(params0, obs, J0, e0, keep)
+        x, (e0, J0, e, J), history_w, it_w, stop_reason, svd, full_rank = _gauss_newton(
+            x, (e0, J0, None, None), _evaluator(kind, obs, W), keep, options,
+            first=linear_fit[0] if linear_fit else None,
+            whiten=lambda st: (st[0], st[1], *_whiten(W, st[0], st[1])))
         history, iterations = history + history_w, iterations + it_w
     elif svd is None:          # the unweighted noise model and kappa share J's SVD at x
         svd = np.linalg.svd(J[:, keep], full_matrices=False)
     return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
-                stop_reason, history, rms_before, obs, theta, svd)
+                stop_reason, history, rms_before, obs, theta, svd, full_rank)
 
 
 #: The unweighted fit before a weighted one stops at this predicted decrease (of the cost).
@@ -665,25 +676,46 @@ def _evaluator(kind, obs: Observations, W):
         e, J = kind.errors_and_jacobian(x, obs)
         if W is None:
             return e, J, e, J
-        return e, J, W.apply(e), W.apply(J)
+        return (e, J, *_whiten(W, e, J))
     return evaluate
 
 
+def _whiten(W, e: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(W e, W J)`` by one application of ``W`` to ``[J | e]``."""
+    WJe = W.apply(np.column_stack([J, e]))
+    return WJe[:, -1], WJe[:, :-1]
+
+
 def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
-                  options: IdentifyOptions, stationary: float = _STATIONARY) -> tuple:
+                  options: IdentifyOptions, stationary: float = _STATIONARY,
+                  first: tuple | None = None, whiten=None) -> tuple:
     """Gauss-Newton steps on the kept columns from ``x`` (``state = evaluate(x)``).
 
-    Returns ``(x, state, cost_history, iterations, stop_reason, svd)``, ``svd`` the thin SVD
-    of the final (weighted) Jacobian's kept columns when the last iteration computed it, else
-    None.
+    ``first``: ``(step, predicted, cost, condition_bound)`` of the first iteration when the
+    caller has it (`rmc.weighting.VarianceComponents.linear_fit`); then ``state``'s whitened
+    half may be None and ``whiten(state)`` completes it when it is needed.
+
+    Returns ``(x, state, cost_history, iterations, stop_reason, svd, full_rank)``, ``svd`` the
+    thin SVD of the final (weighted) Jacobian's kept columns when the last iteration computed
+    it, else None; ``full_rank`` when the final Jacobian's condition bound was below Eq. 13's
+    threshold (its rank is its column count).
     """
     n_params = keep.size
+    r = int(keep.sum())
+    if first is not None and first[3] * singular_threshold(r, options.sv_floor) >= 1.0:
+        first = None           # a singular value may be below Eq. 13's threshold: the SVD
+    if first is None and state[2] is None:
+        state = whiten(state)
     e, J = state[2], state[3]
-    cost = float(e @ e)
+    cost = float(e @ e) if first is None else first[2]
     history = [cost]
     stop_reason, iterations, svd = "max_iterations", 0, None
     for iterations in range(1, options.max_iterations + 1):
-        step_k, predicted, svd = _pseudo_inverse_step(J[:, keep], e, options.sv_floor)
+        if iterations == 1 and first is not None:
+            step_k, predicted, svd = first[0], first[1], None
+        else:
+            step_k, predicted, svd = _pseudo_inverse_step(J[:, keep], e, options.sv_floor)
+        full_rank = svd is None    # the QR's (or first's) bound held for this state's J
         step = np.zeros(n_params)
         step[keep] = step_k
         # Gauss-Newton's predicted decrease |U^T e|^2 vanishes at the least-squares minimum;
@@ -692,6 +724,23 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
             stop_reason = "converged"
             break
         svd = None             # of the Jacobian before the step
+        # |step|^2 in units of the estimate's covariance s^2 (Jw^T Jw)^-1, s^2 = cost/(m - r)
+        if (predicted * (state[0].size - step_k.size) <= _LINEAR_FINISH_SIGMA**2 * cost
+                and stationary <= _STATIONARY):
+            # the last step: the next one would be O(step^2) (far below stationary), so the
+            # errors at x + step are their linear prediction and J is kept (module docstring)
+            if state[2] is None:
+                state = whiten(state)
+            x = x + step
+            e_u, J_u, ew, Jw = state
+            e_u = e_u - J_u[:, keep] @ step_k
+            ew = e_u if Jw is J_u else ew - Jw[:, keep] @ step_k    # unweighted: the same
+            state = (e_u, J_u, ew, Jw)
+            cost = float(ew @ ew)
+            history.append(cost)
+            iterations += 1        # the convergence check the prediction stands for
+            stop_reason = "converged"
+            break
         # Backtracking keeps Gauss-Newton monotone from far starts (7.theta ~ 60 deg).
         t = 1.0
         for _ in range(20):
@@ -706,11 +755,14 @@ def _gauss_newton(x: Parameters, state: tuple, evaluate, keep: np.ndarray,
             break
         x, state, cost = trial, ev_trial, cost_trial
         e, J = state[2], state[3]
+        full_rank = False          # this J is not factorised yet
         history.append(cost)
         if t * np.abs(step).max() < options.step_tol:
             stop_reason = "converged"
             break
-    return x, state, history, iterations, stop_reason, svd
+    if state[2] is None:       # stopped at the start
+        state = whiten(state)
+    return x, state, history, iterations, stop_reason, svd, full_rank
 
 
 def _pseudo_inverse_step(Jk: np.ndarray, e: np.ndarray, sv_floor: float
@@ -786,7 +838,9 @@ def _view_terms(fit: _Fit, obs: Observations, kind, noise):
     W = fit.whitening
     if W is None:
         W = kind.whitening(obs, isotropic_noise_covariance(len(obs), noise[1], noise[2]))
-    return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, W)
+        return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, W)
+    return kind.view_terms(fit.x, obs, fit.keep, fit.e, fit.J, W,
+                           whitened=(fit.ew, fit.Jw[:, fit.keep]))
 
 
 def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
@@ -796,8 +850,11 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
     n_params = params0.size
     m = fit.ew.size
     Jw = fit.Jw[:, keep]
-    s = np.linalg.svd(Jw, compute_uv=False) if fit.svd is None else fit.svd[1]
-    rank = int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0]))
+    if fit.svd is None and fit.full_rank:      # kappa bounded below the threshold
+        s, rank = None, int(keep.sum())
+    else:
+        s = np.linalg.svd(Jw, compute_uv=False) if fit.svd is None else fit.svd[1]
+        rank = int(np.sum(s > singular_threshold(s.size, options.sv_floor) * s[0]))
     cov_k, sigma_p, sigma_r, variance_factor, sigma_hat2 = noise
     cov = np.full((n_params, n_params), np.nan)
     cov[np.ix_(keep, keep)] = cov_k

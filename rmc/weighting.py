@@ -54,7 +54,11 @@ estimate (`estimate_components`). In noise coordinates ``P e = C_e^-1 r`` with `
 residual of the weighted linear fit, so the right side is ``sum_i u_i^T S_k,i u_i`` with
 ``u = D^T C_e^-1 r``, and ``D^T P D = B - L L^T`` with ``B = blockdiag(C_i^-1)`` and a low-rank
 ``L`` (the null-space term above and ``D^T C_e^-1 J`` times the inverse Cholesky factor of
-``J^T C_e^-1 J``), so every trace is a sum over views: O(n).
+``J^T C_e^-1 J``), so every trace is a sum over views: O(n). Neither needs ``C_e`` factorised:
+with ``[J | e] = D K`` (a preimage ``K`` in noise coordinates, once: for consecutive pairs
+cumulative sums of the rows from pose 0, which gets 0), ``D^T C_e^-1 [J | e] = (B - L_N L_N^T)
+K`` and ``J^T C_e^-1 J = K_J^T D^T C_e^-1 J``, so an iteration costs one 6x6 inverse per view;
+only the weights of the result are factorised.
 """
 
 from __future__ import annotations
@@ -238,6 +242,14 @@ class Whitening:
         Uv, s, _ = np.linalg.svd(V, full_matrices=False)
         return cls("star", C, T_cam_board, ij, (LBinv, Uv, s), {"pair_blocks": A})
 
+    @classmethod
+    def layout(cls, view_cov: np.ndarray, T_cam_board: np.ndarray, ij: np.ndarray | None,
+               pairing: str = "consecutive") -> Whitening:
+        """The structure of `build` without factorising ``C_e``: for `noise_preimage`,
+        `information_factors` and `view_information` only."""
+        structure = "absolute" if ij is None else pairing
+        return cls(structure, np.asarray(view_cov, dtype=float), T_cam_board, ij)
+
     # ------------------------------------------------------------------------- operators
     def apply(self, M: np.ndarray) -> np.ndarray:
         """``W M`` for M of shape (m,) or (m, k)."""
@@ -269,6 +281,16 @@ class Whitening:
         Y = Y - Uv @ (g * (Uv.T @ Y))
         return _blocks_apply(np.swapaxes(LBinv, 1, 2), Y)
 
+    def solve_whitened(self, Mw: np.ndarray) -> np.ndarray:
+        """``C_e^-1 M`` from ``W M`` (m,) or (m, k): ``W^T (W M)``, half of `solve`."""
+        if self.structure == "absolute":
+            return _blocks_apply(np.swapaxes(self._factors[0], 1, 2), Mw)
+        if self.structure == "consecutive":
+            return _banded_triangular_solve(self._factors[1], Mw, False)
+        LBinv, Uv, s = self._factors    # W^T = LB^-T (I + U f U^T), W's factor symmetric
+        f = (1.0 / np.sqrt(1.0 + s**2) - 1.0).reshape((-1,) + (1,) * (Mw.ndim - 1))
+        return _blocks_apply(np.swapaxes(LBinv, 1, 2), Mw + Uv @ (f * (Uv.T @ Mw)))
+
     def apply_Dt(self, M: np.ndarray) -> np.ndarray:
         """``D^T M`` for M (m,) or (m, k): shape (n_views, 6) or (n_views, 6, k)."""
         n = self.view_cov.shape[0]
@@ -294,22 +316,51 @@ class Whitening:
             np.add.at(out, i, AtM)
         return out
 
+    def noise_preimage(self, M: np.ndarray) -> np.ndarray:
+        """A ``K`` with ``D K = M`` for M (m,) or (m, k): shape (n_views, 6) or (n_views, 6, k).
+
+        Absolute: ``K = M``. Pairs: pose ``i`` of the first pair (the reference of a star) gets
+        0 and each pair's pose ``j`` what its row leaves: consecutive, ``K_j^pos`` the sum of
+        the position rows so far and ``R_j K_j^rot`` the sum of the camera-frame rotation rows
+        ``R_j M^rot`` (``K_j^rot = M^rot + Q^T K_i^rot``, ``Q^T = R_j^T R_i``).
+        """
+        Mb = M.reshape(-1, 6, *M.shape[1:])
+        if self.ij is None:
+            return Mb.copy()
+        n = self.view_cov.shape[0]
+        K = np.zeros((n,) + Mb.shape[1:])
+        R = self.T_cam_board[:, :3, :3]
+        j = self.ij[:, 1]
+        if self.structure == "star":             # K_ref = 0: each pose j is its own row
+            K[j] = Mb
+            return K
+        Rj = R[1:]
+        rot = Rj @ Mb[:, 3:] if Mb.ndim == 3 else (Rj @ Mb[:, 3:, None])[..., 0]
+        K[1:, :3] = np.cumsum(Mb[:, :3], axis=0)
+        y = np.cumsum(rot, axis=0)                # R_j K_j^rot
+        K[1:, 3:] = (np.swapaxes(Rj, 1, 2) @ y if Mb.ndim == 3
+                     else (np.swapaxes(Rj, 1, 2) @ y[..., None])[..., 0])
+        return K
+
     def _view_inverse(self) -> np.ndarray:
         """``C_i^-1`` of every view, (n, 6, 6), computed once per whitening."""
         if "view_inverse" not in self._cache:
             self._cache["view_inverse"] = (self._factors[1] if self.structure == "absolute"
-                                           else np.linalg.inv(self.view_cov))
+                                           and self._factors else np.linalg.inv(self.view_cov))
         return self._cache["view_inverse"]
 
     def _null_space_terms(self) -> tuple[np.ndarray, np.ndarray]:
         """``C^-1 N`` (n, 6, 6) and ``N^T C^-1 N`` (6, 6) of the pairs' null space
         ``N_i = blockdiag(I_3, R_i^T)`` (module docstring)."""
+        if "null_space" in self._cache:
+            return self._cache["null_space"]
         Cinv = self._view_inverse()
         # C^-1 N by halves: the first three columns are C^-1's, the last C^-1's times R^T
         R_t = np.swapaxes(self.T_cam_board[:, :3, :3], 1, 2)
         CN = np.concatenate([Cinv[:, :, :3], Cinv[:, :, 3:] @ R_t], axis=2)
         N_top = np.concatenate([CN[:, :3].sum(axis=0),
                                 np.einsum("nji,njk->ik", R_t, CN[:, 3:])], axis=0)
+        self._cache["null_space"] = CN, N_top
         return CN, N_top
 
     def information_factors(self) -> tuple[np.ndarray, np.ndarray | None]:
@@ -365,11 +416,17 @@ class VarianceComponents:
     whitening : Whitening
         Of ``sum_k theta_k S_k``.
     iterations : int
+    linear_fit : tuple or None
+        ``(delta, predicted, cost, condition_bound)`` of the result's weights, when they are
+        an iteration's: the weighted least-squares step ``(J^T C_e^-1 J)^-1 J^T C_e^-1 e``,
+        its decrease of the cost ``|Lc^-1 J^T C_e^-1 e|^2``, the cost ``e^T C_e^-1 e`` and
+        ``||Lc||_F ||Lc^-1||_F`` (``Lc Lc^T = J^T C_e^-1 J``; bounds kappa of ``W J``).
     """
 
     theta: np.ndarray
     whitening: Whitening
     iterations: int
+    linear_fit: tuple | None = None
 
 
 #: Smallest scale of the measured covariance (the camera is never believed 100x better).
@@ -378,7 +435,8 @@ MEASUREMENT_SCALE_FLOOR = 1e-4
 
 def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
                         build, theta0: np.ndarray, max_iterations: int = 8,
-                        rtol: float = 1e-2) -> VarianceComponents:
+                        rtol: float = 1e-2, layout: Whitening | None = None
+                        ) -> VarianceComponents:
     """Iterated MINQUE (REML) of ``C_i = sum_k theta_k S_k,i`` on the linearised model.
 
     Parameters
@@ -394,6 +452,9 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
     theta0 : array, shape (k,)
         Start (any positive values: each step is unbiased whatever the weights).
     max_iterations : int
+    layout : Whitening, optional
+        `Whitening.layout` of the views (default: from ``build`` at ``theta0``); only the
+        result's weights are factorised.
     rtol : float
         Stop when an update changes no component by more than this fraction of the larger
         one's share (of the mean trace); the weights then are those of the last step, and
@@ -411,14 +472,26 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
     # a component's size: the mean trace of its share, to compare changes across units
     size = np.einsum("knii->k", S) / S.shape[1]
     r = J.shape[1]
+    if layout is None:
+        layout = build(np.tensordot(theta, S, 1))
+    # [J | e] = D K: then D^T C_e^-1 [J | e] = (B - L_N L_N^T) K, O(n) per weight (no solve)
+    K = layout.noise_preimage(np.column_stack([J, e]))                # (n, 6, r + 1)
+    Kf = K.reshape(-1, r + 1)
     for it in range(1, max_iterations + 1):
-        W = build(np.tensordot(theta, S, 1))
-        CJ = W.solve(J)
-        Lc_inv, _ = dtrtri(np.linalg.cholesky(J.T @ CJ), lower=1)     # (J^T C^-1 J)^-1/2
-        delta = Lc_inv.T @ (Lc_inv @ (CJ.T @ e))
-        u = W.apply_Dt(W.solve(e - J @ delta))                        # (n, 6)
-        G = W.apply_Dt(CJ)                                            # (n, 6, r)
+        # the weights' view blocks; factorised only for the result
+        W = Whitening(layout.structure, np.tensordot(theta, S, 1), layout.T_cam_board,
+                      layout.ij)
         B, LN = W.information_factors()
+        DCJe = B @ K                                                  # D^T C_e^-1 [J | e]
+        if LN is not None:
+            LNf = LN.reshape(-1, LN.shape[2])
+            DCJe -= (LNf @ (LNf.T @ Kf)).reshape(DCJe.shape)
+        G, u_e = DCJe[..., :r], DCJe[..., r]                          # (n, 6, r), (n, 6)
+        info = Kf[:, :r].T @ G.reshape(-1, r)                         # J^T C_e^-1 J
+        Lc_inv, _ = dtrtri(np.linalg.cholesky(0.5 * (info + info.T)), lower=1)
+        z = Lc_inv @ (G.reshape(-1, r).T @ Kf[:, r])
+        delta = Lc_inv.T @ z
+        u = u_e - G @ delta                                           # D^T C_e^-1 (e - J delta)
         L = (G.reshape(-1, r) @ Lc_inv.T).reshape(G.shape)            # G Lc^-T: (n, 6, r)
         if LN is not None:
             L = np.concatenate([LN, L], axis=2)
@@ -438,7 +511,12 @@ def estimate_components(J: np.ndarray, e: np.ndarray, components: np.ndarray,
         done = np.max(np.abs(new - theta) * size) <= rtol * share.max()
         if done:
             # converged: keep the weights just used (the update is within rtol of them)
-            return VarianceComponents(theta, W, it)
+            result = build(W.view_cov)
+            result._cache.update(W._cache)   # its view blocks and null-space terms
+            bound = float(np.sqrt(np.trace(info)) * np.linalg.norm(Lc_inv))
+            return VarianceComponents(theta, result, it,
+                                      (delta, float(z @ z), float(Kf[:, r] @ u_e.ravel()),
+                                       bound))
         theta = new
     return VarianceComponents(theta, build(np.tensordot(theta, S, 1)), max_iterations)
 
