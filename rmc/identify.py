@@ -37,6 +37,7 @@ from statistics import NormalDist
 
 import numpy as np
 
+from .blas import one_blas_thread
 from .dh import IS_ANGLE, DHTable
 from .exceptions import ConfigError, RankDeficiencyError, TooFewPosesError
 from .kinematics import board_pose
@@ -501,7 +502,17 @@ def identify(nominal: DHTable | Parameters, q_rad: np.ndarray, T_cam_board: np.n
 def identify_observations(nominal: DHTable | Parameters, obs: Observations,
                           options: IdentifyOptions = IdentifyOptions(),
                           joint_limits_rad: np.ndarray | None = None) -> Identification:
-    """`identify` on an `Observations` (every field: torques, covariances, corners, ids)."""
+    """`identify` on an `Observations` (every field: torques, covariances, corners, ids).
+
+    BLAS runs on one thread meanwhile (`rmc.blas`: the products are a few dozen columns wide).
+    """
+    with one_blas_thread():
+        return _identify_observations(nominal, obs, options, joint_limits_rad)
+
+
+def _identify_observations(nominal: DHTable | Parameters, obs: Observations,
+                           options: IdentifyOptions, joint_limits_rad: np.ndarray | None
+                           ) -> Identification:
     kind = options.kind
     params0 = options.parameters(nominal)
     if isinstance(kind, Pixels) and obs.corners is None:

@@ -21,6 +21,7 @@ from functools import partial
 
 import numpy as np
 
+from ..blas import one_blas_thread
 from ..exceptions import ConfigError
 from ..identify import min_poses
 from .indices import INDICES, _index_gradient, _index_of_eigenvalues
@@ -531,15 +532,6 @@ def _plan_of(s: _Search, pool: CandidatePool, seq: list[int], selection: str,
     value = s.objective(sequence_information(pool, seq))
     return Plan(np.array(seq), pool.q_rad[seq], s.index, value, np.array(s.history), s.moves,
                 selection, ordering)
-
-
-def one_blas_thread():
-    """A context in which BLAS runs on one thread. The planner's products are small (L x L with
-    L ~ 31, or n x L^2 once per move); a threaded BLAS spends more on waking and waiting threads
-    than it computes, and on a loaded two-core machine it ran the search ten times slower."""
-    from threadpoolctl import threadpool_limits
-
-    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _check_size(pool: CandidatePool, n_poses: int) -> None:
