@@ -82,9 +82,9 @@ coordinates of the view's rigid motion give the same test).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from .camera import CameraIntrinsics
 from .dh import THETA
@@ -93,6 +93,9 @@ from .kinematics import board_motion, board_pose
 from .parameters import INTRINSICS_BLOCK, Parameters
 from .robust import ViewTerms
 from .setup import DEFAULT_SETUP, camera_view, check_setup
+
+if TYPE_CHECKING:  # imported where used: scipy.sparse is 0.1 s of every command's start
+    import scipy.sparse as sp
 
 INTRINSICS = ("fixed", "free")
 
@@ -447,6 +450,8 @@ class Pixels:
 
 def _view_sum(row_view: np.ndarray, n_views: int, M: np.ndarray) -> np.ndarray:
     """Rows of M summed per view, ``(n_views,) + M.shape[1:]`` (a sparse indicator product)."""
+    import scipy.sparse as sp
+
     S = sp.csr_matrix((np.ones(row_view.size), (row_view, np.arange(row_view.size))),
                       shape=(n_views, row_view.size))
     return np.asarray(S @ M.reshape(M.shape[0], -1)).reshape((n_views,) + M.shape[1:])
@@ -464,6 +469,8 @@ def _view_basis(row_view: np.ndarray, B: np.ndarray, n_views: int
     """Per view, the orthonormal basis ``U_v = B_v V L^-1/2`` of the span of its joint columns
     (its board's rigid motions) from ``B_v^T B_v = V L V^T``: block-sparse ``U`` (m, 7 n),
     ``L`` (n, 7) and which eigenvalues count (the view's rank)."""
+    import scipy.sparse as sp
+
     Gram = _view_sum(row_view, n_views, B[:, :, None] * B[:, None, :])
     lam, V = np.linalg.eigh(Gram)
     lam = np.maximum(lam, 0.0)
@@ -598,6 +605,8 @@ def screen_corners(B: np.ndarray, e: np.ndarray, view: np.ndarray, n_views: int,
     -------
     CornerScreen
     """
+    import scipy.sparse as sp
+
     k = view.size
     B3, E = B.reshape(k, 2, 7), e.reshape(k, 2)
     S = sp.csr_matrix((np.ones(k), (view, np.arange(k))), shape=(n_views, k))

@@ -321,7 +321,11 @@ def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | 
             else:
                 if early is not None:
                     early(argv)
-                check_overrides(prog, config_name, argv)
+                known, mode = check_overrides(prog, config_name, argv)
+                if known:
+                    with _known_mode(mode):
+                        hydra_main()
+                    return
             hydra_main()
 
         return main
@@ -406,29 +410,36 @@ def _groups() -> set[str]:
     return {str(p.relative_to(root)) for p in root.rglob("*") if p.is_dir()}
 
 
-def check_overrides(prog: str, config_name: str, argv: list[str]) -> None:
+def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool, Any]:
     """Refuse, in one line and with exit status 2, an override of a key that the composed
     config does not define (with or without ``+``; the nearest known key is named), and a
-    mandatory value (``???``) that no override gives."""
+    mandatory value (``???``) that no override gives.
+
+    Returns ``(known, mode)``: whether the composition here fixes Hydra's run mode (the
+    command line's group selections composed, no ``hydra.mode`` override), and that mode
+    (``hydra.mode``: None unless a config sets it), which `hydra_app` hands to Hydra instead
+    of Hydra composing the whole config once more to read it."""
     from hydra import compose, initialize_config_dir
     from hydra._internal.utils import get_args_parser
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.override_parser.overrides_parser import OverridesParser
-    from omegaconf import OmegaConf
+    from omegaconf import OmegaConf, open_dict
 
     try:
         args = get_args_parser().parse_args(argv)
         overrides = OverridesParser.create().parse_overrides(args.overrides)
     except BaseException:  # Hydra reports malformed command lines itself
-        return
+        return False, None
     if args.config_name or args.config_path or args.config_dir or args.info \
             or args.shell_completion or args.hydra_help:
-        return
+        return False, None
     groups = _groups()
-    selections, keys = [], []
+    selections, keys, mode_given = [], [], False
     for o in overrides:
         key = o.key_or_group
         if key == "hydra" or key.startswith(("hydra.", "hydra/")):
+            # a launcher or sweeper group could set hydra.mode: Hydra reads it then
+            mode_given = mode_given or key in ("hydra", "hydra.mode") or key.startswith("hydra/")
             continue
         if key in groups:
             if not o.is_sweep_override() and not o.is_delete():
@@ -438,7 +449,7 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> None:
     try:
         GlobalHydra.instance().clear()
         with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
-            cfg = compose(config_name, overrides=selections)
+            cfg = compose(config_name, overrides=selections, return_hydra_config=True)
     except Exception as exc:  # e.g. a group option that does not exist
         msg = " ".join(str(exc).split("\nConfig search path")[0].split())
         head, _, options = msg.partition(" Available options in ")
@@ -448,8 +459,10 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> None:
         _fail(prog, head)
     finally:
         GlobalHydra.instance().clear()
+    mode = cfg.hydra.mode
+    with open_dict(cfg):  # the rest is the job's config (hydra's node refers to job values)
+        del cfg["hydra"]
     container = OmegaConf.to_container(cfg, resolve=False, throw_on_missing=False)
-    container.pop("hydra", None)
     known = _leaves(container)
     known_set = set(known)
     given = set()
@@ -467,6 +480,22 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> None:
         if key not in given and not key.startswith("hydra."):
             _fail(prog, f"missing value for '{key}': give {key}=... on the command line "
                         f"(`{prog} --help` says what it is)")
+    return not mode_given, mode
+
+
+@contextlib.contextmanager
+def _known_mode(mode: Any):
+    """Hydra's ``get_mode`` returning ``mode`` (what `check_overrides` composed) instead of
+    composing the config once more to read ``hydra.mode`` (0.1 s of every command); Hydra
+    1.3 calls it once, before the run or multirun."""
+    from hydra._internal.hydra import Hydra
+
+    original = Hydra.get_mode
+    Hydra.get_mode = lambda self, config_name, overrides: mode
+    try:
+        yield
+    finally:
+        Hydra.get_mode = original
 
 
 def exit_for_warnings(prog: str, warnings: list[str], allow: bool) -> None:

@@ -290,6 +290,37 @@ def test_open_mappings_and_known_keys_pass(tmp_path):
                      "hydra.run.dir=x", "-m", "noise=none", "mode=relative,absolute"])
 
 
+@pytest.mark.parametrize("prog, config, argv", [
+    ("rmc-calibrate", "rmc_calibrate", ["experiment=hard_glare", "seed=3"]),
+    ("rmc-calibrate", "rmc_calibrate", ["-m", "seed=0,1", "setup=eye_in_hand"]),
+    ("rmc-plan", "rmc_plan", ["poses.count=40"]),
+    ("rmc-identify", "rmc_identify", ["dataset=x", "identify.residual=pixels"]),
+    ("rmc-simulate", "rmc_simulate", ["hydra.run.dir=x"]),
+])
+def test_the_run_mode_handed_to_hydra_is_the_one_hydra_composes(prog, config, argv):
+    """hydra_app hands Hydra the ``hydra.mode`` that check_overrides composed instead of
+    Hydra composing the config again to read it: the same value Hydra's own get_mode gives."""
+    from hydra._internal.hydra import Hydra
+    from hydra._internal.utils import create_config_search_path
+    from hydra.core.global_hydra import GlobalHydra
+
+    from rmc.apps._common import CONFIG_PATH, check_overrides
+
+    known, mode = check_overrides(prog, config, argv)
+    assert known
+    GlobalHydra.instance().clear()
+    try:
+        hydra = Hydra.create_main_hydra2(task_name=prog,
+                                         config_search_path=create_config_search_path(CONFIG_PATH))
+        overrides = [a for a in argv if a != "-m"]
+        assert mode == hydra.get_mode(config, overrides)
+        # a config that sets the mode: Hydra's own reading is kept
+        assert check_overrides(prog, config, [*argv, "hydra.mode=MULTIRUN"])[0] is False
+        assert check_overrides(prog, config, [*argv, "hydra/launcher=basic"])[0] is False
+    finally:
+        GlobalHydra.instance().clear()
+
+
 # ----------------------------------------------------------------------------- poses.file
 def test_poses_file_means_exactly_its_poses_unless_filled(tmp_path):
     q = np.asarray(read_dataset(SMALL).poses.q_rad)[:6]
