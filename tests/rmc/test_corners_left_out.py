@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import load_helper
+from conftest import load_helper, random_q
 from rmc.camera import CameraIntrinsics, project
 from rmc.dataset import (
     CORNER_COUNT_COLUMNS,
@@ -264,7 +264,6 @@ def test_the_pipeline_summarises_them_in_calibration_yaml_metrics_and_report(tmp
 
     import yaml
 
-    from conftest import random_q
     from rmc.dh import forward_kinematics
     from rmc.geometry import pose_from_vector
     from rmc.identify import IdentifyOptions
