@@ -39,6 +39,14 @@ def smoke(tmp_path_factory) -> Path:
     return out
 
 
+def _world_pose(data, body_id: int) -> np.ndarray:
+    """A MuJoCo body's pose in the world frame, (4, 4)."""
+    T = np.eye(4)
+    T[:3, :3] = data.xmat[body_id].reshape(3, 3)
+    T[:3, 3] = data.xpos[body_id]
+    return T
+
+
 def test_smoke_end_to_end(smoke):
     for f in ("calibration.yaml", "metrics.json", "report.md", "report.html",
               "fig_relative_positions.png", "fig_parameters.png", "fig_singular_values.png",
@@ -77,13 +85,7 @@ def test_exported_mjcf_reproduces_calibrated_kinematics(smoke):
     for q in rng.uniform(lo, hi, (10, 7)):
         data.qpos[adr] = q
         mujoco.mj_forward(model, data)
-        T = []
-        for b in (cam, board):
-            Tb = np.eye(4)
-            Tb[:3, :3] = data.xmat[b].reshape(3, 3)
-            Tb[:3, 3] = data.xpos[b]
-            T.append(Tb)
-        T_cam_board = np.linalg.inv(T[0]) @ T[1]
+        T_cam_board = np.linalg.inv(_world_pose(data, cam)) @ _world_pose(data, board)
         np.testing.assert_allclose(T_cam_board, forward_kinematics(cal, q[None])[0],
                                    atol=1e-9)
 
@@ -268,13 +270,7 @@ def test_eye_in_hand_exported_mjcf_has_the_camera_on_the_flange(eih_smoke):
     for q in np.random.default_rng(0).uniform(-1.5, 1.5, (5, 7)):
         data.qpos[adr] = q
         mujoco.mj_forward(model, data)
-        T = []
-        for b in (board, cam):
-            Tb = np.eye(4)
-            Tb[:3, :3] = data.xmat[b].reshape(3, 3)
-            Tb[:3, 3] = data.xpos[b]
-            T.append(Tb)
-        np.testing.assert_allclose(np.linalg.inv(T[0]) @ T[1],
+        np.testing.assert_allclose(np.linalg.inv(_world_pose(data, board)) @ _world_pose(data, cam),
                                    forward_kinematics(cal, q[None])[0], atol=1e-9)
 
 

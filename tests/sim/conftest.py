@@ -54,3 +54,13 @@ def nominal_scene(nominal_dh, robot, camera, board, plate):
 @pytest.fixture(scope="session")
 def rng_factory():
     return lambda seed: np.random.default_rng(seed)
+
+
+@pytest.fixture(scope="session")
+def args(robot, placement, camera, board, plate):
+    """The keyword arguments of `sim.simulate.simulate_dataset` for the default rig (random
+    errors, default noise): the simulate and stream tests'."""
+    errors = config.error_model(config.load_group("errors", "random"))
+    noise = config.noise_spec(config.load_group("noise", "default"))
+    return dict(robot=robot, placement=placement, camera=camera, board=board, plate=plate,
+                noise=noise, errors=errors)

@@ -3,20 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from rmc.dh import forward_kinematics
-from sim import config
 from sim.noise import NoiseSpec
 from sim.simulate import contact_sheet, simulate_dataset
-
-
-@pytest.fixture(scope="module")
-def args(robot, placement, camera, board, plate):
-    errors = config.error_model(config.load_group("errors", "random"))
-    noise = config.noise_spec(config.load_group("noise", "default"))
-    return dict(robot=robot, placement=placement, camera=camera, board=board, plate=plate,
-                noise=noise, errors=errors)
 
 
 def test_dataset_holds_what_the_writer_needs(args, camera, board):

@@ -5,7 +5,6 @@ against measuring the written folder."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from rmc.dataset import read_dataset
 from rmc.dh import forward_kinematics
@@ -15,14 +14,6 @@ from sim.noise import NoiseSpec
 from sim.simulate import contact_sheet, image_streams, sheet_layout, simulate_dataset
 from sim.stream import DetectSource, SceneSource, ViewJob, render_dataset, stream_views
 from sim.writer import write_simulated_dataset
-
-
-@pytest.fixture(scope="module")
-def args(robot, placement, camera, board, plate):
-    errors = config.error_model(config.load_group("errors", "random"))
-    noise = config.noise_spec(config.load_group("noise", "default"))
-    return dict(robot=robot, placement=placement, camera=camera, board=board, plate=plate,
-                noise=noise, errors=errors)
 
 
 def test_calibration_views_are_nested_and_validation_views_fixed(args):
