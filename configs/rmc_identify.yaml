@@ -10,6 +10,10 @@ pairs: consecutive         # consecutive | star
 holdout_every: 0           # >0: every k-th pose is held out for validation
 intrinsics: dataset        # measuring images: dataset (dataset.yaml's camera) | estimate
                            # (cv2.calibrateCamera on the views themselves)
+min_corners: 12            # measuring a ChArUco board: fewest corners a view must show
+max_pose_sigma_mm: 0.6     # measuring images: reject a view ("pose too uncertain") whose
+                           # position sigma along its least certain direction exceeds this,
+                           # mm; null: no limit
 seed: 0
 progress: true
 allow_warnings: false     # a doubtful result (fit not converged, held-out error up, little

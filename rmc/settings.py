@@ -187,6 +187,14 @@ def identify_options(cfg: Mapping[str, Any]) -> IdentifyOptions:
                            intrinsics=i.str("intrinsics", "fixed", choices=INTRINSICS))
 
 
+def pose_sigma_limit_m(section: Section, key: str = "max_pose_sigma_mm") -> float:
+    """``max_pose_sigma_mm`` (a view whose position sigma along its least certain direction
+    exceeds it is rejected as "pose too uncertain"; null: no limit) -> m."""
+    if section.mapping.get(key) is None:
+        return math.inf
+    return section.float(key, positive=True) * 1e-3
+
+
 # ----------------------------------------------------------------------------- a real rig
 def rig_placement(cfg: Mapping[str, Any]) -> RigPlacement:
     """``camera.position``, ``camera.look_at`` [, ``camera.up``] (base frame, m) of rmc-nominal

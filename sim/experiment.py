@@ -37,6 +37,7 @@ from rmc.dh import DHTable, forward_kinematics
 from rmc.exceptions import TooFewPosesError
 from rmc.identify import IdentifyOptions, min_poses, structural_identifiability
 from rmc.measure import measure_dataset
+from rmc.measure.pose import MAX_POSITION_SIGMA_M
 from rmc.pipeline import PipelineInputs, TruthInputs, run_pipeline
 from rmc.robot import RobotSpec
 from rmc.setup import camera_view
@@ -73,6 +74,9 @@ class ExperimentSettings:
         Measure with the camera's known intrinsics, or with ones estimated from the views.
     min_corners : int
         ChArUco: fewest corners a view must show (``measure.min_corners``).
+    max_position_sigma_m : float
+        Views whose position sigma along the least certain direction exceeds this are
+        rejected as "pose too uncertain" (``measure.max_pose_sigma_mm``), m.
     workers : int or None
         Processes that render, write and measure the views (None: all cores; `sim.stream`).
     q_commanded_rad : array, shape (n, 7), optional
@@ -104,6 +108,7 @@ class ExperimentSettings:
     max_reproj_px: float = 1.0
     intrinsics: str = "dataset"
     min_corners: int = 12
+    max_position_sigma_m: float = MAX_POSITION_SIGMA_M
     workers: int | None = None
     q_commanded_rad: np.ndarray | None = None
     progress: bool = True
@@ -170,7 +175,8 @@ def views_key(s: ExperimentSettings) -> str:
                        n_calibration=s.n_calibration, n_validation=s.n_validation,
                        view_limits=s.view_limits, q=s.q_commanded_rad,
                        max_reproj_px=s.max_reproj_px, intrinsics=s.intrinsics,
-                       render=s.render, occlusion=s.occlusion, min_corners=s.min_corners)
+                       render=s.render, occlusion=s.occlusion, min_corners=s.min_corners,
+                       max_position_sigma_m=s.max_position_sigma_m)
 
 
 def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
@@ -223,6 +229,7 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
     measured = measure_dataset(read_dataset(dataset_dir), workers=s.workers,
                                max_reproj_px=s.max_reproj_px, progress=s.progress,
                                intrinsics=s.intrinsics, min_corners=s.min_corners,
+                               max_position_sigma_m=s.max_position_sigma_m,
                                detections=list(streamed.detections))
     measurements = measured.dataset.measurements
     write_measurements(dataset_dir / "measurements.csv", measurements)

@@ -11,7 +11,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from ..measure import INTRINSICS
-from ..settings import Section, identify_options
+from ..settings import Section, identify_options, pose_sigma_limit_m
 from ._common import (
     hydra_app,
     original_path,
@@ -77,6 +77,7 @@ def settings_from_config(cfg: DictConfig):
         identify=options, max_reproj_px=measure.float("max_reproj_px", positive=True),
         intrinsics=measure.str("intrinsics", choices=INTRINSICS),
         min_corners=measure.int("min_corners", min=4),
+        max_position_sigma_m=pose_sigma_limit_m(measure),
         workers=None if workers is None else measure.int("workers", min=1),
         q_commanded_rad=None if q_given is None else np.asarray(q_given),
         progress=top.bool("progress"), title=top.str("title"), report_settings=report_settings,

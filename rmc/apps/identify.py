@@ -13,15 +13,19 @@ from ..calibration import summary
 from ..dataset import camera_to_yaml, corners_line, read_dataset, write_measurements
 from ..identify import IdentifyOptions
 from ..measure import INTRINSICS, measure_dataset
+from ..measure.detect import MIN_CORNERS
+from ..measure.pose import MAX_POSITION_SIGMA_M
 from ..pipeline import PipelineInputs, PipelineResult, run_pipeline, truth_from_dataset
-from ..settings import Section, identify_options
+from ..settings import Section, identify_options, pose_sigma_limit_m
 from ._common import hydra_app, original_path, run_dir, user_errors
 from .outcome import finish, gate_settings, sweep_job
 
 
 def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: int = 0,
                     measure_workers: int | None = None, progress: bool = True,
-                    intrinsics: str = "dataset", settings: dict | None = None
+                    intrinsics: str = "dataset", settings: dict | None = None,
+                    min_corners: int = MIN_CORNERS,
+                    max_position_sigma_m: float = MAX_POSITION_SIGMA_M
                     ) -> tuple[PipelineResult, list, object]:
     """`rmc-identify` without Hydra: measure the images when measurements.csv is absent
     (writing measurements.csv into ``out_dir``, leaving the dataset untouched), then run the
@@ -39,7 +43,8 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
     record: dict = {}
     if ds.measurements is None:
         measured = measure_dataset(ds, workers=measure_workers, progress=progress,
-                                   intrinsics=intrinsics)
+                                   intrinsics=intrinsics, min_corners=min_corners,
+                                   max_position_sigma_m=max_position_sigma_m)
         ds, rejections, estimated = measured.dataset, measured.rejections, \
             measured.estimated_camera
         write_measurements(out_dir / "measurements.csv", ds.measurements)
@@ -73,7 +78,8 @@ def main(cfg: DictConfig) -> None:
                     "intrinsics": intrinsics}
         res, rejections, estimated = identify_folder(
             folder, options, out, holdout, progress=top.bool("progress"),
-            intrinsics=intrinsics, settings=settings)
+            intrinsics=intrinsics, settings=settings, min_corners=top.int("min_corners", min=4),
+            max_position_sigma_m=pose_sigma_limit_m(top))
         print(summary(res.identification, res.validation))
         if estimated is not None:
             K = estimated.K

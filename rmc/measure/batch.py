@@ -235,11 +235,48 @@ def decide_phase(candidates: Sequence[GridCandidate], origin_square: str) -> Pha
 def _pose_of(det: CornerDetection, board: Target, camera: CameraIntrinsics,
              max_reproj_px: float, min_corners: int,
              max_position_sigma_m: float = MAX_POSITION_SIGMA_M) -> PoseFit:
+    return check_pose_fit(fit_view_pose(det.corners_px, board, camera), board, max_reproj_px,
+                          min_corners, max_position_sigma_m)
+
+
+def fit_view_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics) -> PoseFit:
+    """The robust pose fit of one view's ordered corners with the target's settings (the
+    share of corners it may leave out, the pixel-noise floor of its covariance): the fit
+    every measurement makes, `rmc.measure.pose.fit_pose`.
+
+    Parameters
+    ----------
+    corners_px : array, shape (n_corners, 2)
+        In the board's corner order, px; NaN rows for corners not seen.
+    """
     charuco = isinstance(board, CharucoSpec)
-    fit = fit_pose(det.corners_px, board, camera,
-                   max_outlier_share=_CHARUCO_OUTLIER_SHARE if charuco
-                   else _CHESSBOARD_OUTLIER_SHARE,
-                   sigma_floor_px=_CHARUCO_SIGMA_FLOOR_PX if charuco else SIGMA_FLOOR_PX)
+    return fit_pose(corners_px, board, camera,
+                    max_outlier_share=_CHARUCO_OUTLIER_SHARE if charuco
+                    else _CHESSBOARD_OUTLIER_SHARE,
+                    sigma_floor_px=_CHARUCO_SIGMA_FLOOR_PX if charuco else SIGMA_FLOOR_PX)
+
+
+def check_pose_fit(fit: PoseFit, board: Target, max_reproj_px: float, min_corners: int,
+                   max_position_sigma_m: float = MAX_POSITION_SIGMA_M) -> PoseFit:
+    """Accept a view's pose fit, or reject the view with its reason.
+
+    The same tests for every fit a measurement makes (the first pass, and the refit with
+    estimated intrinsics): the robust refit converged (else ``CORNERS_HIDDEN`` for a
+    chessboard, ``TOO_FEW_CORNERS`` for ChArUco), a ChArUco board keeps ``min_corners``, the
+    reprojection RMS is at most ``max_reproj_px`` px, and the position sigma along the pose
+    covariance's least certain direction at most ``max_position_sigma_m`` m.
+
+    Returns
+    -------
+    PoseFit
+        ``fit`` itself, when it passes.
+
+    Raises
+    ------
+    ViewRejected
+        With the first test that fails and its figures.
+    """
+    charuco = isinstance(board, CharucoSpec)
     if not fit.robust_ok:
         off = fit.residual_px > max(_OUTLIER_MIN_PX,
                                     6 * 1.4826 * float(np.median(fit.residual_px)))

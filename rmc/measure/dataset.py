@@ -12,11 +12,18 @@ from ..dataset import LEFT_OUT_REASONS, Corners, Dataset, Measurements
 from ..dh import forward_kinematics
 from ..exceptions import DatasetError
 from ..setup import camera_view
-from ..targets import CharucoSpec
-from .batch import PhaseUndecided, PhaseVote, ViewDetection, measure_views
+from .batch import (
+    PhaseUndecided,
+    PhaseVote,
+    ViewDetection,
+    check_pose_fit,
+    fit_view_pose,
+    measure_views,
+)
 from .detect import MIN_CORNERS
 from .intrinsics import calibrate_intrinsics
-from .pose import SIGMA_FLOOR_PX, fit_pose
+from .pose import MAX_POSITION_SIGMA_M
+from .rejections import ViewRejected
 
 INTRINSICS = ("dataset", "estimate")
 
@@ -54,6 +61,7 @@ def predicted_board_poses(ds: Dataset) -> np.ndarray:
 def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: float = 1.0,
                     progress: bool = True, intrinsics: str = "dataset",
                     min_corners: int = MIN_CORNERS,
+                    max_position_sigma_m: float = MAX_POSITION_SIGMA_M,
                     detections: list[ViewDetection] | None = None) -> MeasuredDataset:
     """Detect the board in every image of ``poses.csv`` and estimate its pose.
 
@@ -95,7 +103,7 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
                             T_cam_board_pred=T_pred,
                             max_reproj_px=max_reproj_px if intrinsics == "dataset" else np.inf,
                             workers=workers, progress=progress, min_corners=min_corners,
-                            detections=detections)
+                            max_position_sigma_m=max_position_sigma_m, detections=detections)
     except PhaseUndecided as exc:
         raise DatasetError(f"{yaml_file}: field 'board.origin_square': {exc}") from None
     rejections = [(int(r.pose_id), r.reason.value + (f": {r.detail}" if r.detail else ""))
@@ -107,10 +115,16 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
     if intrinsics == "estimate":
         camera = calibrate_intrinsics(list(res.corners_px), ds.board,
                                       (ds.camera.width, ds.camera.height), camera_guess=ds.camera)
-        charuco = isinstance(ds.board, CharucoSpec)
-        fits = [fit_pose(c, ds.board, camera, max_outlier_share=0.5 if charuco else 0.1,
-                         sigma_floor_px=0.1 if charuco else SIGMA_FLOOR_PX)
-                for c in res.corners_px]
+        # every refit passes the first pass's tests (fit_view_pose, check_pose_fit)
+        fits, keep = [], np.ones(len(pose_id), dtype=bool)
+        for k, (pid, c) in enumerate(zip(pose_id, res.corners_px)):
+            fit = fit_view_pose(c, ds.board, camera)
+            try:
+                check_pose_fit(fit, ds.board, max_reproj_px, min_corners, max_position_sigma_m)
+            except ViewRejected as exc:
+                keep[k] = False
+                rejections.append((int(pid), f"{exc} (estimated intrinsics)"))
+            fits.append(fit)
         T = np.array([f.T_cam_board for f in fits]).reshape(-1, 4, 4)
         rms = np.array([f.reproj_rms_px for f in fits])
         cov = np.array([f.covariance for f in fits]).reshape(-1, 6, 6)
@@ -124,13 +138,9 @@ def measure_dataset(ds: Dataset, *, workers: int | None = None, max_reproj_px: f
             counts = replace(counts, used=np.array([int(f.used.sum()) for f in fits],
                                                    dtype=np.int64).reshape(-1),
                              left_out=left_out)
-        bad = rms > max_reproj_px
-        rejections += [(int(p), f"reprojection error too large: rms {r:.2f} px > "
-                        f"{max_reproj_px:.2f} px (estimated intrinsics)")
-                       for p, r in zip(pose_id[bad], rms[bad])]
-        pose_id, T, rms, cov, corners_px = pose_id[~bad], T[~bad], rms[~bad], cov[~bad], \
-            corners_px[~bad]
-        counts = None if counts is None else counts.select(~bad)
+        pose_id, T, rms, cov, corners_px = pose_id[keep], T[keep], rms[keep], cov[keep], \
+            corners_px[keep]
+        counts = None if counts is None else counts.select(keep)
         ds = replace(ds, camera=camera)
     ids = [np.flatnonzero(np.isfinite(c).all(axis=1)) for c in corners_px]
     corners = Corners.from_views(pose_id, ids, [c[i] for c, i in zip(corners_px, ids)])

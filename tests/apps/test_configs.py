@@ -48,8 +48,16 @@ def test_the_interface_names_of_the_issues_exist():
     s = settings_from_config(cfg)
     assert (s.n_calibration, s.seed, s.noise.pixel_sigma, s.noise.joint_sigma_rad,
             s.identify.mode) == (12, 3, 2.5, 1e-4, "absolute")
+    assert s.max_position_sigma_m == 6e-4 and s.min_corners == 12
+    s = settings_from_config(_compose("rmc_calibrate", ["measure.max_pose_sigma_mm=1.5"]))
+    assert s.max_position_sigma_m == 1.5e-3
+    assert settings_from_config(_compose("rmc_calibrate", ["measure.max_pose_sigma_mm=null"])
+                                ).max_position_sigma_m == np.inf
+    from sim.experiment import views_key  # the limit changes the measurements: a cache key
+    assert views_key(s) != views_key(settings_from_config(_compose("rmc_calibrate")))
     cfg = _compose("rmc_identify", ["dataset=somewhere", "pairs=star"])
     assert cfg.dataset == "somewhere" and cfg.pairs == "star" and cfg.mode == "relative"
+    assert (cfg.min_corners, cfg.max_pose_sigma_mm) == (12, 0.6)
     cfg = _compose("rmc_simulate", ["poses.count=7", "seed=2", "noise=none"])
     assert cfg.poses.count == 7 and cfg.noise.pixel_sigma == 0
 
@@ -66,6 +74,8 @@ BAD_VALUES = {
     "camera.position_base_m=[1,2]": "camera.position_base_m: expected a list of 3 numbers "
                                     "(finite), got [1, 2]",
     "noise.pixel_sigma=-1": "noise.pixel_sigma: expected a number >= 0, got -1",
+    "measure.max_pose_sigma_mm=-0.5": "measure.max_pose_sigma_mm: expected a positive number, "
+                                      "got -0.5",
 }
 
 
