@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 import yaml
 from scipy.spatial.transform import Rotation
+from simulated_views import measured
 
 from conftest import random_q
 from rmc.dataset import Measurements, Poses, read_dataset, write_dataset
-from rmc.dh import PARAMETER_NAMES, DHTable, forward_kinematics, parameter_index
+from rmc.dh import IS_ANGLE, N_PARAMS, PARAMETER_NAMES, DHTable, forward_kinematics, parameter_index
 from rmc.exceptions import DatasetError
 from rmc.export import dh_to_urdf, urdf_forward_kinematics
 from rmc.geometry import invert, pose_from_vector, pose_vector, transform
@@ -232,6 +233,71 @@ def test_per_view_weighting_sees_the_inverted_covariances(tmp_path, wam, eih_nom
                      IdentifyOptions(weighting="per_view", outlier_p=0.0), wam.joint_limits_rad,
                      covariance=cov)
     assert wrong.measurement_scale > 3.0 and wrong.joint_sigma_rad > 5e-4  # 5.1, 1.2 mrad
+
+
+def _pnp_covariance(T_cam_board, camera, board, sigma_px):
+    """``s^2 (J^T J)^-1`` of ``[t, r]`` of every view (the corners' projection Jacobian by
+    OpenCV's projectPoints, as the measurement states it), shape (n, 6, 6)."""
+    import cv2
+
+    cov = []
+    for T in T_cam_board:
+        _, J = cv2.projectPoints(board.object_points(), cv2.Rodrigues(T[:3, :3])[0], T[:3, 3],
+                                 camera.K, None)
+        J = np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
+        cov.append(sigma_px**2 * np.linalg.inv(J.T @ J))
+    return np.array(cov)
+
+
+@pytest.mark.parametrize("mode", ["relative", "absolute"])
+def test_sigma_is_honest_for_inverted_views_with_joint_noise(wam, eih_nominal, mode):
+    """The default wrist camera's noise (12 seeds, 40 + 20 visible views of the 9x6 board at
+    1280x960, fovy 45 deg): joints 1e-4 rad, and PnP errors of 0.015 px corners, which the
+    inversion turns into a camera position as uncertain as the view's tilt times the distance,
+    correlated with the camera's rotation. Weighted by the inverted covariances plus the joint
+    noise through the camera's twists: >= 95% of identified errors within 3 sigma, normalised
+    RMS 0.8-1.25 (relative 0.91, absolute 0.94), both components found (camera scale 1.0,
+    joints 1.04e-4 rad), and the held-out relative error against the truth is what the
+    estimate's covariance predicts (relative: 0.050 mm, predicted 0.057 mm)."""
+    from rmc.camera import CameraIntrinsics
+    from rmc.plan.candidates import sample_candidates
+    from rmc.residuals import error_rms, identification_jacobian, pose_errors
+    from rmc.targets import BoardSpec
+
+    board, camera = BoardSpec(9, 6, 0.035), CameraIntrinsics.from_fovy(1280, 960, 45.0)
+    keep, _ = structural_identifiability(eih_nominal, wam.joint_limits_rad, mode)
+    z, components, held, predicted = [], [], [], []
+    cal, val = slice(0, 40), slice(40, None)
+    for seed in range(12):
+        rng = np.random.default_rng(800 + seed)
+        delta = np.where(IS_ANGLE, rng.normal(0, np.deg2rad(0.3), N_PARAMS),
+                         rng.normal(0, 0.003, N_PARAMS)) * keep
+        true = eih_nominal + delta
+        q = sample_candidates(eih_nominal, wam.joint_limits_rad, camera, board, 60, rng,
+                              setup="eye_in_hand")
+        views = camera_view("eye_in_hand", forward_kinematics(true, q + rng.normal(0, 1e-4,
+                                                                                     q.shape)))
+        C = _pnp_covariance(views, camera, board, 0.015)
+        T_view = measured(rng, views, C)
+        res = identify(eih_nominal, q[cal], chain_pose("eye_in_hand", T_view)[cal],
+                       IdentifyOptions(mode=mode, outlier_p=0.0),
+                       covariance=chain_covariance("eye_in_hand", T_view, C)[cal])
+        assert res.weighting == "per_view"
+        z.append(((res.error - delta) / res.std)[res.identified])
+        components.append((res.measurement_scale, res.joint_sigma_rad))
+        held.append(error_rms(pose_errors(res.calibrated, q[val],
+                                          forward_kinematics(true, q[val])))[0])
+        J = identification_jacobian(res.calibrated, q[val])[:, res.identified]
+        Sigma = res.covariance[np.ix_(res.identified, res.identified)]
+        var = np.einsum("ij,jk,ik->i", J, Sigma, J).reshape(-1, 6)[:, :3].sum(axis=1)
+        predicted.append(np.sqrt(var.mean()) * 1e3)
+    z = np.concatenate(z)
+    assert np.mean(np.abs(z) < 3) >= 0.95
+    assert 0.8 < np.sqrt(np.mean(z**2)) < 1.25
+    scale, joint = np.median(components, axis=0)
+    assert scale == pytest.approx(1.0, abs=0.3) and joint == pytest.approx(1e-4, rel=0.15)
+    ratio = np.sqrt(np.mean(np.square(held)) / np.mean(np.square(predicted)))
+    assert 0.75 < ratio < 1.25
 
 
 def _eih_corner_views(wam, nominal, true, n, seed):
