@@ -275,11 +275,12 @@ def test_eye_in_hand_exported_mjcf_has_the_camera_on_the_flange(eih_smoke):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 10: weighted like the fixed camera (auto = per_view) "
-                   "the seed-0 eye-in-hand run is 1.29x its noise floor against the measurements "
-                   "(target 1.2x; seeds 1-4: 1.06, 0.97, 0.97, 1.04x): vs truth 0.065 mm, and "
-                   "its held-out noise points along the model's error (2 n.d = +0.41 n^2; "
-                   "image-free, 97% of 30 seeds meet 1.2x)")
+@pytest.mark.xfail(strict=True, reason="issue 10: the seed-0 eye-in-hand run is 1.29x its noise "
+                   "floor against the measurements (target 1.2x; seeds 1-4: 1.06, 0.97, 0.97, "
+                   "1.04x) by chance: its held-out noise lies along the model's error (cross "
+                   "term +0.20 floor^2; redrawn for the same model: mean 0, >= 0.20 in 0.45%); "
+                   "image-free (benchmarks/eye_in_hand.py, 30 seeds) sigma is honest, the "
+                   "cross term +0.002 +- 0.010 and 97% of seeds meet 1.2x (docs/method.md 5.1)")
 def test_eye_in_hand_default_run_meets_the_default_targets(tmp_path):
     """rmc-calibrate setup=eye_in_hand at the default size meets the default run's targets:
     against the truth <= 0.3 mm and <= 0.03 deg held-out relative error, measured poses within
