@@ -40,27 +40,35 @@ corners' scatter (rendering, lens and detection errors shared by a view: on the 
 through a distorted lens a view's rigid motions carry 3-9 times the variance of its corners'
 scatter, on the default chessboard views 1-1.1 times), so view v's rows have the covariance
 
-    C_v = s I + b B_v B_v^T + c P_v,   B_v = the rows' columns of J for the joint angles
-                                       (the theta columns of rows 1..7; rank <= 6),
-                                       P_v = U_v U_v^T, the projector on their span,
+    C_v = s rho_v I + b B_v B_v^T + c P_v,   B_v = the rows' columns of J for the joint angles
+                                             (the theta columns of rows 1..7; rank <= 6),
+                                             P_v = U_v U_v^T, the projector on their span,
 
-with the eigen-decomposition ``B_v^T B_v = V L V^T`` and ``U_v = B_v V L^-1/2``. The joint
+with the eigen-decomposition ``B_v^T B_v = V L V^T`` and ``U_v = B_v V L^-1/2``, and ``rho_v``
+view v's own corner variance (the mean square of its corners' residuals about the view's rigid
+fit, `screen_corners`) relative to the others', shrunk towards 1 by as much of the views'
+spread as their sampling explains (`view_shape`): the views' corners are not alike (on the
+default chessboard views 2e-5 to 1e-3 px^2, and a view's rigid error follows its scatter: in
+the half of the views with the larger scatter both are 4 times the other half's), and a single
+``s`` took a good view whose corners were 7 times the median's for an outlier view (PnP's
+covariance has each view's own scatter). The joint
 columns span the rigid motions of the view's board (rank 6 away from singular poses), so
 ``c P_v`` is a pose error of the view with the covariance ``c (Z_v^T Z_v)^-1`` of a fit to its
-corners, c px^2 at each: PnP's covariance at a scale (``s + c`` against ``s``), as weighted
-pose errors have it. ``(s, b, c)`` (px^2, rad^2, px^2) are estimated by the MINQUE equations
-of `rmc.weighting`, in whitened form: ``C_v`` is ``s`` off the span and ``d_vj = s + c + b
-L_vj`` on ``U_v``, so ``W_v = s^-1/2 (I + U_v ((d_v / s)^-1/2 - 1) U_v^T)``; with ``Q`` an
-orthonormal basis of ``W J``, ``r~ = (I - Q Q^T) W e`` and ``V~_k = W V_k W`` (``V_1 = I``,
-``V_2 = B B^T``, ``V_3 = P``: each ``gamma_k/s`` off the span and diagonal on ``U``),
+corners, c px^2 at each: PnP's covariance at a scale (``s_v + c`` against ``s_v``, ``s_v = s
+rho_v``), as weighted pose errors have it. ``(s, b, c)`` (px^2, rad^2, px^2) are estimated by
+the MINQUE equations of `rmc.weighting`, in whitened form: ``C_v`` is ``s_v`` off the span and
+``d_vj = s_v + c + b L_vj`` on ``U_v``, so ``W_v = s_v^-1/2 (I + U_v ((d_v / s_v)^-1/2 - 1)
+U_v^T)``; with ``Q`` an orthonormal basis of ``W J``, ``r~ = (I - Q Q^T) W e`` and ``V~_k = W
+V_k W`` (``V_1 = diag(rho_v I)``, ``V_2 = B B^T``, ``V_3 = P``: each ``gamma_k/s`` off the span
+whatever ``rho``, and diagonal on ``U``: ``rho_v / d_vj``, ``L_vj / d_vj``, ``1 / d_vj``),
 
     sum_l [tr(V~_k V~_l) - 2 tr(Q^T V~_k V~_l Q) + tr(Q^T V~_k Q Q^T V~_l Q)] theta_l
         = r~^T V~_k r~,
 
 every term a sum over views (block-sparse ``U``). With fixed intrinsics only the ``U``
 directions carry the kinematics (every column of J is a rigid motion of each board), so ``s``
-is learnt from each view's scatter about its own rigid fit and ``c + b L`` from the views'
-disagreement with the robot.
+(and ``rho``) is learnt from each view's scatter about its own rigid fit and ``c + b L`` from
+the views' disagreement with the robot.
 
 Corner test (weighted fits, `screen_corners`, before the components): corner j of view v
 against the view's joint motions fitted to its other kept corners, ``r = (I - P_v) e`` on the
@@ -381,20 +389,25 @@ class Pixels:
     def variance_components(self, params, obs, J: np.ndarray, e: np.ndarray,
                             keep: np.ndarray) -> tuple[CornerWhitening, np.ndarray]:
         """Weights of the corner rows at a fit (module docstring): the corner test and each
-        view's own corner noise (`screen_corners`), then the two components on the corners
-        kept; ``(whitening, (s px^2, b rad^2))``. The whitening leaves out the rows of the
-        corners that failed the test."""
+        view's own corner noise (`screen_corners`: ``rho_v``), then the three components on the
+        corners kept; ``(whitening, (s px^2, b rad^2, c px^2))``, ``s`` the mean corner
+        variance on the kept rows. The whitening leaves out the rows of the corners that
+        failed the test."""
         c = self._corners(obs)
         n = len(obs)
         B = J[:, _JOINT_THETA_COLUMNS]
         screen = screen_corners(B, e, c.view, n, self.outlier_p)
         rows = np.flatnonzero(np.repeat(screen.keep, 2))
         Jk, ek, Bk = J[rows][:, keep], e[rows], B[rows]
+        row_view = np.repeat(c.view, 2)[rows]
         dof = max(Jk.shape[0] - Jk.shape[1], 1)
         r = ek - Jk @ np.linalg.lstsq(Jk, ek, rcond=None)[0]
         s0 = max(float(r @ r) / dof, PIXEL_VARIANCE_FLOOR)
-        theta, W, _ = estimate_corner_components(Jk, ek, np.repeat(c.view, 2)[rows], Bk, n,
-                                                 np.array([s0, 1e-8, s0]))
+        shape = view_shape(screen.view_variance_px2,
+                           2 * np.bincount(c.view[screen.keep], minlength=n) - 6)
+        shape = shape / np.mean(shape[row_view])             # mean 1 on the rows
+        theta, W, _ = estimate_corner_components(Jk, ek, row_view, Bk, n,
+                                                 np.array([s0, 1e-8, s0]), view_shape=shape)
         return replace(W, rows=rows, screen=screen), theta
 
     def outlier_corners(self, obs, whitening) -> tuple[OutlierCorners, ...]:
@@ -485,7 +498,8 @@ def _view_basis(row_view: np.ndarray, B: np.ndarray, n_views: int
 
 @dataclass(frozen=True)
 class CornerWhitening:
-    """``W`` (symmetric, per view) with ``W C W = I`` for ``C_v = s I + b B_v B_v^T + c P_v``.
+    """``W`` (symmetric, per view) with ``W C W = I`` for ``C_v = s rho_v I + b B_v B_v^T +
+    c P_v``.
 
     ``P_v = U_v U_v^T`` projects on the span of the view's joint columns (its board's rigid
     motions). With ``rows`` (a screened fit, `Pixels.variance_components`) it first takes the
@@ -498,12 +512,15 @@ class CornerWhitening:
     B : array, shape (m, 7)
         The joint-angle columns of J (px/rad), of the kept rows, scaled.
     theta : array, shape (3,)
-        ``(s, b, c)``: pixel variance (px^2), joint variance (rad^2) and the variance (px^2)
-        a view's corners share along its rigid motions.
+        ``(s, b, c)``: pixel variance (px^2; view v's is ``s rho_v``), joint variance (rad^2)
+        and the variance (px^2) a view's corners share along its rigid motions.
     rows : array of int, shape (m,), optional
         Rows of the full errors that are kept (default: all, unscaled).
     screen : CornerScreen, optional
         The corner test that chose ``rows``.
+    view_shape : array, shape (n_views,), optional
+        ``rho_v``: each view's corner variance relative to ``s`` (view v's pixel noise is
+        ``s rho_v``; default 1 for every view).
     """
 
     row_view: np.ndarray
@@ -515,23 +532,31 @@ class CornerWhitening:
     _g: np.ndarray = None             # (7 n,) C^-1's
     rows: np.ndarray | None = None
     screen: CornerScreen | None = None
+    view_shape: np.ndarray | None = None
 
     @classmethod
-    def build(cls, row_view: np.ndarray, B: np.ndarray, theta: np.ndarray, n_views: int
-              ) -> CornerWhitening:
-        """From ``theta = (s, b)`` or ``(s, b, c)`` (``c``: the view component, default 0)."""
+    def build(cls, row_view: np.ndarray, B: np.ndarray, theta: np.ndarray, n_views: int,
+              view_shape: np.ndarray | None = None) -> CornerWhitening:
+        """From ``theta = (s, b)`` or ``(s, b, c)`` (``c``: the view component, default 0)
+        and each view's ``rho_v`` (default 1)."""
         U, lam, ok = _view_basis(row_view, B, n_views)
         theta = np.r_[np.asarray(theta, dtype=float), 0.0][:3]
-        s = float(theta[0])
-        d = np.where(ok, 1.0 + (theta[2] + theta[1] * lam) / s, 1.0).ravel()  # d_vj / s
-        return cls(row_view, B, theta, n_views, U, 1.0 / np.sqrt(d) - 1.0, 1.0 / d - 1.0)
+        rho = np.ones(n_views) if view_shape is None else np.asarray(view_shape, dtype=float)
+        s_v = float(theta[0]) * rho[:, None]                             # (n, 1) px^2
+        d = np.where(ok, 1.0 + (theta[2] + theta[1] * lam) / s_v, 1.0).ravel()  # d_vj / s_v
+        return cls(row_view, B, theta, n_views, U, 1.0 / np.sqrt(d) - 1.0, 1.0 / d - 1.0,
+                   view_shape=None if view_shape is None else rho)
 
     def _op(self, M: np.ndarray, h: np.ndarray, power: float) -> np.ndarray:
         if self.rows is not None:     # the kept corners' rows
             M = M[self.rows]
         UtM = self._U.T @ M
         UtM = UtM * (h if M.ndim == 1 else h[:, None])
-        return self.theta[0] ** power * (M + self._U @ UtM)
+        out = M + self._U @ UtM
+        if self.view_shape is None:
+            return self.theta[0] ** power * out
+        scale = (self.theta[0] * self.view_shape[self.row_view]) ** power   # s_v per row
+        return out * (scale if M.ndim == 1 else scale[:, None])
 
     def apply(self, M: np.ndarray) -> np.ndarray:
         """``W M`` for M (m,) or (m, k)."""
@@ -696,6 +721,41 @@ def _robust_view_variance(q: np.ndarray, view: np.ndarray, n_views: int, thresho
     return s
 
 
+def view_shape(view_variance_px2: np.ndarray, dof: np.ndarray) -> np.ndarray:
+    """``rho_v``: each view's corner variance relative to the others', shrunk by how much of its
+    spread the views' own sampling explains (empirical Bayes on the log scale).
+
+    ``l_v = ln s_v`` of a view's mean square over ``d_v`` degrees of freedom scatters by
+    ``2 / d_v`` about the log of its true variance; the views' true variances scatter by
+    ``tau^2 = max(0, var(l) - mean(2 / d))`` about their mean ``m``, so the estimate is
+    ``ln rho_v = w_v (l_v - m)``, ``w_v = tau^2 / (tau^2 + 2 / d_v)``: 1 everywhere when the
+    views' corners are alike (``tau = 0``), each view's own when they differ many times over
+    the sampling spread. Views with fewer than `_MIN_VIEW_DOF` get 1.
+
+    Parameters
+    ----------
+    view_variance_px2 : array, shape (n_views,)
+        Each view's corner variance (`CornerScreen.view_variance_px2`), px^2.
+    dof : array, shape (n_views,)
+        Its degrees of freedom (twice the kept corners less the view's rigid motions).
+
+    Returns
+    -------
+    rho : array, shape (n_views,)
+        Positive, geometric mean 1 over the views with enough degrees of freedom.
+    """
+    dof = np.asarray(dof, dtype=float)
+    good = dof >= _MIN_VIEW_DOF
+    rho = np.ones(dof.size)
+    if good.sum() < 2:
+        return rho
+    log_s = np.log(view_variance_px2[good])
+    sampling = 2.0 / dof[good]
+    tau2 = max(float(np.var(log_s, ddof=1) - np.mean(sampling)), 0.0)
+    rho[good] = np.exp(tau2 / (tau2 + sampling) * (log_s - log_s.mean()))
+    return rho
+
+
 @dataclass(frozen=True)
 class OutlierCorners:
     """Corners of one view left out by the corner test (`screen_corners`).
@@ -729,7 +789,8 @@ class OutlierCorners:
 
 def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarray,
                                B: np.ndarray, n_views: int, theta0: np.ndarray,
-                               max_iterations: int = 8, rtol: float = 1e-2
+                               max_iterations: int = 8, rtol: float = 1e-2,
+                               view_shape: np.ndarray | None = None
                                ) -> tuple[np.ndarray, CornerWhitening, int]:
     """Iterated MINQUE of ``(s, b, c)`` for corner rows (module docstring).
 
@@ -744,6 +805,9 @@ def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarra
     n_views : int
     theta0 : array, shape (3,)
         Start ``(s, b, c)``; ``s`` positive.
+    view_shape : array, shape (n_views,), optional
+        ``rho_v``, each view's pixel variance relative to ``s`` (``V_1 = diag(rho_v I)``;
+        default 1).
 
     Returns
     -------
@@ -758,13 +822,16 @@ def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarra
     lam, ok = lam.ravel(), ok.ravel()
     n_complement = float(m - ok.sum())                # rows outside every view's span
     # the components' coefficients on the U directions (V_k = gamma_k (I - U U^T) + U a_k U^T)
+    # V_1 = diag(rho_v): W V_1 W is 1/s off the spans whatever rho, rho_v / d_vj on U_v
+    rho = np.ones(n_views) if view_shape is None else np.asarray(view_shape, dtype=float)
+    rho_u = np.repeat(rho, 7)
     gamma = np.array([1.0, 0.0, 0.0])
-    a = np.stack([ok * 1.0, lam * ok, ok * 1.0])
-    size = np.array([m, float(np.sum(B**2)), float(ok.sum())])     # tr(V_k)
+    a = np.stack([ok * rho_u, lam * ok, ok * 1.0])
+    size = np.array([float(np.sum(rho[row_view])), float(np.sum(B**2)), float(ok.sum())])
     for it in range(1, max_iterations + 1):
-        W = CornerWhitening.build(row_view, B, theta, n_views)
+        W = CornerWhitening.build(row_view, B, theta, n_views, view_shape)
         s = theta[0]
-        dj = np.where(ok, s + theta[2] + theta[1] * lam, 1.0)       # C's eigenvalues on U
+        dj = np.where(ok, s * rho_u + theta[2] + theta[1] * lam, 1.0)   # C's eigenvalues on U
         Q, _ = np.linalg.qr(W.apply(J))
         ew = W.apply(e)
         r = ew - Q @ (Q.T @ ew)
@@ -790,9 +857,9 @@ def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarra
         if done:
             return theta, W, it
         theta = new
-    return theta, CornerWhitening.build(row_view, B, theta, n_views), max_iterations
+    return theta, CornerWhitening.build(row_view, B, theta, n_views, view_shape), max_iterations
 
 
 __all__ = ["CornerObservations", "Pixels", "INTRINSICS", "camera_values", "project_corners",
            "CornerWhitening", "estimate_corner_components", "CornerScreen", "screen_corners",
-           "OutlierCorners", "MAX_CORNER_SHARE"]
+           "OutlierCorners", "MAX_CORNER_SHARE", "view_shape"]

@@ -13,7 +13,7 @@ from rmc.dh import IS_ANGLE, N_PARAMS, forward_kinematics
 from rmc.geometry import pose_from_vector
 from rmc.identify import IdentifyOptions, identify, structural_identifiability
 from rmc.parameters import INTRINSICS_BLOCK, Parameters
-from rmc.pixels import Pixels, camera_values
+from rmc.pixels import Pixels, camera_values, view_shape
 from rmc.residuals import Observations, error_rms, pose_errors
 from rmc.targets import BoardSpec
 
@@ -281,6 +281,53 @@ def test_joint_noise_weighted_corners_keep_sigma_honest(nominal, wam):
     assert np.median(held["per_view"]) < np.median(held["none"])
 
 
+def test_views_with_unlike_corner_noise_keep_sigma_honest(nominal, wam, monkeypatch):
+    """Each view's corners with their own noise (0.02-0.55 px, 30 times in variance) and 1e-4
+    rad of joint noise: each view's weight follows its own scatter (``ln rho_v`` off the truth
+    by its sampling spread), sigma is honest over 8 seeds, no view is called an outlier, and
+    the held-out error is lower than with one pixel variance for every view."""
+    import rmc.pixels as pixels
+
+    keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
+    z, held, shape_err, views_out = [], {"own": [], "one": []}, [], 0
+    for seed in range(8):
+        rng = np.random.default_rng(1700 + seed)
+        delta = _errors(rng, keep)
+        true = nominal + delta
+        q, _, corners = corner_views(rng, wam, true, PINHOLE, BOARD, 24, 0.0)
+        var_v = (0.1 * np.exp(rng.uniform(-1.7, 1.7, 24))) ** 2
+        uv = corners.uv_px + rng.normal(size=corners.uv_px.shape) \
+            * np.sqrt(var_v[corners.view])[:, None]
+        noisy = type(corners)(corners.view, corners.corner_id, uv, corners.object_points_m,
+                              corners.camera)
+        q_reported = q - rng.normal(0, 1e-4, q.shape)
+        q_val = random_q(wam, 50, rng)
+        T0 = forward_kinematics(nominal, q_reported)
+        for kind in held:
+            seen = {}
+
+            def shape(s, dof, kind=kind, seen=seen):   # "one": every view's rho is 1
+                seen["rho"] = view_shape(s, dof)
+                return seen["rho"] if kind == "own" else np.ones_like(s)
+
+            monkeypatch.setattr(pixels, "view_shape", shape)
+            res = identify(nominal, q_reported, T0, IdentifyOptions(residual="pixels"),
+                           corners=noisy)
+            held[kind].append(error_rms(pose_errors(res.calibrated, q_val,
+                                                    forward_kinematics(true, q_val)))[0])
+            if kind == "own":
+                z.append(((res.error - delta) / res.std)[res.identified])
+                views_out += len(res.outlier_views)
+                rel = seen["rho"] / np.exp(np.mean(np.log(seen["rho"])))
+                shape_err.append(np.log(rel) - np.log(var_v / np.exp(np.mean(np.log(var_v)))))
+    z = np.concatenate(z)
+    assert np.mean(np.abs(z) < 3) >= 0.95 and 0.8 < np.sqrt(np.mean(z**2)) < 1.25
+    assert views_out == 0
+    # ln rho of a view's mean square over 2 x 54 - 6 dof scatters by sqrt(2 / 102) = 0.14
+    assert np.sqrt(np.mean(np.concatenate(shape_err) ** 2)) < 0.2           # 0.145
+    assert np.mean(held["own"]) < 0.9 * np.mean(held["one"])                # 0.83
+
+
 def test_user_mistakes_are_one_line_errors(nominal, wam):
     from rmc.exceptions import ConfigError
 
@@ -379,8 +426,10 @@ def test_a_view_component_keeps_sigma_honest(nominal, wam):
 def test_bad_corners_leave_their_views_in(nominal, wam, tmp_path):
     """Three neighbouring corners 2-4 px off in each of 10 views (an occluder's edge): the
     corners are listed (and only they), no view is left out, the calibration is that of the
-    clean corners, and far better than with them in; calibration.yaml, the summary and the
-    report say so."""
+    clean corners, and better than with them in (kept, they raise their views' own corner
+    variance some 30 times, so the per-view weights all but drop those 10 views: 1.3 times
+    the error, where one pixel variance for all views let them pull the fit: 1.8 times);
+    calibration.yaml, the summary and the report say so."""
     import yaml
 
     from rmc.calibration import summary, write_calibration
@@ -418,7 +467,7 @@ def test_bad_corners_leave_their_views_in(nominal, wam, tmp_path):
                        wam.joint_limits_rad, corners=moved, pose_id=pid)
     rms = {k: np.sqrt(np.mean(((r.error - delta) / ref.std)[ok] ** 2))
            for k, r in (("screened", res), ("kept", kept_in))}
-    assert rms["screened"] < 1.25 and rms["kept"] > 1.8 * rms["screened"]
+    assert rms["screened"] < 1.25 and rms["kept"] > 1.2 * rms["screened"]
     write_calibration(tmp_path / "calibration.yaml", res)
     rec = yaml.safe_load((tmp_path / "calibration.yaml").read_text())
     assert {o["pose_id"]: sorted(o["corner_ids"]) for o in rec["outlier_corners"]} == bad
