@@ -133,13 +133,26 @@ def _quantiles(x: list[float], scale: float = 1.0, nd: int = 4) -> dict:
 
 def run_condition(cond: Condition, n_views: int, seed: int = 0, synth=None) -> dict:
     """Render ``n_views`` seeded views of ``cond``, measure them, and compare with the truth."""
+    views, truth, pred, camera, board = render_condition(cond, n_views, seed, synth)
+    measured_board = board if isinstance(board, CharucoSpec) else board.with_origin_square("auto")
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = measure_views(views, measured_board, camera, T_cam_board_pred=pred,
+                        workers=1, progress=False)
+    ms = 1e3 * (time.perf_counter() - t0) / n_views
+    cpu_ms = 1e3 * (time.process_time() - c0) / n_views
+    return {"bench": "condition", "condition": cond.name,
+            **_figures(res, truth, camera, board.object_points(), n_views, ms, cpu_ms)}
+
+
+def render_condition(cond: Condition, n_views: int, seed: int = 0, synth=None):
+    """The seeded views of ``cond``: ``(views [(960, 1280) uint8], T_cam_board (n, 4, 4) true,
+    T_cam_board_pred (n, 4, 4) 1 cm and 1 deg off, camera, board)``."""
     synth = synth or _synth()
     rng = np.random.default_rng([seed, sum(map(ord, cond.name))])
     K = CameraIntrinsics.from_fovy(1280, 960, 30.0).K
     camera = CameraIntrinsics(1280, 960, K, [-0.2, 0.05, 0.0, 0.0, 0.0] if cond.dist else [])
     charuco = {"charuco": CHARUCO, "charuco40": CHARUCO_2M}.get(cond.target)
     board = charuco or CHESSBOARD.with_origin_square(cond.target)
-    measured_board = board if charuco else board.with_origin_square("auto")
     X = board.object_points()
     centre = X.mean(axis=0)
     views, truth, pred = [], [], []
@@ -170,14 +183,7 @@ def run_condition(cond: Condition, n_views: int, seed: int = 0, synth=None) -> d
         Tp[:3, 3] += 0.01 * u / np.linalg.norm(u)
         Tp[:3, :3] = so3_exp(np.deg2rad(1.0) * w / np.linalg.norm(w)) @ T[:3, :3]
         pred.append(Tp)
-    truth = np.array(truth)
-    t0, c0 = time.perf_counter(), time.process_time()
-    res = measure_views(views, measured_board, camera, T_cam_board_pred=np.array(pred),
-                        workers=1, progress=False)
-    ms = 1e3 * (time.perf_counter() - t0) / n_views
-    cpu_ms = 1e3 * (time.process_time() - c0) / n_views
-    return {"bench": "condition", "condition": cond.name,
-            **_figures(res, truth, camera, X, n_views, ms, cpu_ms)}
+    return views, np.array(truth), np.array(pred), camera, board
 
 
 def _figures(res, truth: np.ndarray, camera: CameraIntrinsics, X: np.ndarray, n_views: int,

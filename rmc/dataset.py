@@ -55,8 +55,10 @@ CORNER_COLUMNS = ("pose_id", "corner_id", "u_px", "v_px")
 #: ``foreign_pixels`` (ChArUco: the edge fit and the clean window both touched pixels that are
 #: not the board: the arm, glare, the plate's edge), ``off_plane`` (ChArUco: a fit free of
 #: foreign pixels, but off the view's plane), ``off_pose`` (off the robust PnP refit:
-#: `rmc.measure.pose`). The keys of calibration.yaml's ``corners_left_out``.
-LEFT_OUT_REASONS = ("foreign_pixels", "off_plane", "off_pose")
+#: `rmc.measure.pose`), ``glare`` (under a highlight, saturated around the junction or put
+#: less certainly than 0.03 px: `rmc.measure.detect.fit_junctions`). The keys of
+#: calibration.yaml's ``corners_left_out``.
+LEFT_OUT_REASONS = ("foreign_pixels", "off_plane", "off_pose", "glare")
 #: Optional per-view corner counts of measurements.csv: all of them or none.
 CORNER_COUNT_COLUMNS = ("corners_detected", "corners_used") + tuple(
     f"left_out_{r}" for r in LEFT_OUT_REASONS)

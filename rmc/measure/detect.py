@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy.ndimage import maximum_filter
+from scipy.special import erf
 
 from ..camera import BoardSpec, CameraIntrinsics, project
 from ..dataset import LEFT_OUT_REASONS
@@ -86,7 +87,7 @@ class CornerDetection:
     colour_agrees : bool or None
         With a prediction: whether the colour rule gives the same order (None when it is
         inconclusive or there is no prediction).
-    left_out : array of int, shape (3,), or None
+    left_out : array of int, shape (len(LEFT_OUT_REASONS),), or None
         Corners the detector found but left out of ``corners_px`` (NaN there), by reason in
         the order of `rmc.dataset.LEFT_OUT_REASONS` (ChArUco: `refine_charuco_why`); None:
         none left out.
@@ -101,7 +102,7 @@ class CornerDetection:
 
     @property
     def left_out_counts(self) -> np.ndarray:
-        """``left_out`` with None as zeros, shape (3,), int."""
+        """``left_out`` with None as zeros, shape (len(LEFT_OUT_REASONS),), int."""
         return np.zeros(len(LEFT_OUT_REASONS), np.int64) if self.left_out is None \
             else np.asarray(self.left_out, dtype=np.int64)
 
@@ -127,11 +128,15 @@ class GridCandidate:
     method : str
     evidence : OrderEvidence
         What the corner colours and the prediction say about the order.
+    glare_out : array of bool, shape (rows, cols), optional
+        Corners left out under a highlight (`fit_junctions` could not put them to its
+        accuracy; ``grid_px`` keeps their cornerSubPix positions for the order); None: none.
     """
 
     grid_px: np.ndarray
     method: str
     evidence: OrderEvidence
+    glare_out: np.ndarray | None = None
 
     def ordered(self, origin_square: str | None) -> CornerDetection:
         """In object-point order for the board's phase (``None``: the prediction alone).
@@ -143,9 +148,15 @@ class GridCandidate:
         """
         keep, source, margin, agrees = decide_order(self.evidence, origin_square)
         grid = self.grid_px if keep else self.grid_px[::-1, ::-1]
-        corners_px = np.ascontiguousarray(grid.reshape(-1, 2))
+        corners_px = np.array(grid.reshape(-1, 2))
+        left_out = None
+        if self.glare_out is not None and self.glare_out.any():
+            out = (self.glare_out if keep else self.glare_out[::-1, ::-1]).reshape(-1)
+            corners_px[out] = np.nan
+            left_out = np.zeros(len(LEFT_OUT_REASONS), np.int64)
+            left_out[_GLARE] = int(out.sum())
         corners_px.setflags(write=False)
-        return CornerDetection(corners_px, self.method, source, float(margin), agrees)
+        return CornerDetection(corners_px, self.method, source, float(margin), agrees, left_out)
 
 
 def _find_sb(gray: np.ndarray, board: BoardSpec, flags: int) -> np.ndarray | None:
@@ -438,13 +449,22 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
     if (np.any(flat[:, 0] < border) or np.any(flat[:, 0] > W - 1 - border)
             or np.any(flat[:, 1] < border) or np.any(flat[:, 1] > H - 1 - border)):
         raise ViewRejected(RejectReason.OUTSIDE_FRAME, "corners at the image border")
+    glare_ok = glare_out = np.zeros(grid.shape[:2], bool)
+    if method == "coarse_to_fine":
+        grid, glare_ok, glare_out = _refine_glare(gray, grid, half_win)
+        if glare_ok.any():
+            tag += "+glare"
     if check_junctions:
         ok, rel = junction_check(gray, grid)
+        # a lit corner the junction model fitted is a junction (its contrast and residual
+        # say so); one it could not put is left out, not a hidden corner
+        ok |= glare_ok | glare_out
         if not ok.all() and ok.sum() >= 4 and method == "coarse_to_fine":
             # a corner that cornerSubPix left off its junction (a coarse start too far for its
             # window): refine again from where the other corners' homography puts it
             grid = _rerefine_from_homography(gray, grid, board, ok, half_win)
             ok, rel = junction_check(gray, grid)
+            ok |= glare_ok | glare_out
         if not ok.all():
             worst = np.nanmin(rel) if np.isfinite(rel).any() else float("nan")
             raise ViewRejected(RejectReason.CORNERS_HIDDEN,
@@ -452,7 +472,272 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
                                f"chessboard junction (weakest at {worst:.2f} of the board's "
                                "contrast)")
     grid.setflags(write=False)
-    return GridCandidate(grid, tag, order_evidence(gray, grid, board, uv_pred, order_ratio_max))
+    if glare_out.any():
+        log.info("%d corners under a highlight left out (saturated or too uncertain there)",
+                 int(glare_out.sum()))
+    return GridCandidate(grid, tag, order_evidence(gray, grid, board, uv_pred, order_ratio_max),
+                         glare_out if glare_out.any() else None)
+
+
+# ----------------------------------------------------------------------------- glare
+SATURATION_U8 = 255.0           # grey level of a clipped pixel in an 8-bit view
+GLARE_SUSPECT_SHARE = 0.015     # of the contrast: a square brighter (darker) than its colour's
+                                # board level by this much marks its corners as lit
+_JUNCTION_PARAMS = 14           # q (2), the two edge angles, log blur, 3 contrast, 6 background
+_JUNCTION_ITERS = 10
+_JUNCTION_MAX_HALF_PX = 10      # the model's window: the quadratic background holds there
+_JUNCTION_MAX_SIGMA_PX = 0.03   # a corner the fit puts less precisely than this is left out
+_JUNCTION_MAX_RMS = 0.1         # of the contrast: a worse fit is no X-junction (the arm)
+_JUNCTION_MIN_CONTRAST = 0.5    # of the board's: less is not this board's junction
+_JUNCTION_CORE = 0.4            # of the window: the censored share there says "saturated"
+_SQRT_2_PI = np.sqrt(2.0 / np.pi)
+
+
+@dataclass(frozen=True)
+class JunctionFit:
+    """`fit_junctions`: per corner, shapes (k, ...).
+
+    Attributes
+    ----------
+    corners_px : array, shape (k, 2)
+        The fitted junctions ``q``, px (the start where the fit failed).
+    sigma_px : array, shape (k,)
+        Standard deviation of ``q`` along its least certain axis (Gauss-Newton, from the fit's
+        own residual), px.
+    rms : array, shape (k,)
+        Residual RMS over the pixels used (grey levels).
+    contrast : array, shape (k,)
+        The fitted half contrast ``C`` at the junction (signed: + where the square between the
+        two edges' positive sides is bright), grey levels.
+    censored_core : array, shape (k,)
+        Share of the pixels within `_JUNCTION_CORE` of the window that are saturated.
+    converged : array of bool, shape (k,)
+        The fit ended inside its window (moved less than 2 px, blur below 3 px).
+    """
+
+    corners_px: np.ndarray
+    sigma_px: np.ndarray
+    rms: np.ndarray
+    contrast: np.ndarray
+    censored_core: np.ndarray
+    converged: np.ndarray
+
+
+def fit_junctions(gray: np.ndarray, corners_px: np.ndarray, e_a: np.ndarray, e_b: np.ndarray,
+                  half_px: np.ndarray, saturation: float = SATURATION_U8) -> JunctionFit:
+    """X-junctions fitted with an additive background, saturated pixels censored.
+
+    Model of the grey level at pixel ``p`` in a disc of radius ``w_k`` around the start ``q0``:
+
+        m(p) = B(p) + (C + c_x x + c_y y) E(s_1) E(s_2),   E(s) = erf(s / (sqrt(2) sigma)),
+
+    ``s_i = n_i . (p - q)`` the signed distances to the two edges through the junction ``q``
+    (normals ``n_i = (-sin a_i, cos a_i)``), ``sigma`` the blur (pixel area and optics),
+    ``x, y = (p - q0) / w`` and ``B`` a quadratic in them: a highlight is a smooth field added
+    to the print, which moves cornerSubPix's gradient-orthogonal point by about the field's
+    gradient over the junction's second derivative, and a veil that also scales the contrast
+    is the linear ``c_x, c_y``. A pixel at ``saturation`` only says ``m(p) >= saturation``:
+    it adds ``(m - saturation)^2`` when the model is below it and nothing otherwise (Tobit),
+    so the clipped white squares are not read as data. Levenberg-Marquardt over the 14
+    parameters, vectorised over the corners, started from ``q0``, the edges along the grid
+    axes ``e_a``, ``e_b`` and the linear parameters solved by least squares.
+
+    The blurred X-junction is point-symmetric about ``q`` whatever the angle of its edges, and
+    so is the model; where the product of the two erfs differs from it (edges far from
+    perpendicular) the residual is symmetric and does not move ``q``.
+
+    Parameters
+    ----------
+    gray : array, shape (H, W), uint8
+    corners_px : array, shape (k, 2)
+        Starts ``q0``, px.
+    e_a, e_b : array, shape (k, 2)
+        The directions of the two edges (any length), px.
+    half_px : array of int, shape (k,)
+        Radius ``w`` of each window, px.
+    saturation : float
+        Grey level of a clipped pixel.
+
+    Returns
+    -------
+    JunctionFit
+    """
+    k = len(corners_px)
+    q0 = np.asarray(corners_px, dtype=np.float64)
+    half = np.broadcast_to(np.asarray(half_px, dtype=np.int64), (k,))
+    R = int(half.max())
+    d = np.arange(-R, R + 1)
+    du, dv = (a.reshape(-1) for a in np.meshgrid(d, d))
+    disc = du ** 2 + dv ** 2 <= R ** 2
+    du, dv = du[disc][None], dv[disc][None]
+    base = np.rint(q0).astype(np.int64)
+    rows, cols = gray.shape
+    pu = np.clip(base[:, :1] + du, 0, cols - 1)
+    pv = np.clip(base[:, 1:] + dv, 0, rows - 1)
+    v = gray[pv, pu].astype(np.float64)                           # (k, P)
+    r2 = du ** 2 + dv ** 2
+    win = r2 <= half[:, None] ** 2
+    cens = v >= saturation - 0.5
+    core = win & (r2 <= (_JUNCTION_CORE * half[:, None]) ** 2)
+    x0, y0 = pu - q0[:, :1], pv - q0[:, 1:]                       # px from the start
+    xn, yn = x0 / half[:, None], y0 / half[:, None]
+    th = np.zeros((k, _JUNCTION_PARAMS))
+    th[:, 2] = np.arctan2(e_a[:, 1], e_a[:, 0])
+    th[:, 3] = np.arctan2(e_b[:, 1], e_b[:, 0])
+    th[:, 4] = np.log(0.8)
+    ones = np.ones_like(xn)
+    B = np.stack([ones, xn, yn, xn * xn, xn * yn, yn * yn], axis=-1)  # (k, P, 6)
+
+    def evaluate(th):
+        qx, qy, a1, a2, ls = (th[:, i:i + 1] for i in range(5))
+        sg = np.exp(ls)
+        X, Y = x0 - qx, y0 - qy
+        c1, s1_, c2, s2_ = np.cos(a1), np.sin(a1), np.cos(a2), np.sin(a2)
+        s1, s2 = c1 * Y - s1_ * X, c2 * Y - s2_ * X
+        E1, E2 = erf(s1 / (np.sqrt(2) * sg)), erf(s2 / (np.sqrt(2) * sg))
+        g1 = _SQRT_2_PI / sg * np.exp(-0.5 * (s1 / sg) ** 2)
+        g2 = _SQRT_2_PI / sg * np.exp(-0.5 * (s2 / sg) ** 2)
+        P = E1 * E2
+        L = np.concatenate([np.stack([P, xn * P, yn * P], axis=-1), B], axis=-1)  # (k, P, 9)
+        m = np.einsum("kpl,kl->kp", L, th[:, 5:])
+        Ct = th[:, 5:6] + th[:, 6:7] * xn + th[:, 7:8] * yn
+        J = np.empty(m.shape + (_JUNCTION_PARAMS,))
+        J[..., 0] = Ct * (g1 * s1_ * E2 + E1 * g2 * s2_)
+        J[..., 1] = -Ct * (g1 * c1 * E2 + E1 * g2 * c2)
+        J[..., 2] = -Ct * g1 * (c1 * X + s1_ * Y) * E2
+        J[..., 3] = -Ct * g2 * (c2 * X + s2_ * Y) * E1
+        J[..., 4] = -Ct * (s1 * g1 * E2 + E1 * s2 * g2)
+        J[..., 5:] = L
+        # a saturated pixel counts only while the model lies below the saturation level
+        act = win & (~cens | (m < saturation))
+        r = np.where(act, m - v, 0.0)
+        return r, J * act[..., None], act, L
+
+    _, _, _, L = evaluate(th)
+    use = (win & ~cens)[..., None]
+    LT = (L * use).transpose(0, 2, 1)
+    A = LT @ L + 1e-9 * np.eye(L.shape[-1])
+    th[:, 5:] = np.linalg.solve(A, (LT @ v[..., None]))[..., 0]
+    r, J, act, _ = evaluate(th)
+    cost = (r ** 2).sum(axis=1)
+    lam = np.full(k, 1e-3)
+    eye = np.eye(_JUNCTION_PARAMS)
+    for _ in range(_JUNCTION_ITERS):
+        JT = J.transpose(0, 2, 1)
+        JTJ = JT @ J
+        diag = np.einsum("kii->ki", JTJ)[:, :, None] * eye
+        step = -np.linalg.solve(JTJ + lam[:, None, None] * (diag + 1e-9 * eye),
+                                JT @ r[..., None])[..., 0]
+        r_new, J_new, act_new, _ = evaluate(th + step)
+        c_new = (r_new ** 2).sum(axis=1)
+        better = c_new < cost
+        th[better] += step[better]
+        r[better], J[better], act[better], cost[better] = \
+            r_new[better], J_new[better], act_new[better], c_new[better]
+        lam = np.where(better, lam * 0.3, lam * 10.0)
+    n = act.sum(axis=1)
+    s2 = cost / np.maximum(n - _JUNCTION_PARAMS, 1)
+    JTJ = J.transpose(0, 2, 1) @ J
+    with np.errstate(invalid="ignore"):
+        cov_q = np.linalg.pinv(JTJ)[:, :2, :2] * s2[:, None, None]
+    sigma = np.sqrt(np.clip(np.linalg.eigvalsh(cov_q)[:, -1], 0, None))
+    q = q0 + th[:, :2]
+    converged = (np.linalg.norm(th[:, :2], axis=1) < 2.0) & (np.exp(th[:, 4]) < 3.0) \
+        & np.isfinite(q).all(axis=1) & np.isfinite(sigma)
+    q[~converged] = q0[~converged]
+    with np.errstate(invalid="ignore"):
+        censored_core = (cens & core).sum(axis=1) / np.maximum(core.sum(axis=1), 1)
+    return JunctionFit(q, sigma, np.sqrt(s2), th[:, 5], censored_core, converged)
+
+
+def _grid_axes(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Half the vectors between each corner's neighbours along the columns and the rows of a
+    (rows, cols, 2) grid (reflected at its border), shapes (rows, cols, 2) each, px."""
+    pad = np.pad(grid, ((1, 1), (1, 1), (0, 0)), mode="reflect", reflect_type="odd")
+    return (pad[1:-1, 2:] - pad[1:-1, :-2]) / 2, (pad[2:, 1:-1] - pad[:-2, 1:-1]) / 2
+
+
+def glare_suspects(gray: np.ndarray, grid: np.ndarray,
+                   share: float = GLARE_SUSPECT_SHARE,
+                   saturation: float = SATURATION_U8) -> np.ndarray:
+    """Corners of a (rows, cols, 2) grid that a highlight may touch, shape (rows, cols) bool.
+
+    The four squares around each corner are sampled at their centres (``u +- e_c/2 +- e_r/2``,
+    the mean of 9 points over a third of the square). A corner is suspect when one of its
+    squares is off its colour's level by more than ``share`` of the contrast (a highlight adds
+    to both
+    colours; the light of the scene varies over many squares, not one), or when a sample is
+    saturated. The levels of the board are the low deciles of each colour's samples (a
+    highlight only adds light and may cover half the board).
+    """
+    e_c, e_r = _grid_axes(grid)
+    t = np.array([-1, 0, 1]) / 6.0
+    o = np.stack(np.meshgrid(t, t), axis=-1).reshape(-1, 2)          # (9, 2) of a square
+    sq = np.array([[0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5]])
+    offs = (sq[:, None, :] + o[None]).reshape(-1, 2)                  # (36, 2)
+    pts = grid[:, :, None, :] + offs[:, 0, None] * e_c[:, :, None, :] \
+        + offs[:, 1, None] * e_r[:, :, None, :]
+    vals = _bilinear(gray, pts).reshape(grid.shape[0], grid.shape[1], 4, 9)
+    level = np.nanmean(vals, axis=-1)                                 # (rows, cols, 4)
+    if np.isfinite(level).sum() < 8:
+        return np.zeros(grid.shape[:2], bool)
+    # squares 0 and 2 are one colour, 1 and 3 the other, and the colours alternate from corner
+    # to corner: which pair is bright follows from the board's median
+    rows, cols = grid.shape[:2]
+    parity = np.where(np.add.outer(np.arange(rows), np.arange(cols)) % 2 == 0, 1.0, -1.0)
+    diff = (level[..., 0] + level[..., 2] - level[..., 1] - level[..., 3]) * parity
+    sign = 1.0 if np.nanmedian(diff) >= 0 else -1.0
+    bright02 = (parity * sign > 0)[..., None]
+    is_bright = np.where(bright02, [True, False, True, False], [False, True, False, True])
+    # a highlight only adds light: each colour's level is its low decile over the board
+    dark = np.nanquantile(level[~is_bright], 0.1)
+    bright = np.nanquantile(level[is_bright], 0.1)
+    ref = np.where(is_bright, bright, dark)
+    with np.errstate(invalid="ignore"):
+        off = np.abs(level - ref) > share * abs(bright - dark)
+    with np.errstate(invalid="ignore"):
+        sat = np.nanmax(vals, axis=-1) >= saturation - 0.5
+    return (off | sat).any(axis=-1)
+
+
+def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The grid (rows, cols, 2) with its lit corners (`glare_suspects`) put by `fit_junctions`,
+    and which of them it put (``ok``) and which it could not put to its accuracy but are
+    saturated around the junction (``out``: left out), shapes (rows, cols) bool each.
+
+    A fit is taken when it converged, its ``q`` is certain to `_JUNCTION_MAX_SIGMA_PX`, its
+    contrast is at least half the board's and of the sign the corner's place gives, and its
+    residual RMS is at most a tenth of the board's contrast (an edge of the arm across the
+    window is not a smooth background). A lit corner without a taken fit keeps its
+    cornerSubPix position: saturated pixels within `_JUNCTION_CORE` of its window leave it out
+    (``out``), else the junction check judges it as any other corner.
+    """
+    suspect = glare_suspects(gray, grid)
+    none = np.zeros(grid.shape[:2], bool)
+    if not suspect.any():
+        return grid, none, none
+    e_c, e_r = _grid_axes(grid)
+    hw = np.minimum(half_win.reshape(grid.shape[:2]), _JUNCTION_MAX_HALF_PX)
+    fit = fit_junctions(gray, grid[suspect], e_c[suspect], e_r[suspect], hw[suspect])
+    # the board's half contrast and sign, from the fits of the corners the light left clean
+    rows, cols = grid.shape[:2]
+    parity = np.where(np.add.outer(np.arange(rows), np.arange(cols)) % 2 == 0, 1.0, -1.0)
+    signed = fit.contrast * parity[suspect]
+    clean = fit.converged & (fit.censored_core == 0)
+    ref = np.median(signed[clean]) if clean.sum() >= 3 else np.median(signed[fit.converged]) \
+        if fit.converged.any() else np.nan
+    with np.errstate(invalid="ignore"):
+        good = fit.converged & (fit.sigma_px <= _JUNCTION_MAX_SIGMA_PX) \
+            & (signed * np.sign(ref) >= _JUNCTION_MIN_CONTRAST * abs(ref)) \
+            & (fit.rms <= _JUNCTION_MAX_RMS * 2 * abs(ref))
+    out_grid = np.array(grid)
+    ok, out = none.copy(), none.copy()
+    idx = np.argwhere(suspect)
+    out_grid[suspect] = np.where(good[:, None], fit.corners_px, grid[suspect])
+    ok[tuple(idx[good].T)] = True
+    out[tuple(idx[~good & (fit.censored_core > 0)].T)] = True
+    return out_grid, ok, out
 
 
 _CHARUCO_MIN_WINDOW_PX = 2      # a smaller clean zone: OpenCV's own corner is as good
@@ -505,6 +790,7 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
 #: `refine_charuco_why`'s codes: indices into `rmc.dataset.LEFT_OUT_REASONS`
 _KEPT, _FOREIGN, _OFF_PLANE = -1, LEFT_OUT_REASONS.index("foreign_pixels"), \
     LEFT_OUT_REASONS.index("off_plane")
+_GLARE = LEFT_OUT_REASONS.index("glare")
 
 
 def refine_charuco_why(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
