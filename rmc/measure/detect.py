@@ -485,6 +485,7 @@ GLARE_SUSPECT_SHARE = 0.015     # of the contrast: a square brighter (darker) th
                                 # board level by this much marks its corners as lit
 _JUNCTION_PARAMS = 14           # q (2), the two edge angles, log blur, 3 contrast, 6 background
 _JUNCTION_ITERS = 10
+_JUNCTION_STEP_PX = 1e-3        # a fit whose junction moves less than this has converged
 _JUNCTION_MAX_HALF_PX = 10      # the model's window: the quadratic background holds there
 _JUNCTION_MAX_SIGMA_PX = 0.03   # a corner the fit puts less precisely than this is left out
 _JUNCTION_MAX_RMS = 0.1         # of the contrast: a worse fit is no X-junction (the arm)
@@ -588,53 +589,63 @@ def fit_junctions(gray: np.ndarray, corners_px: np.ndarray, e_a: np.ndarray, e_b
     ones = np.ones_like(xn)
     B = np.stack([ones, xn, yn, xn * xn, xn * yn, yn * yn], axis=-1)  # (k, P, 6)
 
-    def evaluate(th):
+    def evaluate(th, s):
+        """Residuals (j, P), Jacobian (j, P, 14), pixels counted (j, P) and the linear
+        columns (j, P, 9) of the corners ``s`` (j,) at parameters ``th`` (j, 14)."""
         qx, qy, a1, a2, ls = (th[:, i:i + 1] for i in range(5))
-        sg = np.exp(ls)
-        X, Y = x0 - qx, y0 - qy
+        inv = np.exp(-ls)
+        X, Y = x0[s] - qx, y0[s] - qy
         c1, s1_, c2, s2_ = np.cos(a1), np.sin(a1), np.cos(a2), np.sin(a2)
-        s1, s2 = c1 * Y - s1_ * X, c2 * Y - s2_ * X
-        E1, E2 = erf(s1 / (np.sqrt(2) * sg)), erf(s2 / (np.sqrt(2) * sg))
-        g1 = _SQRT_2_PI / sg * np.exp(-0.5 * (s1 / sg) ** 2)
-        g2 = _SQRT_2_PI / sg * np.exp(-0.5 * (s2 / sg) ** 2)
+        t1, t2 = (c1 * Y - s1_ * X) * inv, (c2 * Y - s2_ * X) * inv   # distances / sigma
+        E1, E2 = erf(t1 * np.sqrt(0.5)), erf(t2 * np.sqrt(0.5))
+        g1 = _SQRT_2_PI * inv * np.exp(-0.5 * t1 * t1)
+        g2 = _SQRT_2_PI * inv * np.exp(-0.5 * t2 * t2)
         P = E1 * E2
-        L = np.concatenate([np.stack([P, xn * P, yn * P], axis=-1), B], axis=-1)  # (k, P, 9)
-        m = np.einsum("kpl,kl->kp", L, th[:, 5:])
-        Ct = th[:, 5:6] + th[:, 6:7] * xn + th[:, 7:8] * yn
+        xs, ys = xn[s], yn[s]
+        Ct = th[:, 5:6] + th[:, 6:7] * xs + th[:, 7:8] * ys
+        m = Ct * P + (B[s] @ th[:, 8:, None])[..., 0]
         J = np.empty(m.shape + (_JUNCTION_PARAMS,))
-        J[..., 0] = Ct * (g1 * s1_ * E2 + E1 * g2 * s2_)
-        J[..., 1] = -Ct * (g1 * c1 * E2 + E1 * g2 * c2)
-        J[..., 2] = -Ct * g1 * (c1 * X + s1_ * Y) * E2
-        J[..., 3] = -Ct * g2 * (c2 * X + s2_ * Y) * E1
-        J[..., 4] = -Ct * (s1 * g1 * E2 + E1 * s2 * g2)
-        J[..., 5:] = L
+        g1E2, g2E1 = Ct * g1 * E2, Ct * g2 * E1
+        J[..., 0] = g1E2 * s1_ + g2E1 * s2_
+        J[..., 1] = -(g1E2 * c1 + g2E1 * c2)
+        J[..., 2] = -g1E2 * (c1 * X + s1_ * Y)
+        J[..., 3] = -g2E1 * (c2 * X + s2_ * Y)
+        J[..., 4] = -(t1 * g1E2 + t2 * g2E1) / inv
+        J[..., 5], J[..., 6], J[..., 7] = P, xs * P, ys * P
+        J[..., 8:] = B[s]
         # a saturated pixel counts only while the model lies below the saturation level
-        act = win & (~cens | (m < saturation))
-        r = np.where(act, m - v, 0.0)
-        return r, J * act[..., None], act, L
+        act = win[s] & (~cens[s] | (m < saturation))
+        r = np.where(act, m - v[s], 0.0)
+        return r, J * act[..., None], act, J[..., 5:]
 
-    _, _, _, L = evaluate(th)
-    use = (win & ~cens)[..., None]
-    LT = (L * use).transpose(0, 2, 1)
-    A = LT @ L + 1e-9 * np.eye(L.shape[-1])
-    th[:, 5:] = np.linalg.solve(A, (LT @ v[..., None]))[..., 0]
-    r, J, act, _ = evaluate(th)
+    every = np.arange(k)
+    _, _, _, L = evaluate(th, every)
+    LT = (L * (win & ~cens)[..., None]).transpose(0, 2, 1)
+    th[:, 5:] = np.linalg.solve(LT @ L + 1e-9 * np.eye(L.shape[-1]), LT @ v[..., None])[..., 0]
+    r, J, act, _ = evaluate(th, every)
     cost = (r ** 2).sum(axis=1)
     lam = np.full(k, 1e-3)
     eye = np.eye(_JUNCTION_PARAMS)
+    live = np.ones(k, bool)
     for _ in range(_JUNCTION_ITERS):
-        JT = J.transpose(0, 2, 1)
-        JTJ = JT @ J
+        s = np.flatnonzero(live)
+        if not s.size:
+            break
+        JT = J[s].transpose(0, 2, 1)
+        JTJ = JT @ J[s]
         diag = np.einsum("kii->ki", JTJ)[:, :, None] * eye
-        step = -np.linalg.solve(JTJ + lam[:, None, None] * (diag + 1e-9 * eye),
-                                JT @ r[..., None])[..., 0]
-        r_new, J_new, act_new, _ = evaluate(th + step)
+        step = -np.linalg.solve(JTJ + lam[s, None, None] * (diag + 1e-9 * eye),
+                                JT @ r[s, :, None])[..., 0]
+        r_new, J_new, act_new, _ = evaluate(th[s] + step, s)
         c_new = (r_new ** 2).sum(axis=1)
-        better = c_new < cost
-        th[better] += step[better]
-        r[better], J[better], act[better], cost[better] = \
-            r_new[better], J_new[better], act_new[better], c_new[better]
-        lam = np.where(better, lam * 0.3, lam * 10.0)
+        better = c_new < cost[s]
+        b = s[better]
+        th[b] += step[better]
+        r[b], J[b], act[b], cost[b] = r_new[better], J_new[better], act_new[better], \
+            c_new[better]
+        lam[s] = np.where(better, lam[s] * 0.3, lam[s] * 10.0)
+        # a corner whose junction no longer moves is done
+        live[b[np.abs(step[better, :2]).max(axis=1) < _JUNCTION_STEP_PX]] = False
     n = act.sum(axis=1)
     s2 = cost / np.maximum(n - _JUNCTION_PARAMS, 1)
     JTJ = J.transpose(0, 2, 1) @ J
