@@ -575,13 +575,23 @@ def fit_junctions(gray: np.ndarray, corners_px: np.ndarray, e_a: np.ndarray, e_b
     rows, cols = gray.shape
     pu = np.clip(base[:, :1] + du, 0, cols - 1)
     pv = np.clip(base[:, 1:] + dv, 0, rows - 1)
-    v = gray[pv, pu].astype(np.float64)                           # (k, P)
     r2 = du ** 2 + dv ** 2
     win = r2 <= half[:, None] ** 2
-    cens = v >= saturation - 0.5
     core = win & (r2 <= (_JUNCTION_CORE * half[:, None]) ** 2)
-    x0, y0 = pu - q0[:, :1], pv - q0[:, 1:]                       # px from the start
-    xn, yn = x0 / half[:, None], y0 / half[:, None]
+    return _junction_lm(gray[pv, pu].astype(np.float64), pu - q0[:, :1], pv - q0[:, 1:], win,
+                        core, q0, e_a, e_b, half.astype(np.float64), saturation)
+
+
+def _junction_lm(v: np.ndarray, x0: np.ndarray, y0: np.ndarray, win: np.ndarray,
+                 core: np.ndarray, q0: np.ndarray, e_a: np.ndarray, e_b: np.ndarray,
+                 scale: np.ndarray, saturation: float) -> JunctionFit:
+    """`fit_junctions` on given pixels: grey levels ``v`` (k, P) at offsets ``x0, y0`` (k, P)
+    px from the starts ``q0`` (k, 2), those fitted ``win`` (k, P) bool and the core ``core``
+    (k, P) bool of each window, the edge directions ``e_a, e_b`` (k, 2) and the background's
+    length scale ``scale`` (k,) px."""
+    k = len(q0)
+    cens = v >= saturation - 0.5
+    xn, yn = x0 / scale[:, None], y0 / scale[:, None]
     th = np.zeros((k, _JUNCTION_PARAMS))
     th[:, 2] = np.arctan2(e_a[:, 1], e_a[:, 0])
     th[:, 3] = np.arctan2(e_b[:, 1], e_b[:, 0])
@@ -843,14 +853,15 @@ def refine_charuco_why(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     H_pin, _ = cv2.findHomography(X, _local_pinhole(clean, camera)[0], cv2.RANSAC, 3.0)
     if H_pin is None:
         return clean, np.full(k, _KEPT)
-    fitted, clean_hit, touched = _masked_corner_fit(
+    fitted, clean_hit, touched, glare_out = _masked_corner_fit(
         gray, board, X, clean, base.astype(int), base_pin, D, H_pin,
         np.where(sel, np.minimum(half, 30), 0))
     r_fit, r_clean = _plane_residual_px(X, fitted, clean, camera)
-    fit_ok = (r_fit <= _charuco_plane_tol_px(r_fit)) & ~touched
-    clean_ok = (r_clean <= _charuco_plane_tol_px(r_fit)) & ~clean_hit
+    fit_ok = (r_fit <= _charuco_plane_tol_px(r_fit)) & ~touched & ~glare_out
+    clean_ok = (r_clean <= _charuco_plane_tol_px(r_fit)) & ~clean_hit & ~glare_out
     out = np.where(fit_ok[:, None], fitted, np.where(clean_ok[:, None], clean, np.nan))
-    why = np.where(fit_ok | clean_ok, _KEPT, np.where(touched & clean_hit, _FOREIGN, _OFF_PLANE))
+    why = np.where(fit_ok | clean_ok, _KEPT, np.where(
+        glare_out, _GLARE, np.where(touched & clean_hit, _FOREIGN, _OFF_PLANE)))
     return out, why
 
 
@@ -914,7 +925,7 @@ _CHARUCO_FIT_REACH = 0.8        # of a square: how far along the edges from the 
 def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
                        corners_px: np.ndarray, base_px: np.ndarray, base_pin: np.ndarray,
                        D: np.ndarray, H_pin: np.ndarray, clean_half_px: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """ChArUco corners from the two square edges through each, with the markers and anything
     that is not the board masked out.
 
@@ -942,8 +953,11 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
     Returns the corners (k, 2) px (a corner whose normal equations are singular, or that moves
     by more than 2 px, keeps its position); per corner whether a foreign pixel lies within
     ``clean_half_px + 2`` of it (its clean-window corner then cannot be trusted either), shape
-    (k,) bool; and whether one touched its strips (the edge fit then cannot be trusted: the
-    foreign region's edge within 2 px of a square edge is not seen by the test), (k,) bool.
+    (k,) bool; whether one touched its strips (the edge fit then cannot be trusted: the
+    foreign region's edge within 2 px of a square edge is not seen by the test), (k,) bool;
+    and whether it is under a highlight that leaves it unmeasurable, (k,) bool. A lit corner
+    the junction model puts (`_charuco_glare_fit`) takes that position and counts as free of
+    foreign pixels (the highlight is the model's background).
     """
     s, g = board.square_m, (board.square_m - board.marker_m) / 2
     ph = np.c_[X, np.ones(len(X))] @ H_pin.T
@@ -974,7 +988,8 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
                    (Hi[1, 0] * xu + Hi[1, 1] * xv + Hi[1, 2]) / den - X[:, 1:]], axis=-1)
     B = np.abs(Bs)                                                # board offsets, m
     reach = (np.maximum(B[..., 0], B[..., 1]) <= _CHARUCO_FIT_REACH * s) & inside
-    foreign, clear = _foreign_pixels(img[pv_c, pu_c].astype(np.float64), Bs, Jx, Jy, g, reach)
+    smooth = img[pv_c, pu_c].astype(np.float64)
+    foreign, clear = _foreign_pixels(smooth, Bs, Jx, Jy, g, reach)
     m = (np.minimum(B[..., 0], B[..., 1]) <= _CHARUCO_FIT_STRIP * g) & reach & clear
     grown = maximum_filter(foreign.reshape(-1, 2 * R + 1, 2 * R + 1),
                            size=(1, 2 * _FOREIGN_GROW_PX + 1, 2 * _FOREIGN_GROW_PX + 1))
@@ -994,7 +1009,97 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
     keep = ~np.isfinite(q).all(axis=1) | (np.linalg.norm(q - corners_px, axis=1) > 2.0)
     q[keep] = corners_px[keep]
     near = np.maximum(np.abs(du), np.abs(dv)) <= np.asarray(clean_half_px)[:, None] + 2
-    return q, (grown & near).any(axis=1), touched
+    clean_hit = (grown & near).any(axis=1)
+    glare_ok, glare_out = _charuco_glare_fit(gray, smooth, corners_px, pu_c, pv_c, du, dv,
+                                             reach, grown, Bs, Jx, Jy, g,
+                                             _charuco_a_black(board, X), q)
+    touched &= ~glare_ok
+    clean_hit &= ~glare_ok
+    return q, clean_hit, touched, glare_out
+
+
+_GLARE_MARKER_MARGIN_PX = 1.5  # a white square's paper this far from its marker is fitted
+
+
+def _charuco_a_black(board: CharucoSpec, X: np.ndarray) -> np.ndarray:
+    """Whether the squares where both board offsets from each corner ``X`` (k, 2) m have one
+    sign (the square at ``+x, +y`` and the one at ``-x, -y``) are black (they hold no
+    marker), shape (k,) bool."""
+    centres = np.asarray(board.cv_board().getObjPoints(), dtype=np.float64)[:, :, :2].mean(1)
+    marked = {tuple(ij) for ij in np.floor(centres / board.square_m).astype(int).tolist()}
+    ij = np.rint(np.asarray(X)[:, :2] / board.square_m).astype(int)
+    return np.array([(i, j) not in marked for i, j in ij.tolist()], dtype=bool)
+
+
+def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndarray,
+                       pu: np.ndarray, pv: np.ndarray, du: np.ndarray, dv: np.ndarray,
+                       reach: np.ndarray, grown: np.ndarray, Bs: np.ndarray, Jx: np.ndarray,
+                       Jy: np.ndarray, g: float, a_black: np.ndarray, q: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """ChArUco corners under a highlight put by `fit_junctions`'s model (`_junction_lm`) on
+    the pixels of their windows (``reach`` (k, P)) within `_JUNCTION_MAX_HALF_PX` that are
+    clear of the markers: the black squares' (``a_black`` (k,), from the markers) and, in a
+    white square, the paper `_GLARE_MARKER_MARGIN_PX` from its marker (offsets beyond ``g``).
+    ``q`` (k, 2) is overwritten where the fit is taken; returns which were (``ok``) and which
+    could not be put but are saturated around the junction (``out``: left out), (k,) bool
+    each.
+
+    Lit (suspect) corners: foreign pixels (`_foreign_pixels`) grown into their window, a
+    saturated usable pixel, or their black level (the median of the smoothed ``smooth`` (k, P)
+    over their black squares 2 px from the edges; which are black: ``a_black`` (k,), from the
+    markers) or their white level (the 95th percentile of their window, paper and marker bits)
+    off the board's (the low decile over the corners) by `GLARE_SUSPECT_SHARE` of the
+    contrast. A fit is taken as on a chessboard (`_refine_glare`), the sign of its contrast
+    from ``a_black`` (``E_1 E_2 < 0`` where the board offsets ``Bs`` (k, P, 2) have one sign:
+    black there means ``C > 0``).
+    """
+    k = len(corners_px)
+    none = np.zeros(k, bool)
+    det = np.abs(Jx[:, 0] * Jy[:, 1] - Jx[:, 1] * Jy[:, 0])
+    sx = (det / np.linalg.norm(Jy, axis=1))[:, None]
+    sy = (det / np.linalg.norm(Jx, axis=1))[:, None]
+    ax, ay = np.abs(Bs[..., 0]), np.abs(Bs[..., 1])
+    same = np.sign(Bs[..., 0]) * np.sign(Bs[..., 1]) > 0
+    in_black = same == a_black[:, None]
+    paper = ((g - ax) * sx > _GLARE_MARKER_MARGIN_PX) | ((g - ay) * sy > _GLARE_MARKER_MARGIN_PX)
+    usable = reach & (in_black | paper)
+    flat = (np.minimum(np.abs(Bs[..., 0]) * sx, np.abs(Bs[..., 1]) * sy) > _FOREIGN_EDGE_PX)
+    black = flat & in_black & reach
+    dark = _row_median(smooth, black, stride=1)
+    bright = np.nanpercentile(np.where(reach, smooth, np.nan), 95, axis=1)
+    known = np.isfinite(dark) & np.isfinite(bright)
+    if known.sum() < 3:
+        return none, none
+    ref_dark, ref_bright = np.quantile(dark[known], 0.1), np.quantile(bright[known], 0.1)
+    half_c = (ref_bright - ref_dark) / 2
+    R = _JUNCTION_MAX_HALF_PX
+    r2 = (du ** 2 + dv ** 2).reshape(-1)
+    sel = r2 <= R * R
+    use = usable[:, sel]
+    sat = (gray[pv[:, sel], pu[:, sel]] >= SATURATION_U8 - 0.5) & use
+    with np.errstate(invalid="ignore"):
+        lit = (np.abs(dark - ref_dark) > GLARE_SUSPECT_SHARE * 2 * half_c) \
+            | (np.abs(bright - ref_bright) > GLARE_SUSPECT_SHARE * 2 * half_c)
+    sus = np.flatnonzero(grown.any(axis=1) | sat.any(axis=1) | lit)
+    if not sus.size:
+        return none, none
+    v = gray[pv[sus][:, sel], pu[sus][:, sel]].astype(np.float64)
+    x0 = pu[sus][:, sel] - corners_px[sus, :1]
+    y0 = pv[sus][:, sel] - corners_px[sus, 1:]
+    win = use[sus]
+    core = win & (r2[sel] <= (_JUNCTION_CORE * R) ** 2)
+    fit = _junction_lm(v, x0, y0, win, core, corners_px[sus], Jx[sus], Jy[sus],
+                       np.full(len(sus), float(R)), SATURATION_U8)
+    sign = np.where(a_black[sus], 1.0, -1.0)
+    with np.errstate(invalid="ignore"):
+        good = fit.converged & (fit.sigma_px <= _JUNCTION_MAX_SIGMA_PX) \
+            & (fit.contrast * sign >= _JUNCTION_MIN_CONTRAST * half_c) \
+            & (fit.rms <= _JUNCTION_MAX_RMS * 2 * half_c)
+    ok, out = none.copy(), none.copy()
+    ok[sus[good]] = True
+    out[sus[~good & (fit.censored_core > 0)]] = True
+    q[sus[good]] = fit.corners_px[good]
+    return ok, out
 
 
 _FOREIGN_EDGE_PX = 2.0      # pixels nearer the square edges than this are not tested
