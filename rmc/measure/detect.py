@@ -679,17 +679,17 @@ def _grid_axes(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def glare_suspects(gray: np.ndarray, grid: np.ndarray,
-                   share: float = GLARE_SUSPECT_SHARE,
-                   saturation: float = SATURATION_U8) -> np.ndarray:
+                   share: float = GLARE_SUSPECT_SHARE) -> np.ndarray:
     """Corners of a (rows, cols, 2) grid that a highlight may touch, shape (rows, cols) bool.
 
     The four squares around each corner are sampled at their centres (``u +- e_c/2 +- e_r/2``,
-    the mean of 9 points over a third of the square). A corner is suspect when one of its
-    squares is off its colour's level by more than ``share`` of the contrast (a highlight adds
-    to both
-    colours; the light of the scene varies over many squares, not one), or when a sample is
-    saturated. The levels of the board are the low deciles of each colour's samples (a
-    highlight only adds light and may cover half the board).
+    the mean of 9 points over a third of the square). A corner is suspect when one of its black
+    squares is brighter than the board's black level (the low decile of the black samples: a
+    highlight only adds light, and may cover half the board) by more than ``share`` of the
+    contrast (to the median white sample). A highlight adds to black and white alike, and the
+    black squares show it where the white ones clip; the scene's light scales the white squares
+    and hardly the black ones, and white squares saturated all over the board keep their
+    junctions point-symmetric (cornerSubPix stays right there).
     """
     e_c, e_r = _grid_axes(grid)
     t = np.array([-1, 0, 1]) / 6.0
@@ -709,16 +709,12 @@ def glare_suspects(gray: np.ndarray, grid: np.ndarray,
     diff = (level[..., 0] + level[..., 2] - level[..., 1] - level[..., 3]) * parity
     sign = 1.0 if np.nanmedian(diff) >= 0 else -1.0
     bright02 = (parity * sign > 0)[..., None]
-    is_bright = np.where(bright02, [True, False, True, False], [False, True, False, True])
-    # a highlight only adds light: each colour's level is its low decile over the board
-    dark = np.nanquantile(level[~is_bright], 0.1)
-    bright = np.nanquantile(level[is_bright], 0.1)
-    ref = np.where(is_bright, bright, dark)
+    is_black = np.where(bright02, [False, True, False, True], [True, False, True, False])
+    dark = np.nanquantile(level[is_black], 0.1)
+    bright = np.nanmedian(level[~is_black])
     with np.errstate(invalid="ignore"):
-        off = np.abs(level - ref) > share * abs(bright - dark)
-    with np.errstate(invalid="ignore"):
-        sat = np.nanmax(vals, axis=-1) >= saturation - 0.5
-    return (off | sat).any(axis=-1)
+        lit = is_black & (level - dark > share * abs(bright - dark))
+    return lit.any(axis=-1)
 
 
 def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray
@@ -956,8 +952,9 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
     (k,) bool; whether one touched its strips (the edge fit then cannot be trusted: the
     foreign region's edge within 2 px of a square edge is not seen by the test), (k,) bool;
     and whether it is under a highlight that leaves it unmeasurable, (k,) bool. A lit corner
-    the junction model puts (`_charuco_glare_fit`) takes that position and counts as free of
-    foreign pixels (the highlight is the model's background).
+    the junction model puts (`_charuco_glare_fit`) takes that position instead of its edge
+    fit, as one untouched by foreign pixels (the highlight is the model's background); the
+    plane test still judges it, and its clean window stays as trusted as before.
     """
     s, g = board.square_m, (board.square_m - board.marker_m) / 2
     ph = np.c_[X, np.ones(len(X))] @ H_pin.T
@@ -1014,7 +1011,6 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
                                              reach, grown, Bs, Jx, Jy, g,
                                              _charuco_a_black(board, X), q)
     touched &= ~glare_ok
-    clean_hit &= ~glare_ok
     return q, clean_hit, touched, glare_out
 
 
@@ -1025,10 +1021,16 @@ def _charuco_a_black(board: CharucoSpec, X: np.ndarray) -> np.ndarray:
     """Whether the squares where both board offsets from each corner ``X`` (k, 2) m have one
     sign (the square at ``+x, +y`` and the one at ``-x, -y``) are black (they hold no
     marker), shape (k,) bool."""
-    centres = np.asarray(board.cv_board().getObjPoints(), dtype=np.float64)[:, :, :2].mean(1)
-    marked = {tuple(ij) for ij in np.floor(centres / board.square_m).astype(int).tolist()}
+    marked = _marked_squares(board)
     ij = np.rint(np.asarray(X)[:, :2] / board.square_m).astype(int)
     return np.array([(i, j) not in marked for i, j in ij.tolist()], dtype=bool)
+
+
+@functools.lru_cache(maxsize=8)
+def _marked_squares(board: CharucoSpec) -> frozenset:
+    """The (column, row) indices of the squares that hold a marker (the white ones)."""
+    centres = np.asarray(board.cv_board().getObjPoints(), dtype=np.float64)[:, :, :2].mean(1)
+    return frozenset(tuple(ij) for ij in np.floor(centres / board.square_m).astype(int).tolist())
 
 
 def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndarray,
@@ -1044,12 +1046,12 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     could not be put but are saturated around the junction (``out``: left out), (k,) bool
     each.
 
-    Lit (suspect) corners: foreign pixels (`_foreign_pixels`) grown into their window, a
-    saturated usable pixel, or their black level (the median of the smoothed ``smooth`` (k, P)
-    over their black squares 2 px from the edges; which are black: ``a_black`` (k,), from the
-    markers) or their white level (the 95th percentile of their window, paper and marker bits)
-    off the board's (the low decile over the corners) by `GLARE_SUSPECT_SHARE` of the
-    contrast. A fit is taken as on a chessboard (`_refine_glare`), the sign of its contrast
+    Lit (suspect) corners (as `glare_suspects`): foreign pixels (`_foreign_pixels`) grown into
+    their window, or their black level (the median of the smoothed ``smooth`` (k, P) over their
+    black squares 2 px from the edges; which are black: ``a_black`` (k,), from the markers)
+    above the board's (the low decile over the corners) by `GLARE_SUSPECT_SHARE` of the
+    contrast (to the median over the corners of their windows' 95th percentile: paper and
+    marker bits). A fit is taken as on a chessboard (`_refine_glare`), the sign of its contrast
     from ``a_black`` (``E_1 E_2 < 0`` where the board offsets ``Bs`` (k, P, 2) have one sign:
     black there means ``C > 0``).
     """
@@ -1065,22 +1067,20 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     usable = reach & (in_black | paper)
     flat = (np.minimum(np.abs(Bs[..., 0]) * sx, np.abs(Bs[..., 1]) * sy) > _FOREIGN_EDGE_PX)
     black = flat & in_black & reach
-    dark = _row_median(smooth, black, stride=1)
-    bright = np.nanpercentile(np.where(reach, smooth, np.nan), 95, axis=1)
+    dark = _row_median(smooth, black)
+    bright = np.nanpercentile(np.where(reach, smooth, np.nan)[:, ::3], 95, axis=1)
     known = np.isfinite(dark) & np.isfinite(bright)
     if known.sum() < 3:
         return none, none
-    ref_dark, ref_bright = np.quantile(dark[known], 0.1), np.quantile(bright[known], 0.1)
+    ref_dark, ref_bright = np.quantile(dark[known], 0.1), np.median(bright[known])
     half_c = (ref_bright - ref_dark) / 2
     R = _JUNCTION_MAX_HALF_PX
     r2 = (du ** 2 + dv ** 2).reshape(-1)
     sel = r2 <= R * R
     use = usable[:, sel]
-    sat = (gray[pv[:, sel], pu[:, sel]] >= SATURATION_U8 - 0.5) & use
     with np.errstate(invalid="ignore"):
-        lit = (np.abs(dark - ref_dark) > GLARE_SUSPECT_SHARE * 2 * half_c) \
-            | (np.abs(bright - ref_bright) > GLARE_SUSPECT_SHARE * 2 * half_c)
-    sus = np.flatnonzero(grown.any(axis=1) | sat.any(axis=1) | lit)
+        lit = dark - ref_dark > GLARE_SUSPECT_SHARE * 2 * half_c
+    sus = np.flatnonzero(grown.any(axis=1) | lit)
     if not sus.size:
         return none, none
     v = gray[pv[sus][:, sel], pu[sus][:, sel]].astype(np.float64)
