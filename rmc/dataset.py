@@ -62,6 +62,8 @@ LEFT_OUT_REASONS = ("foreign_pixels", "off_plane", "off_pose", "glare")
 #: Optional per-view corner counts of measurements.csv: all of them or none.
 CORNER_COUNT_COLUMNS = ("corners_detected", "corners_used") + tuple(
     f"left_out_{r}" for r in LEFT_OUT_REASONS)
+#: Count columns added after the first ones: a file written before them reads them as zeros.
+LATER_COUNT_COLUMNS = ("left_out_glare",)
 FILES = ("dataset.yaml", "poses.csv", "measurements.csv", "corners.csv", "truth.yaml")
 
 
@@ -579,14 +581,15 @@ def _read_corner_counts(path: Path, header: list[str], rows: list[tuple[int, lis
     """The ``CORNER_COUNT_COLUMNS`` of measurements.csv (None when it has none of them)."""
     if not any(c in header for c in CORNER_COUNT_COLUMNS):
         return None
-    missing = [c for c in CORNER_COUNT_COLUMNS if c not in header]
+    missing = [c for c in CORNER_COUNT_COLUMNS if c not in header and c not in
+               LATER_COUNT_COLUMNS]
     if missing:
         raise DatasetError(f"{path}: line 1: missing column '{missing[0]}' (the corner counts "
                            f"take all of {','.join(CORNER_COUNT_COLUMNS)} or none)")
-    idx = [header.index(c) for c in CORNER_COUNT_COLUMNS]
-    n = np.zeros((len(rows), len(idx)), dtype=np.int64)
+    cols = [(j, c, header.index(c)) for j, c in enumerate(CORNER_COUNT_COLUMNS) if c in header]
+    n = np.zeros((len(rows), len(CORNER_COUNT_COLUMNS)), dtype=np.int64)
     for k, (line, fields) in enumerate(rows):
-        for j, (col, i) in enumerate(zip(CORNER_COUNT_COLUMNS, idx)):
+        for j, col, i in cols:
             try:
                 n[k, j] = int(fields[i])
             except ValueError:

@@ -195,6 +195,19 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec | CharucoSpec,
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
+def add_highlight(image_u8: np.ndarray, centre_px: np.ndarray, semi_axes_px: tuple[float, float],
+                  angle_rad: float, peak: float) -> np.ndarray:
+    """A specular highlight added to a view: an elliptical Gaussian blob of ``peak`` grey
+    levels, semi-axes (standard deviations) ``semi_axes_px`` turned by ``angle_rad``, centred
+    at ``centre_px``, the sum clipped to 255 (a saturated core), shape and dtype of the view."""
+    v, u = np.mgrid[:image_u8.shape[0], :image_u8.shape[1]].astype(np.float64)
+    du, dv = u - centre_px[0], v - centre_px[1]
+    x = np.cos(angle_rad) * du + np.sin(angle_rad) * dv
+    y = -np.sin(angle_rad) * du + np.cos(angle_rad) * dv
+    blob = peak * np.exp(-0.5 * ((x / semi_axes_px[0]) ** 2 + (y / semi_axes_px[1]) ** 2))
+    return np.clip(image_u8 + blob, 0, 255).astype(np.uint8)
+
+
 def board_pose(distance_m: float = 2.0, tilt_x_deg: float = 25.0, tilt_y_deg: float = -20.0,
                spin_deg: float = 5.0, offset_m: tuple[float, float] = (0.0, 0.0),
                board: BoardSpec | None = None) -> np.ndarray:

@@ -30,15 +30,15 @@ synth = load_helper("rmc/synthetic_chessboard.py")
 
 CAMERA = CameraIntrinsics.from_fovy(1280, 960, 30.0)
 CHARUCO = CharucoSpec((10, 7), 0.035, 0.026, "DICT_5X5_100")
-FOREIGN, OFF_PLANE, OFF_POSE = (LEFT_OUT_REASONS.index(r) for r in
-                                ("foreign_pixels", "off_plane", "off_pose"))
+FOREIGN, OFF_PLANE, OFF_POSE, GLARE = (LEFT_OUT_REASONS.index(r) for r in
+                                       ("foreign_pixels", "off_plane", "off_pose", "glare"))
 
 
 def test_the_reasons_and_columns_are_the_documented_ones():
-    assert LEFT_OUT_REASONS == ("foreign_pixels", "off_plane", "off_pose")
+    assert LEFT_OUT_REASONS == ("foreign_pixels", "off_plane", "off_pose", "glare")
     assert CORNER_COUNT_COLUMNS == ("corners_detected", "corners_used",
                                     "left_out_foreign_pixels", "left_out_off_plane",
-                                    "left_out_off_pose")
+                                    "left_out_off_pose", "left_out_glare")
 
 
 def _strip_view(half_width_m: float | None):
@@ -123,7 +123,7 @@ def test_counts_by_reason_through_measure_views(given_corners):
     res = measure_views([img], CHARUCO, CAMERA, workers=1, progress=False)
     c = res.corner_counts
     assert (c.detected[0], c.used[0]) == (51, 47)
-    np.testing.assert_array_equal(c.left_out[0], [1, 1, 2])
+    np.testing.assert_array_equal(c.left_out[0], [1, 1, 2, 0])
     gone = np.flatnonzero(~np.isfinite(res.corners_px[0]).all(axis=1))
     np.testing.assert_array_equal(gone, [0, 1, 2, 10, 11, 30, 31])
 
@@ -141,12 +141,12 @@ def test_counts_round_trip_through_the_dataset_files(given_corners, tmp_path, no
     measured = measure_dataset(read_dataset(root), workers=1, progress=False)
     m = measured.dataset.measurements
     np.testing.assert_array_equal(m.corner_counts.detected, [51, 51, 51])
-    np.testing.assert_array_equal(m.corner_counts.left_out, [[1, 1, 2]] * 3)
+    np.testing.assert_array_equal(m.corner_counts.left_out, [[1, 1, 2, 0]] * 3)
     write_measurements(root / "measurements.csv", m)
     header = (root / "measurements.csv").read_text().splitlines()[0].split(",")
     # the existing columns stay as they were; the counts come after them
     assert header[:8] == ["pose_id", "tx", "ty", "tz", "rx", "ry", "rz", "reproj_rms_px"]
-    assert tuple(header[-5:]) == CORNER_COUNT_COLUMNS and len(header) == 8 + 21 + 5
+    assert tuple(header[-6:]) == CORNER_COUNT_COLUMNS and len(header) == 8 + 21 + 6
     back = read_dataset(root).measurements
     for f in ("detected", "used", "left_out"):
         np.testing.assert_array_equal(getattr(back.corner_counts, f),
@@ -168,22 +168,26 @@ def _file_with_counts(tmp_path, counts: CornerCounts):
 def test_old_files_without_counts_are_read_and_bad_counts_named(tmp_path):
     from rmc.dataset import read_measurements
 
-    counts = CornerCounts.stack([54, 40], [50, 40], [[3, 0, 1], [0, 0, 0]])
+    counts = CornerCounts.stack([54, 40], [50, 40], [[3, 0, 1, 0], [0, 0, 0, 0]])
     path = _file_with_counts(tmp_path, counts)
     lines = path.read_text().splitlines()
-    assert lines[1].endswith(",54,50,3,0,1")
-    # an older file: without the five columns, no counts (and nothing else changes)
-    old = "\n".join(",".join(r.split(",")[:-5]) for r in lines) + "\n"
+    assert lines[1].endswith(",54,50,3,0,1,0")
+    # an older file: without the six columns, no counts (and nothing else changes)
+    old = "\n".join(",".join(r.split(",")[:-6]) for r in lines) + "\n"
     path.write_text(old)
     m = read_measurements(path)
     assert m.corner_counts is None and len(m) == 2
+    # one written before left_out_glare: no corner left out for glare
+    path.write_text("\n".join(",".join(r.split(",")[:-1]) for r in lines) + "\n")
+    m = read_measurements(path)
+    np.testing.assert_array_equal(m.corner_counts.left_out, [[3, 0, 1, 0], [0, 0, 0, 0]])
     for edit, message in [
-        (lambda L: [",".join(r.split(",")[:-1]) for r in L],
+        (lambda L: [",".join(r.split(",")[:-2]) for r in L],
          "line 1: missing column 'left_out_off_pose'"),
         (lambda L: L[:2] + [L[2].rsplit(",", 1)[0] + ",1"],
          "line 3: field 'corners_detected': 40, expected corners_used + left_out_* = 41"),
         (lambda L: L[:1] + [L[1].rsplit(",", 1)[0] + ",x"] + L[2:],
-         "line 2: field 'left_out_off_pose': expected an integer count, got 'x'"),
+         "line 2: field 'left_out_glare': expected an integer count, got 'x'"),
     ]:
         path.write_text("\n".join(edit(lines)) + "\n")
         with pytest.raises(DatasetError) as e:
@@ -192,11 +196,12 @@ def test_old_files_without_counts_are_read_and_bad_counts_named(tmp_path):
 
 
 def test_summary_totals_and_views_most_affected():
-    counts = CornerCounts.stack([54, 40, 30, 54], [50, 40, 20, 53], [[3, 0, 1], [0, 0, 0],
-                                                                      [8, 2, 0], [0, 0, 1]])
+    counts = CornerCounts.stack([54, 40, 30, 54], [50, 40, 20, 53], [[3, 0, 1, 0], [0, 0, 0, 0],
+                                                                      [8, 2, 0, 0], [0, 0, 1, 0]])
     s = counts.summary(np.array([7, 8, 9, 10]), most=2)
     assert s["corners_detected"] == 178 and s["corners_used"] == 163
-    assert s["corners_left_out"] == {"foreign_pixels": 11, "off_plane": 2, "off_pose": 2}
+    assert s["corners_left_out"] == {"foreign_pixels": 11, "off_plane": 2, "off_pose": 2,
+                                     "glare": 0}
     # by share left out: view 9 (10 of 30), then view 7 (4 of 54); view 8 lost none
     assert s["corners_left_out_views"] == [
         {"pose_id": 9, "detected": 30, "used": 20,
@@ -205,7 +210,7 @@ def test_summary_totals_and_views_most_affected():
          "left_out": {"foreign_pixels": 3, "off_pose": 1}}]
     assert corners_line(s) == ("corners: 178 detected, 163 used, 15 left out (foreign_pixels "
                                "11, off_plane 2, off_pose 2); most in view 9: 10 of 30")
-    none = CornerCounts.stack([54], [54], [[0, 0, 0]]).summary(np.array([1]))
+    none = CornerCounts.stack([54], [54], [[0, 0, 0, 0]]).summary(np.array([1]))
     assert none["corners_left_out_views"] == []
     assert corners_line(none) == "corners: 54 detected, 54 used, 0 left out"
 
@@ -225,10 +230,11 @@ def _bench_measure():
     return sys.modules["bench_measure"]
 
 
-def test_glare_on_charuco_corners_is_counted_as_foreign_pixels(monkeypatch):
-    # benchmarks/measure.py's charuco_glare views (a saturating highlight on every board):
-    # corners the glare touches are left out as foreign_pixels, and in the views whose
-    # detector found every corner, each corner left out lies at the glare's saturated pixels
+def test_glare_on_charuco_corners_is_measured_or_counted_as_glare(monkeypatch):
+    # benchmarks/measure.py's charuco_glare views (a saturating highlight on every board): the
+    # corners under it are put by the junction model (to the clean views' accuracy), not left
+    # out as foreign pixels; the few it cannot put are counted as glare, and each of those lies
+    # at the highlight's saturated pixels
     from scipy.ndimage import distance_transform_edt
 
     bench = _bench_measure()
@@ -240,22 +246,27 @@ def test_glare_on_charuco_corners_is_counted_as_foreign_pixels(monkeypatch):
 
     monkeypatch.setattr(bench, "measure_views", spy)
     cond = {c.name: c for c in bench.CONDITIONS}["charuco_glare"]
-    bench.run_condition(cond, n_views=6, seed=2)
+    figures = bench.run_condition(cond, n_views=6, seed=0)
     res, c = seen["res"], seen["res"].corner_counts
-    assert len(c) == len(res.pose_id) >= 4
+    assert len(c) == len(res.pose_id) == 6
+    assert figures["corner_err_px"]["p95"] <= 0.1      # was 0.16 px with the glare in the fit
+    assert figures["pose_err_mm"]["max"] <= 0.5 and figures["within_3sigma"] == 1.0
     np.testing.assert_array_equal(c.used, np.isfinite(res.corners_px).all(axis=2).sum(axis=1))
     np.testing.assert_array_equal(c.detected, c.used + c.left_out.sum(axis=1))
-    assert c.left_out[:, FOREIGN].sum() >= 5
+    assert c.left_out[:, FOREIGN].sum() == 0 and c.left_out[:, GLARE].sum() >= 1
     X, camera = bench.CHARUCO.object_points(), CameraIntrinsics(1280, 960, CAMERA.K, [])
     checked = 0
-    for k in np.flatnonzero((c.detected == bench.CHARUCO.n_corners) & (c.left_out.sum(1) > 0)):
+    # in the views whose detector found every corner and that lost them to glare only
+    for k in np.flatnonzero((c.detected == bench.CHARUCO.n_corners)
+                            & (c.left_out[:, GLARE] > 0)
+                            & (c.left_out.sum(axis=1) == c.left_out[:, GLARE])):
         img = seen["views"][res.pose_id[k]]
         to_glare = distance_transform_edt(img < 250)  # px to the nearest saturated pixel
         gone = ~np.isfinite(res.corners_px[k]).all(axis=1)
         uv = np.rint(project(camera, res.T_cam_board[k], X[gone])).astype(int)
         assert to_glare[uv[:, 1], uv[:, 0]].max() <= 3.0
         checked += int(gone.sum())
-    assert checked >= 5
+    assert checked >= 1
 
 
 def test_the_pipeline_summarises_them_in_calibration_yaml_metrics_and_report(tmp_path, nominal,
@@ -274,8 +285,8 @@ def test_the_pipeline_summarises_them_in_calibration_yaml_metrics_and_report(tmp
     q = random_q(wam, n, rng)
     T = forward_kinematics(nominal + rng.normal(0, 1e-3, 36), q) @ pose_from_vector(
         rng.normal(0, 5e-5, (n, 6)))
-    left = np.zeros((n, 3), np.int64)
-    left[5], left[9] = [6, 1, 0], [0, 0, 2]
+    left = np.zeros((n, len(LEFT_OUT_REASONS)), np.int64)
+    left[5], left[9] = [6, 1, 0, 0], [0, 0, 2, 0]
     counts = CornerCounts.stack(np.full(n, 54), 54 - left.sum(axis=1), left)
     ids = np.arange(n)
     for name, c in (("with", counts), ("without", None)):
@@ -286,7 +297,8 @@ def test_the_pipeline_summarises_them_in_calibration_yaml_metrics_and_report(tmp
                      tmp_path / name / "out")
     out = tmp_path / "with" / "out"
     cal = yaml.safe_load((out / "calibration.yaml").read_text())
-    assert cal["corners_left_out"] == {"foreign_pixels": 6, "off_plane": 1, "off_pose": 2}
+    assert cal["corners_left_out"] == {"foreign_pixels": 6, "off_plane": 1, "off_pose": 2,
+                                       "glare": 0}
     assert (cal["corners_detected"], cal["corners_used"]) == (54 * n, 54 * n - 9)
     assert [v["pose_id"] for v in cal["corners_left_out_views"]] == [5, 9]
     metrics = json.loads((out / "metrics.json").read_text())
