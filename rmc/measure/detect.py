@@ -378,17 +378,25 @@ def junction_check(gray: np.ndarray, grid: np.ndarray,
     return ok, signed
 
 
-def _rerefine_from_homography(gray: np.ndarray, grid: np.ndarray, board: BoardSpec,
-                              ok: np.ndarray, half_win: np.ndarray) -> np.ndarray:
-    """The grid with its corners ``~ok`` refined again from the homography of the ``ok`` ones."""
+def _homography_starts(grid: np.ndarray, board: BoardSpec, ok: np.ndarray) -> np.ndarray:
+    """The grid (rows, cols, 2) with its corners ``~ok`` where the homography of the ``ok``
+    ones puts them (unchanged without one)."""
     X = board.object_points()[:, :2].astype(np.float32)  # labels of the detected grid positions
     flat, good = grid.reshape(-1, 2), ok.reshape(-1)
     H_img_board, _ = cv2.findHomography(X[good], flat[good].astype(np.float32), 0)
     if H_img_board is None:
         return grid
-    start = cv2.perspectiveTransform(X[~good].reshape(-1, 1, 2), H_img_board).reshape(-1, 2)
     out = flat.copy()
-    out[~good] = _refine_subpix(gray, start, half_win[~good])
+    out[~good] = cv2.perspectiveTransform(X[~good].reshape(-1, 1, 2), H_img_board).reshape(-1, 2)
+    return out.reshape(grid.shape)
+
+
+def _rerefine_from_homography(gray: np.ndarray, grid: np.ndarray, board: BoardSpec,
+                              ok: np.ndarray, half_win: np.ndarray) -> np.ndarray:
+    """The grid with its corners ``~ok`` refined again from the homography of the ``ok`` ones."""
+    start, bad = _homography_starts(grid, board, ok).reshape(-1, 2), ~ok.reshape(-1)
+    out = grid.reshape(-1, 2).copy()
+    out[bad] = _refine_subpix(gray, start[bad], half_win[bad])
     return out.reshape(grid.shape)
 
 
@@ -452,8 +460,6 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
     glare_ok = glare_out = np.zeros(grid.shape[:2], bool)
     if method == "coarse_to_fine":
         grid, glare_ok, glare_out = _refine_glare(gray, grid, half_win)
-        if glare_ok.any():
-            tag += "+glare"
     if check_junctions:
         ok, rel = junction_check(gray, grid)
         # a lit corner the junction model fitted is a junction (its contrast and residual
@@ -461,9 +467,17 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
         ok |= glare_ok | glare_out
         if not ok.all() and ok.sum() >= 4 and method == "coarse_to_fine":
             # a corner that cornerSubPix left off its junction (a coarse start too far for its
-            # window): refine again from where the other corners' homography puts it
+            # window, or a highlight's flank): refine again from where the other corners'
+            # homography puts it, a lit one with the junction model
+            start = _homography_starts(grid, board, ok)
             grid = _rerefine_from_homography(gray, grid, board, ok, half_win)
             ok, rel = junction_check(gray, grid)
+            lost = ~ok & ~glare_ok & ~glare_out
+            if lost.any():
+                fitted, again_ok, again_out = _refine_glare(
+                    gray, np.where(lost[..., None], start, grid), half_win, only=lost)
+                grid = np.where(again_ok[..., None], fitted, grid)
+                glare_ok, glare_out = glare_ok | again_ok, glare_out | again_out
             ok |= glare_ok | glare_out
         if not ok.all():
             worst = np.nanmin(rel) if np.isfinite(rel).any() else float("nan")
@@ -471,6 +485,8 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
                                f"{int((~ok).sum())} of {board.n_corners} corners are not a clear "
                                f"chessboard junction (weakest at {worst:.2f} of the board's "
                                "contrast)")
+    if glare_ok.any():
+        tag += "+glare"
     grid.setflags(write=False)
     if glare_out.any():
         log.info("%d corners under a highlight left out (saturated or too uncertain there)",
@@ -683,7 +699,8 @@ def glare_suspects(gray: np.ndarray, grid: np.ndarray,
     """Corners of a (rows, cols, 2) grid that a highlight may touch, shape (rows, cols) bool.
 
     The four squares around each corner are sampled at their centres (``u +- e_c/2 +- e_r/2``,
-    the mean of 9 points over a third of the square). A corner is suspect when one of its black
+    the mean of 9 points over a third of the square) and halfway from there to the corner (9
+    points over a sixth). A corner is suspect when one of its black
     squares is brighter than the board's black level (the low decile of the black samples: a
     highlight only adds light, and may cover half the board) by more than ``share`` of the
     contrast (to the median white sample). A highlight adds to black and white alike, and the
@@ -694,30 +711,36 @@ def glare_suspects(gray: np.ndarray, grid: np.ndarray,
     e_c, e_r = _grid_axes(grid)
     t = np.array([-1, 0, 1]) / 6.0
     o = np.stack(np.meshgrid(t, t), axis=-1).reshape(-1, 2)          # (9, 2) of a square
-    sq = np.array([[0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5]])
-    offs = (sq[:, None, :] + o[None]).reshape(-1, 2)                  # (36, 2)
+    sq = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) / 2
+    # the squares' centres, and the points halfway to the corner (a small highlight on the
+    # junction)
+    offs = np.concatenate([((f * sq)[:, None, :] + f * o[None]).reshape(-1, 2)
+                           for f in (1.0, 0.5)])                      # (72, 2)
     pts = grid[:, :, None, :] + offs[:, 0, None] * e_c[:, :, None, :] \
         + offs[:, 1, None] * e_r[:, :, None, :]
-    vals = _bilinear(gray, pts).reshape(grid.shape[0], grid.shape[1], 4, 9)
-    level = np.nanmean(vals, axis=-1)                                 # (rows, cols, 4)
+    vals = _bilinear(gray, pts).reshape(grid.shape[0], grid.shape[1], 2, 4, 9)
+    level = np.nanmean(vals, axis=-1)                                 # (rows, cols, 2, 4)
     if np.isfinite(level).sum() < 8:
         return np.zeros(grid.shape[:2], bool)
     # squares 0 and 2 are one colour, 1 and 3 the other, and the colours alternate from corner
     # to corner: which pair is bright follows from the board's median
     rows, cols = grid.shape[:2]
     parity = np.where(np.add.outer(np.arange(rows), np.arange(cols)) % 2 == 0, 1.0, -1.0)
-    diff = (level[..., 0] + level[..., 2] - level[..., 1] - level[..., 3]) * parity
+    c = level[..., 0, :]
+    diff = (c[..., 0] + c[..., 2] - c[..., 1] - c[..., 3]) * parity
     sign = 1.0 if np.nanmedian(diff) >= 0 else -1.0
-    bright02 = (parity * sign > 0)[..., None]
-    is_black = np.where(bright02, [False, True, False, True], [True, False, True, False])
+    bright02 = (parity * sign > 0)[..., None, None]
+    is_black = np.broadcast_to(np.where(bright02, [False, True, False, True],
+                                        [True, False, True, False]), level.shape)
     dark = np.nanquantile(level[is_black], 0.1)
     bright = np.nanmedian(level[~is_black])
     with np.errstate(invalid="ignore"):
         lit = is_black & (level - dark > share * abs(bright - dark))
-    return lit.any(axis=-1)
+    return lit.any(axis=(-2, -1))
 
 
-def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray
+def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
+                  only: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The grid (rows, cols, 2) with its lit corners (`glare_suspects`) put by `fit_junctions`,
     and which of them it put (``ok``) and which it could not put to its accuracy but are
@@ -728,9 +751,12 @@ def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray
     residual RMS is at most a tenth of the board's contrast (an edge of the arm across the
     window is not a smooth background). A lit corner without a taken fit keeps its
     cornerSubPix position: saturated pixels within `_JUNCTION_CORE` of its window leave it out
-    (``out``), else the junction check judges it as any other corner.
+    (``out``), else the junction check judges it as any other corner. ``only`` (rows, cols)
+    bool: fit those corners alone.
     """
     suspect = glare_suspects(gray, grid)
+    if only is not None:
+        suspect &= only
     none = np.zeros(grid.shape[:2], bool)
     if not suspect.any():
         return grid, none, none
@@ -1050,34 +1076,36 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     their window, or their black level (the median of the smoothed ``smooth`` (k, P) over their
     black squares 2 px from the edges; which are black: ``a_black`` (k,), from the markers)
     above the board's (the low decile over the corners) by `GLARE_SUSPECT_SHARE` of the
-    contrast (to the median over the corners of their windows' 95th percentile: paper and
+    contrast (to the median over the corners of their windows' 90th percentile: paper and
     marker bits). A fit is taken as on a chessboard (`_refine_glare`), the sign of its contrast
     from ``a_black`` (``E_1 E_2 < 0`` where the board offsets ``Bs`` (k, P, 2) have one sign:
     black there means ``C > 0``).
     """
     k = len(corners_px)
     none = np.zeros(k, bool)
+    R = _JUNCTION_MAX_HALF_PX
+    r2 = (du ** 2 + dv ** 2).reshape(-1)
+    sel = r2 <= R * R
+    Bs, reach, smooth = Bs[:, sel], reach[:, sel], smooth[:, sel]
     det = np.abs(Jx[:, 0] * Jy[:, 1] - Jx[:, 1] * Jy[:, 0])
     sx = (det / np.linalg.norm(Jy, axis=1))[:, None]
     sy = (det / np.linalg.norm(Jx, axis=1))[:, None]
     ax, ay = np.abs(Bs[..., 0]), np.abs(Bs[..., 1])
-    same = np.sign(Bs[..., 0]) * np.sign(Bs[..., 1]) > 0
-    in_black = same == a_black[:, None]
+    in_black = (np.sign(Bs[..., 0]) * np.sign(Bs[..., 1]) > 0) == a_black[:, None]
     paper = ((g - ax) * sx > _GLARE_MARKER_MARGIN_PX) | ((g - ay) * sy > _GLARE_MARKER_MARGIN_PX)
-    usable = reach & (in_black | paper)
-    flat = (np.minimum(np.abs(Bs[..., 0]) * sx, np.abs(Bs[..., 1]) * sy) > _FOREIGN_EDGE_PX)
-    black = flat & in_black & reach
-    dark = _row_median(smooth, black)
-    bright = np.nanpercentile(np.where(reach, smooth, np.nan)[:, ::3], 95, axis=1)
+    use = reach & (in_black | paper)
+    flat = np.minimum(ax * sx, ay * sy) > _FOREIGN_EDGE_PX
+    dark = _row_median(smooth, flat & in_black & reach, stride=1)
+    # the white level: the 90th percentile of each window (paper and the markers' white bits)
+    n = reach.sum(axis=1)
+    srt = np.sort(np.where(reach, smooth, -np.inf), axis=1)
+    top = srt.shape[1] - n + np.floor(0.9 * np.maximum(n - 1, 0)).astype(int)
+    bright = np.where(n > 0, np.take_along_axis(srt, top[:, None], axis=1)[:, 0], np.nan)
     known = np.isfinite(dark) & np.isfinite(bright)
     if known.sum() < 3:
         return none, none
     ref_dark, ref_bright = np.quantile(dark[known], 0.1), np.median(bright[known])
     half_c = (ref_bright - ref_dark) / 2
-    R = _JUNCTION_MAX_HALF_PX
-    r2 = (du ** 2 + dv ** 2).reshape(-1)
-    sel = r2 <= R * R
-    use = usable[:, sel]
     with np.errstate(invalid="ignore"):
         lit = dark - ref_dark > GLARE_SUSPECT_SHARE * 2 * half_c
     sus = np.flatnonzero(grown.any(axis=1) | lit)

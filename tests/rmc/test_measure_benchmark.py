@@ -42,11 +42,14 @@ def test_benchmark_conditions_hold(name, min_share, corner_p95_px, pose_max_mm):
 
 @pytest.mark.parametrize("name", ["white_glare", "charuco_glare"])
 def test_glare_is_measured_within_its_sigma_or_rejected_with_a_reason(name):
-    # a saturating highlight on the board in every view: each view is either measured, its
-    # pose within its own covariance, or rejected with a reason; none is dropped
+    # a saturating highlight on the board in every view: each view is measured to the clean
+    # views' accuracy (the lit corners by the junction model; before it the chessboard lost 3
+    # of these 6 views and the rest were up to 0.65 mm off, corners p95 0.23 px), its pose
+    # within its own covariance, or rejected with a reason; none is dropped
     out = bench.run_condition(BY_NAME[name], n_views=6, seed=2)
     accepted = round(out["accepted_share"] * out["views"])
     assert accepted + sum(out["rejected"].values()) == out["views"]
-    assert accepted >= 3, out["rejected"]
+    assert accepted == out["views"], out["rejected"]
+    assert out["corner_err_px"]["p95"] <= 0.1
     assert out["within_3sigma"] == 1.0
-    assert out["pose_err_mm"]["max"] <= 1.0
+    assert out["pose_err_mm"]["max"] <= 0.5

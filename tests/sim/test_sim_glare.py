@@ -80,7 +80,9 @@ def test_the_highlight_saturates_black_squares_where_its_centre_projects(
 
 
 @pytest.mark.parametrize("board_name, radius_m, min_measured", [
-    ("default", (0.01, 0.02), 3),  # a chessboard with a corner in the glare is rejected whole
+    # a chessboard with a corner in the glare: its lit corners put by the junction model (4 of
+    # the 8 views were rejected whole as "corners hidden" before it)
+    ("default", (0.01, 0.02), 8),
     ("charuco", (0.03, 0.08), 6),  # ChArUco leaves the washed-out corners out
 ])
 def test_glared_views_are_measured_within_their_sigma_or_rejected(
