@@ -497,8 +497,11 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
 
 # ----------------------------------------------------------------------------- glare
 SATURATION_U8 = 255.0           # grey level of a clipped pixel in an 8-bit view
-GLARE_SUSPECT_SHARE = 0.015     # of the contrast: a square brighter (darker) than its colour's
-                                # board level by this much marks its corners as lit
+GLARE_SUSPECT_SHARE = 0.015     # of the contrast: a black square brighter than the board's
+                                # black by this much marks its corners as lit (the mean of 9
+                                # samples; on a ChArUco board the median of ~100 pixels, whose
+                                # noise allows a third of it: `_CHARUCO_GLARE_SHARE`)
+_CHARUCO_GLARE_SHARE = 0.005
 _JUNCTION_PARAMS = 14           # q (2), the two edge angles, log blur, 3 contrast, 6 background
 _JUNCTION_ITERS = 10
 _JUNCTION_STEP_PX = 1e-3        # a fit whose junction moves less than this has converged
@@ -1075,7 +1078,7 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     Lit (suspect) corners (as `glare_suspects`): foreign pixels (`_foreign_pixels`) grown into
     their window, or their black level (the median of the smoothed ``smooth`` (k, P) over their
     black squares 2 px from the edges; which are black: ``a_black`` (k,), from the markers)
-    above the board's (the low decile over the corners) by `GLARE_SUSPECT_SHARE` of the
+    above the board's (the low decile over the corners) by `_CHARUCO_GLARE_SHARE` of the
     contrast (to the median over the corners of their windows' 90th percentile: paper and
     marker bits). A fit is taken as on a chessboard (`_refine_glare`), the sign of its contrast
     from ``a_black`` (``E_1 E_2 < 0`` where the board offsets ``Bs`` (k, P, 2) have one sign:
@@ -1107,7 +1110,7 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     ref_dark, ref_bright = np.quantile(dark[known], 0.1), np.median(bright[known])
     half_c = (ref_bright - ref_dark) / 2
     with np.errstate(invalid="ignore"):
-        lit = dark - ref_dark > GLARE_SUSPECT_SHARE * 2 * half_c
+        lit = dark - ref_dark > _CHARUCO_GLARE_SHARE * 2 * half_c
     sus = np.flatnonzero(grown.any(axis=1) | lit)
     if not sus.size:
         return none, none
