@@ -609,6 +609,10 @@ def _junction_lm(v: np.ndarray, x0: np.ndarray, y0: np.ndarray, win: np.ndarray,
     (k, P) bool of each window, the edge directions ``e_a, e_b`` (k, 2) and the background's
     length scale ``scale`` (k,) px."""
     k = len(q0)
+    # the pixels fitted first in each row, the rest cut off: fewer columns to evaluate
+    order = np.argsort(~win, axis=1, kind="stable")[:, :max(int(win.sum(axis=1).max()), 1)]
+    v, x0, y0, win, core = (np.take_along_axis(a, order, axis=1)
+                            for a in (v, x0, y0, win, core))
     cens = v >= saturation - 0.5
     xn, yn = x0 / scale[:, None], y0 / scale[:, None]
     th = np.zeros((k, _JUNCTION_PARAMS))
