@@ -174,7 +174,7 @@ _RECTIFIED_MARGIN_SQUARES = 2   # canvas around the inner corners: the outer squ
 
 
 def _find_rectified(gray: np.ndarray, board: BoardSpec, uv_pred: np.ndarray | None
-                    ) -> np.ndarray | None:
+                    ) -> tuple[np.ndarray | None, Completion | None]:
     """The whole grid found on a fronto-parallel canvas of the predicted board region.
 
     The image is warped by the homography from the canvas (the board plane, ``p`` px a square,
@@ -182,13 +182,15 @@ def _find_rectified(gray: np.ndarray, board: BoardSpec, uv_pred: np.ndarray | No
     on the canvas and its corners are mapped back, px in the full image, shape (n, 2) in the
     detector's order. A steep view that defeats the detector on the image (squares sheared to
     a few pixels across) is square here; a prediction off by more than about a square or
-    partly outside the image, or a board partly hidden, gives None.
+    partly outside the image gives None. A board the canvas shows only in part, on the
+    predicted lattice, is completed from the homography of the corners found
+    (`_complete_on_canvas`): the corners in object-point order and which of them were missing.
     """
     if uv_pred is None or not np.all(np.isfinite(uv_pred)):
-        return None
+        return None, None
     H, W = gray.shape
     if (uv_pred.min(axis=0) < 0).any() or (uv_pred.max(axis=0) > (W - 1, H - 1)).any():
-        return None  # a board predicted partly outside the frame: the other passes say so
+        return None, None  # a board predicted partly outside the frame: the other passes say so
     spacing = float(np.median(_neighbour_distance_px(uv_pred.reshape(board.rows, board.cols,
                                                                         2))))
     p = float(np.clip(np.round(spacing), 16, 32))
@@ -197,47 +199,75 @@ def _find_rectified(gray: np.ndarray, board: BoardSpec, uv_pred: np.ndarray | No
     H_img_canvas, _ = cv2.findHomography(X_canvas.astype(np.float32),
                                          uv_pred.astype(np.float32), 0)
     if H_img_canvas is None:
-        return None
+        return None, None
     size = (int((board.cols - 1 + 2 * m) * p), int((board.rows - 1 + 2 * m) * p))
     canvas = cv2.warpPerspective(gray, H_img_canvas, size,
                                  flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                  borderMode=cv2.BORDER_REPLICATE)
     c = _find_sb(canvas, board, _SB_FLAGS)
     if c is not None:
-        return cv2.perspectiveTransform(c.reshape(-1, 1, 2), H_img_canvas).reshape(-1, 2)
-    _reject_partial_on_canvas(canvas, board, p)
-    return None
+        return cv2.perspectiveTransform(c.reshape(-1, 1, 2), H_img_canvas).reshape(-1, 2), None
+    return _complete_on_canvas(canvas, board, p, H_img_canvas)
 
 
-def _reject_partial_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float) -> None:
-    """Reject a board the canvas shows only in part, before the costly whole-image passes.
+@dataclass(frozen=True)
+class Completion:
+    """A grid the canvas showed only in part, completed (`_complete_on_canvas`).
+
+    Attributes
+    ----------
+    missing : array of bool, shape (n_corners,)
+        In object-point order: the corners SB did not find (placed by the homography).
+    detail : str
+        What was found, for the rejection when a missing corner is not a junction.
+    """
+
+    missing: np.ndarray
+    detail: str
+
+
+def _complete_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float,
+                        H_img_canvas: np.ndarray) -> tuple[np.ndarray | None, Completion | None]:
+    """A board the canvas shows only in part, completed before the costly whole-image passes.
 
     SB with ``CALIB_CB_LARGER`` returns any grid of at least 3x3 corners. When its corners lie
     on the predicted lattice (within a quarter square after their common offset, less than
-    half a square, is taken out: the prediction is right) and it has
-    fewer corners than the board, the missing ones lie inside the canvas, where nothing
-    found them: the board is partly hidden.
-
-    Raises
-    ------
-    ViewRejected
-        ``INCOMPLETE_CORNERS``.
+    half a square, is taken out: the prediction is right) and it has fewer corners than the
+    board, the missing ones lie inside the canvas: the arm hides them, or a highlight washes
+    them out, or SB's grid stopped short. Their lattice labels fix them: the homography of the
+    corners found (board points to image) places the missing ones, px, all in object-point
+    order; `locate_chessboard` then refines and checks them as any other corner, and rejects
+    the view as ``INCOMPLETE_CORNERS`` when one is not a junction (hidden) and not left out
+    under glare. (None, None): no such partial grid.
     """
     ok, c, meta = cv2.findChessboardCornersSBWithMeta(
         canvas, (3, 3), flags=_SB_FLAGS | cv2.CALIB_CB_LARGER)
     if not ok or c is None or len(c) >= board.n_corners:
-        return
+        return None, None
     lattice = c.reshape(-1, 2) / p - _RECTIFIED_MARGIN_SQUARES  # board squares, 0..cols-1
     # the prediction may be off by a fraction of a square as a whole: take that out first
     offset = np.median(lattice - np.round(lattice), axis=0)
     lattice = lattice - offset
     on_lattice = np.abs(lattice - np.round(lattice)).max() < 0.25
-    inside = (np.round(lattice).min(axis=0) >= 0).all() and \
-        (np.round(lattice).max(axis=0) <= (board.cols - 1, board.rows - 1)).all()
-    if on_lattice and inside:
-        raise ViewRejected(RejectReason.INCOMPLETE_CORNERS,
-                           f"{len(c)} of {board.n_corners} corners found where the nominal "
-                           "prediction puts the board (occluded?)")
+    ij = np.round(lattice).astype(int)
+    inside = (ij.min(axis=0) >= 0).all() and \
+        (ij.max(axis=0) <= (board.cols - 1, board.rows - 1)).all()
+    if not (on_lattice and inside):
+        return None, None
+    found_img = cv2.perspectiveTransform(c.reshape(-1, 1, 2), H_img_canvas).reshape(-1, 2)
+    X = board.object_points()[:, :2].astype(np.float32)
+    H_img_board, _ = cv2.findHomography((ij * board.square_m).astype(np.float32),
+                                        found_img.astype(np.float32), 0)
+    if H_img_board is None:
+        return None, None
+    corners = cv2.perspectiveTransform(X.reshape(-1, 1, 2), H_img_board).reshape(-1, 2)
+    idx = ij[:, 1] * board.cols + ij[:, 0]
+    corners[idx] = found_img
+    missing = np.ones(board.n_corners, bool)
+    missing[idx] = False
+    return corners.astype(np.float64), Completion(
+        missing, f"{len(c)} of {board.n_corners} corners found where the nominal prediction "
+        "puts the board (occluded?)")
 
 
 def _neighbour_distance_px(grid: np.ndarray) -> np.ndarray:
@@ -424,11 +454,11 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
         gray, None, fx=coarse_scale, fy=coarse_scale, interpolation=cv2.INTER_AREA)
     # the size INTER_AREA really produced fixes the scale between the two images
     scale = small.shape[1] / W
-    corners, tag = None, ""
+    corners, tag, completion = None, "", None
     if method == "sb_accuracy":
         corners, tag = _find_sb(gray, board, sb_flags | cv2.CALIB_CB_ACCURACY), "sb-accuracy"
     else:
-        corners, tag = _find_rectified(gray, board, uv_pred), "rectified"
+        (corners, completion), tag = _find_rectified(gray, board, uv_pred), "rectified"
         for tag, img, find in () if corners is not None else (
                 (f"sb@{coarse_scale:g}", small, lambda im: _find_sb(im, board, sb_flags)),
                 (f"classic@{coarse_scale:g}", small, lambda im: _find_classic(im, board)),
@@ -445,7 +475,15 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
     if corners is None:
         raise _diagnose_failure(gray, small, scale, board, uv_pred)
 
-    grid = right_handed(corners.reshape(board.rows, board.cols, 2))
+    grid0 = corners.reshape(board.rows, board.cols, 2)
+    grid = right_handed(grid0)
+    missing = None
+    if completion is not None:
+        if not check_junctions:
+            raise ViewRejected(RejectReason.INCOMPLETE_CORNERS, completion.detail)
+        missing = completion.missing.reshape(board.rows, board.cols)
+        missing = missing if grid is grid0 else missing[::-1]
+        tag += "-completed"
     if method == "coarse_to_fine":
         half_win = _subpix_windows(grid, max_window_px)
         grid = _refine_subpix(gray, grid.reshape(-1, 2), half_win).reshape(grid.shape)
@@ -458,6 +496,14 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
             or np.any(flat[:, 1] < border) or np.any(flat[:, 1] > H - 1 - border)):
         raise ViewRejected(RejectReason.OUTSIDE_FRAME, "corners at the image border")
     glare_ok = glare_out = np.zeros(grid.shape[:2], bool)
+    if missing is not None:
+        # a missing corner that is no junction and has no highlight's saturated core near it
+        # is hidden (the arm): rejected at once, as before the completion
+        ok, _ = junction_check(gray, grid)
+        lost = missing & ~ok
+        if lost.any() and not _saturated_near(
+                gray, grid[lost], 1.5 * np.linalg.norm(_grid_axes(grid)[0][lost], axis=1)).all():
+            raise ViewRejected(RejectReason.INCOMPLETE_CORNERS, completion.detail)
     if method == "coarse_to_fine":
         grid, glare_ok, glare_out = _refine_glare(gray, grid, half_win)
     if check_junctions:
@@ -479,6 +525,8 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
                 grid = np.where(again_ok[..., None], fitted, grid)
                 glare_ok, glare_out = glare_ok | again_ok, glare_out | again_out
             ok |= glare_ok | glare_out
+        if missing is not None and (missing & ~ok).any():
+            raise ViewRejected(RejectReason.INCOMPLETE_CORNERS, completion.detail)
         if not ok.all():
             worst = np.nanmin(rel) if np.isfinite(rel).any() else float("nan")
             raise ViewRejected(RejectReason.CORNERS_HIDDEN,
@@ -510,6 +558,8 @@ _JUNCTION_MAX_SIGMA_PX = 0.03   # a corner the fit puts less precisely than this
 _JUNCTION_MAX_RMS = 0.1         # of the contrast: a worse fit is no X-junction (the arm)
 _JUNCTION_MIN_CONTRAST = 0.5    # of the board's: less is not this board's junction
 _JUNCTION_CORE = 0.4            # of the window: the censored share there says "saturated"
+_GLARE_WASHED_OUT = 0.5         # of the contrast: black squares this bright are washed out
+_GLARE_STRONG = 0.1             # of the contrast: a corner this lit makes its neighbours lit
 _SQRT_2_PI = np.sqrt(2.0 / np.pi)
 
 
@@ -626,13 +676,14 @@ def _junction_lm(v: np.ndarray, x0: np.ndarray, y0: np.ndarray, win: np.ndarray,
         """Residuals (j, P), Jacobian (j, P, 14), pixels counted (j, P) and the linear
         columns (j, P, 9) of the corners ``s`` (j,) at parameters ``th`` (j, 14)."""
         qx, qy, a1, a2, ls = (th[:, i:i + 1] for i in range(5))
-        inv = np.exp(-ls)
+        inv = np.exp(-np.clip(ls, -3.0, 3.0))          # blur 0.05..20 px
         X, Y = x0[s] - qx, y0[s] - qy
         c1, s1_, c2, s2_ = np.cos(a1), np.sin(a1), np.cos(a2), np.sin(a2)
         t1, t2 = (c1 * Y - s1_ * X) * inv, (c2 * Y - s2_ * X) * inv   # distances / sigma
         E1, E2 = erf(t1 * np.sqrt(0.5)), erf(t2 * np.sqrt(0.5))
-        g1 = _SQRT_2_PI * inv * np.exp(-0.5 * t1 * t1)
-        g2 = _SQRT_2_PI * inv * np.exp(-0.5 * t2 * t2)
+        h1 = _SQRT_2_PI * np.exp(-0.5 * t1 * t1)               # dE/dt
+        h2 = _SQRT_2_PI * np.exp(-0.5 * t2 * t2)
+        g1, g2 = h1 * inv, h2 * inv                             # dE/ds
         P = E1 * E2
         xs, ys = xn[s], yn[s]
         Ct = th[:, 5:6] + th[:, 6:7] * xs + th[:, 7:8] * ys
@@ -643,7 +694,7 @@ def _junction_lm(v: np.ndarray, x0: np.ndarray, y0: np.ndarray, win: np.ndarray,
         J[..., 1] = -(g1E2 * c1 + g2E1 * c2)
         J[..., 2] = -g1E2 * (c1 * X + s1_ * Y)
         J[..., 3] = -g2E1 * (c2 * X + s2_ * Y)
-        J[..., 4] = -(t1 * g1E2 + t2 * g2E1) / inv
+        J[..., 4] = -Ct * (t1 * h1 * E2 + t2 * h2 * E1)
         J[..., 5], J[..., 6], J[..., 7] = P, xs * P, ys * P
         J[..., 8:] = B[s]
         # a saturated pixel counts only while the model lies below the saturation level
@@ -703,17 +754,25 @@ def _grid_axes(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def glare_suspects(gray: np.ndarray, grid: np.ndarray,
                    share: float = GLARE_SUSPECT_SHARE) -> np.ndarray:
-    """Corners of a (rows, cols, 2) grid that a highlight may touch, shape (rows, cols) bool.
+    """Corners of a (rows, cols, 2) grid that a highlight may touch, shape (rows, cols) bool:
+    `glare_excess` above ``share``."""
+    with np.errstate(invalid="ignore"):
+        return glare_excess(gray, grid) > share
+
+
+def glare_excess(gray: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """How much brighter than the board's black each corner's black squares are, as a share of
+    the contrast, shape (rows, cols) (0 where nothing is sampled).
 
     The four squares around each corner are sampled at their centres (``u +- e_c/2 +- e_r/2``,
     the mean of 9 points over a third of the square) and halfway from there to the corner (9
-    points over a sixth). A corner is suspect when one of its black
-    squares is brighter than the board's black level (the low decile of the black samples: a
-    highlight only adds light, and may cover half the board) by more than ``share`` of the
-    contrast (to the median white sample). A highlight adds to black and white alike, and the
-    black squares show it where the white ones clip; the scene's light scales the white squares
-    and hardly the black ones, and white squares saturated all over the board keep their
-    junctions point-symmetric (cornerSubPix stays right there).
+    points over a sixth). The excess is the largest over the black squares' samples above the
+    board's black level (the low decile of the black samples: a highlight only adds light, and
+    may cover half the board), over the contrast (to the median white sample). A highlight
+    adds to black and white alike, and the black squares show it where the white ones clip;
+    the scene's light scales the white squares and hardly the black ones, and white squares
+    saturated all over the board keep their junctions point-symmetric (cornerSubPix stays
+    right there).
     """
     e_c, e_r = _grid_axes(grid)
     t = np.array([-1, 0, 1]) / 6.0
@@ -728,7 +787,7 @@ def glare_suspects(gray: np.ndarray, grid: np.ndarray,
     vals = _bilinear(gray, pts).reshape(grid.shape[0], grid.shape[1], 2, 4, 9)
     level = np.nanmean(vals, axis=-1)                                 # (rows, cols, 2, 4)
     if np.isfinite(level).sum() < 8:
-        return np.zeros(grid.shape[:2], bool)
+        return np.zeros(grid.shape[:2])
     # squares 0 and 2 are one colour, 1 and 3 the other, and the colours alternate from corner
     # to corner: which pair is bright follows from the board's median
     rows, cols = grid.shape[:2]
@@ -742,8 +801,8 @@ def glare_suspects(gray: np.ndarray, grid: np.ndarray,
     dark = np.nanquantile(level[is_black], 0.1)
     bright = np.nanmedian(level[~is_black])
     with np.errstate(invalid="ignore"):
-        lit = is_black & (level - dark > share * abs(bright - dark))
-    return lit.any(axis=(-2, -1))
+        excess = np.where(is_black, (level - dark) / max(abs(bright - dark), 1e-9), -np.inf)
+        return np.nan_to_num(excess.max(axis=(-2, -1)), nan=0.0, neginf=0.0)
 
 
 def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
@@ -753,15 +812,24 @@ def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
     and which of them it put (``ok``) and which it could not put to its accuracy but are
     saturated around the junction (``out``: left out), shapes (rows, cols) bool each.
 
-    A fit is taken when it converged, its ``q`` is certain to `_JUNCTION_MAX_SIGMA_PX`, its
+    The lit corners are those `glare_excess` puts above `GLARE_SUSPECT_SHARE` and the
+    neighbours of those above `_GLARE_STRONG`. A fit is taken when it converged, its ``q`` is
+    certain to `_JUNCTION_MAX_SIGMA_PX`, its
     contrast is at least half the board's and of the sign the corner's place gives, and its
     residual RMS is at most a tenth of the board's contrast (an edge of the arm across the
     window is not a smooth background). A lit corner without a taken fit keeps its
-    cornerSubPix position: saturated pixels within `_JUNCTION_CORE` of its window leave it out
-    (``out``), else the junction check judges it as any other corner. ``only`` (rows, cols)
+    cornerSubPix position: saturated pixels within `_JUNCTION_CORE` of its window, or black
+    squares washed out to half the contrast (`glare_excess`, a veil that scales the print's
+    contrast down without clipping it) with a saturated pixel within 1.5 grid steps (a
+    highlight's core: the arm is not saturated), leave it out (``out``), else the junction
+    check judges it as any other corner. ``only`` (rows, cols)
     bool: fit those corners alone.
     """
-    suspect = glare_suspects(gray, grid)
+    excess = glare_excess(gray, grid)
+    # and the neighbours of a strongly lit corner: its highlight's flank may reach their
+    # junctions past their black squares
+    suspect = (excess > GLARE_SUSPECT_SHARE) | maximum_filter(
+        excess > _GLARE_STRONG, size=3, mode="constant")
     if only is not None:
         suspect &= only
     none = np.zeros(grid.shape[:2], bool)
@@ -786,8 +854,22 @@ def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
     idx = np.argwhere(suspect)
     out_grid[suspect] = np.where(good[:, None], fit.corners_px, grid[suspect])
     ok[tuple(idx[good].T)] = True
-    out[tuple(idx[~good & (fit.censored_core > 0)].T)] = True
+    # washed out by a veil, not hidden by something bright: a saturated core within 1.5 steps
+    washed = (excess[suspect] >= _GLARE_WASHED_OUT) & _saturated_near(
+        gray, grid[suspect], 1.5 * np.linalg.norm(e_c[suspect], axis=1))
+    out[tuple(idx[~good & ((fit.censored_core > 0) | washed)].T)] = True
     return out_grid, ok, out
+
+
+def _saturated_near(gray: np.ndarray, uv: np.ndarray, radius_px: np.ndarray) -> np.ndarray:
+    """Whether a saturated pixel lies within ``radius_px`` (k,) (a square box) of each point
+    ``uv`` (k, 2), shape (k,) bool."""
+    rows, cols = gray.shape
+    out = np.zeros(len(uv), bool)
+    for j, ((u, v), r) in enumerate(zip(np.rint(uv).astype(int), np.ceil(radius_px).astype(int))):
+        patch = gray[max(v - r, 0):min(v + r + 1, rows), max(u - r, 0):min(u + r + 1, cols)]
+        out[j] = patch.size > 0 and patch.max() >= SATURATION_U8 - 0.5
+    return out
 
 
 _CHARUCO_MIN_WINDOW_PX = 2      # a smaller clean zone: OpenCV's own corner is as good
@@ -1076,8 +1158,8 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     clear of the markers: the black squares' (``a_black`` (k,), from the markers) and, in a
     white square, the paper `_GLARE_MARKER_MARGIN_PX` from its marker (offsets beyond ``g``).
     ``q`` (k, 2) is overwritten where the fit is taken; returns which were (``ok``) and which
-    could not be put but are saturated around the junction (``out``: left out), (k,) bool
-    each.
+    could not be put but are saturated around the junction or washed out (their black level
+    half the contrast up) (``out``: left out), (k,) bool each.
 
     Lit (suspect) corners (as `glare_suspects`): foreign pixels (`_foreign_pixels`) grown into
     their window, or their black level (the median of the smoothed ``smooth`` (k, P) over their
@@ -1132,7 +1214,10 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
             & (fit.rms <= _JUNCTION_MAX_RMS * 2 * half_c)
     ok, out = none.copy(), none.copy()
     ok[sus[good]] = True
-    out[sus[~good & (fit.censored_core > 0)]] = True
+    with np.errstate(invalid="ignore"):
+        washed = (dark[sus] - ref_dark >= _GLARE_WASHED_OUT * 2 * half_c) \
+            & (gray[pv[sus], pu[sus]] >= SATURATION_U8 - 0.5).any(axis=1)
+    out[sus[~good & ((fit.censored_core > 0) | washed)]] = True
     q[sus[good]] = fit.corners_px[good]
     return ok, out
 

@@ -80,3 +80,25 @@ def test_a_view_under_glare_is_measured_to_its_clean_accuracy(board):
     e = pose_vector(res.T_cam_board[0]) - pose_vector(T)
     assert np.linalg.norm(e[:3]) < 0.5e-3
     assert e @ np.linalg.solve(res.covariance[0], e) <= CHI2_6_3SIGMA
+
+
+def test_a_highlight_that_defeats_the_grid_detector_leaves_only_its_core_out():
+    # a saturating highlight over a square: SB finds only part of the grid on the rectified
+    # canvas; the grid is completed from the lattice of the corners found, the lit ones are
+    # put by the junction model and those under the saturated core left out as glare (before:
+    # "incomplete corner set", the view lost)
+    s = CHESSBOARD.square_m
+    img, T, uv = _lit_view(CHESSBOARD, (4 * s, 2 * s), peak=500.0, semi_axes_px=(25.0, 18.0))
+    res = measure_views([img], CHESSBOARD.with_origin_square("auto"), CAMERA,
+                        T_cam_board_pred=T[None], workers=1, progress=False)
+    assert not res.rejections
+    corners = res.corners_px[0]
+    seen = np.isfinite(corners).all(axis=1)
+    assert np.linalg.norm(corners[seen] - uv[seen], axis=1).max() < 0.1
+    assert 1 <= res.corner_counts.left_out[0, GLARE] == (~seen).sum() <= 6
+    # the corners left out lie under the saturated core
+    gone = np.rint(uv[~seen]).astype(int)
+    assert (img[gone[:, 1], gone[:, 0]] >= 250).all()
+    e = pose_vector(res.T_cam_board[0]) - pose_vector(T)
+    assert np.linalg.norm(e[:3]) < 0.5e-3
+    assert e @ np.linalg.solve(res.covariance[0], e) <= CHI2_6_3SIGMA
