@@ -9,8 +9,12 @@ of margin around the inner corners) to the predicted corners, ``u = H [x/s + 2, 
 p``; the SB detector finds the grid there in a few milliseconds even when the view is so steep
 that the squares are a few pixels across in the image, and ``H`` maps its corners back. If the
 canvas shows only part of the grid, on the predicted lattice (within a quarter square), the
-view is rejected at once as ``INCOMPLETE_CORNERS``: the missing corners are where the board
-must be and nothing found them. Otherwise (no prediction, or one off by about a square) the
+missing corners are where the board must be and nothing found them: the view is rejected at
+once as ``INCOMPLETE_CORNERS``, unless every missing corner that is no junction has a
+saturated pixel within 1.5 grid steps (a highlight, not the arm); then the grid is completed
+from the homography of the corners found and the missing corners are refined and checked as
+the others (still ``INCOMPLETE_CORNERS`` when one is neither a junction nor left out under
+glare). Otherwise (no prediction, or one off by about a square) the
 board is located on an image downscaled by ``coarse_scale`` (``findChessboardCornersSB``,
 falling back to the classic ``findChessboardCorners``, then to the SB detector at full
 resolution). Each corner is then refined at full resolution with ``cornerSubPix`` in a
@@ -29,8 +33,23 @@ corner). A corner that fails is refined once more from where the homography of t
 it (``cornerSubPix`` cannot move a corner whose coarse start lies farther than its window);
 one the arm hides, or that an edge pulls off its junction (the ring is then off-centre), still
 fails, and the view is rejected as ``CORNERS HIDDEN`` (a chessboard's pose is
-only taken from the whole board). The corners are then put in
-`BoardSpec.object_points` order (`rmc.measure.order`).
+only taken from the whole board, less the corners left out under glare). The corners are then
+put in `BoardSpec.object_points` order (`rmc.measure.order`).
+
+Glare (`fit_junctions`, `glare_excess`, `_refine_glare`): a highlight adds a smooth field
+``b(u)`` to the print, clipped at 255, and cornerSubPix's point moves by about ``grad b`` over
+the junction's second derivative. A corner whose black squares are brighter than the board's
+black (`glare_excess` > `GLARE_SUSPECT_SHARE`), or that neighbours a strongly lit one, is
+fitted by the model ``m(u) = B(u) + C(u) erf(s_1/(sqrt(2) sigma)) erf(s_2/(sqrt(2) sigma))``
+(``B`` quadratic, ``C`` linear, ``s_i`` the distances to the two edges through the junction
+``q``) with the saturated pixels censored (a pixel at 255 counts only while the model is below
+it), by Levenberg-Marquardt over its 14 parameters; the fit is taken when ``q`` is certain to
+`_JUNCTION_MAX_SIGMA_PX` and its contrast and residual say it is this board's junction. A lit
+corner without such a fit that is saturated around the junction, or washed out (black half the
+contrast up) next to a saturated core, is left out with the reason ``glare``
+(`rmc.dataset.LEFT_OUT_REASONS`); any other goes on to the junction check. ChArUco
+(`_charuco_glare_fit`): the same model on the junction disc's pixels clear of the markers,
+in place of the edge fit.
 
 ChArUco (`detect_charuco`): ``cv2.aruco.CharucoDetector``; its corners are refined again in
 the window the markers leave clean (`refine_charuco`); the markers give every corner its
