@@ -9,8 +9,12 @@ of margin around the inner corners) to the predicted corners, ``u = H [x/s + 2, 
 p``; the SB detector finds the grid there in a few milliseconds even when the view is so steep
 that the squares are a few pixels across in the image, and ``H`` maps its corners back. If the
 canvas shows only part of the grid, on the predicted lattice (within a quarter square), the
-view is rejected at once as ``INCOMPLETE_CORNERS``: the missing corners are where the board
-must be and nothing found them. Otherwise (no prediction, or one off by about a square) the
+missing corners are where the board must be and nothing found them: the view is rejected at
+once as ``INCOMPLETE_CORNERS``, unless every missing corner that is no junction has a
+saturated pixel within 1.5 grid steps (a highlight, not the arm); then the grid is completed
+from the homography of the corners found and the missing corners are refined and checked as
+the others (still ``INCOMPLETE_CORNERS`` when one is neither a junction nor left out under
+glare). Otherwise (no prediction, or one off by about a square) the
 board is located on an image downscaled by ``coarse_scale`` (``findChessboardCornersSB``,
 falling back to the classic ``findChessboardCorners``, then to the SB detector at full
 resolution). Each corner is then refined at full resolution with ``cornerSubPix`` in a
@@ -29,8 +33,23 @@ corner). A corner that fails is refined once more from where the homography of t
 it (``cornerSubPix`` cannot move a corner whose coarse start lies farther than its window);
 one the arm hides, or that an edge pulls off its junction (the ring is then off-centre), still
 fails, and the view is rejected as ``CORNERS HIDDEN`` (a chessboard's pose is
-only taken from the whole board). The corners are then put in
-`BoardSpec.object_points` order (`rmc.measure.order`).
+only taken from the whole board, less the corners left out under glare). The corners are then
+put in `BoardSpec.object_points` order (`rmc.measure.order`).
+
+Glare (`fit_junctions`, `glare_excess`, `_refine_glare`): a highlight adds a smooth field
+``b(u)`` to the print, clipped at 255, and cornerSubPix's point moves by about ``grad b`` over
+the junction's second derivative. A corner whose black squares are brighter than the board's
+black (`glare_excess` > `GLARE_SUSPECT_SHARE`), or that neighbours a strongly lit one, is
+fitted by the model ``m(u) = B(u) + C(u) erf(s_1/(sqrt(2) sigma)) erf(s_2/(sqrt(2) sigma))``
+(``B`` quadratic, ``C`` linear, ``s_i`` the distances to the two edges through the junction
+``q``) with the saturated pixels censored (a pixel at 255 counts only while the model is below
+it), by Levenberg-Marquardt over its 14 parameters; the fit is taken when ``q`` is certain to
+`_JUNCTION_MAX_SIGMA_PX` and its contrast and residual say it is this board's junction. A lit
+corner without such a fit that is saturated around the junction, or washed out (black half the
+contrast up) next to a saturated core, is left out with the reason ``glare``
+(`rmc.dataset.LEFT_OUT_REASONS`); any other goes on to the junction check. ChArUco
+(`_charuco_glare_fit`): the same model on the junction disc's pixels clear of the markers,
+in place of the edge fit.
 
 ChArUco (`detect_charuco`): ``cv2.aruco.CharucoDetector``; its corners are refined again in
 the window the markers leave clean (`refine_charuco`); the markers give every corner its
@@ -48,6 +67,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy.ndimage import maximum_filter
+from scipy.special import erf
 
 from ..camera import BoardSpec, CameraIntrinsics, project
 from ..dataset import LEFT_OUT_REASONS
@@ -86,7 +106,7 @@ class CornerDetection:
     colour_agrees : bool or None
         With a prediction: whether the colour rule gives the same order (None when it is
         inconclusive or there is no prediction).
-    left_out : array of int, shape (3,), or None
+    left_out : array of int, shape (len(LEFT_OUT_REASONS),), or None
         Corners the detector found but left out of ``corners_px`` (NaN there), by reason in
         the order of `rmc.dataset.LEFT_OUT_REASONS` (ChArUco: `refine_charuco_why`); None:
         none left out.
@@ -101,7 +121,7 @@ class CornerDetection:
 
     @property
     def left_out_counts(self) -> np.ndarray:
-        """``left_out`` with None as zeros, shape (3,), int."""
+        """``left_out`` with None as zeros, shape (len(LEFT_OUT_REASONS),), int."""
         return np.zeros(len(LEFT_OUT_REASONS), np.int64) if self.left_out is None \
             else np.asarray(self.left_out, dtype=np.int64)
 
@@ -127,11 +147,15 @@ class GridCandidate:
     method : str
     evidence : OrderEvidence
         What the corner colours and the prediction say about the order.
+    glare_out : array of bool, shape (rows, cols), optional
+        Corners left out under a highlight (`fit_junctions` could not put them to its
+        accuracy; ``grid_px`` keeps their cornerSubPix positions for the order); None: none.
     """
 
     grid_px: np.ndarray
     method: str
     evidence: OrderEvidence
+    glare_out: np.ndarray | None = None
 
     def ordered(self, origin_square: str | None) -> CornerDetection:
         """In object-point order for the board's phase (``None``: the prediction alone).
@@ -143,9 +167,15 @@ class GridCandidate:
         """
         keep, source, margin, agrees = decide_order(self.evidence, origin_square)
         grid = self.grid_px if keep else self.grid_px[::-1, ::-1]
-        corners_px = np.ascontiguousarray(grid.reshape(-1, 2))
+        corners_px = np.array(grid.reshape(-1, 2))
+        left_out = None
+        if self.glare_out is not None and self.glare_out.any():
+            out = (self.glare_out if keep else self.glare_out[::-1, ::-1]).reshape(-1)
+            corners_px[out] = np.nan
+            left_out = np.zeros(len(LEFT_OUT_REASONS), np.int64)
+            left_out[_GLARE] = int(out.sum())
         corners_px.setflags(write=False)
-        return CornerDetection(corners_px, self.method, source, float(margin), agrees)
+        return CornerDetection(corners_px, self.method, source, float(margin), agrees, left_out)
 
 
 def _find_sb(gray: np.ndarray, board: BoardSpec, flags: int) -> np.ndarray | None:
@@ -163,7 +193,7 @@ _RECTIFIED_MARGIN_SQUARES = 2   # canvas around the inner corners: the outer squ
 
 
 def _find_rectified(gray: np.ndarray, board: BoardSpec, uv_pred: np.ndarray | None
-                    ) -> np.ndarray | None:
+                    ) -> tuple[np.ndarray | None, Completion | None]:
     """The whole grid found on a fronto-parallel canvas of the predicted board region.
 
     The image is warped by the homography from the canvas (the board plane, ``p`` px a square,
@@ -171,13 +201,15 @@ def _find_rectified(gray: np.ndarray, board: BoardSpec, uv_pred: np.ndarray | No
     on the canvas and its corners are mapped back, px in the full image, shape (n, 2) in the
     detector's order. A steep view that defeats the detector on the image (squares sheared to
     a few pixels across) is square here; a prediction off by more than about a square or
-    partly outside the image, or a board partly hidden, gives None.
+    partly outside the image gives None. A board the canvas shows only in part, on the
+    predicted lattice, is completed from the homography of the corners found
+    (`_complete_on_canvas`): the corners in object-point order and which of them were missing.
     """
     if uv_pred is None or not np.all(np.isfinite(uv_pred)):
-        return None
+        return None, None
     H, W = gray.shape
     if (uv_pred.min(axis=0) < 0).any() or (uv_pred.max(axis=0) > (W - 1, H - 1)).any():
-        return None  # a board predicted partly outside the frame: the other passes say so
+        return None, None  # a board predicted partly outside the frame: the other passes say so
     spacing = float(np.median(_neighbour_distance_px(uv_pred.reshape(board.rows, board.cols,
                                                                         2))))
     p = float(np.clip(np.round(spacing), 16, 32))
@@ -186,47 +218,75 @@ def _find_rectified(gray: np.ndarray, board: BoardSpec, uv_pred: np.ndarray | No
     H_img_canvas, _ = cv2.findHomography(X_canvas.astype(np.float32),
                                          uv_pred.astype(np.float32), 0)
     if H_img_canvas is None:
-        return None
+        return None, None
     size = (int((board.cols - 1 + 2 * m) * p), int((board.rows - 1 + 2 * m) * p))
     canvas = cv2.warpPerspective(gray, H_img_canvas, size,
                                  flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                  borderMode=cv2.BORDER_REPLICATE)
     c = _find_sb(canvas, board, _SB_FLAGS)
     if c is not None:
-        return cv2.perspectiveTransform(c.reshape(-1, 1, 2), H_img_canvas).reshape(-1, 2)
-    _reject_partial_on_canvas(canvas, board, p)
-    return None
+        return cv2.perspectiveTransform(c.reshape(-1, 1, 2), H_img_canvas).reshape(-1, 2), None
+    return _complete_on_canvas(canvas, board, p, H_img_canvas)
 
 
-def _reject_partial_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float) -> None:
-    """Reject a board the canvas shows only in part, before the costly whole-image passes.
+@dataclass(frozen=True)
+class Completion:
+    """A grid the canvas showed only in part, completed (`_complete_on_canvas`).
+
+    Attributes
+    ----------
+    missing : array of bool, shape (n_corners,)
+        In object-point order: the corners SB did not find (placed by the homography).
+    detail : str
+        What was found, for the rejection when a missing corner is not a junction.
+    """
+
+    missing: np.ndarray
+    detail: str
+
+
+def _complete_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float,
+                        H_img_canvas: np.ndarray) -> tuple[np.ndarray | None, Completion | None]:
+    """A board the canvas shows only in part, completed before the costly whole-image passes.
 
     SB with ``CALIB_CB_LARGER`` returns any grid of at least 3x3 corners. When its corners lie
     on the predicted lattice (within a quarter square after their common offset, less than
-    half a square, is taken out: the prediction is right) and it has
-    fewer corners than the board, the missing ones lie inside the canvas, where nothing
-    found them: the board is partly hidden.
-
-    Raises
-    ------
-    ViewRejected
-        ``INCOMPLETE_CORNERS``.
+    half a square, is taken out: the prediction is right) and it has fewer corners than the
+    board, the missing ones lie inside the canvas: the arm hides them, or a highlight washes
+    them out, or SB's grid stopped short. Their lattice labels fix them: the homography of the
+    corners found (board points to image) places the missing ones, px, all in object-point
+    order; `locate_chessboard` then refines and checks them as any other corner, and rejects
+    the view as ``INCOMPLETE_CORNERS`` when one is not a junction (hidden) and not left out
+    under glare. (None, None): no such partial grid.
     """
     ok, c, meta = cv2.findChessboardCornersSBWithMeta(
         canvas, (3, 3), flags=_SB_FLAGS | cv2.CALIB_CB_LARGER)
     if not ok or c is None or len(c) >= board.n_corners:
-        return
+        return None, None
     lattice = c.reshape(-1, 2) / p - _RECTIFIED_MARGIN_SQUARES  # board squares, 0..cols-1
     # the prediction may be off by a fraction of a square as a whole: take that out first
     offset = np.median(lattice - np.round(lattice), axis=0)
     lattice = lattice - offset
     on_lattice = np.abs(lattice - np.round(lattice)).max() < 0.25
-    inside = (np.round(lattice).min(axis=0) >= 0).all() and \
-        (np.round(lattice).max(axis=0) <= (board.cols - 1, board.rows - 1)).all()
-    if on_lattice and inside:
-        raise ViewRejected(RejectReason.INCOMPLETE_CORNERS,
-                           f"{len(c)} of {board.n_corners} corners found where the nominal "
-                           "prediction puts the board (occluded?)")
+    ij = np.round(lattice).astype(int)
+    inside = (ij.min(axis=0) >= 0).all() and \
+        (ij.max(axis=0) <= (board.cols - 1, board.rows - 1)).all()
+    if not (on_lattice and inside):
+        return None, None
+    found_img = cv2.perspectiveTransform(c.reshape(-1, 1, 2), H_img_canvas).reshape(-1, 2)
+    X = board.object_points()[:, :2].astype(np.float32)
+    H_img_board, _ = cv2.findHomography((ij * board.square_m).astype(np.float32),
+                                        found_img.astype(np.float32), 0)
+    if H_img_board is None:
+        return None, None
+    corners = cv2.perspectiveTransform(X.reshape(-1, 1, 2), H_img_board).reshape(-1, 2)
+    idx = ij[:, 1] * board.cols + ij[:, 0]
+    corners[idx] = found_img
+    missing = np.ones(board.n_corners, bool)
+    missing[idx] = False
+    return corners.astype(np.float64), Completion(
+        missing, f"{len(c)} of {board.n_corners} corners found where the nominal prediction "
+        "puts the board (occluded?)")
 
 
 def _neighbour_distance_px(grid: np.ndarray) -> np.ndarray:
@@ -367,17 +427,25 @@ def junction_check(gray: np.ndarray, grid: np.ndarray,
     return ok, signed
 
 
-def _rerefine_from_homography(gray: np.ndarray, grid: np.ndarray, board: BoardSpec,
-                              ok: np.ndarray, half_win: np.ndarray) -> np.ndarray:
-    """The grid with its corners ``~ok`` refined again from the homography of the ``ok`` ones."""
+def _homography_starts(grid: np.ndarray, board: BoardSpec, ok: np.ndarray) -> np.ndarray:
+    """The grid (rows, cols, 2) with its corners ``~ok`` where the homography of the ``ok``
+    ones puts them (unchanged without one)."""
     X = board.object_points()[:, :2].astype(np.float32)  # labels of the detected grid positions
     flat, good = grid.reshape(-1, 2), ok.reshape(-1)
     H_img_board, _ = cv2.findHomography(X[good], flat[good].astype(np.float32), 0)
     if H_img_board is None:
         return grid
-    start = cv2.perspectiveTransform(X[~good].reshape(-1, 1, 2), H_img_board).reshape(-1, 2)
     out = flat.copy()
-    out[~good] = _refine_subpix(gray, start, half_win[~good])
+    out[~good] = cv2.perspectiveTransform(X[~good].reshape(-1, 1, 2), H_img_board).reshape(-1, 2)
+    return out.reshape(grid.shape)
+
+
+def _rerefine_from_homography(gray: np.ndarray, grid: np.ndarray, board: BoardSpec,
+                              ok: np.ndarray, half_win: np.ndarray) -> np.ndarray:
+    """The grid with its corners ``~ok`` refined again from the homography of the ``ok`` ones."""
+    start, bad = _homography_starts(grid, board, ok).reshape(-1, 2), ~ok.reshape(-1)
+    out = grid.reshape(-1, 2).copy()
+    out[bad] = _refine_subpix(gray, start[bad], half_win[bad])
     return out.reshape(grid.shape)
 
 
@@ -405,11 +473,11 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
         gray, None, fx=coarse_scale, fy=coarse_scale, interpolation=cv2.INTER_AREA)
     # the size INTER_AREA really produced fixes the scale between the two images
     scale = small.shape[1] / W
-    corners, tag = None, ""
+    corners, tag, completion = None, "", None
     if method == "sb_accuracy":
         corners, tag = _find_sb(gray, board, sb_flags | cv2.CALIB_CB_ACCURACY), "sb-accuracy"
     else:
-        corners, tag = _find_rectified(gray, board, uv_pred), "rectified"
+        (corners, completion), tag = _find_rectified(gray, board, uv_pred), "rectified"
         for tag, img, find in () if corners is not None else (
                 (f"sb@{coarse_scale:g}", small, lambda im: _find_sb(im, board, sb_flags)),
                 (f"classic@{coarse_scale:g}", small, lambda im: _find_classic(im, board)),
@@ -426,7 +494,15 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
     if corners is None:
         raise _diagnose_failure(gray, small, scale, board, uv_pred)
 
-    grid = right_handed(corners.reshape(board.rows, board.cols, 2))
+    grid0 = corners.reshape(board.rows, board.cols, 2)
+    grid = right_handed(grid0)
+    missing = None
+    if completion is not None:
+        if not check_junctions:
+            raise ViewRejected(RejectReason.INCOMPLETE_CORNERS, completion.detail)
+        missing = completion.missing.reshape(board.rows, board.cols)
+        missing = missing if grid is grid0 else missing[::-1]
+        tag += "-completed"
     if method == "coarse_to_fine":
         half_win = _subpix_windows(grid, max_window_px)
         grid = _refine_subpix(gray, grid.reshape(-1, 2), half_win).reshape(grid.shape)
@@ -438,21 +514,381 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
     if (np.any(flat[:, 0] < border) or np.any(flat[:, 0] > W - 1 - border)
             or np.any(flat[:, 1] < border) or np.any(flat[:, 1] > H - 1 - border)):
         raise ViewRejected(RejectReason.OUTSIDE_FRAME, "corners at the image border")
+    glare_ok = glare_out = np.zeros(grid.shape[:2], bool)
+    if missing is not None:
+        # a missing corner that is no junction and has no highlight's saturated core near it
+        # is hidden (the arm): rejected at once, as before the completion
+        ok, _ = junction_check(gray, grid)
+        lost = missing & ~ok
+        if lost.any() and not _saturated_near(
+                gray, grid[lost], 1.5 * np.linalg.norm(_grid_axes(grid)[0][lost], axis=1)).all():
+            raise ViewRejected(RejectReason.INCOMPLETE_CORNERS, completion.detail)
+    if method == "coarse_to_fine":
+        grid, glare_ok, glare_out = _refine_glare(gray, grid, half_win)
     if check_junctions:
         ok, rel = junction_check(gray, grid)
+        # a lit corner the junction model fitted is a junction (its contrast and residual
+        # say so); one it could not put is left out, not a hidden corner
+        ok |= glare_ok | glare_out
         if not ok.all() and ok.sum() >= 4 and method == "coarse_to_fine":
             # a corner that cornerSubPix left off its junction (a coarse start too far for its
-            # window): refine again from where the other corners' homography puts it
+            # window, or a highlight's flank): refine again from where the other corners'
+            # homography puts it, a lit one with the junction model
+            start = _homography_starts(grid, board, ok)
             grid = _rerefine_from_homography(gray, grid, board, ok, half_win)
             ok, rel = junction_check(gray, grid)
+            lost = ~ok & ~glare_ok & ~glare_out
+            if lost.any():
+                fitted, again_ok, again_out = _refine_glare(
+                    gray, np.where(lost[..., None], start, grid), half_win, only=lost)
+                grid = np.where(again_ok[..., None], fitted, grid)
+                glare_ok, glare_out = glare_ok | again_ok, glare_out | again_out
+            ok |= glare_ok | glare_out
+        if missing is not None and (missing & ~ok).any():
+            raise ViewRejected(RejectReason.INCOMPLETE_CORNERS, completion.detail)
         if not ok.all():
             worst = np.nanmin(rel) if np.isfinite(rel).any() else float("nan")
             raise ViewRejected(RejectReason.CORNERS_HIDDEN,
                                f"{int((~ok).sum())} of {board.n_corners} corners are not a clear "
                                f"chessboard junction (weakest at {worst:.2f} of the board's "
                                "contrast)")
+    if glare_ok.any():
+        tag += "+glare"
     grid.setflags(write=False)
-    return GridCandidate(grid, tag, order_evidence(gray, grid, board, uv_pred, order_ratio_max))
+    if glare_out.any():
+        log.info("%d corners under a highlight left out (saturated or too uncertain there)",
+                 int(glare_out.sum()))
+    return GridCandidate(grid, tag, order_evidence(gray, grid, board, uv_pred, order_ratio_max),
+                         glare_out if glare_out.any() else None)
+
+
+# ----------------------------------------------------------------------------- glare
+SATURATION_U8 = 255.0           # grey level of a clipped pixel in an 8-bit view
+GLARE_SUSPECT_SHARE = 0.015     # of the contrast: a black square brighter than the board's
+                                # black by this much marks its corners as lit (the mean of 9
+                                # samples; on a ChArUco board the median of ~100 pixels, whose
+                                # noise allows a third of it: `_CHARUCO_GLARE_SHARE`)
+_CHARUCO_GLARE_SHARE = 0.005
+_JUNCTION_PARAMS = 14           # q (2), the two edge angles, log blur, 3 contrast, 6 background
+_JUNCTION_ITERS = 10
+_JUNCTION_STEP_PX = 1e-3        # a fit whose junction moves less than this has converged
+_JUNCTION_MAX_HALF_PX = 10      # the model's window: the quadratic background holds there
+_JUNCTION_MAX_SIGMA_PX = 0.03   # a corner the fit puts less precisely than this is left out
+_JUNCTION_MAX_RMS = 0.1         # of the contrast: a worse fit is no X-junction (the arm)
+_JUNCTION_MIN_CONTRAST = 0.5    # of the board's: less is not this board's junction
+_JUNCTION_CORE = 0.4            # of the window: the censored share there says "saturated"
+_GLARE_WASHED_OUT = 0.5         # of the contrast: black squares this bright are washed out
+_GLARE_STRONG = 0.1             # of the contrast: a corner this lit makes its neighbours lit
+_SQRT_2_PI = np.sqrt(2.0 / np.pi)
+
+
+@dataclass(frozen=True)
+class JunctionFit:
+    """`fit_junctions`: per corner, shapes (k, ...).
+
+    Attributes
+    ----------
+    corners_px : array, shape (k, 2)
+        The fitted junctions ``q``, px (the start where the fit failed).
+    sigma_px : array, shape (k,)
+        Standard deviation of ``q`` along its least certain axis (Gauss-Newton, from the fit's
+        own residual), px.
+    rms : array, shape (k,)
+        Residual RMS over the pixels used (grey levels).
+    contrast : array, shape (k,)
+        The fitted half contrast ``C`` at the junction (signed: + where the square between the
+        two edges' positive sides is bright), grey levels.
+    censored_core : array, shape (k,)
+        Share of the pixels within `_JUNCTION_CORE` of the window that are saturated.
+    converged : array of bool, shape (k,)
+        The fit ended inside its window (moved less than 2 px, blur below 3 px).
+    """
+
+    corners_px: np.ndarray
+    sigma_px: np.ndarray
+    rms: np.ndarray
+    contrast: np.ndarray
+    censored_core: np.ndarray
+    converged: np.ndarray
+
+
+def fit_junctions(gray: np.ndarray, corners_px: np.ndarray, e_a: np.ndarray, e_b: np.ndarray,
+                  half_px: np.ndarray, saturation: float = SATURATION_U8) -> JunctionFit:
+    """X-junctions fitted with an additive background, saturated pixels censored.
+
+    Model of the grey level at pixel ``p`` in a disc of radius ``w_k`` around the start ``q0``:
+
+        m(p) = B(p) + (C + c_x x + c_y y) E(s_1) E(s_2),   E(s) = erf(s / (sqrt(2) sigma)),
+
+    ``s_i = n_i . (p - q)`` the signed distances to the two edges through the junction ``q``
+    (normals ``n_i = (-sin a_i, cos a_i)``), ``sigma`` the blur (pixel area and optics),
+    ``x, y = (p - q0) / w`` and ``B`` a quadratic in them: a highlight is a smooth field added
+    to the print, which moves cornerSubPix's gradient-orthogonal point by about the field's
+    gradient over the junction's second derivative, and a veil that also scales the contrast
+    is the linear ``c_x, c_y``. A pixel at ``saturation`` only says ``m(p) >= saturation``:
+    it adds ``(m - saturation)^2`` when the model is below it and nothing otherwise (Tobit),
+    so the clipped white squares are not read as data. Levenberg-Marquardt over the 14
+    parameters, vectorised over the corners, started from ``q0``, the edges along the grid
+    axes ``e_a``, ``e_b`` and the linear parameters solved by least squares.
+
+    The blurred X-junction is point-symmetric about ``q`` whatever the angle of its edges, and
+    so is the model; where the product of the two erfs differs from it (edges far from
+    perpendicular) the residual is symmetric and does not move ``q``.
+
+    Parameters
+    ----------
+    gray : array, shape (H, W), uint8
+    corners_px : array, shape (k, 2)
+        Starts ``q0``, px.
+    e_a, e_b : array, shape (k, 2)
+        The directions of the two edges (any length), px.
+    half_px : array of int, shape (k,)
+        Radius ``w`` of each window, px.
+    saturation : float
+        Grey level of a clipped pixel.
+
+    Returns
+    -------
+    JunctionFit
+    """
+    k = len(corners_px)
+    q0 = np.asarray(corners_px, dtype=np.float64)
+    half = np.broadcast_to(np.asarray(half_px, dtype=np.int64), (k,))
+    R = int(half.max())
+    d = np.arange(-R, R + 1)
+    du, dv = (a.reshape(-1) for a in np.meshgrid(d, d))
+    disc = du ** 2 + dv ** 2 <= R ** 2
+    du, dv = du[disc][None], dv[disc][None]
+    base = np.rint(q0).astype(np.int64)
+    rows, cols = gray.shape
+    pu = np.clip(base[:, :1] + du, 0, cols - 1)
+    pv = np.clip(base[:, 1:] + dv, 0, rows - 1)
+    r2 = du ** 2 + dv ** 2
+    win = r2 <= half[:, None] ** 2
+    core = win & (r2 <= (_JUNCTION_CORE * half[:, None]) ** 2)
+    return _junction_lm(gray[pv, pu].astype(np.float64), pu - q0[:, :1], pv - q0[:, 1:], win,
+                        core, q0, e_a, e_b, half.astype(np.float64), saturation)
+
+
+def _junction_lm(v: np.ndarray, x0: np.ndarray, y0: np.ndarray, win: np.ndarray,
+                 core: np.ndarray, q0: np.ndarray, e_a: np.ndarray, e_b: np.ndarray,
+                 scale: np.ndarray, saturation: float) -> JunctionFit:
+    """`fit_junctions` on given pixels: grey levels ``v`` (k, P) at offsets ``x0, y0`` (k, P)
+    px from the starts ``q0`` (k, 2), those fitted ``win`` (k, P) bool and the core ``core``
+    (k, P) bool of each window, the edge directions ``e_a, e_b`` (k, 2) and the background's
+    length scale ``scale`` (k,) px."""
+    k = len(q0)
+    # the pixels fitted first in each row, the rest cut off: fewer columns to evaluate
+    order = np.argsort(~win, axis=1, kind="stable")[:, :max(int(win.sum(axis=1).max()), 1)]
+    v, x0, y0, win, core = (np.take_along_axis(a, order, axis=1)
+                            for a in (v, x0, y0, win, core))
+    cens = v >= saturation - 0.5
+    xn, yn = x0 / scale[:, None], y0 / scale[:, None]
+    th = np.zeros((k, _JUNCTION_PARAMS))
+    th[:, 2] = np.arctan2(e_a[:, 1], e_a[:, 0])
+    th[:, 3] = np.arctan2(e_b[:, 1], e_b[:, 0])
+    th[:, 4] = np.log(0.8)
+    ones = np.ones_like(xn)
+    B = np.stack([ones, xn, yn, xn * xn, xn * yn, yn * yn], axis=-1)  # (k, P, 6)
+
+    def evaluate(th, s):
+        """Residuals (j, P), Jacobian (j, P, 14), pixels counted (j, P) and the linear
+        columns (j, P, 9) of the corners ``s`` (j,) at parameters ``th`` (j, 14)."""
+        qx, qy, a1, a2, ls = (th[:, i:i + 1] for i in range(5))
+        inv = np.exp(-np.clip(ls, -3.0, 3.0))          # blur 0.05..20 px
+        X, Y = x0[s] - qx, y0[s] - qy
+        c1, s1_, c2, s2_ = np.cos(a1), np.sin(a1), np.cos(a2), np.sin(a2)
+        t1, t2 = (c1 * Y - s1_ * X) * inv, (c2 * Y - s2_ * X) * inv   # distances / sigma
+        E1, E2 = erf(t1 * np.sqrt(0.5)), erf(t2 * np.sqrt(0.5))
+        h1 = _SQRT_2_PI * np.exp(-0.5 * t1 * t1)               # dE/dt
+        h2 = _SQRT_2_PI * np.exp(-0.5 * t2 * t2)
+        g1, g2 = h1 * inv, h2 * inv                             # dE/ds
+        P = E1 * E2
+        xs, ys = xn[s], yn[s]
+        Ct = th[:, 5:6] + th[:, 6:7] * xs + th[:, 7:8] * ys
+        m = Ct * P + (B[s] @ th[:, 8:, None])[..., 0]
+        J = np.empty(m.shape + (_JUNCTION_PARAMS,))
+        g1E2, g2E1 = Ct * g1 * E2, Ct * g2 * E1
+        J[..., 0] = g1E2 * s1_ + g2E1 * s2_
+        J[..., 1] = -(g1E2 * c1 + g2E1 * c2)
+        J[..., 2] = -g1E2 * (c1 * X + s1_ * Y)
+        J[..., 3] = -g2E1 * (c2 * X + s2_ * Y)
+        J[..., 4] = -Ct * (t1 * h1 * E2 + t2 * h2 * E1)
+        J[..., 5], J[..., 6], J[..., 7] = P, xs * P, ys * P
+        J[..., 8:] = B[s]
+        # a saturated pixel counts only while the model lies below the saturation level
+        act = win[s] & (~cens[s] | (m < saturation))
+        r = np.where(act, m - v[s], 0.0)
+        return r, J * act[..., None], act, J[..., 5:]
+
+    every = np.arange(k)
+    _, _, _, L = evaluate(th, every)
+    LT = (L * (win & ~cens)[..., None]).transpose(0, 2, 1)
+    th[:, 5:] = np.linalg.solve(LT @ L + 1e-9 * np.eye(L.shape[-1]), LT @ v[..., None])[..., 0]
+    r, J, act, _ = evaluate(th, every)
+    cost = (r ** 2).sum(axis=1)
+    lam = np.full(k, 1e-3)
+    eye = np.eye(_JUNCTION_PARAMS)
+    live = np.ones(k, bool)
+    for _ in range(_JUNCTION_ITERS):
+        s = np.flatnonzero(live)
+        if not s.size:
+            break
+        JT = J[s].transpose(0, 2, 1)
+        JTJ = JT @ J[s]
+        diag = np.einsum("kii->ki", JTJ)[:, :, None] * eye
+        step = -np.linalg.solve(JTJ + lam[s, None, None] * (diag + 1e-9 * eye),
+                                JT @ r[s, :, None])[..., 0]
+        r_new, J_new, act_new, _ = evaluate(th[s] + step, s)
+        c_new = (r_new ** 2).sum(axis=1)
+        better = c_new < cost[s]
+        b = s[better]
+        th[b] += step[better]
+        r[b], J[b], act[b], cost[b] = r_new[better], J_new[better], act_new[better], \
+            c_new[better]
+        lam[s] = np.where(better, lam[s] * 0.3, lam[s] * 10.0)
+        # a corner whose junction no longer moves is done
+        live[b[np.abs(step[better, :2]).max(axis=1) < _JUNCTION_STEP_PX]] = False
+    n = act.sum(axis=1)
+    s2 = cost / np.maximum(n - _JUNCTION_PARAMS, 1)
+    JTJ = J.transpose(0, 2, 1) @ J
+    with np.errstate(invalid="ignore"):
+        cov_q = np.linalg.pinv(JTJ)[:, :2, :2] * s2[:, None, None]
+    sigma = np.sqrt(np.clip(np.linalg.eigvalsh(cov_q)[:, -1], 0, None))
+    q = q0 + th[:, :2]
+    converged = (np.linalg.norm(th[:, :2], axis=1) < 2.0) & (np.exp(th[:, 4]) < 3.0) \
+        & np.isfinite(q).all(axis=1) & np.isfinite(sigma)
+    q[~converged] = q0[~converged]
+    with np.errstate(invalid="ignore"):
+        censored_core = (cens & core).sum(axis=1) / np.maximum(core.sum(axis=1), 1)
+    return JunctionFit(q, sigma, np.sqrt(s2), th[:, 5], censored_core, converged)
+
+
+def _grid_axes(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Half the vectors between each corner's neighbours along the columns and the rows of a
+    (rows, cols, 2) grid (reflected at its border), shapes (rows, cols, 2) each, px."""
+    pad = np.pad(grid, ((1, 1), (1, 1), (0, 0)), mode="reflect", reflect_type="odd")
+    return (pad[1:-1, 2:] - pad[1:-1, :-2]) / 2, (pad[2:, 1:-1] - pad[:-2, 1:-1]) / 2
+
+
+def glare_suspects(gray: np.ndarray, grid: np.ndarray,
+                   share: float = GLARE_SUSPECT_SHARE) -> np.ndarray:
+    """Corners of a (rows, cols, 2) grid that a highlight may touch, shape (rows, cols) bool:
+    `glare_excess` above ``share``."""
+    with np.errstate(invalid="ignore"):
+        return glare_excess(gray, grid) > share
+
+
+def glare_excess(gray: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """How much brighter than the board's black each corner's black squares are, as a share of
+    the contrast, shape (rows, cols) (0 where nothing is sampled).
+
+    The four squares around each corner are sampled at their centres (``u +- e_c/2 +- e_r/2``,
+    the mean of 9 points over a third of the square) and halfway from there to the corner (9
+    points over a sixth). The excess is the largest over the black squares' samples above the
+    board's black level (the low decile of the black samples: a highlight only adds light, and
+    may cover half the board), over the contrast (to the median white sample). A highlight
+    adds to black and white alike, and the black squares show it where the white ones clip;
+    the scene's light scales the white squares and hardly the black ones, and white squares
+    saturated all over the board keep their junctions point-symmetric (cornerSubPix stays
+    right there).
+    """
+    e_c, e_r = _grid_axes(grid)
+    t = np.array([-1, 0, 1]) / 6.0
+    o = np.stack(np.meshgrid(t, t), axis=-1).reshape(-1, 2)          # (9, 2) of a square
+    sq = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) / 2
+    # the squares' centres, and the points halfway to the corner (a small highlight on the
+    # junction)
+    offs = np.concatenate([((f * sq)[:, None, :] + f * o[None]).reshape(-1, 2)
+                           for f in (1.0, 0.5)])                      # (72, 2)
+    pts = grid[:, :, None, :] + offs[:, 0, None] * e_c[:, :, None, :] \
+        + offs[:, 1, None] * e_r[:, :, None, :]
+    vals = _bilinear(gray, pts).reshape(grid.shape[0], grid.shape[1], 2, 4, 9)
+    level = np.nanmean(vals, axis=-1)                                 # (rows, cols, 2, 4)
+    if np.isfinite(level).sum() < 8:
+        return np.zeros(grid.shape[:2])
+    # squares 0 and 2 are one colour, 1 and 3 the other, and the colours alternate from corner
+    # to corner: which pair is bright follows from the board's median
+    rows, cols = grid.shape[:2]
+    parity = np.where(np.add.outer(np.arange(rows), np.arange(cols)) % 2 == 0, 1.0, -1.0)
+    c = level[..., 0, :]
+    diff = (c[..., 0] + c[..., 2] - c[..., 1] - c[..., 3]) * parity
+    sign = 1.0 if np.nanmedian(diff) >= 0 else -1.0
+    bright02 = (parity * sign > 0)[..., None, None]
+    is_black = np.broadcast_to(np.where(bright02, [False, True, False, True],
+                                        [True, False, True, False]), level.shape)
+    dark = np.nanquantile(level[is_black], 0.1)
+    bright = np.nanmedian(level[~is_black])
+    with np.errstate(invalid="ignore"):
+        excess = np.where(is_black, (level - dark) / max(abs(bright - dark), 1e-9), -np.inf)
+        return np.nan_to_num(excess.max(axis=(-2, -1)), nan=0.0, neginf=0.0)
+
+
+def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
+                  only: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The grid (rows, cols, 2) with its lit corners (`glare_suspects`) put by `fit_junctions`,
+    and which of them it put (``ok``) and which it could not put to its accuracy but are
+    saturated around the junction (``out``: left out), shapes (rows, cols) bool each.
+
+    The lit corners are those `glare_excess` puts above `GLARE_SUSPECT_SHARE` and the
+    neighbours of those above `_GLARE_STRONG`. A fit is taken when it converged, its ``q`` is
+    certain to `_JUNCTION_MAX_SIGMA_PX`, its
+    contrast is at least half the board's and of the sign the corner's place gives, and its
+    residual RMS is at most a tenth of the board's contrast (an edge of the arm across the
+    window is not a smooth background). A lit corner without a taken fit keeps its
+    cornerSubPix position: saturated pixels within `_JUNCTION_CORE` of its window, or black
+    squares washed out to half the contrast (`glare_excess`, a veil that scales the print's
+    contrast down without clipping it) with a saturated pixel within 1.5 grid steps (a
+    highlight's core: the arm is not saturated), leave it out (``out``), else the junction
+    check judges it as any other corner. ``only`` (rows, cols)
+    bool: fit those corners alone.
+    """
+    excess = glare_excess(gray, grid)
+    # and the neighbours of a strongly lit corner: its highlight's flank may reach their
+    # junctions past their black squares
+    suspect = (excess > GLARE_SUSPECT_SHARE) | maximum_filter(
+        excess > _GLARE_STRONG, size=3, mode="constant")
+    if only is not None:
+        suspect &= only
+    none = np.zeros(grid.shape[:2], bool)
+    if not suspect.any():
+        return grid, none, none
+    e_c, e_r = _grid_axes(grid)
+    hw = np.minimum(half_win.reshape(grid.shape[:2]), _JUNCTION_MAX_HALF_PX)
+    fit = fit_junctions(gray, grid[suspect], e_c[suspect], e_r[suspect], hw[suspect])
+    # the board's half contrast and sign, from the fits of the corners the light left clean
+    rows, cols = grid.shape[:2]
+    parity = np.where(np.add.outer(np.arange(rows), np.arange(cols)) % 2 == 0, 1.0, -1.0)
+    signed = fit.contrast * parity[suspect]
+    clean = fit.converged & (fit.censored_core == 0)
+    ref = np.median(signed[clean]) if clean.sum() >= 3 else np.median(signed[fit.converged]) \
+        if fit.converged.any() else np.nan
+    with np.errstate(invalid="ignore"):
+        good = fit.converged & (fit.sigma_px <= _JUNCTION_MAX_SIGMA_PX) \
+            & (signed * np.sign(ref) >= _JUNCTION_MIN_CONTRAST * abs(ref)) \
+            & (fit.rms <= _JUNCTION_MAX_RMS * 2 * abs(ref))
+    out_grid = np.array(grid)
+    ok, out = none.copy(), none.copy()
+    idx = np.argwhere(suspect)
+    out_grid[suspect] = np.where(good[:, None], fit.corners_px, grid[suspect])
+    ok[tuple(idx[good].T)] = True
+    # washed out by a veil, not hidden by something bright: a saturated core within 1.5 steps
+    washed = (excess[suspect] >= _GLARE_WASHED_OUT) & _saturated_near(
+        gray, grid[suspect], 1.5 * np.linalg.norm(e_c[suspect], axis=1))
+    out[tuple(idx[~good & ((fit.censored_core > 0) | washed)].T)] = True
+    return out_grid, ok, out
+
+
+def _saturated_near(gray: np.ndarray, uv: np.ndarray, radius_px: np.ndarray) -> np.ndarray:
+    """Whether a saturated pixel lies within ``radius_px`` (k,) (a square box) of each point
+    ``uv`` (k, 2), shape (k,) bool."""
+    rows, cols = gray.shape
+    out = np.zeros(len(uv), bool)
+    for j, ((u, v), r) in enumerate(zip(np.rint(uv).astype(int), np.ceil(radius_px).astype(int))):
+        patch = gray[max(v - r, 0):min(v + r + 1, rows), max(u - r, 0):min(u + r + 1, cols)]
+        out[j] = patch.size > 0 and patch.max() >= SATURATION_U8 - 0.5
+    return out
 
 
 _CHARUCO_MIN_WINDOW_PX = 2      # a smaller clean zone: OpenCV's own corner is as good
@@ -505,6 +941,7 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
 #: `refine_charuco_why`'s codes: indices into `rmc.dataset.LEFT_OUT_REASONS`
 _KEPT, _FOREIGN, _OFF_PLANE = -1, LEFT_OUT_REASONS.index("foreign_pixels"), \
     LEFT_OUT_REASONS.index("off_plane")
+_GLARE = LEFT_OUT_REASONS.index("glare")
 
 
 def refine_charuco_why(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
@@ -546,14 +983,15 @@ def refine_charuco_why(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     H_pin, _ = cv2.findHomography(X, _local_pinhole(clean, camera)[0], cv2.RANSAC, 3.0)
     if H_pin is None:
         return clean, np.full(k, _KEPT)
-    fitted, clean_hit, touched = _masked_corner_fit(
+    fitted, clean_hit, touched, glare_out = _masked_corner_fit(
         gray, board, X, clean, base.astype(int), base_pin, D, H_pin,
         np.where(sel, np.minimum(half, 30), 0))
     r_fit, r_clean = _plane_residual_px(X, fitted, clean, camera)
-    fit_ok = (r_fit <= _charuco_plane_tol_px(r_fit)) & ~touched
-    clean_ok = (r_clean <= _charuco_plane_tol_px(r_fit)) & ~clean_hit
+    fit_ok = (r_fit <= _charuco_plane_tol_px(r_fit)) & ~touched & ~glare_out
+    clean_ok = (r_clean <= _charuco_plane_tol_px(r_fit)) & ~clean_hit & ~glare_out
     out = np.where(fit_ok[:, None], fitted, np.where(clean_ok[:, None], clean, np.nan))
-    why = np.where(fit_ok | clean_ok, _KEPT, np.where(touched & clean_hit, _FOREIGN, _OFF_PLANE))
+    why = np.where(fit_ok | clean_ok, _KEPT, np.where(
+        glare_out, _GLARE, np.where(touched & clean_hit, _FOREIGN, _OFF_PLANE)))
     return out, why
 
 
@@ -617,7 +1055,7 @@ _CHARUCO_FIT_REACH = 0.8        # of a square: how far along the edges from the 
 def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
                        corners_px: np.ndarray, base_px: np.ndarray, base_pin: np.ndarray,
                        D: np.ndarray, H_pin: np.ndarray, clean_half_px: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """ChArUco corners from the two square edges through each, with the markers and anything
     that is not the board masked out.
 
@@ -645,8 +1083,12 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
     Returns the corners (k, 2) px (a corner whose normal equations are singular, or that moves
     by more than 2 px, keeps its position); per corner whether a foreign pixel lies within
     ``clean_half_px + 2`` of it (its clean-window corner then cannot be trusted either), shape
-    (k,) bool; and whether one touched its strips (the edge fit then cannot be trusted: the
-    foreign region's edge within 2 px of a square edge is not seen by the test), (k,) bool.
+    (k,) bool; whether one touched its strips (the edge fit then cannot be trusted: the
+    foreign region's edge within 2 px of a square edge is not seen by the test), (k,) bool;
+    and whether it is under a highlight that leaves it unmeasurable, (k,) bool. A lit corner
+    the junction model puts (`_charuco_glare_fit`) takes that position instead of its edge
+    fit, as one untouched by foreign pixels (the highlight is the model's background); the
+    plane test still judges it, and its clean window stays as trusted as before.
     """
     s, g = board.square_m, (board.square_m - board.marker_m) / 2
     ph = np.c_[X, np.ones(len(X))] @ H_pin.T
@@ -677,7 +1119,8 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
                    (Hi[1, 0] * xu + Hi[1, 1] * xv + Hi[1, 2]) / den - X[:, 1:]], axis=-1)
     B = np.abs(Bs)                                                # board offsets, m
     reach = (np.maximum(B[..., 0], B[..., 1]) <= _CHARUCO_FIT_REACH * s) & inside
-    foreign, clear = _foreign_pixels(img[pv_c, pu_c].astype(np.float64), Bs, Jx, Jy, g, reach)
+    smooth = img[pv_c, pu_c].astype(np.float64)
+    foreign, clear = _foreign_pixels(smooth, Bs, Jx, Jy, g, reach)
     m = (np.minimum(B[..., 0], B[..., 1]) <= _CHARUCO_FIT_STRIP * g) & reach & clear
     grown = maximum_filter(foreign.reshape(-1, 2 * R + 1, 2 * R + 1),
                            size=(1, 2 * _FOREIGN_GROW_PX + 1, 2 * _FOREIGN_GROW_PX + 1))
@@ -697,7 +1140,105 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
     keep = ~np.isfinite(q).all(axis=1) | (np.linalg.norm(q - corners_px, axis=1) > 2.0)
     q[keep] = corners_px[keep]
     near = np.maximum(np.abs(du), np.abs(dv)) <= np.asarray(clean_half_px)[:, None] + 2
-    return q, (grown & near).any(axis=1), touched
+    clean_hit = (grown & near).any(axis=1)
+    glare_ok, glare_out = _charuco_glare_fit(gray, smooth, corners_px, pu_c, pv_c, du, dv,
+                                             reach, grown, Bs, Jx, Jy, g,
+                                             _charuco_a_black(board, X), q)
+    touched &= ~glare_ok
+    return q, clean_hit, touched, glare_out
+
+
+_GLARE_MARKER_MARGIN_PX = 1.5  # a white square's paper this far from its marker is fitted
+
+
+def _charuco_a_black(board: CharucoSpec, X: np.ndarray) -> np.ndarray:
+    """Whether the squares where both board offsets from each corner ``X`` (k, 2) m have one
+    sign (the square at ``+x, +y`` and the one at ``-x, -y``) are black (they hold no
+    marker), shape (k,) bool."""
+    marked = _marked_squares(board)
+    ij = np.rint(np.asarray(X)[:, :2] / board.square_m).astype(int)
+    return np.array([(i, j) not in marked for i, j in ij.tolist()], dtype=bool)
+
+
+@functools.lru_cache(maxsize=8)
+def _marked_squares(board: CharucoSpec) -> frozenset:
+    """The (column, row) indices of the squares that hold a marker (the white ones)."""
+    centres = np.asarray(board.cv_board().getObjPoints(), dtype=np.float64)[:, :, :2].mean(1)
+    return frozenset(tuple(ij) for ij in np.floor(centres / board.square_m).astype(int).tolist())
+
+
+def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndarray,
+                       pu: np.ndarray, pv: np.ndarray, du: np.ndarray, dv: np.ndarray,
+                       reach: np.ndarray, grown: np.ndarray, Bs: np.ndarray, Jx: np.ndarray,
+                       Jy: np.ndarray, g: float, a_black: np.ndarray, q: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """ChArUco corners under a highlight put by `fit_junctions`'s model (`_junction_lm`) on
+    the pixels of their windows (``reach`` (k, P)) within `_JUNCTION_MAX_HALF_PX` that are
+    clear of the markers: the black squares' (``a_black`` (k,), from the markers) and, in a
+    white square, the paper `_GLARE_MARKER_MARGIN_PX` from its marker (offsets beyond ``g``).
+    ``q`` (k, 2) is overwritten where the fit is taken; returns which were (``ok``) and which
+    could not be put but are saturated around the junction or washed out (their black level
+    half the contrast up) (``out``: left out), (k,) bool each.
+
+    Lit (suspect) corners (as `glare_suspects`): foreign pixels (`_foreign_pixels`) grown into
+    their window, or their black level (the median of the smoothed ``smooth`` (k, P) over their
+    black squares 2 px from the edges; which are black: ``a_black`` (k,), from the markers)
+    above the board's (the low decile over the corners) by `_CHARUCO_GLARE_SHARE` of the
+    contrast (to the median over the corners of their windows' 90th percentile: paper and
+    marker bits). A fit is taken as on a chessboard (`_refine_glare`), the sign of its contrast
+    from ``a_black`` (``E_1 E_2 < 0`` where the board offsets ``Bs`` (k, P, 2) have one sign:
+    black there means ``C > 0``).
+    """
+    k = len(corners_px)
+    none = np.zeros(k, bool)
+    R = _JUNCTION_MAX_HALF_PX
+    r2 = (du ** 2 + dv ** 2).reshape(-1)
+    sel = r2 <= R * R
+    Bs, reach, smooth = Bs[:, sel], reach[:, sel], smooth[:, sel]
+    det = np.abs(Jx[:, 0] * Jy[:, 1] - Jx[:, 1] * Jy[:, 0])
+    sx = (det / np.linalg.norm(Jy, axis=1))[:, None]
+    sy = (det / np.linalg.norm(Jx, axis=1))[:, None]
+    ax, ay = np.abs(Bs[..., 0]), np.abs(Bs[..., 1])
+    in_black = (np.sign(Bs[..., 0]) * np.sign(Bs[..., 1]) > 0) == a_black[:, None]
+    paper = ((g - ax) * sx > _GLARE_MARKER_MARGIN_PX) | ((g - ay) * sy > _GLARE_MARKER_MARGIN_PX)
+    use = reach & (in_black | paper)
+    flat = np.minimum(ax * sx, ay * sy) > _FOREIGN_EDGE_PX
+    dark = _row_median(smooth, flat & in_black & reach, stride=1)
+    # the white level: the 90th percentile of each window (paper and the markers' white bits)
+    n = reach.sum(axis=1)
+    srt = np.sort(np.where(reach, smooth, -np.inf), axis=1)
+    top = srt.shape[1] - n + np.floor(0.9 * np.maximum(n - 1, 0)).astype(int)
+    bright = np.where(n > 0, np.take_along_axis(srt, top[:, None], axis=1)[:, 0], np.nan)
+    known = np.isfinite(dark) & np.isfinite(bright)
+    if known.sum() < 3:
+        return none, none
+    ref_dark, ref_bright = np.quantile(dark[known], 0.1), np.median(bright[known])
+    half_c = (ref_bright - ref_dark) / 2
+    with np.errstate(invalid="ignore"):
+        lit = dark - ref_dark > _CHARUCO_GLARE_SHARE * 2 * half_c
+    sus = np.flatnonzero(grown.any(axis=1) | lit)
+    if not sus.size:
+        return none, none
+    v = gray[pv[sus][:, sel], pu[sus][:, sel]].astype(np.float64)
+    x0 = pu[sus][:, sel] - corners_px[sus, :1]
+    y0 = pv[sus][:, sel] - corners_px[sus, 1:]
+    win = use[sus]
+    core = win & (r2[sel] <= (_JUNCTION_CORE * R) ** 2)
+    fit = _junction_lm(v, x0, y0, win, core, corners_px[sus], Jx[sus], Jy[sus],
+                       np.full(len(sus), float(R)), SATURATION_U8)
+    sign = np.where(a_black[sus], 1.0, -1.0)
+    with np.errstate(invalid="ignore"):
+        good = fit.converged & (fit.sigma_px <= _JUNCTION_MAX_SIGMA_PX) \
+            & (fit.contrast * sign >= _JUNCTION_MIN_CONTRAST * half_c) \
+            & (fit.rms <= _JUNCTION_MAX_RMS * 2 * half_c)
+    ok, out = none.copy(), none.copy()
+    ok[sus[good]] = True
+    with np.errstate(invalid="ignore"):
+        washed = (dark[sus] - ref_dark >= _GLARE_WASHED_OUT * 2 * half_c) \
+            & (gray[pv[sus], pu[sus]] >= SATURATION_U8 - 0.5).any(axis=1)
+    out[sus[~good & ((fit.censored_core > 0) | washed)]] = True
+    q[sus[good]] = fit.corners_px[good]
+    return ok, out
 
 
 _FOREIGN_EDGE_PX = 2.0      # pixels nearer the square edges than this are not tested
