@@ -579,6 +579,8 @@ _JUNCTION_MIN_CONTRAST = 0.5    # of the board's: less is not this board's junct
 _JUNCTION_CORE = 0.4            # of the window: the censored share there says "saturated"
 _GLARE_WASHED_OUT = 0.5         # of the contrast: black squares this bright are washed out
 _GLARE_STRONG = 0.1             # of the contrast: a corner this lit makes its neighbours lit
+_GLARE_BLACK_SATURATED = 5.0    # grey levels: a black square's samples this near 255 are a
+                                # highlight's core (when the print's white itself clips)
 _SQRT_2_PI = np.sqrt(2.0 / np.pi)
 
 
@@ -781,7 +783,15 @@ def glare_suspects(gray: np.ndarray, grid: np.ndarray,
 
 def glare_excess(gray: np.ndarray, grid: np.ndarray) -> np.ndarray:
     """How much brighter than the board's black each corner's black squares are, as a share of
-    the contrast, shape (rows, cols) (0 where nothing is sampled).
+    the contrast, shape (rows, cols) (0 where nothing is sampled): `glare_levels`'s first."""
+    return glare_levels(gray, grid)[0]
+
+
+def glare_levels(gray: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """How much brighter than the board's black each corner's black squares are, as a share of
+    the contrast, shape (rows, cols) (0 where nothing is sampled); the brightest of each
+    corner's black-square samples, grey levels (rows, cols) (NaN where none); and the board's
+    white level (the median white sample; NaN when too little is sampled).
 
     The four squares around each corner are sampled at their centres (``u +- e_c/2 +- e_r/2``,
     the mean of 9 points over a third of the square) and halfway from there to the corner (9
@@ -806,7 +816,7 @@ def glare_excess(gray: np.ndarray, grid: np.ndarray) -> np.ndarray:
     vals = _bilinear(gray, pts).reshape(grid.shape[0], grid.shape[1], 2, 4, 9)
     level = np.nanmean(vals, axis=-1)                                 # (rows, cols, 2, 4)
     if np.isfinite(level).sum() < 8:
-        return np.zeros(grid.shape[:2])
+        return np.zeros(grid.shape[:2]), np.full(grid.shape[:2], np.nan), float("nan")
     # squares 0 and 2 are one colour, 1 and 3 the other, and the colours alternate from corner
     # to corner: which pair is bright follows from the board's median
     rows, cols = grid.shape[:2]
@@ -821,7 +831,9 @@ def glare_excess(gray: np.ndarray, grid: np.ndarray) -> np.ndarray:
     bright = np.nanmedian(level[~is_black])
     with np.errstate(invalid="ignore"):
         excess = np.where(is_black, (level - dark) / max(abs(bright - dark), 1e-9), -np.inf)
-        return np.nan_to_num(excess.max(axis=(-2, -1)), nan=0.0, neginf=0.0)
+        black_top = np.where(is_black, level, -np.inf).max(axis=(-2, -1))
+        return (np.nan_to_num(excess.max(axis=(-2, -1)), nan=0.0, neginf=0.0),
+                np.where(np.isfinite(black_top), black_top, np.nan), float(bright))
 
 
 def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
@@ -841,10 +853,13 @@ def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
     squares washed out to half the contrast (`glare_excess`, a veil that scales the print's
     contrast down without clipping it) with a saturated pixel within 1.5 grid steps (a
     highlight's core: the arm is not saturated), leave it out (``out``), else the junction
-    check judges it as any other corner. ``only`` (rows, cols)
-    bool: fit those corners alone.
+    check judges it as any other corner. Where the exposure clips the board's white squares
+    everywhere (its white level at 255), a saturated pixel near a corner says nothing (the
+    arm's corners have them too): only its black squares washed out, or a black square within
+    one step sampled within `_GLARE_BLACK_SATURATED` of 255, do. ``only`` (rows, cols) bool:
+    fit those corners alone.
     """
-    excess = glare_excess(gray, grid)
+    excess, black_top, white = glare_levels(gray, grid)
     # and the neighbours of a strongly lit corner: its highlight's flank may reach their
     # junctions past their black squares
     suspect = (excess > GLARE_SUSPECT_SHARE) | maximum_filter(
@@ -873,10 +888,21 @@ def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
     idx = np.argwhere(suspect)
     out_grid[suspect] = np.where(good[:, None], fit.corners_px, grid[suspect])
     ok[tuple(idx[good].T)] = True
-    # washed out by a veil, not hidden by something bright: a saturated core within 1.5 steps
-    washed = (excess[suspect] >= _GLARE_WASHED_OUT) & _saturated_near(
-        gray, grid[suspect], 1.5 * np.linalg.norm(e_c[suspect], axis=1))
-    out[tuple(idx[~good & ((fit.censored_core > 0) | washed)].T)] = True
+    if white >= SATURATION_U8 - 1.0:
+        # the exposure clips the board's white squares everywhere, the arm's corners too: only
+        # black print washed out (half the contrast up) or saturated here or next to it says
+        # "highlight" (the arm is darker than that)
+        with np.errstate(invalid="ignore"):
+            hot = maximum_filter(np.nan_to_num(black_top, nan=0.0), size=3, mode="constant")
+        saturated = hot[suspect] >= SATURATION_U8 - _GLARE_BLACK_SATURATED
+        washed = excess[suspect] >= _GLARE_WASHED_OUT
+    else:
+        # washed out by a veil, not hidden by something bright: a saturated core within 1.5
+        # steps
+        saturated = fit.censored_core > 0
+        washed = (excess[suspect] >= _GLARE_WASHED_OUT) & _saturated_near(
+            gray, grid[suspect], 1.5 * np.linalg.norm(e_c[suspect], axis=1))
+    out[tuple(idx[~good & (saturated | washed)].T)] = True
     return out_grid, ok, out
 
 
@@ -1234,9 +1260,16 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     ok, out = none.copy(), none.copy()
     ok[sus[good]] = True
     with np.errstate(invalid="ignore"):
-        washed = (dark[sus] - ref_dark >= _GLARE_WASHED_OUT * 2 * half_c) \
-            & (gray[pv[sus], pu[sus]] >= SATURATION_U8 - 0.5).any(axis=1)
-    out[sus[~good & ((fit.censored_core > 0) | washed)]] = True
+        if ref_bright >= SATURATION_U8 - 1.0:
+            # the exposure clips the paper everywhere: only saturated black print says
+            # "highlight" (the arm over a corner is no brighter than the paper)
+            saturated = ((v >= SATURATION_U8 - 0.5) & in_black[sus] & reach[sus]).any(axis=1)
+            washed = (dark[sus] - ref_dark >= _GLARE_WASHED_OUT * 2 * half_c) & saturated
+        else:
+            saturated = fit.censored_core > 0
+            washed = (dark[sus] - ref_dark >= _GLARE_WASHED_OUT * 2 * half_c) \
+                & (gray[pv[sus], pu[sus]] >= SATURATION_U8 - 0.5).any(axis=1)
+    out[sus[~good & (saturated | washed)]] = True
     q[sus[good]] = fit.corners_px[good]
     return ok, out
 

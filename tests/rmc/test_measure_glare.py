@@ -102,3 +102,38 @@ def test_a_highlight_that_defeats_the_grid_detector_leaves_only_its_core_out():
     e = pose_vector(res.T_cam_board[0]) - pose_vector(T)
     assert np.linalg.norm(e[:3]) < 0.5e-3
     assert e @ np.linalg.solve(res.covariance[0], e) <= CHI2_6_3SIGMA
+
+
+def test_the_arm_over_a_board_whose_white_clips_is_no_highlight():
+    """An exposure that clips the white squares everywhere puts saturated pixels next to every
+    corner, the arm's too. A grey bar over a corner is then still the arm: the corner is not
+    left out as glare (the junction check rejects the view for it), and a real highlight on
+    the same clipped board still is."""
+    import rmc.measure.detect as detect
+
+    X = CHESSBOARD.object_points()
+    T = synth.board_pose(2.0, 20.0, -15.0, 10.0, (0.02, -0.01))
+    T[:3, 3] -= T[:3, :3] @ X.mean(axis=0)
+    uv = project(CAMERA, T, X)
+    grid = uv.reshape(CHESSBOARD.rows, CHESSBOARD.cols, 2)
+    hidden = 2 * CHESSBOARD.cols + 4                      # an inner corner
+    c, n = uv[hidden], np.array([9.0, 0.0])
+    d = np.array([0.0, 1.0])
+    bar = [np.array([c - 400 * d - n, c - 400 * d + n, c + 9 * d + n, c + 9 * d - n])]
+    img = synth.render_view(CAMERA, CHESSBOARD, T, supersample=4, noise_sigma=1.0, seed=5,
+                            black=12.0, white=262.0, occluders=bar, occluder_grey=60.0)
+    assert np.median(img[img > 128]) == 255              # the print's white is clipped
+    half = np.full(CHESSBOARD.n_corners, 5)
+    _, _, out = detect._refine_glare(img, grid, half)
+    assert not out.any()
+    ok, _ = detect.junction_check(img, grid)
+    assert not ok.reshape(-1)[hidden]
+    res = measure_views([img], CHESSBOARD, CAMERA, workers=1, progress=False)
+    assert len(res.pose_id) == 0 and res.rejections[0].reason.value in (
+        "corners hidden", "incomplete corner set")
+    # a highlight saturating the black print about another corner is still handled as one
+    lit = synth.add_highlight(img, uv[CHESSBOARD.cols + 1], (30.0, 24.0), 0.6, 250.0)
+    fitted, ok, out = detect._refine_glare(lit, grid, half)
+    assert (ok | out).reshape(-1)[CHESSBOARD.cols + 1] and not out.reshape(-1)[hidden]
+    put = ok.reshape(-1)
+    assert np.abs(fitted.reshape(-1, 2)[put] - uv[put]).max() < 0.15  # 0.12 px: both clip
