@@ -18,6 +18,23 @@ corner noise estimated from the view's own residual,
 ``cov([t, r]) = s^2 (J^T J)^-1`` (m^2, m rad, rad^2), the Gauss-Newton (Cramer-Rao) covariance
 of independent isotropic corner noise. At 2 m a board of 30 cm is seen under about 9 degrees,
 so its depth (along the ray) is several times less certain than its lateral position.
+
+Correlated corner errors: where a corner's error depends on its sub-pixel phase (a render that
+samples each pixel at its centre, a sensor without an anti-aliasing filter) or on blur that
+varies across a tilted board, neighbouring corners err alike, and such a pattern is absorbed
+by the pose (a board scaled by 1e-4 is 0.2 mm in depth at 1.6 m) where the residual cannot
+see it. The corner errors are modelled as ``e ~ N(0, Sigma)``, ``Sigma = a I + b (C (x) I_2)``
+(white noise ``a`` per coordinate, a correlated share ``b`` between corners ``d_ij`` squares
+apart on the board, ``C_ij = exp(-d_ij^2 / (2 l^2))``, ``l`` = `CORRELATION_SQUARES`: the
+correlation of the true corner errors of the benchmark's and the rendered views whose pose
+was beyond 3 sigma fits ``0.38 exp(-d^2/2)`` best, 0.24 / 0.12 / 0.05 at 1 / sqrt 2 / 2
+squares). With the residual ``r = M e``, ``M = I - J (J^T J)^-1 J^T``, and ``N`` the pairs of
+coordinates of neighbouring corners (at most `NEIGHBOUR_SQUARES` apart),
+``E[r^T r] = a tr(M) + b tr(M K M)`` and ``E[r^T N r] = a tr(N M) + b tr(N M K M)``
+(``K = C (x) I_2``): two equations for ``a, b`` from the view's own residual (moments; ``b``
+clipped at 0, then ``a = r^T r / (2k - 6)`` as for white noise alone). The covariance is
+``A (max(sigma_floor^2, a) I + b K) A^T``, ``A = (J^T J)^-1 J^T``: the floor stays on the
+white part, the correlated part is what the residual's neighbours share.
 """
 
 from __future__ import annotations
@@ -47,6 +64,9 @@ SIGMA_FLOOR_PX = 0.02        # corner noise is never taken as smaller than this
 # or bunched in a strip of the board, far away) is rejected as "pose too uncertain": on
 # issue 11's ChArUco views such poses were up to 0.9 mm off, within their own 0.7 mm sigma
 MAX_POSITION_SIGMA_M = 6e-4
+# correlated corner errors (module docstring): correlation length and neighbourhood, squares
+CORRELATION_SQUARES = 1.0
+NEIGHBOUR_SQUARES = 1.5
 
 
 def _dist_or_none(camera: CameraIntrinsics) -> np.ndarray | None:
@@ -66,7 +86,8 @@ class PoseFit:
     covariance : array, shape (6, 6)
         Of ``[tx, ty, tz, rx, ry, rz]`` (m, rotation vector rad), m^2, m rad, rad^2.
     sigma_px : float
-        The corner noise ``s`` behind ``covariance`` (per image coordinate), px.
+        The white corner noise ``s`` behind ``covariance`` (per image coordinate, floored),
+        px.
     corner_ids : array of int, shape (k,)
         The corners given.
     used : array of bool, shape (k,)
@@ -76,6 +97,8 @@ class PoseFit:
     robust_ok : bool
         False when more than ``max_outlier_share`` of the corners were off the fit (then
         ``used`` is all True).
+    correlated_sigma_px : float
+        ``sqrt(b)``: the corner noise shared by neighbouring corners (module docstring), px.
     """
 
     T_cam_board: np.ndarray
@@ -86,6 +109,7 @@ class PoseFit:
     used: np.ndarray
     residual_px: np.ndarray
     robust_ok: bool
+    correlated_sigma_px: float = 0.0
 
     @property
     def n_left_out(self) -> int:
@@ -125,6 +149,49 @@ def _pose_jacobian(X: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
     """d(u, v)/d[t, r], shape (2k, 6) (rows u_1, v_1, u_2, ...)."""
     _, J = cv2.projectPoints(X, rvec, tvec, camera.K, _dist_or_none(camera))
     return np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
+
+
+def corner_noise(residual_px: np.ndarray, J: np.ndarray, board_xy_sq: np.ndarray
+                 ) -> tuple[float, float, np.ndarray]:
+    """White and correlated corner noise from a fit's residual (module docstring).
+
+    Parameters
+    ----------
+    residual_px : array, shape (2k,)
+        ``pi(...) - u`` of the used corners (rows u_1, v_1, u_2, ...), px.
+    J : array, shape (2k, 6)
+        d(u, v)/d[t, r] at the solution (the same rows).
+    board_xy_sq : array, shape (k, 2)
+        The corners' board coordinates in squares.
+
+    Returns
+    -------
+    a : float
+        White noise variance per coordinate, px^2 (unfloored).
+    b : float
+        Variance shared by corners with correlation ``exp(-d^2 / (2 l^2))``, px^2 (>= 0).
+    K : array, shape (2k, 2k)
+        ``C (x) I_2``, the correlation of the shared part.
+    """
+    r = np.asarray(residual_px, dtype=np.float64).reshape(-1)
+    n = r.size
+    D2 = np.sum((board_xy_sq[:, None, :] - board_xy_sq[None, :, :]) ** 2, axis=-1)
+    eye2 = np.eye(2)
+    K = np.kron(np.exp(-0.5 * D2 / CORRELATION_SQUARES ** 2), eye2)
+    N = np.kron(((D2 > 0) & (D2 <= NEIGHBOUR_SQUARES ** 2)).astype(np.float64), eye2)
+    M = np.eye(n) - J @ np.linalg.solve(J.T @ J, J.T)
+    MKM = M @ K @ M
+    G = np.array([[n - 6.0, np.trace(MKM)], [np.sum(N * M), np.sum(N * MKM)]])
+    q = np.array([r @ r, r @ N @ r])
+    white_only = q[0] / max(n - 6, 1), 0.0
+    if not N.any() or abs(np.linalg.det(G)) <= 1e-12 * abs(G).max() ** 2:
+        return white_only[0], white_only[1], K
+    a, b = np.linalg.solve(G, q)
+    if b <= 0:
+        a, b = white_only
+    elif a < 0:  # the residual is all shared
+        a, b = 0.0, q[0] / G[0, 1]
+    return float(a), float(b), K
 
 
 def fit_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
@@ -197,14 +264,16 @@ def fit_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
     T_cam_board = transform(so3_exp(rvec.reshape(3)), tvec.reshape(3))
     if T_cam_board[2, 3] <= 0:
         raise ViewRejected(RejectReason.POSE_FAILED, "board behind the camera")
-    k = int(used.sum())
     ru = r[used]
-    s2 = max(sigma_floor_px**2, float(np.sum(ru**2)) / max(2 * k - 6, 1))
     J = _pose_jacobian(X[used], rvec, tvec, camera)
-    cov = s2 * np.linalg.inv(J.T @ J)
+    r_uv = (project(camera, T_cam_board, X[used]) - uv[used]).reshape(-1)
+    a, b, K = corner_noise(r_uv, J, X[used, :2] / board.square_m)
+    s2 = max(sigma_floor_px**2, a)
+    A = np.linalg.solve(J.T @ J, J.T)
+    cov = s2 * np.linalg.inv(J.T @ J) + b * (A @ K @ A.T)
     cov = 0.5 * (cov + cov.T)
     return PoseFit(T_cam_board, float(np.sqrt(np.mean(ru**2))), cov, float(np.sqrt(s2)), ids,
-                   used, r, robust_ok)
+                   used, r, robust_ok, float(np.sqrt(b)))
 
 
 def estimate_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
