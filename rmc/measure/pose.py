@@ -155,6 +155,11 @@ def corner_noise(residual_px: np.ndarray, J: np.ndarray, board_xy_sq: np.ndarray
                  ) -> tuple[float, float, np.ndarray]:
     """White and correlated corner noise from a fit's residual (module docstring).
 
+    With ``Q`` (2k, 6) an orthonormal basis of ``J``'s columns, ``M = I - Q Q^T``, and ``K``,
+    ``N`` Kronecker products of (k, k) matrices with ``I_2``, every trace is one of small
+    matrices: ``tr(M K M) = tr(K) - tr(Q^T K Q)``, ``tr(N M) = -tr(Q^T N Q)``,
+    ``tr(N M K M) = tr(N K) - 2 tr(Q^T K N Q) + tr(Q^T N Q Q^T K Q)``.
+
     Parameters
     ----------
     residual_px : array, shape (2k,)
@@ -170,28 +175,35 @@ def corner_noise(residual_px: np.ndarray, J: np.ndarray, board_xy_sq: np.ndarray
         White noise variance per coordinate, px^2 (unfloored).
     b : float
         Variance shared by corners with correlation ``exp(-d^2 / (2 l^2))``, px^2 (>= 0).
-    K : array, shape (2k, 2k)
-        ``C (x) I_2``, the correlation of the shared part.
+    C : array, shape (k, k)
+        That correlation between the corners (``K = C (x) I_2``).
     """
-    r = np.asarray(residual_px, dtype=np.float64).reshape(-1)
-    n = r.size
+    r = np.asarray(residual_px, dtype=np.float64).reshape(-1, 2)
+    k = len(r)
     D2 = np.sum((board_xy_sq[:, None, :] - board_xy_sq[None, :, :]) ** 2, axis=-1)
-    eye2 = np.eye(2)
-    K = np.kron(np.exp(-0.5 * D2 / CORRELATION_SQUARES ** 2), eye2)
-    N = np.kron(((D2 > 0) & (D2 <= NEIGHBOUR_SQUARES ** 2)).astype(np.float64), eye2)
-    M = np.eye(n) - J @ np.linalg.solve(J.T @ J, J.T)
-    MKM = M @ K @ M
-    G = np.array([[n - 6.0, np.trace(MKM)], [np.sum(N * M), np.sum(N * MKM)]])
-    q = np.array([r @ r, r @ N @ r])
-    white_only = q[0] / max(n - 6, 1), 0.0
-    if not N.any() or abs(np.linalg.det(G)) <= 1e-12 * abs(G).max() ** 2:
-        return white_only[0], white_only[1], K
+    C = np.exp(-0.5 * D2 / CORRELATION_SQUARES ** 2)
+    Nc = ((D2 > 0) & (D2 <= NEIGHBOUR_SQUARES ** 2)).astype(np.float64)
+    white_only = float(np.sum(r * r)) / max(2 * k - 6, 1), 0.0
+    if k < 4 or not Nc.any():
+        return white_only[0], white_only[1], C
+    Q = np.linalg.qr(J)[0].reshape(k, 2 * 6)       # (k, 2 x 6): rows of corners
+    KQ = (C @ Q).reshape(2 * k, 6)                   # K Q
+    NQ = (Nc @ Q).reshape(2 * k, 6)                  # N Q
+    KNQ = (C @ NQ.reshape(k, 12)).reshape(2 * k, 6)
+    Qf = Q.reshape(2 * k, 6)
+    QKQ, QNQ = Qf.T @ KQ, Qf.T @ NQ
+    G = np.array([[2 * k - 6.0, 2.0 * np.trace(C) - np.trace(QKQ)],
+                  [-np.trace(QNQ), 2.0 * np.sum(Nc * C) - 2.0 * np.trace(Qf.T @ KNQ)
+                   + np.sum(QNQ * QKQ.T)]])
+    q = np.array([np.sum(r * r), np.sum(r * (Nc @ r))])
+    if abs(np.linalg.det(G)) <= 1e-12 * np.abs(G).max() ** 2:
+        return white_only[0], white_only[1], C
     a, b = np.linalg.solve(G, q)
     if b <= 0:
         a, b = white_only
     elif a < 0:  # the residual is all shared
         a, b = 0.0, q[0] / G[0, 1]
-    return float(a), float(b), K
+    return float(a), float(b), C
 
 
 def fit_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
@@ -267,10 +279,13 @@ def fit_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
     ru = r[used]
     J = _pose_jacobian(X[used], rvec, tvec, camera)
     r_uv = (project(camera, T_cam_board, X[used]) - uv[used]).reshape(-1)
-    a, b, K = corner_noise(r_uv, J, X[used, :2] / board.square_m)
+    a, b, C = corner_noise(r_uv, J, X[used, :2] / board.square_m)
     s2 = max(sigma_floor_px**2, a)
-    A = np.linalg.solve(J.T @ J, J.T)
-    cov = s2 * np.linalg.inv(J.T @ J) + b * (A @ K @ A.T)
+    JtJ_inv = np.linalg.inv(J.T @ J)
+    cov = s2 * JtJ_inv
+    if b > 0:  # + b A K A^T, A = (J^T J)^-1 J^T, K = C (x) I_2
+        At = (J @ JtJ_inv).reshape(-1, 12)
+        cov = cov + b * (At.T @ (C @ At)).reshape(2, 6, 2, 6).trace(axis1=0, axis2=2)
     cov = 0.5 * (cov + cov.T)
     return PoseFit(T_cam_board, float(np.sqrt(np.mean(ru**2))), cov, float(np.sqrt(s2)), ids,
                    used, r, robust_ok, float(np.sqrt(b)))
