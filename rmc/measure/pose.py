@@ -67,6 +67,7 @@ MAX_POSITION_SIGMA_M = 6e-4
 # correlated corner errors (module docstring): correlation length and neighbourhood, squares
 CORRELATION_SQUARES = 1.0
 NEIGHBOUR_SQUARES = 1.5
+SHARED_MIN_SIGMAS = 1.0  # a shared share b within this many of its white-noise spread: none
 
 
 def _dist_or_none(camera: CameraIntrinsics) -> np.ndarray | None:
@@ -199,7 +200,12 @@ def corner_noise(residual_px: np.ndarray, J: np.ndarray, board_xy_sq: np.ndarray
     if abs(np.linalg.det(G)) <= 1e-12 * np.abs(G).max() ** 2:
         return white_only[0], white_only[1], C
     a, b = np.linalg.solve(G, q)
-    if b <= 0:
+    # the spread of b's estimate when the noise is white (a0 = the white estimate): var q0 =
+    # 2 a0^2 tr M, var q1 = 2 a0^2 tr NMNM, cov = 2 a0^2 tr NM; b is kept when it exceeds it
+    tr_NMNM = 2.0 * np.sum(Nc) - 2.0 * np.sum(NQ * NQ) + np.sum(QNQ * QNQ.T)
+    var_b = 2.0 * white_only[0] ** 2 * max(G[0, 0] ** 2 * tr_NMNM - G[0, 0] * G[1, 0] ** 2,
+                                           0.0) / np.linalg.det(G) ** 2
+    if b <= SHARED_MIN_SIGMAS * np.sqrt(var_b):
         a, b = white_only
     elif a < 0:  # the residual is all shared
         a, b = 0.0, q[0] / G[0, 1]
