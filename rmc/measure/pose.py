@@ -31,8 +31,11 @@ was beyond 3 sigma fits ``0.38 exp(-d^2/2)`` best, 0.24 / 0.12 / 0.05 at 1 / sqr
 squares). With the residual ``r = M e``, ``M = I - J (J^T J)^-1 J^T``, and ``N`` the pairs of
 coordinates of neighbouring corners (at most `NEIGHBOUR_SQUARES` apart),
 ``E[r^T r] = a tr(M) + b tr(M K M)`` and ``E[r^T N r] = a tr(N M) + b tr(N M K M)``
-(``K = C (x) I_2``): two equations for ``a, b`` from the view's own residual (moments; ``b``
-clipped at 0, then ``a = r^T r / (2k - 6)`` as for white noise alone). The covariance is
+(``K = C (x) I_2``): two equations for ``a, b`` from the view's own residual (moments). ``b``
+is kept where it exceeds `SHARED_MIN_SIGMAS` standard deviations of its estimate under white
+noise, else it is 0 and ``a = r^T r / (2k - 6)`` as for white noise alone (a ``b`` of noise
+alone would inflate half the views, and pushed a ChArUco view at 0.595 mm over the limit
+below). The covariance is
 ``A (max(sigma_floor^2, a) I + b K) A^T``, ``A = (J^T J)^-1 J^T``: the floor stays on the
 white part, the correlated part is what the residual's neighbours share.
 """
