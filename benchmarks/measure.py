@@ -14,7 +14,9 @@ Prints one JSON object per line:
   an arm occluding the board, glare): accepted share, per-corner error against the true projection
   (median, p95, max, px, over the corners the accepted views gave), per-view pose error
   (median, p95, max, mm and deg), the share of accepted views within 3 sigma of their own
-  covariance (``e^T C^-1 e <= chi2_6(0.9973) = 20.06``), wall-clock and CPU ms per view (one
+  covariance (``e^T C^-1 e <= chi2_6(0.9973) = 20.06``) and the Mahalanobis distance
+  ``sqrt(e^T C^-1 e)`` (median, p95, max; about 2.3 median if the covariances were exact, less
+  where they are conservative), wall-clock and CPU ms per view (one
   process, one OpenCV thread, image array to pose; on a shared machine the CPU time is the
   cost);
 * ``rendered`` (``--rendered``): the same figures for views that ``sim`` renders (MuJoCo) of a
@@ -189,7 +191,7 @@ def render_condition(cond: Condition, n_views: int, seed: int = 0, synth=None):
 def _figures(res, truth: np.ndarray, camera: CameraIntrinsics, X: np.ndarray, n_views: int,
              ms: float, cpu_ms: float) -> dict:
     """The per-condition figures of a `measure_views` result against the true poses."""
-    corner_err, dp, da, within = [], [], [], []
+    corner_err, dp, da, within, maha = [], [], [], [], []
     for k, pid in enumerate(res.pose_id):
         T = truth[pid]
         seen = np.isfinite(res.corners_px[k]).all(axis=1)
@@ -199,7 +201,9 @@ def _figures(res, truth: np.ndarray, camera: CameraIntrinsics, X: np.ndarray, n_
         dp.append(float(np.linalg.norm(res.T_cam_board[k][:3, 3] - T[:3, 3])))
         da.append(float(np.rad2deg(np.linalg.norm(so3_log(dT[:3, :3])))))
         e = pose_vector(res.T_cam_board[k]) - pose_vector(T)
-        within.append(float(e @ np.linalg.solve(res.covariance[k], e)) <= CHI2_6_3SIGMA)
+        m2 = float(e @ np.linalg.solve(res.covariance[k], e))
+        within.append(m2 <= CHI2_6_3SIGMA)
+        maha.append(float(np.sqrt(m2)))
     reasons: dict[str, int] = {}
     for r in res.rejections:
         reasons[r.reason.value] = reasons.get(r.reason.value, 0) + 1
@@ -208,6 +212,7 @@ def _figures(res, truth: np.ndarray, camera: CameraIntrinsics, X: np.ndarray, n_
             "corner_err_px": _quantiles(corner_err), "pose_err_mm": _quantiles(dp, 1e3, 3),
             "pose_err_deg": _quantiles(da, 1.0, 4),
             "within_3sigma": round(float(np.mean(within)), 3) if within else None,
+            "mahalanobis": _quantiles(maha, 1.0, 2),
             "ms_per_view": round(ms, 1), "cpu_ms_per_view": round(cpu_ms, 1),
             "phase": None if res.phase is None else res.phase.to_mapping(),
             # corners the detector found in the measured views but their poses left out
