@@ -18,6 +18,26 @@ corner noise estimated from the view's own residual,
 ``cov([t, r]) = s^2 (J^T J)^-1`` (m^2, m rad, rad^2), the Gauss-Newton (Cramer-Rao) covariance
 of independent isotropic corner noise. At 2 m a board of 30 cm is seen under about 9 degrees,
 so its depth (along the ray) is several times less certain than its lateral position.
+
+Correlated corner errors: where a corner's error depends on its sub-pixel phase (a render that
+samples each pixel at its centre, a sensor without an anti-aliasing filter) or on blur that
+varies across a tilted board, neighbouring corners err alike, and such a pattern is absorbed
+by the pose (a board scaled by 1e-4 is 0.2 mm in depth at 1.6 m) where the residual cannot
+see it. The corner errors are modelled as ``e ~ N(0, Sigma)``, ``Sigma = a I + b (C (x) I_2)``
+(white noise ``a`` per coordinate, a correlated share ``b`` between corners ``d_ij`` squares
+apart on the board, ``C_ij = exp(-d_ij^2 / (2 l^2))``, ``l`` = `CORRELATION_SQUARES`: the
+correlation of the true corner errors of the benchmark's and the rendered views whose pose
+was beyond 3 sigma fits ``0.38 exp(-d^2/2)`` best, 0.24 / 0.12 / 0.05 at 1 / sqrt 2 / 2
+squares). With the residual ``r = M e``, ``M = I - J (J^T J)^-1 J^T``, and ``N`` the pairs of
+coordinates of neighbouring corners (at most `NEIGHBOUR_SQUARES` apart),
+``E[r^T r] = a tr(M) + b tr(M K M)`` and ``E[r^T N r] = a tr(N M) + b tr(N M K M)``
+(``K = C (x) I_2``): two equations for ``a, b`` from the view's own residual (moments). ``b``
+is kept where it exceeds `SHARED_MIN_SIGMAS` standard deviations of its estimate under white
+noise, else it is 0 and ``a = r^T r / (2k - 6)`` as for white noise alone (a ``b`` of noise
+alone would inflate half the views, and pushed a ChArUco view at 0.595 mm over the limit
+below). The covariance is
+``A (max(sigma_floor^2, a) I + b K) A^T``, ``A = (J^T J)^-1 J^T``: the floor stays on the
+white part, the correlated part is what the residual's neighbours share.
 """
 
 from __future__ import annotations
@@ -47,6 +67,10 @@ SIGMA_FLOOR_PX = 0.02        # corner noise is never taken as smaller than this
 # or bunched in a strip of the board, far away) is rejected as "pose too uncertain": on
 # issue 11's ChArUco views such poses were up to 0.9 mm off, within their own 0.7 mm sigma
 MAX_POSITION_SIGMA_M = 6e-4
+# correlated corner errors (module docstring): correlation length and neighbourhood, squares
+CORRELATION_SQUARES = 1.0
+NEIGHBOUR_SQUARES = 1.5
+SHARED_MIN_SIGMAS = 1.0  # a shared share b within this many of its white-noise spread: none
 
 
 def _dist_or_none(camera: CameraIntrinsics) -> np.ndarray | None:
@@ -66,7 +90,8 @@ class PoseFit:
     covariance : array, shape (6, 6)
         Of ``[tx, ty, tz, rx, ry, rz]`` (m, rotation vector rad), m^2, m rad, rad^2.
     sigma_px : float
-        The corner noise ``s`` behind ``covariance`` (per image coordinate), px.
+        The white corner noise ``s`` behind ``covariance`` (per image coordinate, floored),
+        px.
     corner_ids : array of int, shape (k,)
         The corners given.
     used : array of bool, shape (k,)
@@ -76,6 +101,8 @@ class PoseFit:
     robust_ok : bool
         False when more than ``max_outlier_share`` of the corners were off the fit (then
         ``used`` is all True).
+    correlated_sigma_px : float
+        ``sqrt(b)``: the corner noise shared by neighbouring corners (module docstring), px.
     """
 
     T_cam_board: np.ndarray
@@ -86,6 +113,7 @@ class PoseFit:
     used: np.ndarray
     residual_px: np.ndarray
     robust_ok: bool
+    correlated_sigma_px: float = 0.0
 
     @property
     def n_left_out(self) -> int:
@@ -125,6 +153,66 @@ def _pose_jacobian(X: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
     """d(u, v)/d[t, r], shape (2k, 6) (rows u_1, v_1, u_2, ...)."""
     _, J = cv2.projectPoints(X, rvec, tvec, camera.K, _dist_or_none(camera))
     return np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
+
+
+def corner_noise(residual_px: np.ndarray, J: np.ndarray, board_xy_sq: np.ndarray
+                 ) -> tuple[float, float, np.ndarray]:
+    """White and correlated corner noise from a fit's residual (module docstring).
+
+    With ``Q`` (2k, 6) an orthonormal basis of ``J``'s columns, ``M = I - Q Q^T``, and ``K``,
+    ``N`` Kronecker products of (k, k) matrices with ``I_2``, every trace is one of small
+    matrices: ``tr(M K M) = tr(K) - tr(Q^T K Q)``, ``tr(N M) = -tr(Q^T N Q)``,
+    ``tr(N M K M) = tr(N K) - 2 tr(Q^T K N Q) + tr(Q^T N Q Q^T K Q)``.
+
+    Parameters
+    ----------
+    residual_px : array, shape (2k,)
+        ``pi(...) - u`` of the used corners (rows u_1, v_1, u_2, ...), px.
+    J : array, shape (2k, 6)
+        d(u, v)/d[t, r] at the solution (the same rows).
+    board_xy_sq : array, shape (k, 2)
+        The corners' board coordinates in squares.
+
+    Returns
+    -------
+    a : float
+        White noise variance per coordinate, px^2 (unfloored).
+    b : float
+        Variance shared by corners with correlation ``exp(-d^2 / (2 l^2))``, px^2 (>= 0).
+    C : array, shape (k, k)
+        That correlation between the corners (``K = C (x) I_2``).
+    """
+    r = np.asarray(residual_px, dtype=np.float64).reshape(-1, 2)
+    k = len(r)
+    D2 = np.sum((board_xy_sq[:, None, :] - board_xy_sq[None, :, :]) ** 2, axis=-1)
+    C = np.exp(-0.5 * D2 / CORRELATION_SQUARES ** 2)
+    Nc = ((D2 > 0) & (D2 <= NEIGHBOUR_SQUARES ** 2)).astype(np.float64)
+    white_only = float(np.sum(r * r)) / max(2 * k - 6, 1), 0.0
+    if k < 4 or not Nc.any():
+        return white_only[0], white_only[1], C
+    Q = np.linalg.qr(J)[0].reshape(k, 2 * 6)       # (k, 2 x 6): rows of corners
+    KQ = (C @ Q).reshape(2 * k, 6)                   # K Q
+    NQ = (Nc @ Q).reshape(2 * k, 6)                  # N Q
+    KNQ = (C @ NQ.reshape(k, 12)).reshape(2 * k, 6)
+    Qf = Q.reshape(2 * k, 6)
+    QKQ, QNQ = Qf.T @ KQ, Qf.T @ NQ
+    G = np.array([[2 * k - 6.0, 2.0 * np.trace(C) - np.trace(QKQ)],
+                  [-np.trace(QNQ), 2.0 * np.sum(Nc * C) - 2.0 * np.trace(Qf.T @ KNQ)
+                   + np.sum(QNQ * QKQ.T)]])
+    q = np.array([np.sum(r * r), np.sum(r * (Nc @ r))])
+    if abs(np.linalg.det(G)) <= 1e-12 * np.abs(G).max() ** 2:
+        return white_only[0], white_only[1], C
+    a, b = np.linalg.solve(G, q)
+    # the spread of b's estimate when the noise is white (a0 = the white estimate): var q0 =
+    # 2 a0^2 tr M, var q1 = 2 a0^2 tr NMNM, cov = 2 a0^2 tr NM; b is kept when it exceeds it
+    tr_NMNM = 2.0 * np.sum(Nc) - 2.0 * np.sum(NQ * NQ) + np.sum(QNQ * QNQ.T)
+    var_b = 2.0 * white_only[0] ** 2 * max(G[0, 0] ** 2 * tr_NMNM - G[0, 0] * G[1, 0] ** 2,
+                                           0.0) / np.linalg.det(G) ** 2
+    if b <= SHARED_MIN_SIGMAS * np.sqrt(var_b):
+        a, b = white_only
+    elif a < 0:  # the residual is all shared
+        a, b = 0.0, q[0] / G[0, 1]
+    return float(a), float(b), C
 
 
 def fit_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
@@ -197,14 +285,19 @@ def fit_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
     T_cam_board = transform(so3_exp(rvec.reshape(3)), tvec.reshape(3))
     if T_cam_board[2, 3] <= 0:
         raise ViewRejected(RejectReason.POSE_FAILED, "board behind the camera")
-    k = int(used.sum())
     ru = r[used]
-    s2 = max(sigma_floor_px**2, float(np.sum(ru**2)) / max(2 * k - 6, 1))
     J = _pose_jacobian(X[used], rvec, tvec, camera)
-    cov = s2 * np.linalg.inv(J.T @ J)
+    r_uv = (project(camera, T_cam_board, X[used]) - uv[used]).reshape(-1)
+    a, b, C = corner_noise(r_uv, J, X[used, :2] / board.square_m)
+    s2 = max(sigma_floor_px**2, a)
+    JtJ_inv = np.linalg.inv(J.T @ J)
+    cov = s2 * JtJ_inv
+    if b > 0:  # + b A K A^T, A = (J^T J)^-1 J^T, K = C (x) I_2
+        At = (J @ JtJ_inv).reshape(-1, 12)
+        cov = cov + b * (At.T @ (C @ At)).reshape(2, 6, 2, 6).trace(axis1=0, axis2=2)
     cov = 0.5 * (cov + cov.T)
     return PoseFit(T_cam_board, float(np.sqrt(np.mean(ru**2))), cov, float(np.sqrt(s2)), ids,
-                   used, r, robust_ok)
+                   used, r, robust_ok, float(np.sqrt(b)))
 
 
 def estimate_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
