@@ -47,7 +47,9 @@ it), by Levenberg-Marquardt over its 14 parameters; the fit is taken when ``q`` 
 `_JUNCTION_MAX_SIGMA_PX` and its contrast and residual say it is this board's junction. A lit
 corner without such a fit that is saturated around the junction, or washed out (black half the
 contrast up) next to a saturated core, is left out with the reason ``glare``
-(`rmc.dataset.LEFT_OUT_REASONS`); any other goes on to the junction check. ChArUco
+(`rmc.dataset.LEFT_OUT_REASONS`); where the exposure clips the print's white everywhere, only
+washed-out or saturated black print counts (the arm's corners have saturated white next to
+them too). Any other goes on to the junction check. ChArUco
 (`_charuco_glare_fit`): the same model on the junction disc's pixels clear of the markers,
 in place of the edge fit.
 
