@@ -36,10 +36,10 @@ fails, and the view is rejected as ``CORNERS HIDDEN`` (a chessboard's pose is
 only taken from the whole board, less the corners left out under glare). The corners are then
 put in `BoardSpec.object_points` order (`rmc.measure.order`).
 
-Glare (`fit_junctions`, `glare_excess`, `_refine_glare`): a highlight adds a smooth field
+Glare (`fit_junctions`, `glare_levels`, `_refine_glare`): a highlight adds a smooth field
 ``b(u)`` to the print, clipped at 255, and cornerSubPix's point moves by about ``grad b`` over
 the junction's second derivative. A corner whose black squares are brighter than the board's
-black (`glare_excess` > `GLARE_SUSPECT_SHARE`), or that neighbours a strongly lit one, is
+black (`glare_levels` > `GLARE_SUSPECT_SHARE`), or that neighbours a strongly lit one, is
 fitted by the model ``m(u) = B(u) + C(u) erf(s_1/(sqrt(2) sigma)) erf(s_2/(sqrt(2) sigma))``
 (``B`` quadratic, ``C`` linear, ``s_i`` the distances to the two edges through the junction
 ``q``) with the saturated pixels censored (a pixel at 255 counts only while the model is below
@@ -518,12 +518,11 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
         raise ViewRejected(RejectReason.OUTSIDE_FRAME, "corners at the image border")
     glare_ok = glare_out = np.zeros(grid.shape[:2], bool)
     if missing is not None:
-        # a missing corner that is no junction and has no highlight's saturated core near it
-        # is hidden (the arm): rejected at once, as before the completion
+        # a missing corner that is no junction and has no highlight near it is hidden (the
+        # arm): rejected at once, as before the completion
         ok, _ = junction_check(gray, grid)
         lost = missing & ~ok
-        if lost.any() and not _saturated_near(
-                gray, grid[lost], 1.5 * np.linalg.norm(_grid_axes(grid)[0][lost], axis=1)).all():
+        if lost.any() and not _highlight_near(gray, grid, lost).all():
             raise ViewRejected(RejectReason.INCOMPLETE_CORNERS, completion.detail)
     if method == "coarse_to_fine":
         grid, glare_ok, glare_out = _refine_glare(gray, grid, half_win)
@@ -775,20 +774,6 @@ def _grid_axes(grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (pad[1:-1, 2:] - pad[1:-1, :-2]) / 2, (pad[2:, 1:-1] - pad[:-2, 1:-1]) / 2
 
 
-def glare_suspects(gray: np.ndarray, grid: np.ndarray,
-                   share: float = GLARE_SUSPECT_SHARE) -> np.ndarray:
-    """Corners of a (rows, cols, 2) grid that a highlight may touch, shape (rows, cols) bool:
-    `glare_excess` above ``share``."""
-    with np.errstate(invalid="ignore"):
-        return glare_excess(gray, grid) > share
-
-
-def glare_excess(gray: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """How much brighter than the board's black each corner's black squares are, as a share of
-    the contrast, shape (rows, cols) (0 where nothing is sampled): `glare_levels`'s first."""
-    return glare_levels(gray, grid)[0]
-
-
 def glare_levels(gray: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """How much brighter than the board's black each corner's black squares are, as a share of
     the contrast, shape (rows, cols) (0 where nothing is sampled); the brightest of each
@@ -841,25 +826,21 @@ def glare_levels(gray: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.nda
 def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
                   only: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The grid (rows, cols, 2) with its lit corners (`glare_suspects`) put by `fit_junctions`,
-    and which of them it put (``ok``) and which it could not put to its accuracy but are
-    saturated around the junction (``out``: left out), shapes (rows, cols) bool each.
+    """The grid (rows, cols, 2) with its lit corners put by `fit_junctions`, and which of
+    them it put (``ok``) and which it could not put to its accuracy but lie under a highlight
+    (``out``: left out), shapes (rows, cols) bool each.
 
-    The lit corners are those `glare_excess` puts above `GLARE_SUSPECT_SHARE` and the
+    The lit corners are those `glare_levels` puts above `GLARE_SUSPECT_SHARE` and the
     neighbours of those above `_GLARE_STRONG`. A fit is taken when it converged, its ``q`` is
-    certain to `_JUNCTION_MAX_SIGMA_PX`, its
-    contrast is at least half the board's and of the sign the corner's place gives, and its
-    residual RMS is at most a tenth of the board's contrast (an edge of the arm across the
-    window is not a smooth background). A lit corner without a taken fit keeps its
-    cornerSubPix position: saturated pixels within `_JUNCTION_CORE` of its window, or black
-    squares washed out to half the contrast (`glare_excess`, a veil that scales the print's
-    contrast down without clipping it) with a saturated pixel within 1.5 grid steps (a
-    highlight's core: the arm is not saturated), leave it out (``out``), else the junction
-    check judges it as any other corner. Where the exposure clips the board's white squares
-    everywhere (its white level at 255), a saturated pixel near a corner says nothing (the
-    arm's corners have them too): only its black squares washed out, or a black square within
-    one step sampled within `_GLARE_BLACK_SATURATED` of 255, do. ``only`` (rows, cols) bool:
-    fit those corners alone.
+    certain to `_JUNCTION_MAX_SIGMA_PX`, its contrast is at least half the board's and of the
+    sign the corner's place gives, and its residual RMS is at most a tenth of the board's
+    contrast (an edge of the arm across the window is not a smooth background). A lit corner
+    without a taken fit keeps its cornerSubPix position and is left out (``out``) when
+    saturated pixels lie within `_JUNCTION_CORE` of its window, or its black squares are washed
+    out to half the contrast (a veil that scales the print's contrast down without clipping
+    it), with a highlight near it (`_highlight_near`); where the exposure clips the print's
+    white everywhere, `_highlight_near` alone decides. Any other goes on to the junction check
+    as any corner. ``only`` (rows, cols) bool: fit those corners alone.
     """
     excess, black_top, white = glare_levels(gray, grid)
     # and the neighbours of a strongly lit corner: its highlight's flank may reach their
@@ -890,22 +871,36 @@ def _refine_glare(gray: np.ndarray, grid: np.ndarray, half_win: np.ndarray,
     idx = np.argwhere(suspect)
     out_grid[suspect] = np.where(good[:, None], fit.corners_px, grid[suspect])
     ok[tuple(idx[good].T)] = True
-    if white >= SATURATION_U8 - 1.0:
-        # the exposure clips the board's white squares everywhere, the arm's corners too: only
-        # black print washed out (half the contrast up) or saturated here or next to it says
-        # "highlight" (the arm is darker than that)
-        with np.errstate(invalid="ignore"):
-            hot = maximum_filter(np.nan_to_num(black_top, nan=0.0), size=3, mode="constant")
-        saturated = hot[suspect] >= SATURATION_U8 - _GLARE_BLACK_SATURATED
-        washed = excess[suspect] >= _GLARE_WASHED_OUT
-    else:
-        # washed out by a veil, not hidden by something bright: a saturated core within 1.5
-        # steps
-        saturated = fit.censored_core > 0
-        washed = (excess[suspect] >= _GLARE_WASHED_OUT) & _saturated_near(
-            gray, grid[suspect], 1.5 * np.linalg.norm(e_c[suspect], axis=1))
+    near = _highlight_near(gray, grid, suspect, (excess, black_top, white))
+    if _white_clips(white):     # saturation near a corner is no evidence there
+        saturated, washed = near, False
+    else:                       # saturated at the junction, or washed out by a veil
+        saturated, washed = fit.censored_core > 0, (excess[suspect] >= _GLARE_WASHED_OUT) & near
     out[tuple(idx[~good & (saturated | washed)].T)] = True
     return out_grid, ok, out
+
+
+def _white_clips(white: float) -> bool:
+    """Whether the exposure clips the print's white (its level, grey) everywhere."""
+    return bool(white >= SATURATION_U8 - 1.0)
+
+
+def _highlight_near(gray: np.ndarray, grid: np.ndarray, at: np.ndarray,
+                    levels: tuple[np.ndarray, np.ndarray, float] | None = None) -> np.ndarray:
+    """Whether a highlight lies at or next to the corners ``at`` (rows, cols) bool of a grid
+    (rows, cols, 2), shape (n_at,) bool: a saturated pixel within 1.5 grid steps (the arm is
+    not saturated). Where the exposure clips the print's white everywhere (`_white_clips`)
+    every corner has such pixels, the arm's too; there only black print washed out to
+    `_GLARE_WASHED_OUT` of the contrast, or a black square within one step sampled within
+    `_GLARE_BLACK_SATURATED` of 255, is a highlight (the arm is darker than that). ``levels``:
+    `glare_levels` of the grid, when computed already."""
+    excess, black_top, white = glare_levels(gray, grid) if levels is None else levels
+    if _white_clips(white):
+        with np.errstate(invalid="ignore"):
+            hot = maximum_filter(np.nan_to_num(black_top, nan=0.0), size=3, mode="constant")
+        return ((hot >= SATURATION_U8 - _GLARE_BLACK_SATURATED)
+                | (excess >= _GLARE_WASHED_OUT))[at]
+    return _saturated_near(gray, grid[at], 1.5 * np.linalg.norm(_grid_axes(grid)[0][at], axis=1))
 
 
 def _saturated_near(gray: np.ndarray, uv: np.ndarray, radius_px: np.ndarray) -> np.ndarray:
@@ -1208,14 +1203,14 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     could not be put but are saturated around the junction or washed out (their black level
     half the contrast up) (``out``: left out), (k,) bool each.
 
-    Lit (suspect) corners (as `glare_suspects`): foreign pixels (`_foreign_pixels`) grown into
-    their window, or their black level (the median of the smoothed ``smooth`` (k, P) over their
-    black squares 2 px from the edges; which are black: ``a_black`` (k,), from the markers)
-    above the board's (the low decile over the corners) by `_CHARUCO_GLARE_SHARE` of the
-    contrast (to the median over the corners of their windows' 90th percentile: paper and
-    marker bits). A fit is taken as on a chessboard (`_refine_glare`), the sign of its contrast
-    from ``a_black`` (``E_1 E_2 < 0`` where the board offsets ``Bs`` (k, P, 2) have one sign:
-    black there means ``C > 0``).
+    Lit (suspect) corners (as on a chessboard, `_refine_glare`): foreign pixels
+    (`_foreign_pixels`) grown into their window, or their black level (the median of the
+    smoothed ``smooth`` (k, P) over their black squares 2 px from the edges; which are black:
+    ``a_black`` (k,), from the markers) above the board's (the low decile over the corners) by
+    `_CHARUCO_GLARE_SHARE` of the contrast (to the median over the corners of their windows'
+    90th percentile: paper and marker bits). A fit is taken as on a chessboard
+    (`_refine_glare`), the sign of its contrast from ``a_black`` (``E_1 E_2 < 0`` where the
+    board offsets ``Bs`` (k, P, 2) have one sign: black there means ``C > 0``).
     """
     k = len(corners_px)
     none = np.zeros(k, bool)
@@ -1262,7 +1257,7 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     ok, out = none.copy(), none.copy()
     ok[sus[good]] = True
     with np.errstate(invalid="ignore"):
-        if ref_bright >= SATURATION_U8 - 1.0:
+        if _white_clips(ref_bright):
             # the exposure clips the paper everywhere: only saturated black print says
             # "highlight" (the arm over a corner is no brighter than the paper)
             saturated = ((v >= SATURATION_U8 - 0.5) & in_black[sus] & reach[sus]).any(axis=1)
