@@ -33,42 +33,20 @@ from __future__ import annotations
 import argparse
 import json
 
-import cv2
 import numpy as np
 from hydra import compose, initialize_config_dir
 
 from rmc.apps.calibrate import settings_from_config
 from rmc.dh import parameter_index
+from rmc.geometry import pose_from_vector, pose_vector
 from rmc.identify import identify
-from rmc.measure.pose import SIGMA_FLOOR_PX
+from rmc.measure.pose import SIGMA_FLOOR_PX, white_noise_covariance
 from rmc.metrics import truth_comparison, validate
 from rmc.pose_errors import Pairing
 from rmc.residuals import identification_jacobian
 from rmc.setup import chain_covariance, chain_pose
 from sim.config import CONFIG_DIR
 from sim.simulate import simulate_dataset
-
-
-def pnp_covariance(T_cam_board: np.ndarray, object_points: np.ndarray, K: np.ndarray,
-                   sigma_px: float) -> np.ndarray:
-    """``s^2 (J^T J)^-1`` of ``[t (m), r (rad)]`` for every view, shape (n, 6, 6)."""
-    cov = np.empty((len(T_cam_board), 6, 6))
-    for k, T in enumerate(T_cam_board):
-        _, J = cv2.projectPoints(object_points, cv2.Rodrigues(T[:3, :3])[0], T[:3, 3], K, None)
-        J = np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)      # [t, r] like measurements.csv
-        cov[k] = sigma_px**2 * np.linalg.inv(J.T @ J)
-    return cov
-
-
-def measured_views(T_cam_board: np.ndarray, cov: np.ndarray, rng: np.random.Generator
-                   ) -> np.ndarray:
-    """The views moved by ``N(0, cov)`` on ``[t, r]`` (rotation vector), shape (n, 4, 4)."""
-    d = np.einsum("nij,nj->ni", np.linalg.cholesky(cov), rng.standard_normal((len(cov), 6)))
-    T = np.array(T_cam_board, dtype=float)
-    for k in range(len(T)):
-        T[k, :3, :3] = cv2.Rodrigues(cv2.Rodrigues(T[k, :3, :3])[0].ravel() + d[k, 3:])[0]
-    T[:, :3, 3] += d[:, :3]
-    return T
 
 
 def one_run(setup: str, seed: int, sigma_px: float) -> dict:
@@ -81,9 +59,12 @@ def one_run(setup: str, seed: int, sigma_px: float) -> dict:
                            render=False, occlusion=s.occlusion, render_spec=s.render,
                            n_validation=s.n_validation)
     T_true = np.asarray(sim.T_cam_board)
-    C = pnp_covariance(T_true, s.board.object_points(), s.camera.K, sigma_px)
-    T_view = measured_views(T_true, C, np.random.default_rng(
-        np.random.SeedSequence(seed, spawn_key=(9,))))
+    C = white_noise_covariance(T_true, s.board.object_points(), s.camera, sigma_px)
+    # moved by N(0, C) on [t, r]
+    xi = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(9,))).standard_normal(
+        (len(C), 6))
+    T_view = pose_from_vector(pose_vector(T_true) + np.einsum("nij,nj->ni",
+                                                              np.linalg.cholesky(C), xi))
     T = chain_pose(setup, T_view)
     cov = chain_covariance(setup, T_view, C * (max(SIGMA_FLOOR_PX, sigma_px) / sigma_px) ** 2)
     q, tau = np.asarray(sim.q_commanded_rad), np.asarray(sim.tau_nominal_Nm)

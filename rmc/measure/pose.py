@@ -155,6 +155,36 @@ def _pose_jacobian(X: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
     return np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
 
 
+def white_noise_covariance(T_cam_board: np.ndarray, object_points: np.ndarray,
+                           camera: CameraIntrinsics, sigma_px: float) -> np.ndarray:
+    """The covariance `fit_pose` states for views whose corners err by white noise alone:
+    ``sigma^2 (J^T J)^-1`` of ``[t, r]`` (no floor, no shared part), for image-free
+    simulations of measured views.
+
+    Parameters
+    ----------
+    T_cam_board : array, shape (n, 4, 4)
+        The views' board poses, m.
+    object_points : array, shape (k, 3)
+        The corners seen, board frame, m.
+    camera : CameraIntrinsics
+    sigma_px : float
+        Corner noise per image coordinate, px.
+
+    Returns
+    -------
+    cov : array, shape (n, 6, 6)
+        m^2, m rad, rad^2.
+    """
+    T = np.asarray(T_cam_board, dtype=np.float64).reshape(-1, 4, 4)
+    X = np.asarray(object_points, dtype=np.float64)
+    cov = np.empty((len(T), 6, 6))
+    for k, Tk in enumerate(T):
+        J = _pose_jacobian(X, cv2.Rodrigues(Tk[:3, :3])[0], Tk[:3, 3].copy(), camera)
+        cov[k] = sigma_px ** 2 * np.linalg.inv(J.T @ J)
+    return cov
+
+
 def corner_noise(residual_px: np.ndarray, J: np.ndarray, board_xy_sq: np.ndarray
                  ) -> tuple[float, float, np.ndarray]:
     """White and correlated corner noise from a fit's residual (module docstring).

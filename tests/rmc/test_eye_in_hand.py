@@ -235,20 +235,6 @@ def test_per_view_weighting_sees_the_inverted_covariances(tmp_path, wam, eih_nom
     assert wrong.measurement_scale > 3.0 and wrong.joint_sigma_rad > 5e-4  # 5.1, 1.2 mrad
 
 
-def _pnp_covariance(T_cam_board, camera, board, sigma_px):
-    """``s^2 (J^T J)^-1`` of ``[t, r]`` of every view (the corners' projection Jacobian by
-    OpenCV's projectPoints, as the measurement states it), shape (n, 6, 6)."""
-    import cv2
-
-    cov = []
-    for T in T_cam_board:
-        _, J = cv2.projectPoints(board.object_points(), cv2.Rodrigues(T[:3, :3])[0], T[:3, 3],
-                                 camera.K, None)
-        J = np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
-        cov.append(sigma_px**2 * np.linalg.inv(J.T @ J))
-    return np.array(cov)
-
-
 @pytest.mark.parametrize("mode", ["relative", "absolute"])
 def test_sigma_is_honest_for_inverted_views_with_joint_noise(wam, eih_nominal, mode):
     """The default wrist camera's noise (12 seeds, 40 + 20 visible views of the 9x6 board at
@@ -260,6 +246,7 @@ def test_sigma_is_honest_for_inverted_views_with_joint_noise(wam, eih_nominal, m
     joints 1.04e-4 rad), and the held-out relative error against the truth is what the
     estimate's covariance predicts (relative: 0.050 mm, predicted 0.057 mm)."""
     from rmc.camera import CameraIntrinsics
+    from rmc.measure.pose import white_noise_covariance
     from rmc.plan.candidates import sample_candidates
     from rmc.residuals import error_rms, identification_jacobian, pose_errors
     from rmc.targets import BoardSpec
@@ -277,7 +264,7 @@ def test_sigma_is_honest_for_inverted_views_with_joint_noise(wam, eih_nominal, m
                               setup="eye_in_hand")
         views = camera_view("eye_in_hand", forward_kinematics(true, q + rng.normal(0, 1e-4,
                                                                                      q.shape)))
-        C = _pnp_covariance(views, camera, board, 0.015)
+        C = white_noise_covariance(views, board.object_points(), camera, 0.015)
         T_view = measured(rng, views, C)
         res = identify(eih_nominal, q[cal], chain_pose("eye_in_hand", T_view)[cal],
                        IdentifyOptions(mode=mode, outlier_p=0.0),

@@ -15,7 +15,13 @@ import pytest
 
 from rmc.camera import BoardSpec, CameraIntrinsics, project
 from rmc.geometry import pose_vector, so3_exp, transform
-from rmc.measure.pose import _pose_jacobian, corner_noise, fit_pose
+from rmc.measure.pose import (
+    SIGMA_FLOOR_PX,
+    _pose_jacobian,
+    corner_noise,
+    fit_pose,
+    white_noise_covariance,
+)
 
 BOARD = BoardSpec(9, 6, 0.04)
 CAMERA = CameraIntrinsics.from_fovy(1280, 960, 24.0)
@@ -83,3 +89,13 @@ def test_corner_noise_without_shared_part_is_the_white_estimate():
     # the same residual with its signs made alike along the rows is read as shared
     r_alike = np.abs(r) * np.sign(np.tile([1.0, -1.0], len(X)))
     assert corner_noise(r_alike, J, X[:, :2] / BOARD.square_m)[1] > 0.0
+
+
+def test_white_noise_covariance_is_what_fit_pose_states_for_exact_corners():
+    """Exact corners leave a residual of zero: fit_pose states the floor's white noise alone,
+    which white_noise_covariance gives for the same views (image-free simulations use it)."""
+    X, T, uv = _steep_view()
+    fit = fit_pose(uv, BOARD, CAMERA)
+    assert fit.correlated_sigma_px < 1e-9  # rounding of a zero residual
+    np.testing.assert_allclose(white_noise_covariance(T[None], X, CAMERA, SIGMA_FLOOR_PX)[0],
+                               fit.covariance, rtol=1e-6, atol=1e-18)
