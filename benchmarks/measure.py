@@ -71,7 +71,7 @@ class Condition:
     ``dist``: k1 = -0.2 lens; ``blur_px``: Gaussian blur sigma;
     ``noise``: grey-level noise sigma; ``light``: per-view gain jitter (uniform +-);
     ``occluded``: an arm (a 50-90 px bar) across the board in every view; ``glare``: a
-    specular highlight on the board in every view (`glare_spot`).
+    specular highlight on the board in every view (`glare_params`).
     """
 
     name: str
@@ -84,18 +84,12 @@ class Condition:
     glare: bool = False
 
 
-def glare_spot(shape: tuple[int, int], centre_px: np.ndarray, rng: np.random.Generator
-               ) -> np.ndarray:
-    """A specular highlight: a seeded elliptical Gaussian blob, semi-axes 20-60 px, turned at
-    random, peak 80-200 grey levels, to be added to a view (then clipped to 255, so that its
-    core saturates), shape ``shape`` float."""
+def glare_params(rng: np.random.Generator) -> tuple[tuple[float, float], float, float]:
+    """A seeded specular highlight for `synthetic_chessboard.add_highlight`: semi-axes 20-60
+    px, turned at random, peak 80-200 grey levels (its core saturates)."""
     a, b = rng.uniform(20, 60, 2)
     ang, peak = rng.uniform(0, np.pi), rng.uniform(80, 200)
-    v, u = np.mgrid[:shape[0], :shape[1]].astype(np.float64)
-    du, dv = u - centre_px[0], v - centre_px[1]
-    x = np.cos(ang) * du + np.sin(ang) * dv
-    y = -np.sin(ang) * du + np.cos(ang) * dv
-    return peak * np.exp(-0.5 * ((x / a) ** 2 + (y / b) ** 2))
+    return (float(a), float(b)), float(ang), float(peak)
 
 
 CONDITIONS = (
@@ -177,7 +171,7 @@ def render_condition(cond: Condition, n_views: int, seed: int = 0, synth=None):
                                 seed=int(rng.integers(1 << 30)), occluders=occ)
         if cond.glare:
             c = project(camera, T, X[rng.integers(len(X))][None])[0]
-            img = np.clip(img + glare_spot(img.shape, c, rng), 0, 255).astype(np.uint8)
+            img = synth.add_highlight(img, c, *glare_params(rng))
         views.append(img)
         truth.append(T)
         u, w = rng.normal(size=3), rng.normal(size=3)  # a nominal prediction 1 cm, 1 deg off
