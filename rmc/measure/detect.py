@@ -442,10 +442,11 @@ def _homography_starts(grid: np.ndarray, board: BoardSpec, ok: np.ndarray) -> np
     return out.reshape(grid.shape)
 
 
-def _rerefine_from_homography(gray: np.ndarray, grid: np.ndarray, board: BoardSpec,
-                              ok: np.ndarray, half_win: np.ndarray) -> np.ndarray:
-    """The grid with its corners ``~ok`` refined again from the homography of the ``ok`` ones."""
-    start, bad = _homography_starts(grid, board, ok).reshape(-1, 2), ~ok.reshape(-1)
+def _rerefine_from(gray: np.ndarray, grid: np.ndarray, start: np.ndarray, ok: np.ndarray,
+                   half_win: np.ndarray) -> np.ndarray:
+    """The grid with its corners ``~ok`` refined again by cornerSubPix from ``start`` (rows,
+    cols, 2; `_homography_starts`)."""
+    start, bad = start.reshape(-1, 2), ~ok.reshape(-1)
     out = grid.reshape(-1, 2).copy()
     out[bad] = _refine_subpix(gray, start[bad], half_win[bad])
     return out.reshape(grid.shape)
@@ -536,7 +537,7 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
             # window, or a highlight's flank): refine again from where the other corners'
             # homography puts it, a lit one with the junction model
             start = _homography_starts(grid, board, ok)
-            grid = _rerefine_from_homography(gray, grid, board, ok, half_win)
+            grid = _rerefine_from(gray, grid, start, ok, half_win)
             ok, rel = junction_check(gray, grid)
             lost = ~ok & ~glare_ok & ~glare_out
             if lost.any():
