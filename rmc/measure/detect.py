@@ -11,7 +11,8 @@ that the squares are a few pixels across in the image, and ``H`` maps its corner
 canvas shows only part of the grid, on the predicted lattice (within a quarter square), the
 missing corners are where the board must be and nothing found them: the view is rejected at
 once as ``INCOMPLETE_CORNERS``, unless every missing corner that is no junction has a
-saturated pixel within 1.5 grid steps (a highlight, not the arm); then the grid is completed
+highlight near it (`_highlight_near`: a saturated pixel within 1.5 grid steps, or, where the
+print's white clips everywhere, washed-out or saturated black print); then the grid is completed
 from the homography of the corners found and the missing corners are refined and checked as
 the others (still ``INCOMPLETE_CORNERS`` when one is neither a junction nor left out under
 glare). Otherwise (no prediction, or one off by about a square) the
