@@ -12,11 +12,15 @@ canvas shows only part of the grid, on the predicted lattice (within a quarter s
 missing corners are where the board must be and nothing found them: the view is rejected at
 once as ``INCOMPLETE_CORNERS``, unless every missing corner that is no junction has a
 highlight near it (`_highlight_near`: a saturated pixel within 1.5 grid steps, or, where the
-print's white clips everywhere, washed-out or saturated black print); then the grid is completed
-from the homography of the corners found and the missing corners are refined and checked as
-the others (still ``INCOMPLETE_CORNERS`` when one is neither a junction nor left out under
-glare). Otherwise (no prediction, or one off by about a square) the
-board is located on an image downscaled by ``coarse_scale`` (``findChessboardCornersSB``,
+print's white clips everywhere, washed-out or saturated black print that fades out into lit
+print); then the grid is completed from the homography of the corners found and the missing
+corners are refined and checked as the others (still ``INCOMPLETE_CORNERS`` when one is
+neither a junction nor left out under glare). The lattice fixes the found corners' labels only
+up to whole squares (a prediction may be off by more than half a square): every shift that
+keeps them on the board is a placement, and the one whose placed corners the image confirms
+as junctions is taken (`_choose_placement`; a tie rejects the view). Otherwise (no
+prediction, or one off by more than the canvas shows) the board is located on an image
+downscaled by ``coarse_scale`` (``findChessboardCornersSB``,
 falling back to the classic ``findChessboardCorners``, then to the SB detector at full
 resolution). Each corner is then refined at full resolution with ``cornerSubPix`` in a
 window sized from the local spacing of the grid (40 % of the distance to the nearest
@@ -65,10 +69,11 @@ from __future__ import annotations
 
 import functools
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
+from scipy.ndimage import label as ndimage_label
 from scipy.ndimage import maximum_filter
 from scipy.special import erf
 
@@ -191,6 +196,7 @@ def _find_classic(gray: np.ndarray, board: BoardSpec) -> np.ndarray | None:
     return c.reshape(-1, 2).astype(np.float64) if ok else None
 
 
+_PLACEMENT_ROUNDS = 4           # of refining a partial grid's placed corners (`_choose_placement`)
 _RECTIFIED_MARGIN_SQUARES = 2   # canvas around the inner corners: the outer squares, the
                                 # plate's border and some slack for the prediction's error
 
@@ -242,10 +248,14 @@ class Completion:
         In object-point order: the corners SB did not find (placed by the homography).
     detail : str
         What was found, for the rejection when a missing corner is not a junction.
+    placements : tuple of (corners_px (n_corners, 2), missing (n_corners,) bool)
+        Every placement of the corners found on the board (labels shifted by whole squares),
+        the prediction's nearest first; `_choose_placement` picks one from the image.
     """
 
     missing: np.ndarray
     detail: str
+    placements: tuple = ()
 
 
 def _complete_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float,
@@ -254,13 +264,17 @@ def _complete_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float,
 
     SB with ``CALIB_CB_LARGER`` returns any grid of at least 3x3 corners. When its corners lie
     on the predicted lattice (within a quarter square after their common offset, less than
-    half a square, is taken out: the prediction is right) and it has fewer corners than the
-    board, the missing ones lie inside the canvas: the arm hides them, or a highlight washes
-    them out, or SB's grid stopped short. Their lattice labels fix them: the homography of the
-    corners found (board points to image) places the missing ones, px, all in object-point
-    order; `locate_chessboard` then refines and checks them as any other corner, and rejects
-    the view as ``INCOMPLETE_CORNERS`` when one is not a junction (hidden) and not left out
-    under glare. (None, None): no such partial grid.
+    half a square, is taken out) and it has fewer corners than the board, the missing ones lie
+    inside the canvas: the arm hides them, or a highlight washes them out, or SB's grid stopped
+    short (the canvas cut its outer squares). The lattice gives the corners' labels only up to
+    whole squares: a prediction more than half a square off (the nominal model of a wrist
+    camera is off by a square and more) shifts them all. So every shift that keeps the corners
+    found on the board is a placement: the homography of the corners found (board points to
+    image) places the missing ones, px, all in object-point order, and `_choose_placement`
+    keeps the one whose placed corners the image confirms. `locate_chessboard` then refines
+    and checks them as any other corner, and rejects the view as ``INCOMPLETE_CORNERS`` when
+    one is not a junction (hidden) and not left out under glare. (None, None): no such partial
+    grid.
     """
     ok, c, meta = cv2.findChessboardCornersSBWithMeta(
         canvas, (3, 3), flags=_SB_FLAGS | cv2.CALIB_CB_LARGER)
@@ -270,26 +284,101 @@ def _complete_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float,
     # the prediction may be off by a fraction of a square as a whole: take that out first
     offset = np.median(lattice - np.round(lattice), axis=0)
     lattice = lattice - offset
-    on_lattice = np.abs(lattice - np.round(lattice)).max() < 0.25
-    ij = np.round(lattice).astype(int)
-    inside = (ij.min(axis=0) >= 0).all() and \
-        (ij.max(axis=0) <= (board.cols - 1, board.rows - 1)).all()
-    if not (on_lattice and inside):
+    if np.abs(lattice - np.round(lattice)).max() >= 0.25:
         return None, None
+    ij0 = np.round(lattice).astype(int)
+    lo = -ij0.min(axis=0)
+    hi = np.array([board.cols - 1, board.rows - 1]) - ij0.max(axis=0)
+    if (lo > hi).any():
+        return None, None
+    shifts = sorted(((dx, dy) for dx in range(lo[0], hi[0] + 1) for dy in range(lo[1], hi[1] + 1)),
+                    key=lambda d: (abs(d[0]) + abs(d[1]), d))
     found_img = cv2.perspectiveTransform(c.reshape(-1, 1, 2), H_img_canvas).reshape(-1, 2)
     X = board.object_points()[:, :2].astype(np.float32)
-    H_img_board, _ = cv2.findHomography((ij * board.square_m).astype(np.float32),
-                                        found_img.astype(np.float32), 0)
-    if H_img_board is None:
+    placements = []
+    for d in shifts:
+        ij = ij0 + np.array(d)
+        H_img_board, _ = cv2.findHomography((ij * board.square_m).astype(np.float32),
+                                            found_img.astype(np.float32), 0)
+        if H_img_board is None:
+            continue
+        corners = cv2.perspectiveTransform(X.reshape(-1, 1, 2), H_img_board).reshape(-1, 2)
+        idx = ij[:, 1] * board.cols + ij[:, 0]
+        corners[idx] = found_img
+        missing = np.ones(board.n_corners, bool)
+        missing[idx] = False
+        placements.append((corners.astype(np.float64), missing))
+    if not placements:
         return None, None
-    corners = cv2.perspectiveTransform(X.reshape(-1, 1, 2), H_img_board).reshape(-1, 2)
-    idx = ij[:, 1] * board.cols + ij[:, 0]
-    corners[idx] = found_img
-    missing = np.ones(board.n_corners, bool)
-    missing[idx] = False
-    return corners.astype(np.float64), Completion(
+    corners, missing = placements[0]
+    return corners, Completion(
         missing, f"{len(c)} of {board.n_corners} corners found where the nominal prediction "
-        "puts the board (occluded?)")
+        "puts the board (occluded?)", tuple(placements))
+
+
+def _choose_placement(gray: np.ndarray, board: BoardSpec, completion: Completion,
+                      max_window_px: int) -> tuple[np.ndarray, Completion]:
+    """The placement of a partial grid (`_complete_on_canvas`) that the image confirms.
+
+    A placement is scored by how many of the corners it places are X-junctions of the board
+    (`junction_check`); at the wrong shift they fall on the plate's margin or beyond it.
+    Where the best score is shared, the lit corners the junction model puts (`_refine_glare`)
+    decide; a placement still shared leaves the corners' labels unknown, and the view is
+    rejected (``INCOMPLETE_CORNERS``) rather than measured a square off.
+
+    Returns
+    -------
+    corners_px : array, shape (n_corners, 2)
+        Object-point order, px: the placed corners refined (cornerSubPix) and placed again
+        from those confirmed, up to `_PLACEMENT_ROUNDS` times.
+    completion : Completion
+        With ``missing`` of the placement chosen.
+
+    Raises
+    ------
+    ViewRejected
+        ``INCOMPLETE_CORNERS`` when two placements are equally confirmed.
+    """
+    shape = (board.rows, board.cols)
+
+    grown = {}
+
+    def confirmed(which: list[int], glare: bool) -> np.ndarray:
+        score = []
+        for k in which:
+            corners, missing = completion.placements[k]
+            grid, miss = np.array(corners.reshape(shape + (2,))), missing.reshape(shape)
+            half_win = _subpix_windows(grid, max_window_px)
+            ok = np.zeros(shape, bool)          # placed corners confirmed as junctions
+            # placed by the homography of a few corners, the far ones of a steep view are off
+            # by pixels: refined, checked, and placed again from every corner confirmed so far
+            for _ in range(_PLACEMENT_ROUNDS):
+                todo = miss & ~ok
+                start = _homography_starts(grid, board, ~miss | ok)
+                grid[todo] = _refine_subpix(gray, start[todo], half_win.reshape(shape)[todo])
+                new = todo & junction_check(gray, grid)[0]
+                if not new.any():
+                    break
+                ok |= new
+            if glare:
+                _, lit_ok, _ = _refine_glare(gray, grid, half_win, only=miss & ~ok)
+                ok = ok | lit_ok
+            grown[k] = grid.reshape(-1, 2)
+            score.append(int((ok & miss).sum()))
+        return np.array(score)
+
+    best = list(range(len(completion.placements)))
+    for glare in (False, True):
+        score = confirmed(best, glare)
+        best = [k for k, sc in zip(best, score) if sc == score.max()]
+        if len(best) == 1:
+            break
+    if len(best) > 1:
+        raise ViewRejected(RejectReason.INCOMPLETE_CORNERS,
+                           f"{completion.detail}; where they lie on the board is ambiguous: "
+                           f"{len(best)} placements a whole square apart fit the image alike")
+    missing = completion.placements[best[0]][1]
+    return grown[best[0]], replace(completion, missing=missing)
 
 
 def _neighbour_distance_px(grid: np.ndarray) -> np.ndarray:
@@ -482,6 +571,8 @@ def locate_chessboard(gray: np.ndarray, board: BoardSpec, *, uv_pred: np.ndarray
         corners, tag = _find_sb(gray, board, sb_flags | cv2.CALIB_CB_ACCURACY), "sb-accuracy"
     else:
         (corners, completion), tag = _find_rectified(gray, board, uv_pred), "rectified"
+        if completion is not None and check_junctions:
+            corners, completion = _choose_placement(gray, board, completion, max_window_px)
         for tag, img, find in () if corners is not None else (
                 (f"sb@{coarse_scale:g}", small, lambda im: _find_sb(im, board, sb_flags)),
                 (f"classic@{coarse_scale:g}", small, lambda im: _find_classic(im, board)),
@@ -899,9 +990,15 @@ def _highlight_near(gray: np.ndarray, grid: np.ndarray, at: np.ndarray,
     excess, black_top, white = glare_levels(gray, grid) if levels is None else levels
     if _white_clips(white):
         with np.errstate(invalid="ignore"):
-            hot = maximum_filter(np.nan_to_num(black_top, nan=0.0), size=3, mode="constant")
-        return ((hot >= SATURATION_U8 - _GLARE_BLACK_SATURATED)
-                | (excess >= _GLARE_WASHED_OUT))[at]
+            core = (np.nan_to_num(black_top, nan=0.0) >= SATURATION_U8 - _GLARE_BLACK_SATURATED) \
+                | (excess >= _GLARE_WASHED_OUT)
+        # a highlight fades out: a core whose corners all border on unlit print (or the
+        # grid's edge) is no highlight but white paper where the grid expects black print, a
+        # grid a square off the board's edge, say
+        flank = maximum_filter((excess > GLARE_SUSPECT_SHARE) & ~core, size=3, mode="constant")
+        label, _ = ndimage_label(core, structure=np.ones((3, 3), bool))
+        lit = np.isin(label, np.unique(label[core & flank]))
+        return maximum_filter(lit, size=3, mode="constant")[at]
     return _saturated_near(gray, grid[at], 1.5 * np.linalg.norm(_grid_axes(grid)[0][at], axis=1))
 
 

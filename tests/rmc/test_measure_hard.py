@@ -31,10 +31,14 @@ def test_rectified_search_with_a_prediction_and_the_image_search_without(tilt_de
     truth = project(CAMERA, T, BOARD.object_points())
     near = detect_corners(img, BOARD, camera=CAMERA, T_cam_board_pred=_shifted(T, 0.008))
     assert near.method == "rectified+subpix"
-    # a prediction three squares off: the canvas misses the board, the image search finds it
-    far = detect_corners(img, BOARD, camera=CAMERA, T_cam_board_pred=_shifted(T, 0.12))
+    # a prediction three squares off: the canvas shows part of the board, which is placed on
+    # it by the image (`_choose_placement`), or the image search finds it
+    off = detect_corners(img, BOARD, camera=CAMERA, T_cam_board_pred=_shifted(T, 0.12))
+    assert off.method.split("+")[0] in ("rectified-completed", "sb@0.5")
+    # ten squares off: the canvas misses the board, the image search finds it
+    far = detect_corners(img, BOARD, camera=CAMERA, T_cam_board_pred=_shifted(T, 0.35))
     assert far.method.split("+")[0] in ("sb@0.5", "classic@0.5", "sb@1")
-    for det in (near, far):
+    for det in (near, off, far):
         assert np.abs(det.corners_px - truth).max() < 0.2
 
 

@@ -241,6 +241,79 @@ def test_many_corners_off_the_fit_is_corners_hidden():
     assert e.value.reason is RejectReason.CORNERS_HIDDEN
 
 
+# ------------------------------------------------------------------------------- a square off
+def _view_predicted_a_square_off(exposure: float, hide_column: int | None = None):
+    """A steep view whose nominal prediction is 1.3 squares off along the board's x-axis (a
+    wrist camera's nominal model is off by that much): the rectified canvas cuts the board's
+    last column, SB finds the other 48 corners, and rounding their lattice labels puts them a
+    square off. ``exposure`` > 1 clips the print's white at 255; ``hide_column``: a grey bar
+    (the arm) over that column of corners. The view, the board, the true pose and corners and
+    the prediction."""
+    board = BoardSpec(9, 6, 0.035, "white")
+    T = synth.board_pose(2.5, -20.0, 35.0, -60.0, (0.0, 0.0), board)
+    uv = project(CAMERA, T, board.object_points())
+    T_pred = T.copy()
+    T_pred[:3, 3] -= 1.3 * board.square_m * T[:3, 0]
+    occluders = []
+    if hide_column is not None:
+        a, b = uv[hide_column::board.cols][[0, -1]]
+        along = (b - a) / np.linalg.norm(b - a)
+        across = 10.0 * np.array([-along[1], along[0]])
+        occluders = [np.array([a - 20 * along + across, b + 20 * along + across,
+                               b + 20 * along - across, a - 20 * along - across])]
+    img = synth.render_view(CAMERA, board, T, noise_sigma=1.0, seed=0, occluders=occluders)
+    img = np.clip(img * exposure, 0, 255).astype(np.uint8)
+    return img, board, T, uv, T_pred
+
+
+@pytest.mark.parametrize("exposure", [1.0, 1.4], ids=["plain", "white_clipped"])
+def test_a_partial_grid_is_placed_on_the_board_by_the_image_not_the_prediction(exposure):
+    # before: the prediction's labels, a column off. Plain, the completed column (on the
+    # plate's margin) is no junction: rejected, a good view lost. With the white clipped that
+    # margin looked like washed-out print: its 6 "corners" left out as glare and the other 48
+    # measured a square (35 mm) off, with a reprojection RMS of 0.01 px (eye-in-hand seed 2)
+    img, board, T, uv, T_pred = _view_predicted_a_square_off(exposure)
+    res = measure_views([img], board, CAMERA, T_cam_board_pred=T_pred[None], workers=1,
+                        progress=False)
+    assert not res.rejections and res.corner_counts.left_out[0].sum() == 0
+    assert np.abs(res.corners_px[0] - uv).max() < 0.05
+    assert _pose_error(res.T_cam_board[0], T)[0] < 0.2e-3
+
+
+def test_a_partial_grid_that_fits_the_board_at_two_shifts_is_not_placed():
+    # the arm over the column SB missed: at the true place those corners are hidden, at the
+    # prediction's they lie on the margin, and neither is a junction
+    from rmc.measure.detect import _choose_placement, _find_rectified
+    from rmc.measure.rejections import ViewRejected
+
+    img, board, T, uv, T_pred = _view_predicted_a_square_off(1.4, hide_column=8)
+    corners, completion = _find_rectified(img, board, project(CAMERA, T_pred,
+                                                              board.object_points()))
+    assert len(completion.placements) == 2
+    with pytest.raises(ViewRejected, match="2 placements a whole square apart") as e:
+        _choose_placement(img, board, completion, 30)
+    assert e.value.reason is RejectReason.INCOMPLETE_CORNERS
+
+
+def test_white_margin_where_the_grid_expects_print_is_no_highlight():
+    # the same view without a prediction: the whole-image search (SB) returns a grid a square
+    # off, its last column on the plate's white margin. With the print's white clipped, white
+    # where black print should be looked like a saturating highlight: those 6 "corners" were
+    # left out as glare and the other 48 measured a square (35 mm) off. A highlight fades out
+    # into lit print; this margin borders on unlit print only: the view is rejected for the
+    # corners that are no junctions
+    img, board, T, uv, T_pred = _view_predicted_a_square_off(1.4, hide_column=8)
+    assert locate_chessboard(img, board, check_junctions=False).method.startswith("sb@1")
+    res = measure_views([img], board, CAMERA, workers=1, progress=False)
+    assert len(res.pose_id) == 0
+    (r,) = res.rejections
+    assert r.reason is RejectReason.CORNERS_HIDDEN and "6 of 54" in r.detail
+    # with the prediction the canvas finds the 48 and cannot place them
+    res = measure_views([img], board, CAMERA, T_cam_board_pred=T_pred[None], workers=1,
+                        progress=False)
+    assert [r.reason for r in res.rejections] == [RejectReason.INCOMPLETE_CORNERS]
+
+
 # ------------------------------------------------------------------------------- robust pose
 def test_robust_pose_leaves_out_pulled_corners_and_fits_any_subset():
     board = BoardSpec(9, 6, 0.035, "white")
