@@ -186,7 +186,22 @@ class GridCandidate:
         return CornerDetection(corners_px, self.method, source, float(margin), agrees, left_out)
 
 
+#: ``findChessboardCornersSB`` draws from OpenCV's global random generator (``cv::theRNG``), so
+#: on one image it returned what the views the process had detected before left in it: one
+#: canvas gave a partial grid of 27, 12, 18 or 27 corners on four calls in a row, and a
+#: simulated run's measured views changed from one run to the next. Every call starts from
+#: this seed: a view's detection depends on the view alone.
+_SB_RNG_SEED = 0
+
+
+def _sb_corners(image: np.ndarray, pattern: tuple[int, int], flags: int):
+    """``findChessboardCornersSBWithMeta`` from `_SB_RNG_SEED`: ``(found, corners, meta)``."""
+    cv2.setRNGSeed(_SB_RNG_SEED)
+    return cv2.findChessboardCornersSBWithMeta(image, pattern, flags=flags)
+
+
 def _find_sb(gray: np.ndarray, board: BoardSpec, flags: int) -> np.ndarray | None:
+    cv2.setRNGSeed(_SB_RNG_SEED)
     ok, c = cv2.findChessboardCornersSB(gray, (board.cols, board.rows), flags=flags)
     return c.reshape(-1, 2).astype(np.float64) if ok else None
 
@@ -276,8 +291,7 @@ def _complete_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float,
     one is not a junction (hidden) and not left out under glare. (None, None): no such partial
     grid.
     """
-    ok, c, meta = cv2.findChessboardCornersSBWithMeta(
-        canvas, (3, 3), flags=_SB_FLAGS | cv2.CALIB_CB_LARGER)
+    ok, c, meta = _sb_corners(canvas, (3, 3), _SB_FLAGS | cv2.CALIB_CB_LARGER)
     if not ok or c is None or len(c) >= board.n_corners:
         return None, None
     lattice = c.reshape(-1, 2) / p - _RECTIFIED_MARGIN_SQUARES  # board squares, 0..cols-1
@@ -446,8 +460,7 @@ def _diagnose_failure(gray: np.ndarray, small: np.ndarray, scale: float, board: 
                                 f"{int(out.sum())} of {board.n_corners} predicted corners "
                                 "outside the image")
     # a partial grid (LARGER lets SB return any grid of at least 3x3 corners)
-    ok, c, meta = cv2.findChessboardCornersSBWithMeta(
-        small, (3, 3), flags=_SB_FLAGS | cv2.CALIB_CB_LARGER)
+    ok, c, meta = _sb_corners(small, (3, 3), _SB_FLAGS | cv2.CALIB_CB_LARGER)
     if ok and c is not None and len(c) < board.n_corners:
         c = (c.reshape(-1, 2) + 0.5) / scale - 0.5
         spacing = float(np.median(_neighbour_distance_px(

@@ -20,6 +20,7 @@ from rmc.measure import (
     measure_views,
 )
 from rmc.measure.detect import locate_chessboard
+from rmc.measure.rejections import ViewRejected
 from rmc.targets import CharucoSpec
 
 synth = load_helper("rmc/synthetic_chessboard.py")
@@ -284,7 +285,6 @@ def test_a_partial_grid_that_fits_the_board_at_two_shifts_is_not_placed():
     # the arm over the column SB missed: at the true place those corners are hidden, at the
     # prediction's they lie on the margin, and neither is a junction
     from rmc.measure.detect import _choose_placement, _find_rectified
-    from rmc.measure.rejections import ViewRejected
 
     img, board, T, uv, T_pred = _view_predicted_a_square_off(1.4, hide_column=8)
     corners, completion = _find_rectified(img, board, project(CAMERA, T_pred,
@@ -312,6 +312,41 @@ def test_white_margin_where_the_grid_expects_print_is_no_highlight():
     res = measure_views([img], board, CAMERA, T_cam_board_pred=T_pred[None], workers=1,
                         progress=False)
     assert [r.reason for r in res.rejections] == [RejectReason.INCOMPLETE_CORNERS]
+
+
+def test_a_view_is_detected_alike_whatever_opencv_drew_before():
+    # findChessboardCornersSB draws from OpenCV's global random generator: on this view (the
+    # arm across the board) the canvas gave 9 corners or none, and then the image 12,
+    # depending on the generator's state, i.e.
+    # on the views the process had detected before it, and a simulated run's measured views
+    # changed from one run to the next. Every SB call now starts from one seed
+    import cv2
+
+    board = BoardSpec(9, 6, 0.035, "white")
+    X = board.object_points()
+    rng = np.random.default_rng(0)
+    for _ in range(10):  # the tenth of a seeded series of views with the arm across
+        a, tilt = rng.uniform(0, 2 * np.pi), 40.0 * np.sqrt(rng.uniform())
+        T = synth.board_pose(rng.uniform(1.6, 2.4), tilt * np.cos(a), tilt * np.sin(a),
+                             rng.uniform(-180, 180), tuple(rng.uniform(-0.15, 0.15, 2)))
+        T[:3, 3] -= T[:3, :3] @ X.mean(axis=0)
+        c = project(CAMERA, T, X[rng.integers(len(X))][None])[0]
+        w, ang = rng.uniform(50, 90), rng.uniform(0, np.pi)
+    d = np.array([np.cos(ang), np.sin(ang)])
+    n = np.array([-d[1], d[0]]) * w / 2
+    img = synth.render_view(CAMERA, board, T, supersample=4, black=25, white=225,
+                            background=110, noise_sigma=1.0, seed=9,
+                            occluders=[np.array([c - 2000 * d - n, c - 2000 * d + n, c + n,
+                                                 c - n])])
+    uv = project(CAMERA, T, X)
+    outcomes = set()
+    for seed in range(4):
+        cv2.setRNGSeed(seed)
+        try:
+            outcomes.add(locate_chessboard(img, board, uv_pred=uv).method)
+        except ViewRejected as e:
+            outcomes.add(str(e))
+    assert len(outcomes) == 1, outcomes
 
 
 # ------------------------------------------------------------------------------- robust pose
