@@ -270,7 +270,7 @@ class Completion:
 
     missing: np.ndarray
     detail: str
-    placements: tuple = ()
+    placements: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
 
 def _complete_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float,
@@ -280,11 +280,11 @@ def _complete_on_canvas(canvas: np.ndarray, board: BoardSpec, p: float,
     SB with ``CALIB_CB_LARGER`` returns any grid of at least 3x3 corners. When its corners lie
     on the predicted lattice (within a quarter square after their common offset, less than
     half a square, is taken out) and it has fewer corners than the board, the missing ones lie
-    inside the canvas: the arm hides them, or a highlight washes them out, or SB's grid stopped
-    short (the canvas cut its outer squares). The lattice gives the corners' labels only up to
-    whole squares: a prediction more than half a square off (the nominal model of a wrist
-    camera is off by a square and more) shifts them all. So every shift that keeps the corners
-    found on the board is a placement: the homography of the corners found (board points to
+    where the board must be: the arm hides them, or a highlight washes them out, or SB's grid
+    stopped short (the canvas cut its outer squares). The lattice gives the corners' labels
+    only up to whole squares: a prediction more than half a square off (the nominal model of a
+    wrist camera is off by a square and more) shifts them all. So every shift that keeps the
+    corners found on the board is a placement: the homography of the corners found (board points to
     image) places the missing ones, px, all in object-point order, and `_choose_placement`
     keeps the one whose placed corners the image confirms. `locate_chessboard` then refines
     and checks them as any other corner, and rejects the view as ``INCOMPLETE_CORNERS`` when
