@@ -434,11 +434,18 @@ def subpix_smoothing_px(half_win: np.ndarray) -> np.ndarray:
 
 
 def _refine_subpix(gray: np.ndarray, corners_px: np.ndarray, half_win: np.ndarray) -> np.ndarray:
+    """The corners (k, 2) refined by ``cornerSubPix`` in their half windows (k,), px; a corner
+    outside the image (a partial grid's placement may put one beyond the frame) is returned as
+    it is, for the border and junction checks to judge."""
     out = corners_px.astype(np.float32).copy()
     sigma = subpix_smoothing_px(half_win)
     smoothed: dict[float, np.ndarray] = {}
-    for w in np.unique(half_win):
-        sel = half_win == w
+    H, W = gray.shape[:2]
+    with np.errstate(invalid="ignore"):
+        fits = np.all(np.isfinite(out), axis=1) & (out[:, 0] >= 0) & (out[:, 1] >= 0) \
+            & (out[:, 0] <= W - 1) & (out[:, 1] <= H - 1)
+    for w in np.unique(half_win[fits]):
+        sel = fits & (half_win == w)
         s = float(sigma[sel][0])
         if s not in smoothed:
             smoothed[s] = gray if s == 0 else cv2.GaussianBlur(gray, (0, 0), s)
@@ -907,7 +914,9 @@ def glare_levels(gray: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.nda
     pts = grid[:, :, None, :] + offs[:, 0, None] * e_c[:, :, None, :] \
         + offs[:, 1, None] * e_r[:, :, None, :]
     vals = _bilinear(gray, pts).reshape(grid.shape[0], grid.shape[1], 2, 4, 9)
-    level = np.nanmean(vals, axis=-1)                                 # (rows, cols, 2, 4)
+    # (rows, cols, 2, 4); NaN where no sample lies in the image (a corner placed beyond it)
+    n_in = np.isfinite(vals).sum(axis=-1)
+    level = np.where(n_in > 0, np.nansum(vals, axis=-1) / np.maximum(n_in, 1), np.nan)
     if np.isfinite(level).sum() < 8:
         return np.zeros(grid.shape[:2]), np.full(grid.shape[:2], np.nan), float("nan")
     # squares 0 and 2 are one colour, 1 and 3 the other, and the colours alternate from corner

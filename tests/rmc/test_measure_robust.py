@@ -349,6 +349,27 @@ def test_a_view_is_detected_alike_whatever_opencv_drew_before():
     assert len(outcomes) == 1, outcomes
 
 
+def test_a_placement_beyond_the_frame_is_judged_not_a_crash():
+    # the board 23 px from the image's left edge, the arm over its last column: one placement
+    # of the 48 corners found puts the missing column a square beyond the frame, where
+    # cornerSubPix raised "initial corner is outside the image" and the run stopped
+    board = BoardSpec(9, 6, 0.035, "white")
+    T = synth.board_pose(2.0, 10.0, -10.0, 0.0, (-0.54, 0.0), board)
+    uv = project(CAMERA, T, board.object_points())
+    assert 0 < uv[:, 0].min() < 30
+    a, b = uv[8::board.cols][[0, -1]]
+    along = (b - a) / np.linalg.norm(b - a)
+    across = 12.0 * np.array([-along[1], along[0]])
+    bar = np.array([a - 30 * along + across, b + 30 * along + across,
+                    b + 30 * along - across, a - 30 * along - across])
+    img = synth.render_view(CAMERA, board, T, noise_sigma=1.0, seed=0, occluders=[bar])
+    res = measure_views([img], board, CAMERA, T_cam_board_pred=T[None], workers=1,
+                        progress=False)
+    assert len(res.pose_id) == 0
+    (r,) = res.rejections
+    assert r.reason in (RejectReason.INCOMPLETE_CORNERS, RejectReason.CORNERS_HIDDEN)
+
+
 # ------------------------------------------------------------------------------- robust pose
 def test_robust_pose_leaves_out_pulled_corners_and_fits_any_subset():
     board = BoardSpec(9, 6, 0.035, "white")
