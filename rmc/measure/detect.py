@@ -53,8 +53,9 @@ it), by Levenberg-Marquardt over its 14 parameters; the fit is taken when ``q`` 
 corner without such a fit that is saturated around the junction, or washed out (black half the
 contrast up) next to a saturated core, is left out with the reason ``glare``
 (`rmc.dataset.LEFT_OUT_REASONS`); where the exposure clips the print's white everywhere, only
-washed-out or saturated black print counts (the arm's corners have saturated white next to
-them too). Any other goes on to the junction check. ChArUco
+washed-out or saturated black print that fades out into lit print counts (the arm's corners
+have saturated white next to them too, and so has white margin where a grid a square off
+expects print). Any other goes on to the junction check. ChArUco
 (`_charuco_glare_fit`): the same model on the junction disc's pixels clear of the markers,
 in place of the edge fit.
 
@@ -354,8 +355,7 @@ def _choose_placement(gray: np.ndarray, board: BoardSpec, completion: Completion
         ``INCOMPLETE_CORNERS`` when two placements are equally confirmed.
     """
     shape = (board.rows, board.cols)
-
-    grown = {}
+    grown: dict[int, np.ndarray] = {}   # per placement scored, its corners refined
 
     def confirmed(which: list[int], glare: bool) -> np.ndarray:
         score = []
@@ -1007,8 +1007,11 @@ def _highlight_near(gray: np.ndarray, grid: np.ndarray, at: np.ndarray,
     not saturated). Where the exposure clips the print's white everywhere (`_white_clips`)
     every corner has such pixels, the arm's too; there only black print washed out to
     `_GLARE_WASHED_OUT` of the contrast, or a black square within one step sampled within
-    `_GLARE_BLACK_SATURATED` of 255, is a highlight (the arm is darker than that). ``levels``:
-    `glare_levels` of the grid, when computed already."""
+    `_GLARE_BLACK_SATURATED` of 255, is a highlight's core (the arm is darker than that), and
+    only a core that borders on partly lit print (black above `GLARE_SUSPECT_SHARE`, not
+    washed out): white paper where the grid expects print, as at a grid a square off the
+    board, is as bright and has no such flank. ``levels``: `glare_levels` of the grid, when
+    computed already."""
     excess, black_top, white = glare_levels(gray, grid) if levels is None else levels
     if _white_clips(white):
         with np.errstate(invalid="ignore"):
