@@ -120,3 +120,53 @@ def test_a_tape_measure_placement_calibrates_to_the_same_held_out_error(simulate
     print(f"held-out relative RMS: exact placement {simulated_error[0]:.4f} mm "
           f"{simulated_error[1]:.4f} deg, 3 cm / 2 deg off {pos:.4f} mm {ang:.4f} deg")
     assert abs(pos / simulated_error[0] - 1) <= 0.1 and abs(ang / simulated_error[1] - 1) <= 0.1
+
+
+# ----------------------------------------------------------------------------- wrist camera
+EIH = load_config("setup/eye_in_hand.yaml")
+
+
+@pytest.fixture(scope="module")
+def simulated_eih(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("sim_eih")
+    p = subprocess.run([str(BIN / "rmc-simulate"), "setup=eye_in_hand", f"poses.count={N_POSES}",
+                        "seed=5", "progress=false", f"hydra.run.dir={run}"], cwd=REPO,
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    return run / "dataset"
+
+
+def test_a_wrist_cameras_rough_board_placement_calibrates_to_the_same_held_out_error(
+        simulated_eih, tmp_path):
+    """Eye-in-hand, the board's place measured 6 cm and 5 degrees off: every view is
+    re-measured with that nominal prediction (on 40 such views 1.3 squares off in the image,
+    median, at most 1.8; the rectified canvas's two squares of margin still hold the board in
+    39 of them), none is lost, and the held-out error is the exact placement's within 10 %
+    (here 1.06x: 0.131 against 0.123 mm)."""
+    ds = read_dataset(simulated_eih)
+    exact = held_out_error(simulated_eih)
+    folder = tmp_path / "rough"
+    shutil.copytree(simulated_eih, folder)
+    (folder / "truth.yaml").unlink()
+    placement = EIH["board"]["placement"]
+    position = np.array(placement["position_base_m"]) + np.array([1.0, -1.0, 1.0]) / np.sqrt(3) \
+        * 0.06
+    facing = np.array(placement["facing_base"], dtype=float)
+    facing /= np.linalg.norm(facing)
+    a = np.deg2rad(5.0)
+    facing = np.cos(a) * facing + np.sin(a) * np.array([0.0, 1.0, 0.0])
+    p = subprocess.run([str(BIN / "rmc-nominal"), "robot=wam", "setup=eye_in_hand",
+                        f"board.placement.position_base_m={position.tolist()}",
+                        f"board.placement.facing_base={facing.tolist()}",
+                        f"camera.K={ds.camera.K.tolist()}", f"camera.width={ds.camera.width}",
+                        f"camera.height={ds.camera.height}", f"out={folder}",
+                        f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    rough = read_dataset(folder)
+    assert rough.setup == "eye_in_hand"
+    assert np.abs(rough.nominal_dh.values[0] - ds.nominal_dh.values[0]).max() > 0.02
+    pos, ang = held_out_error(folder)   # no view rejected (held_out_error asserts it)
+    print(f"held-out relative RMS: exact board placement {exact[0]:.4f} mm {exact[1]:.4f} deg, "
+          f"6 cm / 5 deg off {pos:.4f} mm {ang:.4f} deg")
+    assert abs(pos / exact[0] - 1) <= 0.1 and abs(ang / exact[1] - 1) <= 0.1
