@@ -94,6 +94,19 @@ def _rough(position: np.ndarray, look_at: np.ndarray, offset_m: float, angle_deg
     return position + shift, look_at + shift + turn
 
 
+def _nominal(folder: Path, ds, tmp_path: Path, *placement: str):
+    """``rmc-nominal`` of the rough ``placement`` overrides (and ``ds``'s camera) into
+    ``folder``; the dataset read back."""
+    c = ds.camera
+    p = subprocess.run([str(BIN / "rmc-nominal"), "robot=wam", *placement,
+                        f"camera.K={c.K.tolist()}", f"camera.width={c.width}",
+                        f"camera.height={c.height}", f"camera.dist={c.dist.tolist()}",
+                        f"out={folder}", f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    return read_dataset(folder)
+
+
 def test_a_tape_measure_placement_calibrates_to_the_same_held_out_error(simulated,
                                                                        simulated_error, tmp_path):
     ds = read_dataset(simulated)
@@ -102,16 +115,8 @@ def test_a_tape_measure_placement_calibrates_to_the_same_held_out_error(simulate
     (folder / "truth.yaml").unlink()
     position, look_at = _rough(np.array(CAMERA["position_base_m"]),
                                np.array(CAMERA["target_base_m"]), 0.03, 2.0)
-    K = ds.camera.K.tolist()
-    p = subprocess.run([str(BIN / "rmc-nominal"), "robot=wam",
-                        f"camera.position={position.tolist()}",
-                        f"camera.look_at={look_at.tolist()}", f"camera.K={K}",
-                        f"camera.width={ds.camera.width}", f"camera.height={ds.camera.height}",
-                        f"camera.dist={ds.camera.dist.tolist()}", f"out={folder}",
-                        f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,
-                       text=True, timeout=120)
-    assert p.returncode == 0, p.stderr
-    rough = read_dataset(folder)
+    rough = _nominal(folder, ds, tmp_path, f"camera.position={position.tolist()}",
+                     f"camera.look_at={look_at.tolist()}")
     moved = rough.nominal_dh.values[:2] - ds.nominal_dh.values[:2]
     assert np.abs(moved).max() > 0.01  # rows b and 1 really differ
     meta = yaml.safe_load((folder / "dataset.yaml").read_text())
@@ -155,15 +160,9 @@ def test_a_wrist_cameras_rough_board_placement_calibrates_to_the_same_held_out_e
     facing /= np.linalg.norm(facing)
     a = np.deg2rad(5.0)
     facing = np.cos(a) * facing + np.sin(a) * np.array([0.0, 1.0, 0.0])
-    p = subprocess.run([str(BIN / "rmc-nominal"), "robot=wam", "setup=eye_in_hand",
-                        f"board.placement.position_base_m={position.tolist()}",
-                        f"board.placement.facing_base={facing.tolist()}",
-                        f"camera.K={ds.camera.K.tolist()}", f"camera.width={ds.camera.width}",
-                        f"camera.height={ds.camera.height}", f"out={folder}",
-                        f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,
-                       text=True, timeout=120)
-    assert p.returncode == 0, p.stderr
-    rough = read_dataset(folder)
+    rough = _nominal(folder, ds, tmp_path, "setup=eye_in_hand",
+                     f"board.placement.position_base_m={position.tolist()}",
+                     f"board.placement.facing_base={facing.tolist()}")
     assert rough.setup == "eye_in_hand"
     assert np.abs(rough.nominal_dh.values[0] - ds.nominal_dh.values[0]).max() > 0.02
     pos, ang = held_out_error(folder)   # no view rejected (held_out_error asserts it)
