@@ -355,44 +355,38 @@ def _choose_placement(gray: np.ndarray, board: BoardSpec, completion: Completion
         ``INCOMPLETE_CORNERS`` when two placements are equally confirmed.
     """
     shape = (board.rows, board.cols)
-    grown: dict[int, np.ndarray] = {}   # per placement scored, its corners refined
 
-    def confirmed(which: list[int], glare: bool) -> np.ndarray:
-        score = []
-        for k in which:
-            corners, missing = completion.placements[k]
-            grid, miss = np.array(corners.reshape(shape + (2,))), missing.reshape(shape)
-            half_win = _subpix_windows(grid, max_window_px)
-            ok = np.zeros(shape, bool)          # placed corners confirmed as junctions
-            # placed by the homography of a few corners, the far ones of a steep view are off
-            # by pixels: refined, checked, and placed again from every corner confirmed so far
-            for _ in range(_PLACEMENT_ROUNDS):
-                todo = miss & ~ok
-                start = _homography_starts(grid, board, ~miss | ok)
-                grid[todo] = _refine_subpix(gray, start[todo], half_win.reshape(shape)[todo])
-                new = todo & junction_check(gray, grid)[0]
-                if not new.any():
-                    break
-                ok |= new
-            if glare:
-                _, lit_ok, _ = _refine_glare(gray, grid, half_win, only=miss & ~ok)
-                ok = ok | lit_ok
-            grown[k] = grid.reshape(-1, 2)
-            score.append(int((ok & miss).sum()))
-        return np.array(score)
+    def grow(corners: np.ndarray, missing: np.ndarray):
+        """The placed corners refined and placed again (``grid`` (rows, cols, 2)), which of
+        them are confirmed junctions (``ok``), the missing ones and the windows."""
+        grid, miss = np.array(corners.reshape(shape + (2,))), missing.reshape(shape)
+        half_win = _subpix_windows(grid, max_window_px)
+        ok = np.zeros(shape, bool)
+        # placed by the homography of a few corners, the far ones of a steep view are off by
+        # pixels: refined, checked, and placed again from every corner confirmed so far
+        for _ in range(_PLACEMENT_ROUNDS):
+            todo = miss & ~ok
+            start = _homography_starts(grid, board, ~miss | ok)
+            grid[todo] = _refine_subpix(gray, start[todo], half_win.reshape(shape)[todo])
+            new = todo & junction_check(gray, grid)[0]
+            if not new.any():
+                break
+            ok |= new
+        return grid, ok, miss, half_win
 
-    best = list(range(len(completion.placements)))
-    for glare in (False, True):
-        score = confirmed(best, glare)
-        best = [k for k, sc in zip(best, score) if sc == score.max()]
-        if len(best) == 1:
-            break
+    grown = [grow(*p) for p in completion.placements]
+    score = np.array([int((ok & miss).sum()) for _, ok, miss, _ in grown])
+    best = list(np.flatnonzero(score == score.max()))
+    if len(best) > 1:  # the lit corners the junction model puts decide between these
+        lit = np.array([int((_refine_glare(gray, grid, hw, only=miss & ~ok)[1] & miss).sum())
+                        for grid, ok, miss, hw in (grown[k] for k in best)])
+        best = [k for k, n in zip(best, lit) if n == lit.max()]
     if len(best) > 1:
         raise ViewRejected(RejectReason.INCOMPLETE_CORNERS,
                            f"{completion.detail}; where they lie on the board is ambiguous: "
                            f"{len(best)} placements a whole square apart fit the image alike")
     missing = completion.placements[best[0]][1]
-    return grown[best[0]], replace(completion, missing=missing)
+    return grown[best[0]][0].reshape(-1, 2), replace(completion, missing=missing)
 
 
 def _neighbour_distance_px(grid: np.ndarray) -> np.ndarray:
