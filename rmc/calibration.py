@@ -49,6 +49,10 @@ def calibration_record(ident: Identification, validation: Validation | None = No
                                 "orientation_deg": ident.rms_before[1]},
         "residual_rms_after": {"position_mm": ident.rms_after[0],
                                "orientation_deg": ident.rms_after[1]},
+        # pixels: the corners' reprojection RMS with the nominal and the calibrated model
+        "reprojection_rms_px": None if ident.reprojection_rms_px is None else {
+            "before": ident.reprojection_rms_px[0], "after": ident.reprojection_rms_px[1],
+            "corners": int(ident.reprojection_corners)},
         "singular_values": [float(s) for s in ident.singular_values],
         "parameters": params,
         "calibrated_dh": ident.calibrated.to_list(),
@@ -101,6 +105,10 @@ def summary(ident: Identification, validation: Validation | None = None) -> str:
         f"residual RMS ({ident.mode}): {ident.rms_before[0]:.4g} mm, {ident.rms_before[1]:.4g} deg"
         f" -> {ident.rms_after[0]:.4g} mm, {ident.rms_after[1]:.4g} deg",
     ]
+    if ident.reprojection_rms_px is not None:
+        lines.append(f"reprojection RMS ({ident.reprojection_corners} corners): "
+                     f"{ident.reprojection_rms_px[0]:.4g} px -> "
+                     f"{ident.reprojection_rms_px[1]:.4g} px")
     if validation is not None and validation.validation_before is not None:
         b, a = validation.validation_before, validation.validation_after
         lines.append(f"held-out relative RMS ({validation.n_validation} poses): "

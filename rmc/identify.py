@@ -212,7 +212,14 @@ class Identification:
     cost_history : array, shape (iterations + 1,)
         ``|e|^2`` before each iteration and at the end.
     rms_before, rms_after : tuple of float
-        Residual RMS (position mm, orientation deg) of the mode's own errors.
+        Residual RMS (position mm, orientation deg) of the mode's own errors (pixels: of
+        absolute pose errors against the measured poses).
+    reprojection_rms_px : tuple of float, or None
+        Pixels: ``sqrt(mean_j |e_j|^2)`` of the corners' reprojection errors (px) with the
+        nominal and with the calibrated model, over the corners the fit used (the views not
+        left out; a weighted fit's corners that passed the corner test); None for poses.
+    reprojection_corners : int
+        How many corners that is (0 for poses).
     covariance : array, shape (n_params, n_params)
         Of the identified errors (NaN rows/columns where unidentified).
     nominal_parameters, calibrated_parameters : Parameters
@@ -276,6 +283,8 @@ class Identification:
     measurement_scale: float = float("nan")
     joint_sigma_rad: float = float("nan")
     joint_terms_fixed: tuple[tuple[str, float], ...] = ()
+    reprojection_rms_px: tuple[float, float] | None = None
+    reprojection_corners: int = 0
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -632,6 +641,7 @@ class _Fit:
     components: np.ndarray | None = None   # (a, b) of a weighted fit
     svd: tuple | None = None               # of Jw[:, keep] at x, when the fit has it
     full_rank: bool = False                # Jw[:, keep] at x: kappa below Eq. 13's bound
+    e_start: np.ndarray | None = None      # unweighted errors at params0
 
 
 def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
@@ -659,6 +669,7 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
         rank -= int(np.sum(keep & fixed))
         keep = keep & ~fixed
     rms_before = _pose_rms(kind, params0, obs, e0)
+    e_start = e0
     # unweighted first: the components are estimated at a fit, and the weighted fit
     # starts there (one or two steps)
     x, (e0, J0, e, J), history, iterations, stop_reason, svd, full_rank = _gauss_newton(
@@ -676,7 +687,7 @@ def _fit(params0: Parameters, obs: Observations, kind, options: IdentifyOptions,
     elif svd is None:          # the unweighted noise model and kappa share J's SVD at x
         svd = np.linalg.svd(J[:, keep], full_matrices=False)
     return _Fit(params0, x, e0, J0, keep, rank, W, e, J, singular_values, iterations,
-                stop_reason, history, rms_before, obs, theta, svd, full_rank)
+                stop_reason, history, rms_before, obs, theta, svd, full_rank, e_start)
 
 
 #: The unweighted fit before a weighted one stops at this predicted decrease (of the cost).
@@ -897,7 +908,16 @@ def _identification(fit: _Fit, kind, options: IdentifyOptions, weighting: str,
         joint_sigma_rad=float("nan") if fit.components is None
         else float(np.sqrt(fit.components[1])),
         joint_terms_fixed=joint_terms_fixed,
-        condition_number_mm_deg=condition_number_mm_deg(Jk, kind.row_scale(Jk.shape[0]), units))
+        condition_number_mm_deg=condition_number_mm_deg(Jk, kind.row_scale(Jk.shape[0]), units),
+        **(_reprojection(kind, fit) if isinstance(kind, Pixels) else {}))
+
+
+def _reprojection(kind: Pixels, fit: _Fit) -> dict:
+    """`Identification`'s reprojection fields of a pixel fit: nominal and calibrated RMS over
+    the corners the fit used."""
+    (before, n), (after, _) = (kind.reprojection_rms(e, fit.whitening)
+                               for e in (fit.e_start, fit.e))
+    return {"reprojection_rms_px": (before, after), "reprojection_corners": n}
 
 
 def validation_rms(dh: DHTable, q_rad: np.ndarray, T_cam_board: np.ndarray, mode: Mode,

@@ -410,6 +410,16 @@ class Pixels:
                                                  np.array([s0, 1e-8, s0]), view_shape=shape)
         return replace(W, rows=rows, screen=screen), theta
 
+    def reprojection_rms(self, e: np.ndarray, whitening=None) -> tuple[float, int]:
+        """``(sqrt(mean_j |e_j|^2) px, n)`` of corner errors ``e`` (2 k,) over the corners a
+        weighted fit kept (`screen_corners`; unweighted: all of them)."""
+        E = np.asarray(e, dtype=float).reshape(-1, 2)
+        screen = getattr(whitening, "screen", None)
+        if screen is not None:
+            E = E[screen.keep]
+        n = len(E)
+        return (float(np.sqrt(np.mean(np.sum(E * E, axis=1)))) if n else float("nan")), n
+
     def outlier_corners(self, obs, whitening) -> tuple[OutlierCorners, ...]:
         """The corners a weighted fit left out (`screen_corners`), per view; () unweighted."""
         screen = getattr(whitening, "screen", None)

@@ -425,7 +425,11 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
            f"(|x|/σ below the test's quantile): {', '.join(fixed)}"] if fixed else []),
         f"- {ident.stop_reason} after {ident.iterations} iterations; residual RMS "
         f"{ident.rms_before[0]:.3f} mm, {ident.rms_before[1]:.4f}° → {ident.rms_after[0]:.4f} mm,"
-        f" {ident.rms_after[1]:.5f}°",
+        f" {ident.rms_after[1]:.5f}°" + (" (absolute pose errors against the measured poses)"
+                                         if ident.residual == "pixels" else ""),
+        *([f"- reprojection RMS {ident.reprojection_rms_px[0]:.3f} px → "
+           f"{ident.reprojection_rms_px[1]:.4f} px over the {ident.reprojection_corners} corners"
+           " the fit used"] if ident.reprojection_rms_px is not None else []),
         (f"- corner noise estimated from the residual: {ident.sigma_hat:.4f} px"
          if ident.residual == "pixels" else
          f"- measurement noise estimated from the residual: {ident.sigma_position_m * 1e3:.4f} mm,"

@@ -130,6 +130,29 @@ def _break_images(ds: Path) -> dict[int, str]:
             3: "board partially outside the frame"}
 
 
+def test_pixels_reidentified_from_the_run_reports_its_reprojection(smoke, tmp_path):
+    """rmc-identify on the smoke run's measured corners (corners.csv, no re-detection) with
+    the pixels residual: calibration.yaml, the printout and the report carry the corners'
+    reprojection RMS before and after; a pose fit has none."""
+    out = tmp_path / "px"
+    p = run("rmc-identify", f"dataset={smoke / 'dataset'}", "identify.residual=pixels",
+            "mode=absolute", f"hydra.run.dir={out}")
+    assert p.returncode == 0, p.stderr
+    cal = yaml.safe_load((out / "calibration.yaml").read_text())
+    r = cal["reprojection_rms_px"]
+    left_out = {o["pose_id"] for o in cal["outlier_views"]} | set(cal["validation_pose_ids"])
+    pose_ids = np.loadtxt(smoke / "dataset/corners.csv", delimiter=",", skiprows=1, usecols=0)
+    n_corners = int(np.sum(~np.isin(pose_ids, list(left_out))))
+    n_corners -= sum(len(o["corner_ids"]) for o in cal["outlier_corners"])
+    assert r["corners"] == n_corners
+    assert r["before"] > 1.0 and 0.005 < r["after"] < 0.1
+    assert f"reprojection RMS ({r['corners']} corners): {r['before']:.4g} px -> " \
+        f"{r['after']:.4g} px" in p.stdout
+    assert f"reprojection RMS {r['before']:.3f} px → {r['after']:.4f} px over the " \
+        f"{r['corners']} corners the fit used" in (out / "report.md").read_text()
+    assert yaml.safe_load((smoke / "calibration.yaml").read_text())["reprojection_rms_px"] is None
+
+
 def test_bad_images_are_rejected_with_reasons(smoke, tmp_path):
     ds = tmp_path / "ds"
     shutil.copytree(smoke / "dataset", ds)

@@ -476,3 +476,41 @@ def test_bad_corners_leave_their_views_in(nominal, wam, tmp_path):
     md = write_report(tmp_path, ReportInputs(res, validate(nominal, res.calibrated, q, T0), q,
                                              T0)).read_text()
     assert "## Outlier corners" in md and "| 102 | 3 / 54 |" in md
+
+
+def test_reprojection_rms_before_and_after(nominal, wam):
+    """The reprojection figures of a pixel fit against OpenCV's projection of the corners with
+    the nominal and the calibrated table, over the corners the fit used: a corner moved by
+    3 px is left out of both, and at 0.1 px noise the calibrated RMS is ``0.1 sqrt(2)``
+    (less the fitted share)."""
+    rng = np.random.default_rng(11)
+    q, _, corners = corner_views(rng, wam, nominal + _errors(rng), DISTORTED, BOARD, 12, 0.1)
+    uv = corners.uv_px.copy()
+    bad = np.flatnonzero(corners.view == 4)[20]
+    uv[bad] += [3.0, 0.0]
+    corners = type(corners)(corners.view, corners.corner_id, uv, corners.object_points_m,
+                            corners.camera)
+    res = identify(nominal, q, forward_kinematics(nominal, q), IdentifyOptions(residual="pixels"),
+                   wam.joint_limits_rad, corners=corners)
+    assert [o.corner_ids for o in res.outlier_corners] == [(int(corners.corner_id[bad]),)]
+    used = np.arange(len(corners)) != bad
+    assert res.reprojection_corners == used.sum()
+
+    def rms(dh):
+        T = forward_kinematics(dh, q)
+        sq = []
+        for i in range(len(q)):
+            rows = (corners.view == i) & used
+            r, t = cv2.Rodrigues(T[i, :3, :3])[0], T[i, :3, 3]
+            uv_i = cv2.projectPoints(corners.object_points_m[corners.corner_id[rows]], r, t,
+                                     DISTORTED.K, DISTORTED.dist)[0].reshape(-1, 2)
+            sq.append(np.sum((uv_i - corners.uv_px[rows]) ** 2, axis=1))
+        return float(np.sqrt(np.mean(np.concatenate(sq))))
+
+    before, after = res.reprojection_rms_px
+    assert before == pytest.approx(rms(nominal), rel=1e-9) and before > 10.0
+    assert after == pytest.approx(rms(res.calibrated), abs=1e-6)
+    assert after == pytest.approx(0.1 * np.sqrt(2 * (1 - res.rank / res.n_rows)), rel=0.05)
+    pose = identify(nominal, q, forward_kinematics(nominal, q), IdentifyOptions(),
+                    wam.joint_limits_rad)
+    assert pose.reprojection_rms_px is None and pose.reprojection_corners == 0
