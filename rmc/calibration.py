@@ -6,7 +6,7 @@ from pathlib import Path
 
 from .dataset import write_yaml
 from .identify import PAPER_CONDITION_NUMBER, Identification
-from .metrics import ErrorFigures, Validation, error_figures, validate
+from .metrics import ErrorFigures, HeldOutReprojection, Validation, error_figures, validate
 
 
 def calibration_record(ident: Identification, validation: Validation | None = None,
@@ -88,8 +88,10 @@ def _outlier_corners_line(ident: Identification) -> str:
             "joint motions beyond the view's own noise (identify.outlier_p per view)")
 
 
-def summary(ident: Identification, validation: Validation | None = None) -> str:
-    """A few readable lines: rank, kappa, unidentified parameters, RMS before/after."""
+def summary(ident: Identification, validation: Validation | None = None,
+            reprojection: HeldOutReprojection | None = None) -> str:
+    """A few readable lines: rank, kappa, unidentified parameters, RMS before/after (and a pixel
+    fit's reprojection RMS, on its views and on the held-out ones)."""
     lines = [
         f"mode {_mode_label(ident)}, {ident.n_rows} equations: rank "
         f"{ident.rank} of {len(ident.names)}, kappa {ident.condition_number:.4g} "
@@ -114,8 +116,17 @@ def summary(ident: Identification, validation: Validation | None = None) -> str:
         lines.append(f"held-out relative RMS ({validation.n_validation} poses): "
                      f"{b.relative_position_mm:.4g} mm, {b.relative_orientation_deg:.4g} deg -> "
                      f"{a.relative_position_mm:.4g} mm, {a.relative_orientation_deg:.4g} deg")
+    if reprojection is not None:
+        lines.append(held_out_reprojection_line(reprojection))
     return "\n".join(lines)
 
 
+def held_out_reprojection_line(r: HeldOutReprojection) -> str:
+    """The printout's line of `HeldOutReprojection`."""
+    floor = "" if r.true_model_px is None else f" (true model {r.true_model_px:.4g} px)"
+    return (f"held-out reprojection RMS ({r.corners} corners): {r.nominal_px:.4g} px -> "
+            f"{r.calibrated_px:.4g} px{floor}")
+
+
 __all__ = ["ErrorFigures", "Validation", "validate", "error_figures", "calibration_record",
-           "write_calibration", "summary"]
+           "write_calibration", "summary", "held_out_reprojection_line"]

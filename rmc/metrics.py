@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kinematics import board_pose
+from .parameters import Parameters
 from .pose_errors import Pairing, absolute_errors, relative_errors
 
 
@@ -164,5 +165,64 @@ def truth_comparison(nominal, calibrated, q_val_rad: np.ndarray, T_true_commande
         pose_figures(T_true_commanded, T_val_meas, pairs))
 
 
+@dataclass(frozen=True)
+class HeldOutReprojection:
+    """Where each model puts the held-out views' detected corners (a pixel fit's validation):
+    ``sqrt(mean_j |u_j - pi(K, d; T(q) X_j)|^2)`` over every detected corner of the held-out
+    views, px.
+
+    Attributes
+    ----------
+    nominal_px, calibrated_px : float
+        The nominal and the calibrated model at the commanded joints (the calibrated one with
+        its own intrinsics when they were free).
+    true_model_px : float or None
+        The true robot at the commanded joints with the dataset's camera (simulations: the
+        noise floor in px, joint and detection noise); None without the truth.
+    corners : int
+        Corners over which the RMS is taken.
+    """
+
+    nominal_px: float
+    calibrated_px: float
+    true_model_px: float | None
+    corners: int
+
+    def as_dict(self) -> dict:
+        return {"nominal": float(self.nominal_px), "calibrated": float(self.calibrated_px),
+                "true_model": None if self.true_model_px is None else float(self.true_model_px),
+                "corners": int(self.corners)}
+
+
+def held_out_reprojection(nominal, calibrated, q_val_rad: np.ndarray, corners,
+                          tau_val_Nm: np.ndarray | None = None,
+                          T_true_commanded: np.ndarray | None = None) -> HeldOutReprojection:
+    """`HeldOutReprojection` of the held-out views.
+
+    Parameters
+    ----------
+    nominal, calibrated : DHTable or Parameters
+    q_val_rad : array, shape (k, 7)
+        Commanded joint angles of the held-out views.
+    corners : CornerObservations
+        Their detected corners (``view`` = row of ``q_val_rad``).
+    tau_val_Nm : array, shape (k, 7), optional
+    T_true_commanded : array, shape (k, 4, 4), optional
+        The true robot's chain poses at the commanded joints (`rmc.setup.chain_pose`).
+    """
+    from .pixels import chain_reprojection_rms
+
+    def of(model, tau):
+        cam = model.block("intrinsics") if isinstance(model, Parameters) \
+            and model.has("intrinsics") else None
+        return chain_reprojection_rms(corners, board_pose(model, q_val_rad, tau), cam)
+
+    return HeldOutReprojection(
+        of(nominal, None), of(calibrated, tau_val_Nm),
+        None if T_true_commanded is None else chain_reprojection_rms(corners, T_true_commanded),
+        len(corners))
+
+
 __all__ = ["error_rms", "ErrorFigures", "error_figures", "pose_figures", "Validation",
-           "validate", "TruthComparison", "truth_comparison"]
+           "validate", "TruthComparison", "truth_comparison", "HeldOutReprojection",
+           "held_out_reprojection"]

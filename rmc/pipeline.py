@@ -36,7 +36,14 @@ from .exceptions import DatasetError, TooFewPosesError
 from .export import write_dh_yaml, write_urdf
 from .geometry import so3_log
 from .identify import Identification, IdentifyOptions, identify
-from .metrics import TruthComparison, Validation, truth_comparison, validate
+from .metrics import (
+    HeldOutReprojection,
+    TruthComparison,
+    Validation,
+    held_out_reprojection,
+    truth_comparison,
+    validate,
+)
 from .pixels import CornerObservations
 from .pose_errors import Pairing
 from .report import MeasurementAccuracy, ReportInputs, write_report
@@ -164,6 +171,8 @@ class PipelineResult:
         What metrics.json holds.
     warnings : list of str
         Verdicts that make the result doubtful (`verdicts`).
+    reprojection : HeldOutReprojection or None
+        A pixel fit's held-out corners, reprojected by each model.
     """
 
     identification: Identification
@@ -175,6 +184,7 @@ class PipelineResult:
     unmeasured: list[int]
     metrics: dict
     warnings: list[str] = field(default_factory=list)
+    reprojection: HeldOutReprojection | None = None
 
 
 def verdicts(ident: Identification, validation: Validation) -> list[str]:
@@ -301,6 +311,12 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
                                      pairing, tau_val)
         m = ds.measurements
         accuracy = measurement_accuracy(m.T_cam_board, tr.T_cam_board_true[tr.rows(m.pose_id)])
+    reprojection = None
+    if options.residual == "pixels" and val.any():
+        # where each model puts the held-out views' corners (px): the pixel fit's own units
+        reprojection = held_out_reprojection(
+            ds.nominal_dh, calibrated, q[val], _corner_observations(ds, pose_id[val]), tau_val,
+            None if inp.truth is None else T_cmd)
 
     warnings = verdicts(ident, validation)
     t = time.perf_counter()
@@ -326,6 +342,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
             extra["injected_extra"] = dict(inp.truth.injected_extra)
     if truth_cmp is not None:
         extra["validation_against_truth"] = truth_cmp.as_dict()
+    if reprojection is not None:
+        extra["held_out_reprojection_rms_px"] = reprojection.as_dict()
     if accuracy is not None:
         extra["measurement_accuracy"] = accuracy.as_dict()
     write_calibration(out / "calibration.yaml", ident, validation, extra)
@@ -343,7 +361,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         board_phase=inp.record.get("board_phase"),
         dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera),
         tau_cal_Nm=tau_cal, reference_frame=_FRAMES[ds.setup][0],
-        corners_left_out=corner_summary),
+        corners_left_out=corner_summary, reprojection=reprojection),
         options.sv_floor)
     timings["report (markdown, html, figures)"] = time.perf_counter() - t
 
@@ -381,6 +399,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         "validation": validation.as_dict(),
         "validation_against_truth": None if truth_cmp is None else truth_cmp.as_dict(),
         "measurement_accuracy": None if accuracy is None else accuracy.as_dict(),
+        "held_out_reprojection_rms_px": None if reprojection is None else reprojection.as_dict(),
         "timings_s": timings,
         "warnings": warnings,
     }
@@ -391,7 +410,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     metrics.update(inp.metrics_extra)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     return PipelineResult(ident, validation, truth_cmp, accuracy, pose_id[cal], pose_id[val],
-                          unmeasured, metrics, warnings)
+                          unmeasured, metrics, warnings, reprojection)
 
 
 __all__ = ["TruthInputs", "PipelineInputs", "PipelineResult", "holdout_mask", "run_pipeline",

@@ -273,6 +273,28 @@ def project_corners(cam: np.ndarray, skew_px: float, T_cam_board: np.ndarray,
     return _Projection(uv, duv_dX, duv_dc, X_rel)
 
 
+def chain_reprojection_rms(corners: CornerObservations, T_chain: np.ndarray,
+                           cam: np.ndarray | None = None) -> float:
+    """``sqrt(mean_j |u_j - pi(K, d; T_cam_board X_j)|^2)`` over every corner, px.
+
+    Parameters
+    ----------
+    corners : CornerObservations
+    T_chain : array, shape (n_views, 4, 4)
+        The chain's pose of each view (`rmc.setup`): the board in the camera frame, or for
+        eye-in-hand the camera in the board frame.
+    cam : array, shape (9,), optional
+        Intrinsics (`camera_values` order); default the corners' camera.
+    """
+    if len(corners) == 0:
+        return float("nan")
+    cam = camera_values(corners.camera) if cam is None else np.asarray(cam, dtype=float)
+    T = camera_view(corners.setup, np.asarray(T_chain, dtype=float))
+    uv = project_corners(cam, float(corners.camera.K[0, 1]), T, corners.view,
+                         corners.object_points_m[corners.corner_id]).uv
+    return float(np.sqrt(np.mean(np.sum((corners.uv_px - uv) ** 2, axis=1))))
+
+
 @dataclass(frozen=True)
 class Pixels:
     """Reprojection errors of every detected corner, 2 rows per corner (module docstring).
@@ -871,5 +893,6 @@ def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarra
 
 
 __all__ = ["CornerObservations", "Pixels", "INTRINSICS", "camera_values", "project_corners",
+           "chain_reprojection_rms",
            "CornerWhitening", "estimate_corner_components", "CornerScreen", "screen_corners",
            "OutlierCorners", "MAX_CORNER_SHARE", "view_shape"]

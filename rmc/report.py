@@ -14,7 +14,7 @@ from .dataset import atomic_write_text
 from .dh import COLS, IS_ANGLE, PARAMETER_NAMES, ROWS, DHTable
 from .identify import PAPER_CONDITION_NUMBER, Identification, singular_threshold
 from .kinematics import board_pose
-from .metrics import ErrorFigures, TruthComparison, Validation
+from .metrics import ErrorFigures, HeldOutReprojection, TruthComparison, Validation
 from .parameters import DISPLAY_UNITS
 from .pose_errors import Pairing
 
@@ -75,6 +75,8 @@ class ReportInputs:
     reference_frame : str
         The frame the chain and the measurements are written in (``camera`` for
         eye-to-hand, ``board`` for eye-in-hand; `rmc.setup`), for the figures' axes.
+    reprojection : HeldOutReprojection, optional
+        A pixel fit's held-out corners, reprojected by each model.
     """
 
     identification: Identification
@@ -96,6 +98,7 @@ class ReportInputs:
     tau_cal_Nm: np.ndarray | None = None
     reference_frame: str = "camera"
     corners_left_out: dict | None = None
+    reprojection: HeldOutReprojection | None = None
 
 
 _PNG = {"compress_level": 1}  # fast to write; the figures are small anyway
@@ -468,6 +471,8 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
         if ident.mode == "relative":
             md += ["", "Absolute figures after a relative calibration keep the base translation"
                        " error (b.a, b.d, 1.d are not identifiable from relative measurements)."]
+    if inp.reprojection is not None:
+        md += ["", reprojection_sentence(inp.reprojection)]
     md += ["", "![relative positions](fig_relative_positions.png)", ""]
     if inp.measurement_accuracy is not None:
         a = inp.measurement_accuracy.as_dict()
@@ -578,6 +583,16 @@ def markdown_to_html(md: str, title: str) -> str:
             f"</title><style>{_CSS}</style></head><body>\n{body}\n</body></html>\n")
 
 
-__all__ = ["ReportInputs", "MeasurementAccuracy", "TruthComparison", "write_report",
+def reprojection_sentence(r: HeldOutReprojection) -> str:
+    """One line on where each model puts the held-out views' corners."""
+    floor = "" if r.true_model_px is None else \
+        f" (the true model: {r.true_model_px:.4f} px, the noise floor)"
+    return (f"Held-out reprojection RMS over the {r.corners} corners of the held-out views: "
+            f"{r.nominal_px:.3f} px with the nominal model, {r.calibrated_px:.4f} px "
+            f"calibrated{floor}.")
+
+
+__all__ = ["ReportInputs", "reprojection_sentence", "MeasurementAccuracy", "TruthComparison",
+           "write_report",
            "replace_report_section",
            "table_ii", "effective_truth", "COLS"]

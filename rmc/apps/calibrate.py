@@ -123,6 +123,13 @@ def main(cfg: DictConfig) -> None:
             print(f"held-out relative RMS vs truth: {c['relative_position_mm']:.3f} mm, "
                   f"{c['relative_orientation_deg']:.4f} deg (noise floor "
                   f"{f['relative_position_mm']:.3f} mm)")
+        if m.get("held_out_reprojection_rms_px") is not None:
+            from ..calibration import held_out_reprojection_line
+            from ..metrics import HeldOutReprojection
+
+            r = m["held_out_reprojection_rms_px"]
+            print(held_out_reprojection_line(HeldOutReprojection(
+                r["nominal"], r["calibrated"], r["true_model"], r["corners"])))
         if m.get("estimated_camera"):
             K = np.asarray(m["estimated_camera"]["K"])
             print(f"estimated intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} "

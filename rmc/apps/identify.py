@@ -80,7 +80,7 @@ def main(cfg: DictConfig) -> None:
             folder, options, out, holdout, progress=top.bool("progress"),
             intrinsics=intrinsics, settings=settings, min_corners=top.int("min_corners", min=4),
             max_position_sigma_m=pose_sigma_limit_m(top))
-        print(summary(res.identification, res.validation))
+        print(summary(res.identification, res.validation, res.reprojection))
         if estimated is not None:
             K = estimated.K
             print(f"estimated intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} "

@@ -151,6 +151,28 @@ def test_pixels_reidentified_from_the_run_reports_its_reprojection(smoke, tmp_pa
     assert f"reprojection RMS {r['before']:.3f} px → {r['after']:.4f} px over the " \
         f"{r['corners']} corners the fit used" in (out / "report.md").read_text()
     assert yaml.safe_load((smoke / "calibration.yaml").read_text())["reprojection_rms_px"] is None
+    # the held-out views' corners, reprojected by OpenCV from the calibrated and the true table
+    ds, truth = read_dataset(smoke / "dataset"), read_truth(smoke / "dataset")
+    ids = cal["validation_pose_ids"]
+    q = ds.poses.q_rad[[list(ds.poses.pose_id).index(i) for i in ids]]
+    X = ds.board.object_points()
+
+    def rms(dh):
+        sq = []
+        for pid, T in zip(ids, forward_kinematics(dh, q)):
+            cid, uv = ds.measurements.corners.of_pose(pid)
+            proj = cv2.projectPoints(X[cid], cv2.Rodrigues(T[:3, :3])[0], T[:3, 3],
+                                     ds.camera.K, ds.camera.dist)[0].reshape(-1, 2)
+            sq.append(np.sum((proj - uv) ** 2, axis=1))
+        return float(np.sqrt(np.mean(np.concatenate(sq)))), sum(len(v) for v in sq)
+
+    held = cal["held_out_reprojection_rms_px"]
+    calibrated, n_held = rms(DHTable(np.array(cal["calibrated_dh"])))
+    assert held["corners"] == n_held and held["calibrated"] == pytest.approx(calibrated, rel=1e-9)
+    assert held["nominal"] == pytest.approx(rms(ds.nominal_dh)[0], rel=1e-9)
+    assert held["true_model"] == pytest.approx(rms(truth.true_dh)[0], rel=1e-9)
+    assert f"held-out reprojection RMS ({n_held} corners): {held['nominal']:.4g} px -> " \
+        f"{held['calibrated']:.4g} px (true model {held['true_model']:.4g} px)" in p.stdout
 
 
 def test_bad_images_are_rejected_with_reasons(smoke, tmp_path):
