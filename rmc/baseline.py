@@ -35,6 +35,7 @@ WORSE_IF_HIGHER = (
     "truth_rel_position_after_mm", "truth_rel_orientation_after_deg",
     "noise_floor_rel_position_mm", "noise_floor_rel_orientation_deg",
     "meas_median_position_mm", "meas_median_orientation_deg",
+    "val_reprojection_after_px", "noise_floor_reprojection_px",
     "condition_number", "condition_number_scaled", "n_rejected",
 )
 MUST_NOT_CHANGE = ("rank",)

@@ -47,6 +47,7 @@ METRIC_COLUMNS = (
     "val_abs_position_after_mm", "truth_rel_position_after_mm",
     "truth_rel_orientation_after_deg", "noise_floor_rel_position_mm",
     "noise_floor_rel_orientation_deg", "meas_median_position_mm", "meas_median_orientation_deg",
+    "val_reprojection_before_px", "val_reprojection_after_px", "noise_floor_reprojection_px",
     "total_s", "views_from_cache", "results_from_cache",
 )
 
@@ -76,6 +77,7 @@ def _flatten(m: dict) -> dict[str, object]:
     v = m.get("validation") or {}
     t = m.get("validation_against_truth") or {}
     acc = m.get("measurement_accuracy") or {}
+    rep = m.get("held_out_reprojection_rms_px")      # pixel fits only
     get = lambda d, k: None if d is None else d.get(k)  # noqa: E731
     vb, va = v.get("validation_before"), v.get("validation_after")
     ca, nf = t.get("calibrated_vs_truth"), t.get("true_model_vs_measurements")
@@ -97,6 +99,9 @@ def _flatten(m: dict) -> dict[str, object]:
         "noise_floor_rel_orientation_deg": get(nf, "relative_orientation_deg"),
         "meas_median_position_mm": acc.get("median_position_mm"),
         "meas_median_orientation_deg": acc.get("median_orientation_deg"),
+        "val_reprojection_before_px": get(rep, "nominal"),
+        "val_reprojection_after_px": get(rep, "calibrated"),
+        "noise_floor_reprojection_px": get(rep, "true_model"),
         "total_s": (m.get("timings_s") or {}).get("total"),
         "views_from_cache": m.get("views_from_cache"),
         "results_from_cache": m.get("results_from_cache"),

@@ -75,3 +75,32 @@ def test_read_summary_errors_name_the_file_and_line(tmp_path):
     with pytest.raises(DatasetError, match=r"column 'rank': expected a number"):
         compare(read_summary(tmp_path / "c.csv"), [{"job": "0", "rank": "31"}], 0.1,
                 METRIC_COLUMNS)
+
+
+def test_reprojection_columns_from_a_pixel_job_and_against_an_older_baseline(tmp_path):
+    """A pixel fit's held-out reprojection (metrics.json) becomes summary columns; a baseline
+    written before those columns existed still matches its jobs and compares the rest."""
+    import json
+
+    from rmc.apps.aggregate import read_job
+
+    job = tmp_path / "0"
+    job.mkdir()
+    (job / "metrics.json").write_text(json.dumps({
+        "mode": "pixels", "pairs": "consecutive", "seed": 0, "rank": 34,
+        "held_out_reprojection_rms_px": {"nominal": 3.0, "calibrated": 0.068,
+                                         "true_model": 0.046, "corners": 432}}))
+    f = read_job(job).figures
+    assert (f["val_reprojection_before_px"], f["val_reprojection_after_px"],
+            f["noise_floor_reprojection_px"]) == (3.0, 0.068, 0.046)
+    old = row("0", "15")
+    for k in ("val_reprojection_before_px", "val_reprojection_after_px",
+              "noise_floor_reprojection_px"):
+        del old[k]
+    now = row("0", "15", val_reprojection_after_px=0.068, truth_rel_position_after_mm=0.3)
+    c = compare([old], [now], 0.1, METRIC_COLUMNS)
+    assert c.n_matched == 1 and [r.metric for r in c.regressions] == \
+        ["truth_rel_position_after_mm"]
+    worse = compare([row("0", "15", val_reprojection_after_px=0.05)],
+                    [row("0", "15", val_reprojection_after_px=0.068)], 0.1, METRIC_COLUMNS)
+    assert [r.metric for r in worse.regressions] == ["val_reprojection_after_px"]
