@@ -56,10 +56,11 @@ log = logging.getLogger(__name__)
 _CHESSBOARD_OUTLIER_SHARE = 0.1   # more corners off the fit: hidden or pulled off
 _CHARUCO_OUTLIER_SHARE = 0.5
 _VOTE_MARGIN = 2.0                # the winning phase needs this many times the other's votes
-# ChArUco corners refined along their edges (rmc.measure.detect.refine_charuco) err by
-# 0.015 px median, 0.05 px p95 on synthetic views, but by up to 0.2 px next to an occluder:
-# 0.05 px keeps every benchmark view within 3 sigma (0.03 left 1 of 12 occluded ones out)
-_CHARUCO_SIGMA_FLOOR_PX = 0.05
+# ChArUco corners put by the junction model (rmc.measure.detect.refine_charuco) err by
+# 0.009 px median, 0.03-0.06 px p95 on synthetic views, up to 0.23 px next to an occluder:
+# 0.03 px keeps every benchmark view within 3 sigma (6 ChArUco conditions x 40 views; 0.02
+# left 1 of 40 out; with the edge fits' errors, 0.015 px median, 0.05 px was needed)
+_CHARUCO_SIGMA_FLOOR_PX = 0.03
 _OFF_POSE = LEFT_OUT_REASONS.index("off_pose")
 
 

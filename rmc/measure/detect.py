@@ -56,8 +56,8 @@ contrast up) next to a saturated core, is left out with the reason ``glare``
 washed-out or saturated black print that fades out into lit print counts (the arm's corners
 have saturated white next to them too, and so has white margin where a grid a square off
 expects print). Any other goes on to the junction check. ChArUco
-(`_charuco_glare_fit`): the same model on the junction disc's pixels clear of the markers,
-in place of the edge fit.
+(`_charuco_junction_fit`): the same model, on the junction disc's pixels clear of the
+markers, puts every ChArUco corner, lit or not.
 
 ChArUco (`detect_charuco`): ``cv2.aruco.CharucoDetector``; its corners are refined again in
 the window the markers leave clean (`refine_charuco`); the markers give every corner its
@@ -1049,7 +1049,8 @@ def refine_charuco(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
     Corners whose ``floor(w)`` is at least 2 px are refined in it; smaller ones keep OpenCV's
     position. Then each corner is fitted to the two square edges through it with the markers
     masked out (`_masked_corner_fit`: the edges' whole length instead of the few clean pixels
-    around the corner).
+    around the corner), and put by the X-junction model on the pixels clear of the markers
+    where that fit takes (`_charuco_junction_fit`; the "edge fit" below is then the model's).
 
     Which of the two a corner takes is decided by what is in its windows and by the plane
     (`_plane_residual_px`): the board is flat, so its corners, undistorted through ``camera``,
@@ -1226,9 +1227,10 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
     ``clean_half_px + 2`` of it (its clean-window corner then cannot be trusted either), shape
     (k,) bool; whether one touched its strips (the edge fit then cannot be trusted: the
     foreign region's edge within 2 px of a square edge is not seen by the test), (k,) bool;
-    and whether it is under a highlight that leaves it unmeasurable, (k,) bool. A lit corner
-    the junction model puts (`_charuco_glare_fit`) takes that position instead of its edge
-    fit, as one untouched by foreign pixels (the highlight is the model's background); the
+    and whether it is under a highlight that leaves it unmeasurable, (k,) bool. A corner the
+    junction model puts (`_charuco_junction_fit`: every corner is tried, and most are put)
+    takes that position instead of its edge fit, as one untouched by foreign pixels (a
+    highlight is the model's background, and the arm's edge fails its residual test); the
     plane test still judges it, and its clean window stays as trusted as before.
     """
     s, g = board.square_m, (board.square_m - board.marker_m) / 2
@@ -1282,10 +1284,10 @@ def _masked_corner_fit(gray: np.ndarray, board: CharucoSpec, X: np.ndarray,
     q[keep] = corners_px[keep]
     near = np.maximum(np.abs(du), np.abs(dv)) <= np.asarray(clean_half_px)[:, None] + 2
     clean_hit = (grown & near).any(axis=1)
-    glare_ok, glare_out = _charuco_glare_fit(gray, smooth, corners_px, pu_c, pv_c, du, dv,
-                                             reach, grown, Bs, Jx, Jy, g,
-                                             _charuco_a_black(board, X), q)
-    touched &= ~glare_ok
+    model_ok, glare_out = _charuco_junction_fit(gray, smooth, corners_px, pu_c, pv_c, du, dv,
+                                                reach, grown, Bs, Jx, Jy, g,
+                                                _charuco_a_black(board, X), q)
+    touched &= ~model_ok
     return q, clean_hit, touched, glare_out
 
 
@@ -1308,27 +1310,35 @@ def _marked_squares(board: CharucoSpec) -> frozenset:
     return frozenset(tuple(ij) for ij in np.floor(centres / board.square_m).astype(int).tolist())
 
 
-def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndarray,
-                       pu: np.ndarray, pv: np.ndarray, du: np.ndarray, dv: np.ndarray,
-                       reach: np.ndarray, grown: np.ndarray, Bs: np.ndarray, Jx: np.ndarray,
-                       Jy: np.ndarray, g: float, a_black: np.ndarray, q: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """ChArUco corners under a highlight put by `fit_junctions`'s model (`_junction_lm`) on
-    the pixels of their windows (``reach`` (k, P)) within `_JUNCTION_MAX_HALF_PX` that are
-    clear of the markers: the black squares' (``a_black`` (k,), from the markers) and, in a
-    white square, the paper `_GLARE_MARKER_MARGIN_PX` from its marker (offsets beyond ``g``).
-    ``q`` (k, 2) is overwritten where the fit is taken; returns which were (``ok``) and which
+def _charuco_junction_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndarray,
+                          pu: np.ndarray, pv: np.ndarray, du: np.ndarray, dv: np.ndarray,
+                          reach: np.ndarray, grown: np.ndarray, Bs: np.ndarray, Jx: np.ndarray,
+                          Jy: np.ndarray, g: float, a_black: np.ndarray, q: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """ChArUco corners put by `fit_junctions`'s model (`_junction_lm`) on the pixels of their
+    windows (``reach`` (k, P)) within `_JUNCTION_MAX_HALF_PX` that are clear of the markers:
+    the black squares' (``a_black`` (k,), from the markers) and, in a white square, the paper
+    `_GLARE_MARKER_MARGIN_PX` from its marker (offsets beyond ``g``). ``q`` (k, 2) is
+    overwritten where the fit is taken; returns which were (``ok``) and which lit corners
     could not be put but are saturated around the junction or washed out (their black level
     half the contrast up) (``out``: left out), (k,) bool each.
 
-    Lit (suspect) corners (as on a chessboard, `_refine_glare`): foreign pixels
-    (`_foreign_pixels`) grown into their window, or their black level (the median of the
-    smoothed ``smooth`` (k, P) over their black squares 2 px from the edges; which are black:
-    ``a_black`` (k,), from the markers) above the board's (the low decile over the corners) by
-    `_CHARUCO_GLARE_SHARE` of the contrast (to the median over the corners of their windows'
-    90th percentile: paper and marker bits). A fit is taken as on a chessboard
+    Every corner is fitted, lit or not: the model of the grey levels is unbiased where the
+    edge fit's gradient centroid is not (`_masked_corner_fit`: at 2 m the clean paper between
+    a square edge and its marker is 1-3 px, and a strip that narrow holds two or three pixel
+    rows, which the centroid follows: rows of corners 0.05-0.15 px off, and the views'
+    corners spread 54 +- 8 ppm too wide on synthetic views; the model: -2 +- 2 ppm and 0.009
+    px against 0.021 px RMS, docs/measurement.md). A fit is taken as on a chessboard
     (`_refine_glare`), the sign of its contrast from ``a_black`` (``E_1 E_2 < 0`` where the
-    board offsets ``Bs`` (k, P, 2) have one sign: black there means ``C > 0``).
+    board offsets ``Bs`` (k, P, 2) have one sign: black there means ``C > 0``); a corner the
+    model does not take keeps its edge fit.
+
+    Lit (suspect) corners (as on a chessboard, `_refine_glare`), the only ones that may be
+    left out as ``glare``: foreign pixels (`_foreign_pixels`) grown into their window, or
+    their black level (the median of the smoothed ``smooth`` (k, P) over their black squares
+    2 px from the edges; which are black: ``a_black`` (k,), from the markers) above the
+    board's (the low decile over the corners) by `_CHARUCO_GLARE_SHARE` of the contrast (to
+    the median over the corners of their windows' 90th percentile: paper and marker bits).
     """
     k = len(corners_px)
     none = np.zeros(k, bool)
@@ -1357,36 +1367,32 @@ def _charuco_glare_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.ndar
     half_c = (ref_bright - ref_dark) / 2
     with np.errstate(invalid="ignore"):
         lit = dark - ref_dark > _CHARUCO_GLARE_SHARE * 2 * half_c
-    sus = np.flatnonzero(grown.any(axis=1) | lit)
-    if not sus.size:
-        return none, none
-    v = gray[pv[sus][:, sel], pu[sus][:, sel]].astype(np.float64)
-    x0 = pu[sus][:, sel] - corners_px[sus, :1]
-    y0 = pv[sus][:, sel] - corners_px[sus, 1:]
-    win = use[sus]
-    core = win & (r2[sel] <= (_JUNCTION_CORE * R) ** 2)
-    fit = _junction_lm(v, x0, y0, win, core, corners_px[sus], Jx[sus], Jy[sus],
-                       np.full(len(sus), float(R)), SATURATION_U8)
-    sign = np.where(a_black[sus], 1.0, -1.0)
+    suspect = grown.any(axis=1) | lit
+    v = gray[pv[:, sel], pu[:, sel]].astype(np.float64)
+    x0 = pu[:, sel] - corners_px[:, :1]
+    y0 = pv[:, sel] - corners_px[:, 1:]
+    core = use & (r2[sel] <= (_JUNCTION_CORE * R) ** 2)
+    fit = _junction_lm(v, x0, y0, use, core, corners_px, Jx, Jy, np.full(k, float(R)),
+                       SATURATION_U8)
+    sign = np.where(a_black, 1.0, -1.0)
     with np.errstate(invalid="ignore"):
         good = fit.converged & (fit.sigma_px <= _JUNCTION_MAX_SIGMA_PX) \
             & (fit.contrast * sign >= _JUNCTION_MIN_CONTRAST * half_c) \
             & (fit.rms <= _JUNCTION_MAX_RMS * 2 * half_c)
-    ok, out = none.copy(), none.copy()
-    ok[sus[good]] = True
+    out = none.copy()
     with np.errstate(invalid="ignore"):
         if _white_clips(ref_bright):
             # the exposure clips the paper everywhere: only saturated black print says
             # "highlight" (the arm over a corner is no brighter than the paper)
-            saturated = ((v >= SATURATION_U8 - 0.5) & in_black[sus] & reach[sus]).any(axis=1)
-            washed = (dark[sus] - ref_dark >= _GLARE_WASHED_OUT * 2 * half_c) & saturated
+            saturated = ((v >= SATURATION_U8 - 0.5) & in_black & reach).any(axis=1)
+            washed = (dark - ref_dark >= _GLARE_WASHED_OUT * 2 * half_c) & saturated
         else:
             saturated = fit.censored_core > 0
-            washed = (dark[sus] - ref_dark >= _GLARE_WASHED_OUT * 2 * half_c) \
-                & (gray[pv[sus], pu[sus]] >= SATURATION_U8 - 0.5).any(axis=1)
-    out[sus[~good & (saturated | washed)]] = True
-    q[sus[good]] = fit.corners_px[good]
-    return ok, out
+            washed = (dark - ref_dark >= _GLARE_WASHED_OUT * 2 * half_c) \
+                & (gray[pv, pu] >= SATURATION_U8 - 0.5).any(axis=1)
+    out[~good & (saturated | washed) & suspect] = True
+    q[good] = fit.corners_px[good]
+    return good, out
 
 
 _FOREIGN_EDGE_PX = 2.0      # pixels nearer the square edges than this are not tested

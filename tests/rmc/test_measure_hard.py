@@ -75,3 +75,35 @@ def test_charuco_corners_refined_in_the_clean_window_are_closer_to_the_truth():
     assert len(raw) >= 150
     assert np.quantile(refined, 0.95) < 0.8 * np.quantile(raw, 0.95)
     assert np.quantile(refined, 0.95) <= 0.1
+
+
+def test_charuco_corners_are_unbiased_where_the_clean_paper_is_a_few_pixels():
+    """At 2 m the default ChArUco board (30 mm squares, 22 mm markers) leaves 4 mm of clean
+    paper between a square edge and its marker, 3-4 px: the edges' gradient centroid in a
+    strip that narrow followed the pixel rows it held and spread these 10 random views'
+    corners by +54 +- 14 ppm about their centre (median error 0.029 px). The X-junction model
+    puts them at +5 +- 4 ppm and 0.010 px (exact area-sampled renders, 1 grey level of
+    noise)."""
+    board = CharucoSpec((12, 9), 0.030, 0.022, "DICT_5X5_100")
+    camera = CameraIntrinsics.from_fovy(1280, 960, 30.0)
+    _, detector = _charuco_detector(board)
+    X = board.object_points()
+    rng = np.random.default_rng(0)
+    scale_ppm, err = [], []
+    for k in range(10):
+        T = synth.board_pose(2.0, rng.uniform(-35, 35), rng.uniform(-35, 35),
+                             rng.uniform(-180, 180), tuple(rng.uniform(-0.25, 0.25, 2)))
+        T[:3, 3] -= T[:3, :3] @ np.r_[X[:, :2].mean(axis=0), 0.0]
+        img = synth.render_view(camera, board, T, supersample=4, noise_sigma=1.0, seed=k)
+        uv, ids, _, _ = detector.detectBoard(img)
+        ids = ids.reshape(-1)
+        got = refine_charuco(img, board, ids, uv.reshape(-1, 2).astype(float), camera)
+        ok = np.isfinite(got).all(axis=1)
+        truth = project(camera, T, X[ids[ok]])
+        d = truth - truth.mean(axis=0)           # the corners' spread about their centre
+        e = got[ok] - truth
+        scale_ppm.append(1e6 * np.sum(e * d) / np.sum(d * d))
+        err += np.linalg.norm(e, axis=1).tolist()
+    assert len(err) >= 700
+    assert abs(np.mean(scale_ppm)) <= 15.0
+    assert np.sqrt(np.mean(np.square(err))) <= 0.025 and np.median(err) <= 0.014
