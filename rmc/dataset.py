@@ -65,6 +65,12 @@ CORNER_COUNT_COLUMNS = ("corners_detected", "corners_used") + tuple(
 #: Count columns added after the first ones: a file written before them reads them as zeros.
 LATER_COUNT_COLUMNS = ("left_out_glare",)
 FILES = ("dataset.yaml", "poses.csv", "measurements.csv", "corners.csv", "truth.yaml")
+#: Plausibility limits that catch a file written in other units: a board square of a metre or
+#: more (mm?), a board farther than this from the camera (mm?), a rotation vector of more than
+#: a full turn (degrees?).
+MAX_SQUARE_M = 1.0
+MAX_BOARD_DISTANCE_M = 50.0
+MAX_ROTATION_VECTOR_RAD = 2 * np.pi
 
 
 # ----------------------------------------------------------------------------- dataclasses
@@ -493,6 +499,11 @@ def read_poses(path: Path, joint_limits_rad: np.ndarray | None = None) -> Poses:
     if "image" in header:
         k = header.index("image")
         image = tuple(fields[k] for _, fields in rows)
+        for line, fields in rows:
+            img = fields[k]
+            if not img or Path(img).is_absolute() or ".." in Path(img).parts:
+                raise DatasetError(f"{path}: line {line}: field 'image': expected a path under "
+                                   f"the dataset folder (images/...), got {img!r}")
     tau = None
     if any(c in header for c in TAU_COLUMNS):
         missing = [c for c in TAU_COLUMNS if c not in header]
@@ -542,9 +553,75 @@ def check_joint_limits(path: Path, lines: list[int], q_rad: np.ndarray,
                        f"({int(bad.sum())} angles outside){hint}")
 
 
-def read_measurements(path: Path, known_ids: np.ndarray | None = None) -> Measurements:
+def camera_matrix_problem(K: np.ndarray) -> str | None:
+    """What is wrong with a camera matrix, or None: OpenCV's ``[[fx, s, cx], [0, fy, cy],
+    [0, 0, 1]]`` with ``fx, fy > 0`` (px)."""
+    K = np.asarray(K, dtype=float)
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)):
+        return "expected a 3x3 list of finite numbers"
+    if not (K[0, 0] > 0 and K[1, 1] > 0):
+        return f"expected fx = K[0][0] and fy = K[1][1] > 0 px, got {K[0, 0]:g} and {K[1, 1]:g}"
+    if K[1, 0] != 0 or np.any(K[2] != (0.0, 0.0, 1.0)):
+        return (f"expected [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got rows 2-3 "
+                f"{K[1].tolist()}, {K[2].tolist()}")
+    return None
+
+
+def _check_validation_ids(path: Path, listed: Any, pose_id: np.ndarray) -> None:
+    """dataset.yaml's optional ``validation_pose_ids``: a list of pose ids of poses.csv."""
+    if listed is None:
+        return
+    if not isinstance(listed, list) or any(isinstance(p, bool) or not isinstance(p, int)
+                                           for p in listed):
+        raise DatasetError(f"{path}: field 'validation_pose_ids': expected a list of pose ids "
+                           f"(integers), got {listed!r}")
+    have = {int(p) for p in pose_id}
+    missing = [p for p in listed if p not in have]
+    if missing:
+        raise DatasetError(f"{path}: field 'validation_pose_ids': pose_id {missing[0]} is not in "
+                           f"poses.csv ({len(missing)} of {len(listed)} listed are not)")
+
+
+def _check_pose_units(path: Path, lines: list[int], x: np.ndarray) -> None:
+    """Refuse board poses (rows ``tx,ty,tz,rx,ry,rz``, m and rad) that only other units
+    explain: a board farther than `MAX_BOARD_DISTANCE_M`, a rotation beyond a full turn."""
+    dist = np.linalg.norm(x[:, :3], axis=1)
+    if np.any(dist > MAX_BOARD_DISTANCE_M):
+        k = int(np.argmax(dist > MAX_BOARD_DISTANCE_M))
+        raise DatasetError(f"{path}: line {lines[k]}: fields 'tx,ty,tz': the board is "
+                           f"{dist[k]:.6g} m from the camera (millimetres? the unit is m)")
+    angle = np.linalg.norm(x[:, 3:], axis=1)
+    if np.any(angle > MAX_ROTATION_VECTOR_RAD):
+        k = int(np.argmax(angle > MAX_ROTATION_VECTOR_RAD))
+        raise DatasetError(f"{path}: line {lines[k]}: fields 'rx,ry,rz': a rotation vector of "
+                           f"{angle[k]:.6g} rad, more than a full turn (degrees? the unit is "
+                           "rad)")
+
+
+def _check_positive_definite(path: Path, lines: list[int], cov: np.ndarray) -> None:
+    """Every 6x6 covariance must be positive definite (the whitening factors it)."""
+    try:
+        np.linalg.cholesky(cov)
+        return
+    except np.linalg.LinAlgError:
+        pass
+    for line, c in zip(lines, cov):
+        try:
+            np.linalg.cholesky(c)
+        except np.linalg.LinAlgError:
+            raise DatasetError(f"{path}: line {line}: fields 'cov_*': the covariance is not "
+                               "positive definite (smallest eigenvalue "
+                               f"{np.linalg.eigvalsh(c)[0]:.3g})") from None
+
+
+def read_measurements(path: Path, known_ids: np.ndarray | None = None,
+                      board: Target | None = None, camera: CameraIntrinsics | None = None
+                      ) -> Measurements:
     """measurements.csv (and corners.csv beside it, when present); every pose_id must be one of
-    ``known_ids`` when given."""
+    ``known_ids`` when given. Positions beyond `MAX_BOARD_DISTANCE_M`, rotation vectors beyond
+    `MAX_ROTATION_VECTOR_RAD` (other units), a negative ``reproj_rms_px`` and a covariance that
+    is not positive definite are refused; ``board`` and ``camera`` check corners.csv
+    (`read_corners`)."""
     header, rows = _read_csv(path, MEASUREMENT_COLUMNS, ("reproj_rms_px", "cov_tx_tx", "...",
                                                          "corners_detected", "..."))
     pose_id = _pose_ids(path, rows, header.index("pose_id"))
@@ -554,9 +631,14 @@ def read_measurements(path: Path, known_ids: np.ndarray | None = None) -> Measur
             if int(pid) not in known:
                 raise DatasetError(f"{path}: line {line}: pose_id {pid} has no pose in poses.csv")
     x = _numeric_block(path, header, rows, MEASUREMENT_COLUMNS[1:])
+    _check_pose_units(path, [line for line, _ in rows], x)
     rms = None
     if "reproj_rms_px" in header:
         rms = _numeric_block(path, header, rows, ("reproj_rms_px",))[:, 0]
+        if np.any(rms < 0):
+            k = int(np.argmax(rms < 0))
+            raise DatasetError(f"{path}: line {rows[k][0]}: field 'reproj_rms_px': expected a "
+                               f"number >= 0, got {rows[k][1][header.index('reproj_rms_px')]!r}")
     cov = None
     if any(c in header for c in COVARIANCE_COLUMNS):
         missing = [c for c in COVARIANCE_COLUMNS if c not in header]
@@ -570,8 +652,9 @@ def read_measurements(path: Path, known_ids: np.ndarray | None = None) -> Measur
             if bad:
                 raise DatasetError(f"{path}: line {line}: field 'cov_{bad[0]}_{bad[0]}': "
                                    "expected a positive variance")
+        _check_positive_definite(path, [line for line, _ in rows], cov)
     cpath = path.with_name("corners.csv")
-    corners = read_corners(cpath, pose_id) if cpath.is_file() else None
+    corners = read_corners(cpath, pose_id, board, camera) if cpath.is_file() else None
     return Measurements(pose_id, pose_from_vector(x), rms, corners, cov,
                         _read_corner_counts(path, header, rows))
 
@@ -613,11 +696,15 @@ def covariance_from_columns(c: np.ndarray) -> np.ndarray:
     return cov
 
 
-def read_corners(path: Path, known_ids: np.ndarray | None = None) -> Corners:
+def read_corners(path: Path, known_ids: np.ndarray | None = None, board: Target | None = None,
+                 camera: CameraIntrinsics | None = None) -> Corners:
     """corners.csv; every pose_id must be one of ``known_ids`` (the measured views) when
-    given, and a (pose_id, corner_id) pair appear once."""
+    given, and each of them have corners; a (pose_id, corner_id) pair appear once; with
+    ``board`` every corner id be one of its corners, with ``camera`` every corner lie in the
+    image (OpenCV's pixel centres: -0.5 to width - 0.5)."""
     header, rows = _read_csv(path, CORNER_COLUMNS)
     known = None if known_ids is None else {int(p) for p in known_ids}
+    n_corners = None if board is None else int(board.n_corners)
     ids, seen = [], {}
     for line, fields in rows:
         pair = []
@@ -642,6 +729,24 @@ def read_corners(path: Path, known_ids: np.ndarray | None = None) -> Corners:
         ids.append(pair)
     a = np.array(ids, dtype=np.int64).reshape(-1, 2)
     uv = _numeric_block(path, header, rows, ("u_px", "v_px"))
+    if n_corners is not None and np.any(a[:, 1] >= n_corners):
+        k = int(np.argmax(a[:, 1] >= n_corners))
+        raise DatasetError(f"{path}: line {rows[k][0]}: field 'corner_id': {a[k, 1]} is not a "
+                           f"corner of the board (ids 0..{n_corners - 1}, dataset.yaml board)")
+    if camera is not None:
+        size = np.array([camera.width, camera.height], dtype=float)
+        out = np.any((uv < -0.5) | (uv > size - 0.5), axis=1)
+        if out.any():
+            k = int(np.argmax(out))
+            raise DatasetError(f"{path}: line {rows[k][0]}: corner at ({uv[k, 0]:.6g}, "
+                               f"{uv[k, 1]:.6g}) px is outside the {camera.width}x"
+                               f"{camera.height} image (dataset.yaml camera)")
+    if known_ids is not None:
+        without = [int(p) for p in known_ids if int(p) not in set(a[:, 0].tolist())]
+        if without:
+            raise DatasetError(f"{path}: pose_id {without[0]} of measurements.csv has no corners "
+                               f"({len(without)} measured views without; each measured view "
+                               "lists the corners its pose used)")
     return Corners(a[:, 0], a[:, 1], uv)
 
 
@@ -671,9 +776,16 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
         if not isinstance(cam, dict):
             raise DatasetError(f"{ypath}: field 'camera': expected {{width, height, K, dist}}")
         K = _matrix(ypath, "camera.K", cam.get("K"), (3, 3), "a 3x3 list")
-        dist = np.array(cam.get("dist") or [], dtype=float).reshape(-1)
+        problem = camera_matrix_problem(K)
+        if problem:
+            raise DatasetError(f"{ypath}: field 'camera.K': {problem}")
+        try:
+            dist = np.array(cam.get("dist") or [], dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            dist = np.array([np.nan])
         if dist.size not in (0, 4, 5, 8) or not np.all(np.isfinite(dist)):
-            raise DatasetError(f"{ypath}: field 'camera.dist': expected 0, 4, 5 or 8 numbers")
+            raise DatasetError(f"{ypath}: field 'camera.dist': expected 0, 4, 5 or 8 numbers, "
+                               f"got {cam.get('dist')!r}")
         camera = CameraIntrinsics(_number(ypath, "camera.width", cam.get("width"), int),
                                   _number(ypath, "camera.height", cam.get("height"), int), K, dist)
     if meta.get("board") is not None:
@@ -682,20 +794,20 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
         except ValueError as exc:  # "board.key: what" or "board: what"
             key, _, what = str(exc).partition(": ")
             raise DatasetError(f"{ypath}: field '{key}': {what}") from None
+        if board.square_m >= MAX_SQUARE_M:
+            raise DatasetError(f"{ypath}: field 'board.square_m': {board.square_m:g} m is no "
+                               "printed square (millimetres? the unit is m)")
     setup = meta.get("setup", DEFAULT_SETUP)
     if setup not in SETUPS:
         raise DatasetError(f"{ypath}: field 'setup': expected one of {', '.join(SETUPS)}, "
                            f"got {setup!r}")
     poses = read_poses(root / "poses.csv", limits)
+    _check_validation_ids(ypath, meta.get("validation_pose_ids"), poses.pose_id)
     mpath = root / "measurements.csv"
-    measurements = read_measurements(mpath, poses.pose_id) if mpath.is_file() else None
+    measurements = read_measurements(mpath, poses.pose_id, board, camera) \
+        if mpath.is_file() else None
     if measurements is None and require_measurements:
         raise DatasetError(f"{mpath}: file not found")
-    if poses.image is not None:
-        for line, img in enumerate(poses.image, start=2):
-            if img and (Path(img).is_absolute() or ".." in Path(img).parts):
-                raise DatasetError(f"{root / 'poses.csv'}: line {line}: field 'image': expected "
-                                   f"a path under the dataset folder, got {img!r}")
     return Dataset(root, DHTable(nominal), limits, poses, camera, board, measurements, meta,
                    setup)
 

@@ -131,8 +131,8 @@ def _with_corners_and_covariance(root, T, ids):
     A = rng.normal(size=(3, 6, 6))
     cov = A @ A.transpose(0, 2, 1) * 1e-8 + np.eye(6) * 1e-9
     corners = Corners.from_views(ids[:3], [np.arange(54), np.array([0, 7, 9]), np.arange(12)],
-                                 [rng.uniform(0, 1000, (54, 2)), rng.uniform(0, 1000, (3, 2)),
-                                  rng.uniform(0, 1000, (12, 2))])
+                                 [rng.uniform(0, 950, (54, 2)), rng.uniform(0, 950, (3, 2)),
+                                  rng.uniform(0, 950, (12, 2))])
     write_measurements(root / "measurements.csv",
                        Measurements(ids[:3], T[:3], np.full(3, 0.05), corners, cov))
     return corners, cov
