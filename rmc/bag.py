@@ -248,6 +248,23 @@ def _encode_png(img: np.ndarray) -> bytes:
 
 
 # ----------------------------------------------------------------------------- the import
+def _check_limits(bag_path: Path, periods: Sequence, joint_limits_rad: np.ndarray,
+                  joint_names: Sequence[str], tol_rad: float = 1e-6) -> None:
+    """Refuse a still period whose mean joint angles lie outside the robot's joint limits
+    (another robot's config, or ``joints`` not in the robot's order), naming its time."""
+    lim = np.asarray(joint_limits_rad, dtype=float)
+    q = np.array([p.q_rad for p in periods])
+    bad = (q < lim[:, 0] - tol_rad) | (q > lim[:, 1] + tol_rad)
+    if bad.any():
+        i, j = (int(k) for k in np.argwhere(bad)[0])
+        p, n_out = periods[i], int(bad.any(axis=1).sum())
+        raise BagError(f"{bag_path}: still period {p.start_s:.3f}..{p.end_s:.3f} s: "
+                       f"{joint_names[j]} (q{j + 1}) = {q[i, j]:.6g} rad is outside the joint "
+                       f"limits [{lim[j, 0]:.4g}, {lim[j, 1]:.4g}] rad ({n_out} of "
+                       f"{len(periods)} periods outside; are joints=[...] in the robot's order "
+                       "and robot= this robot?)")
+
+
 def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[str],
                nominal_dh: DHTable, joint_limits_rad: np.ndarray, board: Target | None,
                topics: BagTopics | None = None, still: StillOptions | None = None,
@@ -313,6 +330,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         if not used:
             raise BagError(f"{bag_path}: none of the {len(periods)} still periods has an image "
                            f"on {topics.image} inside it")
+        _check_limits(bag_path, used, joint_limits_rad, joint_names)
         images = tuple(f"images/{i:04d}.png" for i in range(len(used)))
         pose_of = {msg_index: pose for pose, msg_index in enumerate(chosen)}
         tmp = root / ".images.partial"
