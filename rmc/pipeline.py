@@ -86,9 +86,11 @@ def truth_from_dataset(ds: Dataset) -> TruthInputs | None:
         return None
     t = read_truth(ds.root)
     row = {int(p): k for k, p in enumerate(ds.poses.pose_id)}
-    if any(int(p) not in row for p in t.pose_id):
-        raise DatasetError(f"{ds.root / 'truth.yaml'}: field 'poses': a pose_id that poses.csv "
-                           "does not have")
+    extra = [int(p) for p in t.pose_id if int(p) not in row]
+    if extra:
+        raise DatasetError(f"{ds.root / 'truth.yaml'}: field 'poses': pose_id {extra[0]} is not "
+                           f"in poses.csv ({len(extra)} are not; poses removed from a simulated "
+                           "dataset must leave truth.yaml too)")
     q_cmd = ds.poses.q_rad[[row[int(p)] for p in t.pose_id]]
     T_cmd = t.T_cam_board_commanded if t.T_cam_board_commanded is not None else \
         camera_view(ds.setup, forward_kinematics(t.true_dh, q_cmd))
@@ -275,6 +277,10 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     cov, corners = _paired_covariance(ds, pose_id), None
     if options.residual == "pixels":
         corners = _corner_observations(ds, pose_id[cal])
+    if not cal.any():  # nothing to identify from: say why before the solver sees 0 rows
+        raise TooFewPosesError(
+            f"{ds.root}: no calibration pose remains ({n_unmeasured} of {len(ds.poses)} views "
+            f"without a measurement, {int(held.sum())} held out)")
     try:
         ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad,
                          None if tau is None else tau[cal], pose_id=pose_id[cal],

@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..calibration import summary
 from ..dataset import camera_to_yaml, corners_line, read_dataset, write_measurements
+from ..exceptions import ConfigError, TooFewPosesError
 from ..identify import IdentifyOptions
 from ..measure import INTRINSICS, measure_dataset
 from ..measure.detect import MIN_CORNERS
@@ -47,6 +48,10 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
                                    max_position_sigma_m=max_position_sigma_m)
         ds, rejections, estimated = measured.dataset, measured.rejections, \
             measured.estimated_camera
+        if not len(ds.measurements):
+            pid, reason = rejections[0]
+            raise TooFewPosesError(f"{ds.root}: none of the {len(ds.poses)} views could be "
+                                   f"measured (the first, pose {pid}: {reason})")
         write_measurements(out_dir / "measurements.csv", ds.measurements)
         if estimated is not None:
             record["estimated_camera"] = camera_to_yaml(estimated)
@@ -71,6 +76,9 @@ def main(cfg: DictConfig) -> None:
         options = identify_options(c)
         intrinsics = top.str("intrinsics", choices=INTRINSICS)
         holdout = top.int("holdout_every", min=0)
+        if holdout == 1:
+            raise ConfigError("holdout_every: 1 holds out every pose; expected 0 (none) or "
+                              "K >= 2 (every K-th pose)")
         settings = {"dataset": str(folder), "mode": options.mode, "pairs": options.pairs,
                     "joint model": options.joint_model, "hold-out": (
                         f"validation_pose_ids of dataset.yaml and every {holdout}. pose"
