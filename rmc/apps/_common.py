@@ -70,6 +70,23 @@ def user_errors(prog: str) -> Iterator[None]:
         # Config values the core rejects (out of range, unknown names).
         msg = exc.args[0] if exc.args else repr(exc)
         _fail(prog, str(msg))
+    except OSError as exc:  # a folder the user named that cannot be written (read-only, full)
+        if exc.filename is None:
+            raise
+        _fail(prog, f"{exc.filename}: cannot write ({exc.strerror})")
+
+
+def output_folder_problem(path: Path) -> str | None:
+    """Why a folder cannot be made or written at ``path`` (None when it can): the nearest
+    existing folder on the way is a file, or not writable."""
+    p = Path(os.path.abspath(path))
+    while not p.exists() and p.parent != p:
+        p = p.parent
+    if not p.is_dir():
+        return f"{p} is a file, not a folder"
+    if not os.access(p, os.W_OK | os.X_OK):
+        return f"cannot write into {p} (permission denied)"
+    return None
 
 
 def _fail(prog: str, msg: str, log: bool = True) -> None:
@@ -299,6 +316,9 @@ def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | 
                 lock_run_dir(run_dir())
             except RmcError as exc:  # not logged: the log file is the live run's
                 _fail(prog, str(exc), log=False)
+            except OSError as exc:  # a read-only run folder
+                _fail(prog, f"hydra.run.dir: cannot write into {run_dir()} ({exc.strerror})",
+                      log=False)
             recorded = save_hydra_configs(cfg, run_dir())
             log.info(f"{prog} {' '.join(_task_overrides())}")
             real = sys.stdout
@@ -434,9 +454,11 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool,
             or args.shell_completion or args.hydra_help:
         return False, None
     groups = _groups()
-    selections, keys, mode_given = [], [], False
+    selections, keys, mode_given, run_dir_given = [], [], False, None
     for o in overrides:
         key = o.key_or_group
+        if key == "hydra.run.dir" and not o.is_sweep_override():
+            run_dir_given = o.value()
         if key == "hydra" or key.startswith(("hydra.", "hydra/")):
             # a launcher or sweeper group could set hydra.mode: Hydra reads it then
             mode_given = mode_given or key in ("hydra", "hydra.mode") or key.startswith("hydra/")
@@ -460,6 +482,13 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool,
     finally:
         GlobalHydra.instance().clear()
     mode = cfg.hydra.mode
+    run_folder = None
+    if not args.multirun and not str(mode).upper().endswith("MULTIRUN"):
+        try:  # Hydra makes this folder before the job starts: check it here
+            run_folder = Path(str(run_dir_given if run_dir_given is not None
+                                  else cfg.hydra.run.dir))
+        except Exception:  # an interpolation only Hydra's run resolves: Hydra's own check
+            run_folder = None
     with open_dict(cfg):  # the rest is the job's config (hydra's node refers to job values)
         del cfg["hydra"]
     container = OmegaConf.to_container(cfg, resolve=False, throw_on_missing=False)
@@ -480,6 +509,9 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool,
         if key not in given and not key.startswith("hydra."):
             _fail(prog, f"missing value for '{key}': give {key}=... on the command line "
                         f"(`{prog} --help` says what it is)")
+    problem = None if run_folder is None else output_folder_problem(run_folder)
+    if problem:
+        _fail(prog, f"hydra.run.dir={run_folder}: {problem}", log=False)
     return not mode_given, mode
 
 

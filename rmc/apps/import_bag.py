@@ -10,7 +10,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from .. import settings
 from ..bag import import_bag
-from ._common import hydra_app, original_path, user_errors
+from ..exceptions import ConfigError
+from ._common import hydra_app, original_path, output_folder_problem, user_errors
 
 
 @hydra_app("rmc-import", "rmc_import")
@@ -20,7 +21,11 @@ def main(cfg: DictConfig) -> None:
         top = settings.Section(c)
         robot = settings.robot_spec(c["robot"])
         rig = settings.rig_nominal(c, robot)  # the same model as rmc-nominal's
-        res = import_bag(original_path(top.str("bag")), original_path(top.str("out")),
+        out = original_path(top.str("out"))
+        problem = output_folder_problem(out)
+        if problem:
+            raise ConfigError(f"out={out}: {problem}")
+        res = import_bag(original_path(top.str("bag")), out,
                          joint_names=settings.joint_names(c),
                          nominal_dh=rig.nominal,
                          joint_limits_rad=robot.joint_limits_rad,

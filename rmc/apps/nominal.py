@@ -13,7 +13,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from .. import settings
 from ..dataset import dataset_meta, write_yaml
-from ._common import hydra_app, original_path, user_errors
+from ..exceptions import ConfigError
+from ._common import hydra_app, original_path, output_folder_problem, user_errors
 
 
 @hydra_app("rmc-nominal", "rmc_nominal")
@@ -24,6 +25,9 @@ def main(cfg: DictConfig) -> None:
         rig = settings.rig_nominal(c, robot)  # eye_to_hand or eye_in_hand (rmc.setup)
         nominal = rig.nominal
         out = original_path(settings.Section(c).str("out")) / "dataset.yaml"
+        problem = output_folder_problem(out.parent)
+        if problem:
+            raise ConfigError(f"out={out.parent}: {problem}")
         write_yaml(out, dataset_meta(nominal, robot.joint_limits_rad,
                                      settings.optional_camera(c["camera"]),
                                      settings.board_spec(c["board"]),
