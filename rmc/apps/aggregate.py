@@ -388,8 +388,18 @@ def main(argv: list[str] | None = None) -> None:
           + (f", {len(failed)} failed, aggregated the other {len(res.jobs) - len(failed)}"
              if failed else "") + ")"
           + (f" and {', '.join(p.name for p in res.plots)}" if res.plots else ""))
-    if comparison is None:
-        return
+    if comparison is not None:
+        _compare_and_exit(comparison, baseline, tolerance)
+    if failed and len(failed) == len(res.jobs):  # nothing aggregated: not a result to pass on
+        sys.stdout.flush()
+        print(f"rmc-aggregate: error: {root}: all {len(failed)} jobs failed, nothing to aggregate "
+              f"(the first, {failed[0].folder.relative_to(root)}: {failed[0].reason})",
+              file=sys.stderr)
+        sys.exit(2)
+
+
+def _compare_and_exit(comparison: Comparison, baseline: Path, tolerance: float) -> None:
+    """Print the comparison with the baseline; exit with status 3 when a metric got worse."""
     _print_comparison(comparison, baseline)
     if not comparison.passed:
         by_job: dict[str, list[str]] = defaultdict(list)
