@@ -454,11 +454,11 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool,
             or args.shell_completion or args.hydra_help:
         return False, None
     groups = _groups()
-    selections, keys, mode_given, run_dir_given = [], [], False, None
+    selections, keys, mode_given, folders_given = [], [], False, {}
     for o in overrides:
         key = o.key_or_group
-        if key == "hydra.run.dir" and not o.is_sweep_override():
-            run_dir_given = o.value()
+        if key in ("hydra.run.dir", "hydra.sweep.dir") and not o.is_sweep_override():
+            folders_given[key] = o.value()
         if key == "hydra" or key.startswith(("hydra.", "hydra/")):
             # a launcher or sweeper group could set hydra.mode: Hydra reads it then
             mode_given = mode_given or key in ("hydra", "hydra.mode") or key.startswith("hydra/")
@@ -482,13 +482,14 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool,
     finally:
         GlobalHydra.instance().clear()
     mode = cfg.hydra.mode
-    run_folder = None
-    if not args.multirun and not str(mode).upper().endswith("MULTIRUN"):
-        try:  # Hydra makes this folder before the job starts: check it here
-            run_folder = Path(str(run_dir_given if run_dir_given is not None
-                                  else cfg.hydra.run.dir))
-        except Exception:  # an interpolation only Hydra's run resolves: Hydra's own check
-            run_folder = None
+    # Hydra makes the run (or sweep) folder before any job starts: check it here
+    folder_key = "hydra.sweep.dir" if args.multirun or str(mode).upper().endswith("MULTIRUN") \
+        else "hydra.run.dir"
+    try:
+        folder = Path(str(folders_given[folder_key] if folder_key in folders_given
+                          else OmegaConf.select(cfg, folder_key)))
+    except Exception:  # an interpolation only Hydra's run resolves: Hydra's own check
+        folder = None
     with open_dict(cfg):  # the rest is the job's config (hydra's node refers to job values)
         del cfg["hydra"]
     container = OmegaConf.to_container(cfg, resolve=False, throw_on_missing=False)
@@ -509,9 +510,9 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool,
         if key not in given and not key.startswith("hydra."):
             _fail(prog, f"missing value for '{key}': give {key}=... on the command line "
                         f"(`{prog} --help` says what it is)")
-    problem = None if run_folder is None else output_folder_problem(run_folder)
+    problem = None if folder is None else output_folder_problem(folder)
     if problem:
-        _fail(prog, f"hydra.run.dir={run_folder}: {problem}", log=False)
+        _fail(prog, f"{folder_key}={folder}: {problem}", log=False)
     return not mode_given, mode
 
 

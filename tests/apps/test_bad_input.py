@@ -330,14 +330,14 @@ def test_identify_holdout_every_one_is_refused(ds, tmp_path):
 @pytest.mark.parametrize("prog, args", [
     ("rmc-identify", ("dataset=ds", "hydra.run.dir=notes.txt")),
     ("rmc-simulate", ("hydra.run.dir=notes.txt/run",)),
+    ("rmc-calibrate", ("-m", "seed=0,1", "hydra.sweep.dir=notes.txt/sweep")),
 ])
 def test_a_run_folder_that_is_a_file_is_one_line(tmp_path, prog, args):
     """Hydra made the folder before the job and failed with its traceback, exit 1."""
     (tmp_path / "notes.txt").write_text("mine\n")
     p = run(prog, *args, cwd=tmp_path)
-    run_dir = args[-1].partition("=")[2]
-    assert one_line(p, prog) == (f"hydra.run.dir={run_dir}: {tmp_path / 'notes.txt'} is a file, "
-                                 "not a folder")
+    assert one_line(p, prog) == (f"{args[-1]}: {tmp_path / 'notes.txt'} is a file, not a folder")
+    assert not (tmp_path / "multirun").exists() and not (tmp_path / "outputs").exists()
     assert (tmp_path / "notes.txt").read_text() == "mine\n"
 
 
