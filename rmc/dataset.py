@@ -71,6 +71,13 @@ FILES = ("dataset.yaml", "poses.csv", "measurements.csv", "corners.csv", "truth.
 MAX_SQUARE_M = 1.0
 MAX_BOARD_DISTANCE_M = 50.0
 MAX_ROTATION_VECTOR_RAD = 2 * np.pi
+#: Joint limits beyond two turns, DH angles beyond a turn: degrees, not rad.
+MAX_JOINT_LIMIT_RAD = 4 * np.pi
+MAX_DH_ANGLE_RAD = 2 * np.pi + 1e-9
+#: dataset.yaml's keys that rmc reads (others are informative, kept in ``Dataset.meta``), and
+#: those of its ``camera``.
+DATASET_KEYS = ("nominal_dh", "joint_limits", "camera", "board", "setup", "validation_pose_ids")
+CAMERA_KEYS = ("width", "height", "K", "dist")
 
 
 # ----------------------------------------------------------------------------- dataclasses
@@ -567,6 +574,35 @@ def camera_matrix_problem(K: np.ndarray) -> str | None:
     return None
 
 
+def _check_angle_units(path: Path, nominal: np.ndarray, limits: np.ndarray) -> None:
+    """Refuse DH angles (columns theta, alpha) beyond a turn and joint limits beyond two turns:
+    numbers only degrees explain."""
+    angles = nominal[:, [0, 3]]
+    if np.any(np.abs(angles) > MAX_DH_ANGLE_RAD):
+        r, c = (int(k) for k in np.argwhere(np.abs(angles) > MAX_DH_ANGLE_RAD)[0])
+        raise DatasetError(f"{path}: field 'nominal_dh' [{r}][{3 * c}]: "
+                           f"{('theta', 'alpha')[c]} = {angles[r, c]:g} rad is more than a turn "
+                           "(degrees? the angles are in rad)")
+    if np.any(np.abs(limits) > MAX_JOINT_LIMIT_RAD):
+        j, c = (int(k) for k in np.argwhere(np.abs(limits) > MAX_JOINT_LIMIT_RAD)[0])
+        raise DatasetError(f"{path}: field 'joint_limits' [{j}][{c}]: {limits[j, c]:g} rad is "
+                           "more than two turns (degrees? the limits are in rad)")
+
+
+def _check_key_names(path: Path, meta: dict) -> None:
+    """A top-level key that is not one rmc reads but nearly spells one (``validation_pose_id``,
+    ``setups``) is a typo that would silently drop the value."""
+    import difflib
+
+    for key in meta:
+        if key in DATASET_KEYS or not isinstance(key, str):
+            continue
+        near = difflib.get_close_matches(key, DATASET_KEYS, n=1, cutoff=0.8)
+        if near:
+            raise DatasetError(f"{path}: field '{key}': not a dataset key; did you mean "
+                               f"'{near[0]}'?")
+
+
 def _check_validation_ids(path: Path, listed: Any, pose_id: np.ndarray) -> None:
     """dataset.yaml's optional ``validation_pose_ids``: a list of pose ids of poses.csv."""
     if listed is None:
@@ -770,11 +806,17 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
     if np.any(limits[:, 0] >= limits[:, 1]):
         j = int(np.argmax(limits[:, 0] >= limits[:, 1]))
         raise DatasetError(f"{ypath}: field 'joint_limits' [{j}]: lower must be below upper")
+    _check_angle_units(ypath, nominal, limits)
+    _check_key_names(ypath, meta)
     camera = board = None
     if meta.get("camera") is not None:
         cam = meta["camera"]
         if not isinstance(cam, dict):
             raise DatasetError(f"{ypath}: field 'camera': expected {{width, height, K, dist}}")
+        unknown = [k for k in cam if k not in CAMERA_KEYS]
+        if unknown:
+            raise DatasetError(f"{ypath}: field 'camera.{unknown[0]}': not a camera key "
+                               f"(expected {', '.join(CAMERA_KEYS)})")
         K = _matrix(ypath, "camera.K", cam.get("K"), (3, 3), "a 3x3 list")
         problem = camera_matrix_problem(K)
         if problem:

@@ -103,6 +103,12 @@ def _scale_columns(path: Path, columns: tuple[str, ...], factor: float) -> None:
     _lines(path, edit)
 
 
+def _dh_in_degrees(ds: Path) -> list:
+    dh = np.array(yaml.safe_load((ds / "dataset.yaml").read_text())["nominal_dh"])
+    dh[:, [0, 3]] = np.round(np.rad2deg(dh[:, [0, 3]]), 9)
+    return dh.tolist()
+
+
 def _not_positive_definite(path: Path) -> None:
     """Line 4: cov_tx_ty ten times sqrt(var_x var_y): positive variances, indefinite matrix."""
     def edit(L):
@@ -157,6 +163,23 @@ BAD = {  # what the user does to the rig's dataset -> what the one line must say
     "board square in mm": (
         lambda d: _yaml(d / "dataset.yaml", **{"board.square_m": 35}),
         "dataset.yaml", "field 'board.square_m': 35 m is no printed square (millimetres?"),
+    "distortion under another key": (
+        lambda d: _yaml(d / "dataset.yaml", **{"camera.distortion": [0.1, 0, 0, 0, 0]}),
+        "dataset.yaml", "field 'camera.distortion': not a camera key (expected width, height, "
+                        "K, dist)"),
+    "DH angles in degrees": (
+        lambda d: _yaml(d / "dataset.yaml", nominal_dh=_dh_in_degrees(d)),
+        "dataset.yaml", "field 'nominal_dh' [0][0]: theta = 180 rad is more than a turn "
+                        "(degrees? the angles are in rad)"),
+    "joint limits in degrees": (
+        lambda d: _yaml(d / "dataset.yaml", joint_limits=np.rad2deg(
+            yaml.safe_load((d / "dataset.yaml").read_text())["joint_limits"]).tolist()),
+        "dataset.yaml", "field 'joint_limits' [0][0]: -148.969 rad is more than two turns "
+                        "(degrees? the limits are in rad)"),
+    "a key nearly spelt": (
+        lambda d: _yaml(d / "dataset.yaml", validation_pose_id=[3]),
+        "dataset.yaml", "field 'validation_pose_id': not a dataset key; did you mean "
+                        "'validation_pose_ids'?"),
     "validation pose that does not exist": (
         lambda d: _yaml(d / "dataset.yaml", validation_pose_ids=[3, 99]),
         "dataset.yaml", "field 'validation_pose_ids': pose_id 99 is not in poses.csv"),
