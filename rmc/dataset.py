@@ -440,9 +440,12 @@ def _read_csv(path: Path, required: tuple[str, ...], optional: tuple[str, ...] =
         raise DatasetError(f"{path}: empty file (expected a header {','.join(required)})") from None
     missing = [c for c in required if c not in header]
     if missing:
+        sep = next((s for s in (";", "\t", " ") if len(header) == 1 and s in header[0].strip()),
+                   None)  # a spreadsheet's export in another locale
+        hint = f"; the header is separated by {sep!r}, rmc reads commas" if sep else ""
         raise DatasetError(f"{path}: line 1: missing column '{missing[0]}' "
                            f"(expected {','.join(required)}{',' if optional else ''}"
-                           f"{'['+','.join(optional)+']' if optional else ''})")
+                           f"{'['+','.join(optional)+']' if optional else ''}{hint})")
     dup = {h for h in header if header.count(h) > 1}
     if dup:
         raise DatasetError(f"{path}: line 1: column '{sorted(dup)[0]}' appears twice")
@@ -781,8 +784,8 @@ def read_corners(path: Path, known_ids: np.ndarray | None = None, board: Target 
         without = [int(p) for p in known_ids if int(p) not in set(a[:, 0].tolist())]
         if without:
             raise DatasetError(f"{path}: pose_id {without[0]} of measurements.csv has no corners "
-                               f"({len(without)} measured views without; each measured view "
-                               "lists the corners its pose used)")
+                               f"({len(without)} of {len(known_ids)} measured views have none; "
+                               "each lists the corners its pose used)")
     return Corners(a[:, 0], a[:, 1], uv)
 
 

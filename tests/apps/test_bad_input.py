@@ -180,6 +180,11 @@ BAD = {  # what the user does to the rig's dataset -> what the one line must say
         lambda d: _yaml(d / "dataset.yaml", validation_pose_id=[3]),
         "dataset.yaml", "field 'validation_pose_id': not a dataset key; did you mean "
                         "'validation_pose_ids'?"),
+    "poses.csv with semicolons": (
+        lambda d: (d / "poses.csv").write_text((d / "poses.csv").read_text().replace(",", ";")),
+        "poses.csv", "line 1: missing column 'pose_id' (expected pose_id,q1,q2,q3,q4,q5,q6,q7,"
+                     "[image,tau1,tau2,tau3,tau4,tau5,tau6,tau7]; the header is separated by "
+                     "';', rmc reads commas)"),
     "validation pose that does not exist": (
         lambda d: _yaml(d / "dataset.yaml", validation_pose_ids=[3, 99]),
         "dataset.yaml", "field 'validation_pose_ids': pose_id 99 is not in poses.csv"),
