@@ -18,12 +18,15 @@ validation, written atomically.
                        (optional; corner ids of the target, `rmc.targets`)
     truth.yaml         simulated datasets only
 
-Every problem is a `DatasetError` whose message names the file and the line or field.
+Every problem is a `DatasetError` whose message names the file and the line or field. Values
+that only other units explain (a board square of a metre, a board kilometres away, angles
+beyond a turn) are refused with the unit they look like (millimetres? degrees?).
 """
 
 from __future__ import annotations
 
 import csv
+import difflib
 import io
 import math
 import os
@@ -595,8 +598,6 @@ def _check_angle_units(path: Path, nominal: np.ndarray, limits: np.ndarray) -> N
 def _check_key_names(path: Path, meta: dict) -> None:
     """A top-level key that is not one rmc reads but nearly spells one (``validation_pose_id``,
     ``setups``) is a typo that would silently drop the value."""
-    import difflib
-
     for key in meta:
         if key in DATASET_KEYS or not isinstance(key, str):
             continue
@@ -781,7 +782,8 @@ def read_corners(path: Path, known_ids: np.ndarray | None = None, board: Target 
                                f"{uv[k, 1]:.6g}) px is outside the {camera.width}x"
                                f"{camera.height} image (dataset.yaml camera)")
     if known_ids is not None:
-        without = [int(p) for p in known_ids if int(p) not in set(a[:, 0].tolist())]
+        listed = set(a[:, 0].tolist())
+        without = [int(p) for p in known_ids if int(p) not in listed]
         if without:
             raise DatasetError(f"{path}: pose_id {without[0]} of measurements.csv has no corners "
                                f"({len(without)} of {len(known_ids)} measured views have none; "

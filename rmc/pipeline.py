@@ -275,12 +275,12 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     cal, val = ~held, held
     # either setup: the weights add the joint noise to the (inverted) PnP covariances
     cov, corners = _paired_covariance(ds, pose_id), None
-    if options.residual == "pixels":
-        corners = _corner_observations(ds, pose_id[cal])
     if not cal.any():  # nothing to identify from: say why before the solver sees 0 rows
         raise TooFewPosesError(
             f"{ds.root}: no calibration pose remains ({n_unmeasured} of {len(ds.poses)} views "
             f"without a measurement, {int(held.sum())} held out)")
+    if options.residual == "pixels":
+        corners = _corner_observations(ds, pose_id[cal])
     try:
         ident = identify(ds.nominal_dh, q[cal], T[cal], options, ds.joint_limits_rad,
                          None if tau is None else tau[cal], pose_id=pose_id[cal],

@@ -70,10 +70,10 @@ def user_errors(prog: str) -> Iterator[None]:
         # Config values the core rejects (out of range, unknown names).
         msg = exc.args[0] if exc.args else repr(exc)
         _fail(prog, str(msg))
-    except OSError as exc:  # a folder the user named that cannot be written (read-only, full)
+    except OSError as exc:  # a file or folder the user named: unreadable, read-only, disk full
         if exc.filename is None:
             raise
-        _fail(prog, f"{exc.filename}: cannot write ({exc.strerror})")
+        _fail(prog, f"{exc.filename}: {exc.strerror}")
 
 
 def output_folder_problem(path: Path) -> str | None:

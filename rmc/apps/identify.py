@@ -48,7 +48,7 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
                                    max_position_sigma_m=max_position_sigma_m)
         ds, rejections, estimated = measured.dataset, measured.rejections, \
             measured.estimated_camera
-        if not len(ds.measurements):
+        if not len(ds.measurements) and rejections:
             pid, reason = rejections[0]
             raise TooFewPosesError(f"{ds.root}: none of the {len(ds.poses)} views could be "
                                    f"measured (the first, pose {pid}: {reason})")

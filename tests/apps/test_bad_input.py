@@ -296,8 +296,8 @@ def test_an_os_error_naming_a_file_is_one_line(capsys):
     with pytest.raises(SystemExit) as exc, user_errors("rmc-x"):
         raise PermissionError(13, "Permission denied", "/data/out/calibration.yaml")
     assert exc.value.code == 2
-    assert capsys.readouterr().err == ("rmc-x: error: /data/out/calibration.yaml: cannot write "
-                                       "(Permission denied)\n")
+    assert capsys.readouterr().err == ("rmc-x: error: /data/out/calibration.yaml: Permission "
+                                       "denied\n")
 
 
 def test_aggregate_of_only_failed_jobs_is_an_error(tmp_path, capsys):
