@@ -70,6 +70,23 @@ def user_errors(prog: str) -> Iterator[None]:
         # Config values the core rejects (out of range, unknown names).
         msg = exc.args[0] if exc.args else repr(exc)
         _fail(prog, str(msg))
+    except OSError as exc:  # a file or folder the user named: unreadable, read-only, disk full
+        if exc.filename is None:
+            raise
+        _fail(prog, f"{exc.filename}: {exc.strerror}")
+
+
+def output_folder_problem(path: Path) -> str | None:
+    """Why a folder cannot be made or written at ``path`` (None when it can): the nearest
+    existing folder on the way is a file, or not writable."""
+    p = Path(os.path.abspath(path))
+    while not p.exists() and p.parent != p:
+        p = p.parent
+    if not p.is_dir():
+        return f"{p} is a file, not a folder"
+    if not os.access(p, os.W_OK | os.X_OK):
+        return f"cannot write into {p} (permission denied)"
+    return None
 
 
 def _fail(prog: str, msg: str, log: bool = True) -> None:
@@ -299,6 +316,9 @@ def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | 
                 lock_run_dir(run_dir())
             except RmcError as exc:  # not logged: the log file is the live run's
                 _fail(prog, str(exc), log=False)
+            except OSError as exc:  # a read-only run folder
+                _fail(prog, f"hydra.run.dir: cannot write into {run_dir()} ({exc.strerror})",
+                      log=False)
             recorded = save_hydra_configs(cfg, run_dir())
             log.info(f"{prog} {' '.join(_task_overrides())}")
             real = sys.stdout
@@ -434,9 +454,11 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool,
             or args.shell_completion or args.hydra_help:
         return False, None
     groups = _groups()
-    selections, keys, mode_given = [], [], False
+    selections, keys, mode_given, folders_given = [], [], False, {}
     for o in overrides:
         key = o.key_or_group
+        if key in ("hydra.run.dir", "hydra.sweep.dir") and not o.is_sweep_override():
+            folders_given[key] = o.value()
         if key == "hydra" or key.startswith(("hydra.", "hydra/")):
             # a launcher or sweeper group could set hydra.mode: Hydra reads it then
             mode_given = mode_given or key in ("hydra", "hydra.mode") or key.startswith("hydra/")
@@ -460,6 +482,14 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool,
     finally:
         GlobalHydra.instance().clear()
     mode = cfg.hydra.mode
+    # Hydra makes the run (or sweep) folder before any job starts: check it here
+    folder_key = "hydra.sweep.dir" if args.multirun or str(mode).upper().endswith("MULTIRUN") \
+        else "hydra.run.dir"
+    try:
+        folder = Path(str(folders_given[folder_key] if folder_key in folders_given
+                          else OmegaConf.select(cfg, folder_key)))
+    except Exception:  # an interpolation only Hydra's run resolves: Hydra's own check
+        folder = None
     with open_dict(cfg):  # the rest is the job's config (hydra's node refers to job values)
         del cfg["hydra"]
     container = OmegaConf.to_container(cfg, resolve=False, throw_on_missing=False)
@@ -480,6 +510,9 @@ def check_overrides(prog: str, config_name: str, argv: list[str]) -> tuple[bool,
         if key not in given and not key.startswith("hydra."):
             _fail(prog, f"missing value for '{key}': give {key}=... on the command line "
                         f"(`{prog} --help` says what it is)")
+    problem = None if folder is None else output_folder_problem(folder)
+    if problem:
+        _fail(prog, f"{folder_key}={folder}: {problem}", log=False)
     return not mode_given, mode
 
 
