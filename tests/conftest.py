@@ -24,6 +24,15 @@ def load_config(relpath: str) -> dict:
     return yaml.safe_load((CONFIGS / relpath).read_text())
 
 
+def one_line_error(p, prog: str) -> str:
+    """The message of a user error as a command prints it (exit status 2, one line of stderr,
+    ``prog: error: ...``), without the prefix; ``p`` a subprocess.CompletedProcess."""
+    assert p.returncode == 2, (p.returncode, p.stdout, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: "), p.stderr
+    return lines[0][len(f"{prog}: error: "):]
+
+
 @pytest.fixture(scope="session")
 def wam() -> RobotSpec:
     c = load_config("robot/wam.yaml")

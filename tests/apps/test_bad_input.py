@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import REPO
+from conftest import REPO, one_line_error
 from rmc.dataset import (
     MEASUREMENT_COLUMNS,
     Corners,
@@ -243,7 +243,7 @@ def test_the_unit_checks_refuse_no_pose_in_range(ds):
                                atol=1e-15)
 
 
-def test_no_calibration_pose_left_is_one_line(ds, tmp_path):
+def test_no_calibration_pose_left_is_one_line_error(ds, tmp_path):
     """validation_pose_ids listing every pose: the pipeline says so (it reached the solver with
     no rows and numpy's 'zero-size array' message)."""
     from rmc.apps.identify import identify_folder
@@ -290,7 +290,7 @@ def test_an_unwritable_output_folder_is_named(tmp_path, monkeypatch):
         f"cannot write into {tmp_path} (permission denied)"
 
 
-def test_an_os_error_naming_a_file_is_one_line(capsys):
+def test_an_os_error_naming_a_file_is_one_line_error(capsys):
     from rmc.apps._common import user_errors
 
     with pytest.raises(SystemExit) as exc, user_errors("rmc-x"):
@@ -327,11 +327,6 @@ def run(prog: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
                           text=True, timeout=300)
 
 
-def one_line(p: subprocess.CompletedProcess, prog: str) -> str:
-    assert p.returncode == 2, (p.returncode, p.stderr)
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: "), p.stderr
-    return lines[0][len(prog) + 9:]
 
 
 def test_identify_of_a_dataset_whose_views_all_fail_says_why(ds, tmp_path):
@@ -342,7 +337,7 @@ def test_identify_of_a_dataset_whose_views_all_fail_says_why(ds, tmp_path):
     (ds / "corners.csv").unlink()
     p = run("rmc-identify", f"dataset={ds}", f"hydra.run.dir={tmp_path / 'run'}",
             "progress=false", cwd=tmp_path)
-    assert one_line(p, "rmc-identify") == (
+    assert one_line_error(p, "rmc-identify") == (
         f"{ds}: none of the 30 views could be measured (the first, pose 0: file missing: "
         f"{ds / 'images/0000.png'})")
     assert not (tmp_path / "run/calibration.yaml").exists()
@@ -351,8 +346,8 @@ def test_identify_of_a_dataset_whose_views_all_fail_says_why(ds, tmp_path):
 def test_identify_holdout_every_one_is_refused(ds, tmp_path):
     p = run("rmc-identify", f"dataset={ds}", "holdout_every=1",
             f"hydra.run.dir={tmp_path / 'run'}", "progress=false", cwd=tmp_path)
-    assert one_line(p, "rmc-identify") == ("holdout_every: 1 holds out every pose; expected 0 "
-                                           "(none) or K >= 2 (every K-th pose)")
+    assert one_line_error(p, "rmc-identify") == (
+        "holdout_every: 1 holds out every pose; expected 0 (none) or K >= 2 (every K-th pose)")
 
 
 @pytest.mark.parametrize("prog, args", [
@@ -360,19 +355,20 @@ def test_identify_holdout_every_one_is_refused(ds, tmp_path):
     ("rmc-simulate", ("hydra.run.dir=notes.txt/run",)),
     ("rmc-calibrate", ("-m", "seed=0,1", "hydra.sweep.dir=notes.txt/sweep")),
 ])
-def test_a_run_folder_that_is_a_file_is_one_line(tmp_path, prog, args):
+def test_a_run_folder_that_is_a_file_is_one_line_error(tmp_path, prog, args):
     """Hydra made the folder before the job and failed with its traceback, exit 1."""
     (tmp_path / "notes.txt").write_text("mine\n")
     p = run(prog, *args, cwd=tmp_path)
-    assert one_line(p, prog) == (f"{args[-1]}: {tmp_path / 'notes.txt'} is a file, not a folder")
+    assert one_line_error(p, prog) == \
+        f"{args[-1]}: {tmp_path / 'notes.txt'} is a file, not a folder"
     assert not (tmp_path / "multirun").exists() and not (tmp_path / "outputs").exists()
     assert (tmp_path / "notes.txt").read_text() == "mine\n"
 
 
-def test_nominal_into_a_file_is_one_line(tmp_path):
+def test_nominal_into_a_file_is_one_line_error(tmp_path):
     (tmp_path / "myrig").write_text("mine\n")
     p = run("rmc-nominal", "robot=wam", "camera.position=[-1.5,0.5,0.3]",
             "camera.look_at=[0.2,-0.1,0.7]", "out=myrig", f"hydra.run.dir={tmp_path / 'run'}",
             cwd=tmp_path)
-    assert one_line(p, "rmc-nominal") == (f"out={tmp_path / 'myrig'}: {tmp_path / 'myrig'} is a "
-                                          "file, not a folder")
+    assert one_line_error(p, "rmc-nominal") == \
+        f"out={tmp_path / 'myrig'}: {tmp_path / 'myrig'} is a file, not a folder"

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import REPO
+from conftest import REPO, one_line_error
 from rmc.dataset import atomic_write_text, read_dataset
 from rmc.exceptions import DatasetError
 from rmc.resources import code_fingerprint, code_roots, source_fingerprint
@@ -30,13 +30,6 @@ def run(prog: str, *args: str, cwd: Path, cache: Path, bin_dir: Path = BIN,
     env = dict(os.environ, MUJOCO_GL="egl", RMC_CACHE_DIR=str(cache))
     return subprocess.run([str(bin_dir / prog), *args], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=600)
-
-
-def one_line_error(p: subprocess.CompletedProcess, prog: str) -> str:
-    assert p.returncode == 2, (p.stdout, p.stderr)
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: "), p.stderr
-    return lines[0]
 
 
 # ----------------------------------------------------------------------------- run folders
