@@ -1325,10 +1325,11 @@ def _charuco_junction_fit(gray: np.ndarray, smooth: np.ndarray, corners_px: np.n
 
     Every corner is fitted, lit or not: the model of the grey levels is unbiased where the
     edge fit's gradient centroid is not (`_masked_corner_fit`: at 2 m the clean paper between
-    a square edge and its marker is 1-3 px, and a strip that narrow holds two or three pixel
-    rows, which the centroid follows: rows of corners 0.05-0.15 px off, and the views'
-    corners spread 54 +- 8 ppm too wide on synthetic views; the model: -2 +- 2 ppm and 0.009
-    px against 0.021 px RMS, docs/measurement.md). A fit is taken as on a chessboard
+    a square edge and its marker is 3-4 px, and a strip that narrow, less its 2 px margin to
+    the marker, holds two or three pixel rows, which the centroid follows: whole rows of
+    corners 0.03-0.08 px off, and a view's corners spread +54 +- 14 ppm about their centre on
+    synthetic views, median error 0.029 px; the model: +5 +- 4 ppm and 0.010 px,
+    `tests/rmc/test_measure_hard.py`, docs/measurement.md). A fit is taken as on a chessboard
     (`_refine_glare`), the sign of its contrast from ``a_black`` (``E_1 E_2 < 0`` where the
     board offsets ``Bs`` (k, P, 2) have one sign: black there means ``C > 0``); a corner the
     model does not take keeps its edge fit.
