@@ -430,9 +430,12 @@ def _number(path: Path, field: str, value: Any, kind=float, positive: bool = Tru
     return x
 
 
-def _read_csv(path: Path, required: tuple[str, ...], optional: tuple[str, ...] = ()
-              ) -> tuple[list[str], list[tuple[int, list[str]]]]:
-    """Header and (line number, fields) of a CSV file, checked for shape."""
+def _read_csv(path: Path, required: tuple[str, ...], optional: tuple[str, ...] = (),
+              known: tuple[str, ...] = ()) -> tuple[list[str], list[tuple[int, list[str]]]]:
+    """Header and (line number, fields) of a CSV file, checked for shape. A column that is
+    none of ``required`` and ``known`` (every optional column the reader reads) but nearly
+    spells one that is absent (``reproj_rms`` for ``reproj_rms_px``) is refused: its values
+    would be ignored without a word. Other extra columns are the user's and stay unread."""
     if not path.is_file():
         raise DatasetError(f"{path}: file not found")
     text = path.read_text(encoding="utf-8-sig")
@@ -452,6 +455,14 @@ def _read_csv(path: Path, required: tuple[str, ...], optional: tuple[str, ...] =
     dup = {h for h in header if header.count(h) > 1}
     if dup:
         raise DatasetError(f"{path}: line 1: column '{sorted(dup)[0]}' appears twice")
+    readable = [c for c in required + known if c not in header]
+    for h in header:
+        if h in required or h in known:
+            continue
+        near = difflib.get_close_matches(h, readable, n=1, cutoff=0.85)
+        if near:
+            raise DatasetError(f"{path}: line 1: column '{h}' is not one rmc reads; did you "
+                               f"mean '{near[0]}'?")
     rows = []
     for fields in reader:
         line = reader.line_num
@@ -503,7 +514,8 @@ def _numeric_block(path: Path, header: list[str], rows: list[tuple[int, list[str
 # ----------------------------------------------------------------------------- readers
 def read_poses(path: Path, joint_limits_rad: np.ndarray | None = None) -> Poses:
     """poses.csv; with ``joint_limits_rad`` (7x2, rad) every angle must lie within them."""
-    header, rows = _read_csv(path, POSE_COLUMNS, ("image",) + TAU_COLUMNS)
+    header, rows = _read_csv(path, POSE_COLUMNS, ("image",) + TAU_COLUMNS,
+                             ("image",) + TAU_COLUMNS)
     pose_id = _pose_ids(path, rows, header.index("pose_id"))
     q = _numeric_block(path, header, rows, POSE_COLUMNS[1:])
     if joint_limits_rad is not None:
@@ -663,7 +675,9 @@ def read_measurements(path: Path, known_ids: np.ndarray | None = None,
     is not positive definite are refused; ``board`` and ``camera`` check corners.csv
     (`read_corners`)."""
     header, rows = _read_csv(path, MEASUREMENT_COLUMNS, ("reproj_rms_px", "cov_tx_tx", "...",
-                                                         "corners_detected", "..."))
+                                                         "corners_detected", "..."),
+                             ("reproj_rms_px",) + COVARIANCE_COLUMNS + CORNER_COUNT_COLUMNS
+                             + LATER_COUNT_COLUMNS)
     pose_id = _pose_ids(path, rows, header.index("pose_id"))
     if known_ids is not None:
         known = {int(p) for p in known_ids}

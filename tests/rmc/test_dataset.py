@@ -183,3 +183,32 @@ def test_corners_and_covariance_errors_name_file_line_field(written, file, edit,
     with pytest.raises(DatasetError) as e:
         read_dataset(root)
     assert str(e.value).startswith(str(path)) and message in str(e.value)
+
+
+@pytest.mark.parametrize("file, old, new, message", [
+    ("measurements.csv", "reproj_rms_px", "reproj_rms",
+     "line 1: column 'reproj_rms' is not one rmc reads; did you mean 'reproj_rms_px'?"),
+    ("poses.csv", "image", "images", "line 1: column 'images' is not one rmc reads; did you "
+     "mean 'image'?"),
+])
+def test_a_column_that_nearly_spells_one_rmc_reads_is_refused(written, file, old, new,
+                                                              message):
+    """Its values would be ignored without a word (the reprojection RMS, the images)."""
+    root = written[0]
+    path = root / file
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    lines[0] = ",".join(new if h == old else h for h in header)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DatasetError) as e:
+        read_dataset(root)
+    assert str(e.value) == f"{path}: {message}"
+
+
+def test_columns_of_the_users_own_are_left_alone(written):
+    root = written[0]
+    path = root / "poses.csv"
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([lines[0] + ",note"] + [r + ",moved by hand" for r in lines[1:]])
+                    + "\n")
+    assert len(read_dataset(root).poses) == 6
