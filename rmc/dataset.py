@@ -380,9 +380,13 @@ def atomic_write_text(path: Path | str, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def yaml_text(data: Any) -> str:
+    """``data`` as the YAML text `write_yaml` writes."""
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
+
+
 def write_yaml(path: Path | str, data: Any) -> None:
-    atomic_write_text(path, yaml.safe_dump(data, sort_keys=False, default_flow_style=None,
-                                           width=100))
+    atomic_write_text(path, yaml_text(data))
 
 
 # ----------------------------------------------------------------------------- parsing helpers

@@ -12,7 +12,7 @@ from __future__ import annotations
 from omegaconf import DictConfig, OmegaConf
 
 from .. import settings
-from ..dataset import dataset_meta, write_yaml
+from ..dataset import atomic_write_text, dataset_meta, yaml_text
 from ..exceptions import ConfigError
 from ._common import hydra_app, original_path, output_folder_problem, user_errors
 
@@ -28,15 +28,22 @@ def main(cfg: DictConfig) -> None:
         problem = output_folder_problem(out.parent)
         if problem:
             raise ConfigError(f"out={out.parent}: {problem}")
-        write_yaml(out, dataset_meta(nominal, robot.joint_limits_rad,
-                                     settings.optional_camera(c["camera"]),
-                                     settings.board_spec(c["board"]),
-                                     {"robot": robot.name, "source": "rmc-nominal", **rig.info},
-                                     rig.setup))
+        before = out.read_text() if out.is_file() else None
+        meta = dataset_meta(nominal, robot.joint_limits_rad,
+                            settings.optional_camera(c["camera"]),
+                            settings.board_spec(c["board"]),
+                            {"robot": robot.name, "source": "rmc-nominal", **rig.info},
+                            rig.setup)
+        text = yaml_text(meta)
+        backup = out.with_name("dataset.yaml.bak")
+        replaced = before is not None and before != text
+        if replaced:  # the folder's dataset.yaml may hold the user's own edits: keep it first
+            atomic_write_text(backup, before)
+        atomic_write_text(out, text)
         b = nominal.values[0]
         print(f"row b: theta {b[0]:.4f} rad, d {b[1]:.4f} m, a {b[2]:.4f} m, "
               f"alpha {b[3]:.4f} rad")
-        print(f"wrote {out}")
+        print(f"wrote {out}" + (f" (the one it replaced is {backup})" if replaced else ""))
 
 
 if __name__ == "__main__":

@@ -164,3 +164,20 @@ def test_the_interface_names_of_issue_10_compose():
     assert settings.board_mount_row(n["board"]) is None
     assert settings.optional_camera(n["camera"]) is None
     np.testing.assert_array_equal(settings.rig_placement(n["camera"]).position_base_m, [2, 0, 1])
+
+
+def test_nominal_keeps_the_dataset_yaml_it_replaces(tmp_path):
+    """Run again over a folder whose dataset.yaml the user edited: the edits are kept beside
+    it (dataset.yaml.bak), and a run that writes the same text leaves no backup."""
+    args = ("robot=wam", "camera.position=[2.0,0.5,1.2]", "camera.look_at=[0.0,0.5,1.2]",
+            f"out={tmp_path / 'rig'}")
+    assert run("rmc-nominal", *args, f"hydra.run.dir={tmp_path / 'r1'}").returncode == 0
+    again = run("rmc-nominal", *args, f"hydra.run.dir={tmp_path / 'r2'}")
+    assert again.returncode == 0 and not (tmp_path / "rig/dataset.yaml.bak").exists()
+    edited = (tmp_path / "rig/dataset.yaml").read_text() + "validation_pose_ids: [3, 7]\n"
+    (tmp_path / "rig/dataset.yaml").write_text(edited)
+    p = run("rmc-nominal", *args, f"hydra.run.dir={tmp_path / 'r3'}")
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "rig/dataset.yaml.bak").read_text() == edited
+    assert "validation_pose_ids" not in (tmp_path / "rig/dataset.yaml").read_text()
+    assert f"(the one it replaced is {tmp_path / 'rig/dataset.yaml.bak'})" in p.stdout
