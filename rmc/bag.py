@@ -8,8 +8,11 @@ image whose stamp is nearest its middle; a period without an image inside it is 
 that reason.
 
 Times are the messages' header stamps, or the bag's receive time where a stamp is zero.
-Images: ``sensor_msgs/Image`` in ``mono8``, ``bgr8``, ``rgb8`` (rows of ``step`` bytes) and
-``sensor_msgs/CompressedImage`` (whatever OpenCV decodes), written as PNG. The camera is the
+Images: ``sensor_msgs/Image`` in ``mono8``, ``bgr8``, ``rgb8``, ``bgra8``, ``rgba8`` (the alpha
+dropped) or a raw Bayer mosaic (``bayer_rggb8``, ``_bggr8``, ``_gbrg8``, ``_grbg8``: a machine
+vision camera's raw output, demosaiced by OpenCV), rows of ``step`` bytes, and
+``sensor_msgs/CompressedImage`` (whatever OpenCV decodes), written as PNG. 16-bit images are
+refused: whether they hold 10, 12 or 16 bits is not in the message. The camera is the
 first ``camera_info``: ``K``, ``D`` (``dist``), width and height.
 """
 
@@ -29,7 +32,12 @@ from .exceptions import BagError
 from .still import JointTrack, StillOptions, StillPeriod, still_periods
 from .targets import Target
 
-IMAGE_ENCODINGS = ("mono8", "bgr8", "rgb8")
+#: Bayer mosaics (8 bit) by the colours of their top-left 2x2 block, as ROS names them, and
+#: OpenCV's demosaicing to BGR (OpenCV's own codes name the second row: RGGB is ``BayerBG``).
+_BAYER = {"bayer_rggb8": "COLOR_BayerRGGB2BGR", "bayer_bggr8": "COLOR_BayerBGGR2BGR",
+          "bayer_gbrg8": "COLOR_BayerGBRG2BGR", "bayer_grbg8": "COLOR_BayerGRBG2BGR"}
+_CHANNELS = {"mono8": 1, "bgr8": 3, "rgb8": 3, "bgra8": 4, "rgba8": 4, **dict.fromkeys(_BAYER, 1)}
+IMAGE_ENCODINGS = tuple(_CHANNELS)
 _JOINT_STATE = "sensor_msgs/msg/JointState"
 _IMAGE = "sensor_msgs/msg/Image"
 _COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -213,7 +221,7 @@ def decode_image(msg, msgtype: str) -> np.ndarray:
     Raises
     ------
     ValueError
-        An encoding other than mono8, bgr8, rgb8, or data that does not decode.
+        An encoding not in `IMAGE_ENCODINGS`, or data that does not decode.
     """
     import cv2
 
@@ -228,14 +236,20 @@ def decode_image(msg, msgtype: str) -> np.ndarray:
     if enc not in IMAGE_ENCODINGS:
         raise ValueError(f"image encoding {msg.encoding!r} is not supported (expected "
                          f"{', '.join(IMAGE_ENCODINGS)})")
-    ch = 1 if enc == "mono8" else 3
+    ch = _CHANNELS[enc]
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     data = np.frombuffer(bytes(msg.data), np.uint8)
     if step < w * ch or data.size < h * step:
         raise ValueError(f"image data of {data.size} bytes is short for {w}x{h} {enc} "
                          f"(step {step})")
-    img = data[:h * step].reshape(h, step)[:, :w * ch].reshape((h, w) if ch == 1 else (h, w, 3))
-    return cv2.cvtColor(img, cv2.COLOR_RGB2BGR) if enc == "rgb8" else img.copy()
+    img = data[:h * step].reshape(h, step)[:, :w * ch].reshape((h, w) if ch == 1 else (h, w, ch))
+    if enc in _BAYER:
+        if h < 2 or w < 2:
+            raise ValueError(f"a {w}x{h} {enc} mosaic is too small to demosaic")
+        return cv2.cvtColor(np.ascontiguousarray(img), getattr(cv2, _BAYER[enc]))
+    convert = {"rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGRA2BGR,
+               "rgba8": cv2.COLOR_RGBA2BGR}.get(enc)
+    return cv2.cvtColor(np.ascontiguousarray(img), convert) if convert is not None else img.copy()
 
 
 def _encode_png(img: np.ndarray) -> bytes:

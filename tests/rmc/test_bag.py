@@ -96,6 +96,43 @@ def test_raw_images_decode_to_opencv_order(encoding):
     np.testing.assert_array_equal(decode_image(msg, "sensor_msgs/msg/Image"), expect)
 
 
+def _mosaic(bgr: np.ndarray, layout: str) -> np.ndarray:
+    """A BGR image sampled as a Bayer sensor of ``layout`` (the top-left 2x2 block's colours,
+    e.g. 'rggb') would see it."""
+    channel = {"b": 0, "g": 1, "r": 2}
+    raw = np.empty(bgr.shape[:2], np.uint8)
+    for k, c in enumerate(layout):
+        i, j = divmod(k, 2)
+        raw[i::2, j::2] = bgr[i::2, j::2, channel[c]]
+    return raw
+
+
+@pytest.mark.parametrize("layout", ["rggb", "bggr", "gbrg", "grbg"])
+def test_bayer_mosaics_demosaic_to_their_colours(layout):
+    """A raw mosaic of a flat colour (B 10, G 50, R 200: a swapped pair of channels would show)
+    with a vertical grey ramp comes back as that colour away from the image border (within 1
+    grey level of the ramp's interpolation)."""
+    bgr = np.empty((12, 16, 3), np.uint8)
+    bgr[...] = (10, 50, 200)
+    bgr[..., 1] = 50 + 4 * np.arange(12)[:, None]          # green ramps down the rows
+    raw = _mosaic(bgr, layout)
+    rows = np.zeros((12, 19), np.uint8)                       # padded rows
+    rows[:, :16] = raw
+    msg = _msg(encoding=f"bayer_{layout}8", height=12, width=16, step=19, data=rows.ravel())
+    got = decode_image(msg, "sensor_msgs/msg/Image")
+    assert got.shape == (12, 16, 3)
+    assert np.abs(got[2:-2, 2:-2].astype(int) - bgr[2:-2, 2:-2]).max() <= 1
+
+
+@pytest.mark.parametrize("encoding", ["bgra8", "rgba8"])
+def test_four_channel_images_lose_their_alpha(encoding):
+    bgr = still_image(1)
+    four = np.concatenate([bgr if encoding == "bgra8" else bgr[..., ::-1],
+                           np.full((12, 16, 1), 77, np.uint8)], axis=2)
+    msg = _msg(encoding=encoding, height=12, width=16, step=64, data=four.ravel())
+    np.testing.assert_array_equal(decode_image(msg, "sensor_msgs/msg/Image"), bgr)
+
+
 def test_unsupported_encoding_and_bad_compressed_data():
     with pytest.raises(ValueError, match="encoding '16UC1' is not supported"):
         decode_image(_msg(encoding="16UC1", height=1, width=1, step=2, data=np.zeros(2, np.uint8)),
