@@ -96,6 +96,18 @@ def _bag_paths(path: Path) -> list[Path]:
     if path.is_file() and path.suffix != ".bag":
         raise BagError(f"{path}: expected a ROS 1 .bag file or a ROS 2 bag folder "
                        "(with metadata.yaml and a .db3 or .mcap file)")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        inside = sorted(q.name for q in path.iterdir())
+        ros1 = [n for n in inside if n.endswith(".bag")]
+        ros2 = [n for n in inside if n.endswith((".db3", ".mcap"))]
+        if ros1:
+            what = f"it holds {', '.join(ros1[:3])}: give bag=<that file>"
+        elif ros2:
+            what = (f"it holds {ros2[0]} without it: a recording cut short; `ros2 bag reindex` "
+                    "writes it")
+        else:
+            what = "it is empty" if not inside else f"none of its {len(inside)} files is a bag"
+        raise BagError(f"{path}: not a ROS 2 bag folder, no metadata.yaml ({what})")
     return [path]
 
 

@@ -235,3 +235,23 @@ def test_out_must_be_new_and_the_bag_must_exist(tmp_path, q_stops):
         _import(bag, tmp_path / "ds")
     with pytest.raises(BagError, match="nowhere: bag not found"):
         _import(tmp_path / "nowhere", tmp_path / "ds2")
+
+
+def test_a_folder_that_is_no_ros2_bag_says_what_it_holds(tmp_path, q_stops):
+    """rosbags' own message named the folder as the missing metadata file."""
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(BagError) as e:
+        _import(empty, tmp_path / "ds")
+    assert str(e.value) == f"{empty}: not a ROS 2 bag folder, no metadata.yaml (it is empty)"
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    (cut / "cut_0.db3").write_bytes(b"")
+    with pytest.raises(BagError, match=r"it holds cut_0.db3 without it: a recording cut short; "
+                                       r"`ros2 bag reindex` writes it\)$"):
+        _import(cut, tmp_path / "ds")
+    ros1 = tmp_path / "recordings"
+    ros1.mkdir()
+    (ros1 / "run1.bag").write_bytes(b"")
+    with pytest.raises(BagError, match=r"it holds run1.bag: give bag=<that file>\)$"):
+        _import(ros1, tmp_path / "ds")
