@@ -16,13 +16,17 @@ identify), relative errors of consecutive (or star) pairs as in docs/method.md Â
                                   same measurements)
     gate.max_rejected_share       rejected views / all views                   value <= limit
     gate.rank                     rank of the identification Jacobian          value == limit
+    gate.normalised_rms           RMS of the identified errors' distance from  value <= limit
+                                  the injected ones in their own sigma
+                                  (`rmc.metrics.sigma_check`; 1 when sigma is
+                                  honest)
 
-The truth and floor gates need a simulation (rmc-calibrate, or a dataset with truth.yaml).
-A gate whose figure the run does not have (a truth gate on real data, a held-out gate when no
-pose was held out) is *not available*, and that **fails** the gate with the reason: a gate
-that was asked for never passes silently. ``gate.junit=FILE`` writes the verdicts as a JUnit
-XML file (one ``<testsuite>``, a ``<testcase>`` per gate, a ``<failure>`` for each failed one)
-that CI servers display.
+The truth, floor and normalised-RMS gates need a simulation (rmc-calibrate, or a dataset with
+truth.yaml). A gate whose figure the run does not have (a truth gate on real data, a held-out
+gate when no pose was held out) is *not available*, and that **fails** the gate with the
+reason: a gate that was asked for never passes silently. ``gate.junit=FILE`` writes the
+verdicts as a JUnit XML file (one ``<testsuite>``, a ``<testcase>`` per gate, a ``<failure>``
+for each failed one) that CI servers display.
 """
 
 from __future__ import annotations
@@ -63,6 +67,8 @@ class GateSpec:
         Upper limit of rejected views / all views, from 0 to 1.
     rank : int or None
         The expected rank of the identification Jacobian.
+    normalised_rms : float or None
+        Upper limit of the identified errors' normalised RMS against the injected ones.
     junit : str or None
         Where to write the JUnit XML file (a path; the app makes it absolute).
     """
@@ -74,6 +80,7 @@ class GateSpec:
     floor_ratio: float | None = None
     max_rejected_share: float | None = None
     rank: int | None = None
+    normalised_rms: float | None = None
     junit: str | None = None
 
     def active(self) -> list[str]:
@@ -113,7 +120,8 @@ def gate_spec(mapping: Mapping[str, Any] | None) -> GateSpec:
         truth_orientation_deg=limit("truth_orientation_deg", positive=True),
         floor_ratio=limit("floor_ratio", positive=True),
         max_rejected_share=limit("max_rejected_share", min=0.0, max=1.0),
-        rank=rank, junit=None if junit in (None, "") else str(junit))
+        rank=rank, normalised_rms=limit("normalised_rms", positive=True),
+        junit=None if junit in (None, "") else str(junit))
 
 
 @dataclass(frozen=True)
@@ -131,6 +139,8 @@ class GateFigures:
     n_rejected, n_views : int
         Views without a measurement, and all views.
     rank : int or None
+    normalised_rms : float or None
+        The identified errors against the injected ones in their own sigma (simulations).
     """
 
     heldout_position_mm: float | None
@@ -141,6 +151,7 @@ class GateFigures:
     n_rejected: int
     n_views: int
     rank: int | None
+    normalised_rms: float | None = None
 
 
 def figures_from_metrics(metrics: Mapping[str, Any]) -> GateFigures:
@@ -158,7 +169,9 @@ def figures_from_metrics(metrics: Mapping[str, Any]) -> GateFigures:
     n_views = int(metrics.get("n_calibration") or 0) + int(metrics.get("n_validation") or 0) \
         + n_rej
     rank = metrics.get("rank")
-    return GateFigures(hp, ho, tp, to, fp, n_rej, n_views, None if rank is None else int(rank))
+    sigma = metrics.get("sigma_check") or {}
+    return GateFigures(hp, ho, tp, to, fp, n_rej, n_views, None if rank is None else int(rank),
+                       sigma.get("normalised_rms"))
 
 
 @dataclass(frozen=True)
@@ -243,6 +256,8 @@ def _value(name: str, f: GateFigures) -> tuple[float | int | None, str, str]:
         return f.n_rejected / f.n_views, "", ""
     if name == "rank":
         return f.rank, "", "no identification"
+    if name == "normalised_rms":
+        return f.normalised_rms, "", _NO_TRUTH
     raise KeyError(name)
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .dh import PARAMETER_NAMES
 from .kinematics import board_pose
 from .parameters import Parameters
 from .pose_errors import Pairing, absolute_errors, relative_errors
@@ -223,6 +224,94 @@ def held_out_reprojection(nominal, calibrated, q_val_rad: np.ndarray, corners,
         len(corners))
 
 
+def effective_truth(injected: np.ndarray, identified: np.ndarray) -> np.ndarray:
+    """Injected errors as the identification can see them: a removed duplicate's error is
+    added to its partner (n.theta -> 7.theta, n.d -> 7.d), as docs/method.md §5 compares sums."""
+    eff = np.array(injected, dtype=float)
+    for dup, partner in (("n.theta", "7.theta"), ("n.d", "7.d")):
+        i, j = PARAMETER_NAMES.index(dup), PARAMETER_NAMES.index(partner)
+        if not identified[i] and identified[j]:
+            eff[j] += eff[i]
+            eff[i] = 0.0
+    return eff
+
+
+#: |z| beyond which an identified error is outside its 3 sigma.
+_THREE_SIGMA = 3.0
+
+
+@dataclass(frozen=True)
+class SigmaCheck:
+    """Whether a calibration's sigma is honest, where the truth is known (simulations).
+
+    ``z_k = (x_k - x*_k) / sigma_k`` over every identified parameter whose injected error
+    ``x*_k`` is known: the DH table (a removed duplicate's error added to its partner,
+    `effective_truth`) and the joint model's terms when they were injected. For honest sigma
+    ``z`` is standard normal: the RMS near 1, 99.7 % within 3.
+
+    Attributes
+    ----------
+    normalised_rms : float
+        ``sqrt(mean z_k^2)``.
+    within_3sigma : float
+        Share of ``|z_k| <= 3``.
+    n : int
+        Parameters compared.
+    worst_name : str
+    worst_z : float
+        The parameter with the largest ``|z|``, and its ``z``.
+    """
+
+    normalised_rms: float
+    within_3sigma: float
+    n: int
+    worst_name: str
+    worst_z: float
+
+    def as_dict(self) -> dict:
+        return {"normalised_rms": float(self.normalised_rms),
+                "within_3sigma": float(self.within_3sigma), "parameters": int(self.n),
+                "worst": {"name": self.worst_name, "z": float(self.worst_z)}}
+
+
+def sigma_check(names: tuple[str, ...] | list[str], error: np.ndarray, std: np.ndarray,
+                identified: np.ndarray, injected_dh: np.ndarray,
+                injected_extra: dict[str, float] | None = None) -> SigmaCheck | None:
+    """`SigmaCheck` of an identification.
+
+    Parameters
+    ----------
+    names : sequence of str, length n_params
+        The parameters, the DH table's first (`rmc.dh.PARAMETER_NAMES`).
+    error, std : array, shape (n_params,)
+        Identified errors and their sigma (NaN where not identified).
+    identified : array of bool, shape (n_params,)
+    injected_dh : array, shape (36,)
+        The injected DH errors.
+    injected_extra : dict of str -> float, optional
+        Injected values of further parameters by name (joint terms); the others (the
+        intrinsics, a joint term not injected) are left out.
+
+    Returns
+    -------
+    SigmaCheck or None
+        None when no identified parameter has a known truth.
+    """
+    n_dh = len(PARAMETER_NAMES)
+    truth = np.full(len(names), np.nan)
+    truth[:n_dh] = effective_truth(injected_dh, identified[:n_dh])
+    for k, name in enumerate(names[n_dh:], start=n_dh):
+        if injected_extra and name in injected_extra:
+            truth[k] = injected_extra[name]
+    use = identified & np.isfinite(truth) & np.isfinite(std) & (std > 0)
+    if not use.any():
+        return None
+    z = (error[use] - truth[use]) / std[use]
+    k = int(np.argmax(np.abs(z)))
+    return SigmaCheck(float(np.sqrt(np.mean(z * z))), float(np.mean(np.abs(z) <= _THREE_SIGMA)),
+                      int(use.sum()), str(np.asarray(names)[use][k]), float(z[k]))
+
+
 __all__ = ["error_rms", "ErrorFigures", "error_figures", "pose_figures", "Validation",
            "validate", "TruthComparison", "truth_comparison", "HeldOutReprojection",
-           "held_out_reprojection"]
+           "held_out_reprojection", "effective_truth", "SigmaCheck", "sigma_check"]

@@ -41,6 +41,7 @@ from .metrics import (
     TruthComparison,
     Validation,
     held_out_reprojection,
+    sigma_check,
     truth_comparison,
     validate,
 )
@@ -317,6 +318,9 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
                                      pairing, tau_val)
         m = ds.measurements
         accuracy = measurement_accuracy(m.T_cam_board, tr.T_cam_board_true[tr.rows(m.pose_id)])
+    sigma = None if inp.truth is None else sigma_check(
+        ident.calibrated_parameters.names, ident.error, ident.std, ident.identified,
+        inp.truth.injected_errors, inp.truth.injected_extra)
     reprojection = None
     if options.residual == "pixels" and val.any():
         # where each model puts the held-out views' corners (px): the pixel fit's own units
@@ -350,6 +354,8 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         extra["validation_against_truth"] = truth_cmp.as_dict()
     if reprojection is not None:
         extra["held_out_reprojection_rms_px"] = reprojection.as_dict()
+    if sigma is not None:
+        extra["sigma_check"] = sigma.as_dict()
     if accuracy is not None:
         extra["measurement_accuracy"] = accuracy.as_dict()
     write_calibration(out / "calibration.yaml", ident, validation, extra)
@@ -367,7 +373,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         board_phase=inp.record.get("board_phase"),
         dataset_camera=None if ds.camera is None else camera_to_yaml(ds.camera),
         tau_cal_Nm=tau_cal, reference_frame=_FRAMES[ds.setup][0],
-        corners_left_out=corner_summary, reprojection=reprojection),
+        corners_left_out=corner_summary, reprojection=reprojection, sigma=sigma),
         options.sv_floor)
     timings["report (markdown, html, figures)"] = time.perf_counter() - t
 
@@ -406,6 +412,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         "validation_against_truth": None if truth_cmp is None else truth_cmp.as_dict(),
         "measurement_accuracy": None if accuracy is None else accuracy.as_dict(),
         "held_out_reprojection_rms_px": None if reprojection is None else reprojection.as_dict(),
+        "sigma_check": None if sigma is None else sigma.as_dict(),
         "timings_s": timings,
         "warnings": warnings,
     }

@@ -14,7 +14,14 @@ from .dataset import atomic_write_text
 from .dh import COLS, IS_ANGLE, PARAMETER_NAMES, ROWS, DHTable
 from .identify import PAPER_CONDITION_NUMBER, Identification, singular_threshold
 from .kinematics import board_pose
-from .metrics import ErrorFigures, HeldOutReprojection, TruthComparison, Validation
+from .metrics import (
+    ErrorFigures,
+    HeldOutReprojection,
+    SigmaCheck,
+    TruthComparison,
+    Validation,
+    effective_truth,
+)
 from .parameters import DISPLAY_UNITS
 from .pose_errors import Pairing
 
@@ -77,6 +84,8 @@ class ReportInputs:
         eye-to-hand, ``board`` for eye-in-hand; `rmc.setup`), for the figures' axes.
     reprojection : HeldOutReprojection, optional
         A pixel fit's held-out corners, reprojected by each model.
+    sigma : SigmaCheck, optional
+        The identified errors against the injected ones in their own sigma (simulations).
     """
 
     identification: Identification
@@ -99,6 +108,7 @@ class ReportInputs:
     reference_frame: str = "camera"
     corners_left_out: dict | None = None
     reprojection: HeldOutReprojection | None = None
+    sigma: SigmaCheck | None = None
 
 
 _PNG = {"compress_level": 1}  # fast to write; the figures are small anyway
@@ -116,18 +126,6 @@ def _plain_log_axis(axis) -> None:
 def _display(name: str, value: float) -> float:
     """m -> mm, rad -> deg, for tables and plots."""
     return float(np.rad2deg(value)) if IS_ANGLE[PARAMETER_NAMES.index(name)] else 1e3 * value
-
-
-def effective_truth(injected: np.ndarray, identified: np.ndarray) -> np.ndarray:
-    """Injected errors as the identification can see them: a removed duplicate's error is
-    added to its partner (n.theta -> 7.theta, n.d -> 7.d), as docs/method.md §5 compares sums."""
-    eff = np.array(injected, dtype=float)
-    for dup, partner in (("n.theta", "7.theta"), ("n.d", "7.d")):
-        i, j = PARAMETER_NAMES.index(dup), PARAMETER_NAMES.index(partner)
-        if not identified[i] and identified[j]:
-            eff[j] += eff[i]
-            eff[i] = 0.0
-    return eff
 
 
 def table_ii(inp: ReportInputs) -> str:
@@ -473,6 +471,8 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
                        " error (b.a, b.d, 1.d are not identifiable from relative measurements)."]
     if inp.reprojection is not None:
         md += ["", reprojection_sentence(inp.reprojection)]
+    if inp.sigma is not None:
+        md += ["", sigma_sentence(inp.sigma)]
     md += ["", "![relative positions](fig_relative_positions.png)", ""]
     if inp.measurement_accuracy is not None:
         a = inp.measurement_accuracy.as_dict()
@@ -583,6 +583,14 @@ def markdown_to_html(md: str, title: str) -> str:
             f"</title><style>{_CSS}</style></head><body>\n{body}\n</body></html>\n")
 
 
+def sigma_sentence(c: SigmaCheck) -> str:
+    """One line on whether sigma is honest against the injected errors."""
+    return (f"Identified against injected errors in their own σ: normalised RMS "
+            f"{c.normalised_rms:.2f} over {c.n} parameters (1 when σ is honest), "
+            f"{100 * c.within_3sigma:.1f} % within 3σ, the largest {c.worst_name} at "
+            f"{c.worst_z:+.2f}σ.")
+
+
 def reprojection_sentence(r: HeldOutReprojection) -> str:
     """One line on where each model puts the held-out views' corners."""
     floor = "" if r.true_model_px is None else \
@@ -592,7 +600,6 @@ def reprojection_sentence(r: HeldOutReprojection) -> str:
             f"calibrated{floor}.")
 
 
-__all__ = ["ReportInputs", "reprojection_sentence", "MeasurementAccuracy", "TruthComparison",
-           "write_report",
-           "replace_report_section",
-           "table_ii", "effective_truth", "COLS"]
+__all__ = ["ReportInputs", "reprojection_sentence", "sigma_sentence", "MeasurementAccuracy",
+           "TruthComparison", "write_report", "replace_report_section", "table_ii",
+           "effective_truth", "COLS"]

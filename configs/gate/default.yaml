@@ -9,4 +9,6 @@ truth_orientation_deg: null    # the same, orientation [deg]
 floor_ratio: null              # held-out position RMS / noise floor (simulations)
 max_rejected_share: null       # rejected views / all views, 0..1
 rank: null                     # expected rank of the identification Jacobian (equality)
+normalised_rms: null           # identified vs injected errors in their own sigma, RMS
+                               # (simulations; 1 when sigma is honest)
 junit: null                    # FILE: the verdicts as JUnit XML (a testcase per gate)

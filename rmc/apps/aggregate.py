@@ -48,6 +48,7 @@ METRIC_COLUMNS = (
     "truth_rel_orientation_after_deg", "noise_floor_rel_position_mm",
     "noise_floor_rel_orientation_deg", "meas_median_position_mm", "meas_median_orientation_deg",
     "val_reprojection_before_px", "val_reprojection_after_px", "noise_floor_reprojection_px",
+    "truth_normalised_rms",
     "total_s", "views_from_cache", "results_from_cache",
 )
 
@@ -102,6 +103,7 @@ def _flatten(m: dict) -> dict[str, object]:
         "val_reprojection_before_px": get(rep, "nominal"),
         "val_reprojection_after_px": get(rep, "calibrated"),
         "noise_floor_reprojection_px": get(rep, "true_model"),
+        "truth_normalised_rms": get(m.get("sigma_check"), "normalised_rms"),
         "total_s": (m.get("timings_s") or {}).get("total"),
         "views_from_cache": m.get("views_from_cache"),
         "results_from_cache": m.get("results_from_cache"),

@@ -130,6 +130,25 @@ def _break_images(ds: Path) -> dict[int, str]:
             3: "board partially outside the frame"}
 
 
+def test_the_run_checks_its_sigma_against_the_injected_errors(smoke):
+    """metrics.json's sigma_check, recomputed from calibration.yaml (the duplicates' injected
+    errors summed into their partners here), and the printout's and report's line."""
+    cal = yaml.safe_load((smoke / "calibration.yaml").read_text())
+    m = json.loads((smoke / "metrics.json").read_text())
+    inj = dict(cal["injected_errors"])
+    for dup, partner in (("n.theta", "7.theta"), ("n.d", "7.d")):
+        if not cal["parameters"][dup]["identified"]:
+            inj[partner] += inj.pop(dup)
+    z = np.array([(p["error"] - inj[n]) / p["std"] for n, p in cal["parameters"].items()
+                  if p["identified"]])
+    sc = m["sigma_check"]
+    assert sc == cal["sigma_check"] and sc["parameters"] == len(z) == 31
+    assert sc["normalised_rms"] == pytest.approx(np.sqrt(np.mean(z**2)), rel=1e-12)
+    assert sc["within_3sigma"] == pytest.approx(np.mean(np.abs(z) <= 3))
+    assert f"normalised RMS {sc['normalised_rms']:.2f} over 31 parameters" in \
+        (smoke / "report.md").read_text()
+
+
 def test_pixels_reidentified_from_the_run_reports_its_reprojection(smoke, tmp_path):
     """rmc-identify on the smoke run's measured corners (corners.csv, no re-detection) with
     the pixels residual: calibration.yaml, the printout and the report carry the corners'

@@ -151,3 +151,16 @@ def test_record_gates_writes_metrics_calibration_and_report(tmp_path):
     assert report.index("## Gates") < report.index("## Identification")
     assert "| gate.rank | = 31 | 31 | pass |" in report
     assert "<h2>Gates</h2>" in (tmp_path / "report.html").read_text()
+
+
+def test_the_normalised_rms_gate_reads_the_sigma_check_and_needs_the_truth():
+    spec = gate_spec({"normalised_rms": 1.25})
+    m = {"rank": 31, "n_calibration": 40, "n_validation": 20, "n_rejected": 0,
+         "sigma_check": {"normalised_rms": 1.38, "within_3sigma": 0.935, "parameters": 31}}
+    (r,) = evaluate_gates(spec, figures_from_metrics(m))
+    assert (r.name, r.value, r.verdict) == ("gate.normalised_rms", 1.38, FAIL)
+    assert r.message() == "gate.normalised_rms: 1.38 > limit 1.25"
+    m["sigma_check"]["normalised_rms"] = 0.97
+    assert evaluate_gates(spec, figures_from_metrics(m))[0].verdict == PASS
+    (real,) = evaluate_gates(spec, REAL)
+    assert real.verdict == NOT_AVAILABLE and "not a simulated dataset" in real.reason
