@@ -273,9 +273,9 @@ def project_corners(cam: np.ndarray, skew_px: float, T_cam_board: np.ndarray,
     return _Projection(uv, duv_dX, duv_dc, X_rel)
 
 
-def chain_reprojection_rms(corners: CornerObservations, T_chain: np.ndarray,
-                           cam: np.ndarray | None = None) -> float:
-    """``sqrt(mean_j |u_j - pi(K, d; T_cam_board X_j)|^2)`` over every corner, px.
+def corner_errors(corners: CornerObservations, T_chain: np.ndarray,
+                  cam: np.ndarray | None = None) -> np.ndarray:
+    """``u_j - pi(K, d; T_cam_board X_j)`` of every corner, shape (k, 2), px.
 
     Parameters
     ----------
@@ -284,15 +284,26 @@ def chain_reprojection_rms(corners: CornerObservations, T_chain: np.ndarray,
         The chain's pose of each view (`rmc.setup`): the board in the camera frame, or for
         eye-in-hand the camera in the board frame.
     cam : array, shape (9,), optional
-        Intrinsics (`camera_values` order); default the corners' camera.
+        Intrinsics (`camera_values` order); default the corners' camera (its skew either way).
     """
-    if len(corners) == 0:
-        return float("nan")
     cam = camera_values(corners.camera) if cam is None else np.asarray(cam, dtype=float)
     T = camera_view(corners.setup, np.asarray(T_chain, dtype=float))
     uv = project_corners(cam, float(corners.camera.K[0, 1]), T, corners.view,
                          corners.object_points_m[corners.corner_id]).uv
-    return float(np.sqrt(np.mean(np.sum((corners.uv_px - uv) ** 2, axis=1))))
+    return corners.uv_px - uv
+
+
+def rms_px(E: np.ndarray) -> float:
+    """``sqrt(mean_j |e_j|^2)`` of corner errors (k, 2), px (the norm per corner, as OpenCV's
+    reprojection error); NaN for none."""
+    E = np.asarray(E, dtype=float).reshape(-1, 2)
+    return float(np.sqrt(np.mean(np.sum(E * E, axis=1)))) if len(E) else float("nan")
+
+
+def chain_reprojection_rms(corners: CornerObservations, T_chain: np.ndarray,
+                           cam: np.ndarray | None = None) -> float:
+    """`rms_px` of `corner_errors` over every corner, px (NaN without corners)."""
+    return rms_px(corner_errors(corners, T_chain, cam)) if len(corners) else float("nan")
 
 
 @dataclass(frozen=True)
@@ -356,10 +367,8 @@ class Pixels:
 
     def errors(self, params, obs) -> np.ndarray:
         c = self._corners(obs)
-        cam, s = _camera_of(params, c)
-        T = camera_view(c.setup, board_pose(params, obs.q_rad, obs.tau_Nm))
-        pr = project_corners(cam, s, T, c.view, c.object_points_m[c.corner_id])
-        return (c.uv_px - pr.uv).reshape(-1)
+        return corner_errors(c, board_pose(params, obs.q_rad, obs.tau_Nm),
+                             _camera_of(params, c)[0]).reshape(-1)
 
     def _projection(self, params, obs):
         c = self._corners(obs)
@@ -439,8 +448,7 @@ class Pixels:
         screen = getattr(whitening, "screen", None)
         if screen is not None:
             E = E[screen.keep]
-        n = len(E)
-        return (float(np.sqrt(np.mean(np.sum(E * E, axis=1)))) if n else float("nan")), n
+        return rms_px(E), len(E)
 
     def outlier_corners(self, obs, whitening) -> tuple[OutlierCorners, ...]:
         """The corners a weighted fit left out (`screen_corners`), per view; () unweighted."""
@@ -893,6 +901,6 @@ def estimate_corner_components(J: np.ndarray, e: np.ndarray, row_view: np.ndarra
 
 
 __all__ = ["CornerObservations", "Pixels", "INTRINSICS", "camera_values", "project_corners",
-           "chain_reprojection_rms",
+           "chain_reprojection_rms", "corner_errors", "rms_px",
            "CornerWhitening", "estimate_corner_components", "CornerScreen", "screen_corners",
            "OutlierCorners", "MAX_CORNER_SHARE", "view_shape"]
