@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 from .dataset import write_yaml
 from .identify import PAPER_CONDITION_NUMBER, Identification
-from .metrics import ErrorFigures, HeldOutReprojection, Validation, error_figures, validate
+from .metrics import ErrorFigures, Validation, error_figures, validate
 
 
 def calibration_record(ident: Identification, validation: Validation | None = None,
@@ -88,10 +89,9 @@ def _outlier_corners_line(ident: Identification) -> str:
             "joint motions beyond the view's own noise (identify.outlier_p per view)")
 
 
-def summary(ident: Identification, validation: Validation | None = None,
-            reprojection: HeldOutReprojection | None = None) -> str:
+def summary(ident: Identification, validation: Validation | None = None) -> str:
     """A few readable lines: rank, kappa, unidentified parameters, RMS before/after (and a pixel
-    fit's reprojection RMS, on its views and on the held-out ones)."""
+    fit's reprojection RMS on its views)."""
     lines = [
         f"mode {_mode_label(ident)}, {ident.n_rows} equations: rank "
         f"{ident.rank} of {len(ident.names)}, kappa {ident.condition_number:.4g} "
@@ -116,17 +116,25 @@ def summary(ident: Identification, validation: Validation | None = None,
         lines.append(f"held-out relative RMS ({validation.n_validation} poses): "
                      f"{b.relative_position_mm:.4g} mm, {b.relative_orientation_deg:.4g} deg -> "
                      f"{a.relative_position_mm:.4g} mm, {a.relative_orientation_deg:.4g} deg")
-    if reprojection is not None:
-        lines.append(held_out_reprojection_line(reprojection))
     return "\n".join(lines)
 
 
-def held_out_reprojection_line(r: HeldOutReprojection) -> str:
-    """The printout's line of `HeldOutReprojection`."""
-    floor = "" if r.true_model_px is None else f" (true model {r.true_model_px:.4g} px)"
-    return (f"held-out reprojection RMS ({r.corners} corners): {r.nominal_px:.4g} px -> "
-            f"{r.calibrated_px:.4g} px{floor}")
+def truth_lines(metrics: Mapping) -> list[str]:
+    """The printout's lines of what a run's metrics.json adds where it has them: a simulation's
+    `sigma_check` and a pixel fit's ``held_out_reprojection_rms_px``."""
+    lines = []
+    sc = metrics.get("sigma_check")
+    if sc is not None:
+        lines.append(f"identified vs injected errors: normalised RMS {sc['normalised_rms']:.2f} "
+                     f"over {sc['parameters']} parameters, {100 * sc['within_3sigma']:.1f}% "
+                     "within 3 sigma")
+    r = metrics.get("held_out_reprojection_rms_px")
+    if r is not None:
+        floor = "" if r["true_model"] is None else f" (true model {r['true_model']:.4g} px)"
+        lines.append(f"held-out reprojection RMS ({r['corners']} corners): "
+                     f"{r['nominal']:.4g} px -> {r['calibrated']:.4g} px{floor}")
+    return lines
 
 
 __all__ = ["ErrorFigures", "Validation", "validate", "error_figures", "calibration_record",
-           "write_calibration", "summary", "held_out_reprojection_line"]
+           "write_calibration", "summary", "truth_lines"]

@@ -37,7 +37,6 @@ from .export import write_dh_yaml, write_urdf
 from .geometry import so3_log
 from .identify import Identification, IdentifyOptions, identify
 from .metrics import (
-    HeldOutReprojection,
     TruthComparison,
     Validation,
     held_out_reprojection,
@@ -174,8 +173,6 @@ class PipelineResult:
         What metrics.json holds.
     warnings : list of str
         Verdicts that make the result doubtful (`verdicts`).
-    reprojection : HeldOutReprojection or None
-        A pixel fit's held-out corners, reprojected by each model.
     """
 
     identification: Identification
@@ -187,7 +184,6 @@ class PipelineResult:
     unmeasured: list[int]
     metrics: dict
     warnings: list[str] = field(default_factory=list)
-    reprojection: HeldOutReprojection | None = None
 
 
 def verdicts(ident: Identification, validation: Validation) -> list[str]:
@@ -423,7 +419,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     metrics.update(inp.metrics_extra)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     return PipelineResult(ident, validation, truth_cmp, accuracy, pose_id[cal], pose_id[val],
-                          unmeasured, metrics, warnings, reprojection)
+                          unmeasured, metrics, warnings)
 
 
 __all__ = ["TruthInputs", "PipelineInputs", "PipelineResult", "holdout_mask", "run_pipeline",

@@ -123,18 +123,10 @@ def main(cfg: DictConfig) -> None:
             print(f"held-out relative RMS vs truth: {c['relative_position_mm']:.3f} mm, "
                   f"{c['relative_orientation_deg']:.4f} deg (noise floor "
                   f"{f['relative_position_mm']:.3f} mm)")
-        if m.get("sigma_check") is not None:
-            sc = m["sigma_check"]
-            print(f"identified vs injected errors: normalised RMS {sc['normalised_rms']:.2f} "
-                  f"over {sc['parameters']} parameters, {100 * sc['within_3sigma']:.1f}% "
-                  "within 3 sigma")
-        if m.get("held_out_reprojection_rms_px") is not None:
-            from ..calibration import held_out_reprojection_line
-            from ..metrics import HeldOutReprojection
+        from ..calibration import truth_lines
 
-            r = m["held_out_reprojection_rms_px"]
-            print(held_out_reprojection_line(HeldOutReprojection(
-                r["nominal"], r["calibrated"], r["true_model"], r["corners"])))
+        for line in truth_lines(m):
+            print(line)
         if m.get("estimated_camera"):
             K = np.asarray(m["estimated_camera"]["K"])
             print(f"estimated intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} "

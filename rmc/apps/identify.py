@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from ..calibration import summary
+from ..calibration import summary, truth_lines
 from ..dataset import camera_to_yaml, corners_line, read_dataset, write_measurements
 from ..exceptions import ConfigError, TooFewPosesError
 from ..identify import IdentifyOptions
@@ -88,7 +88,9 @@ def main(cfg: DictConfig) -> None:
             folder, options, out, holdout, progress=top.bool("progress"),
             intrinsics=intrinsics, settings=settings, min_corners=top.int("min_corners", min=4),
             max_position_sigma_m=pose_sigma_limit_m(top))
-        print(summary(res.identification, res.validation, res.reprojection))
+        print(summary(res.identification, res.validation))
+        for line in truth_lines(res.metrics):
+            print(line)
         if estimated is not None:
             K = estimated.K
             print(f"estimated intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} "
