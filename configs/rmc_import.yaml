@@ -10,8 +10,16 @@ bag: ???                   # a .bag file or a ROS 2 bag folder
 out: ???                   # the dataset folder to write (must not exist or be empty)
 topics:
   joints: /joint_states    # sensor_msgs/JointState (Barrett's wam_node: /wam/joint_states)
-  image: /camera/image_raw # sensor_msgs/Image (mono8, bgr8, rgb8) or CompressedImage
+  image: /camera/image_raw # sensor_msgs/Image (mono8, bgr8, rgb8, ...) or CompressedImage
   camera_info: /camera/camera_info
+# The camera of the images, from camera_info (its roi and binning applied): raw images take
+# K and D (plumb_bob, rational_polynomial; an equidistant fisheye's images are rectified to
+# the pinhole P here), rectified ones (image_proc's image_rect*) take P without distortion.
+image_rectified: auto      # auto (rectified when topics.image is named image_rect*) | true | false
+# 16-bit images (mono16, 16UC1, rgb16, bayer_*16, 16-bit PNG) are written as 8 bits scaled by
+# the bits their samples hold, which the message does not say:
+image_bits: auto           # auto (each image's own: the smallest of 10, 12, 14, 16 that holds
+                           # its brightest pixel) | 10 | 12 | 14 | 16
 # Joint-state names of joints 1..7 in the robot's order; these are the names Barrett's
 # ROS driver (wam_node) publishes.
 joints: [wam_j1, wam_j2, wam_j3, wam_j4, wam_j5, wam_j6, wam_j7]

@@ -11,9 +11,14 @@ Times are the messages' header stamps, or the bag's receive time where a stamp i
 Images: ``sensor_msgs/Image`` in ``mono8``, ``bgr8``, ``rgb8``, ``bgra8``, ``rgba8`` (the alpha
 dropped) or a raw Bayer mosaic (``bayer_rggb8``, ``_bggr8``, ``_gbrg8``, ``_grbg8``: a machine
 vision camera's raw output, demosaiced by OpenCV), rows of ``step`` bytes, and
-``sensor_msgs/CompressedImage`` (whatever OpenCV decodes), written as PNG. 16-bit images are
-refused: whether they hold 10, 12 or 16 bits is not in the message. The camera is the
-first ``camera_info``: ``K``, ``D`` (``dist``), width and height.
+``sensor_msgs/CompressedImage`` (whatever OpenCV decodes), written as PNG. 16-bit images
+(``mono16``, ``16UC1``, ``bgr16``, ``rgb16``, ``bgra16``, ``rgba16``, ``bayer_*16``, either
+byte order, or a 16-bit PNG) are scaled to 8 bits by the depth their samples hold, which the
+message does not say: ``image_bits`` (10, 12, 14, 16), or by default each image's own, the
+smallest that holds its brightest pixel (`to_8bit`). The camera is the
+first ``camera_info``'s, for the images as they are (`rmc.camera_info`: its region and
+binning; ``K`` and ``D`` for raw images, ``P`` for rectified ones, a fisheye lens's raw images
+rectified by the import).
 """
 
 from __future__ import annotations
@@ -26,18 +31,24 @@ from pathlib import Path
 import numpy as np
 
 from .camera import CameraIntrinsics
+from .camera_info import ImageCamera, camera_from_info, rectified_topic
 from .dataset import Poses, atomic_write_bytes, write_dataset
 from .dh import N_JOINTS, DHTable
 from .exceptions import BagError
 from .still import JointTrack, StillOptions, StillPeriod, still_periods
 from .targets import Target
 
-#: Bayer mosaics (8 bit) by the colours of their top-left 2x2 block, as ROS names them, and
-#: OpenCV's demosaicing to BGR (OpenCV's own codes name the second row: RGGB is ``BayerBG``).
-_BAYER = {"bayer_rggb8": "COLOR_BayerRGGB2BGR", "bayer_bggr8": "COLOR_BayerBGGR2BGR",
-          "bayer_gbrg8": "COLOR_BayerGBRG2BGR", "bayer_grbg8": "COLOR_BayerGRBG2BGR"}
-_CHANNELS = {"mono8": 1, "bgr8": 3, "rgb8": 3, "bgra8": 4, "rgba8": 4, **dict.fromkeys(_BAYER, 1)}
-IMAGE_ENCODINGS = tuple(_CHANNELS)
+#: Bayer mosaics by the colours of their top-left 2x2 block, as ROS names them, and OpenCV's
+#: demosaicing to BGR (OpenCV's own codes name the second row: RGGB is ``BayerBG``).
+_BAYER = {f"bayer_{layout}{depth}": f"COLOR_Bayer{layout.upper()}2BGR"
+          for layout in ("rggb", "bggr", "gbrg", "grbg") for depth in (8, 16)}
+_CHANNELS = {"mono8": 1, "bgr8": 3, "rgb8": 3, "bgra8": 4, "rgba8": 4,
+             "mono16": 1, "16uc1": 1, "bgr16": 3, "rgb16": 3, "bgra16": 4, "rgba16": 4,
+             **{k: 1 for k in _BAYER}}
+IMAGE_ENCODINGS = tuple(k.upper() if k == "16uc1" else k for k in _CHANNELS)
+#: the bit depths a 16-bit sample may hold (``image_bits=auto`` takes the smallest that holds
+#: an image's brightest pixel)
+IMAGE_BITS = (10, 12, 14, 16)
 _JOINT_STATE = "sensor_msgs/msg/JointState"
 _IMAGE = "sensor_msgs/msg/Image"
 _COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -74,6 +85,8 @@ class ImportResult:
         Periods not used, with the reason.
     method : str
         The still criterion used (velocity or position).
+    camera_how : str
+        How the camera was taken from camera_info (`rmc.camera_info.ImageCamera.how`).
     """
 
     root: Path
@@ -83,6 +96,7 @@ class ImportResult:
     image_t_s: np.ndarray
     skipped: tuple[tuple[StillPeriod, str], ...] = field(default_factory=tuple)
     method: str = "velocity"
+    camera_how: str = ""
 
 
 # ----------------------------------------------------------------------------- bag reading
@@ -198,23 +212,14 @@ def read_joint_track(bag: _Bag, joint_names: Sequence[str]) -> JointTrack:
                       np.array(qd)[order] if all_velocity and qd else None)
 
 
-def read_camera(bag: _Bag) -> CameraIntrinsics:
-    """The first camera_info message as `CameraIntrinsics` (ROS 1 ``K, D`` or ROS 2 ``k, d``)."""
+def read_camera(bag: _Bag, rectified: bool) -> ImageCamera:
+    """The camera of the images, from the first camera_info message (`rmc.camera_info`)."""
     topic = bag.conn["camera_info"][0].topic
     for _, msg in bag.messages("camera_info"):
-        K = np.asarray(getattr(msg, "k", getattr(msg, "K", None)), dtype=float).reshape(-1)
-        D = np.asarray(getattr(msg, "d", getattr(msg, "D", None)), dtype=float).reshape(-1)
-        if K.size != 9 or not np.any(K):
-            raise BagError(f"{bag.path}: {topic}: K is {'all zero' if K.size == 9 else 'not 3x3'}"
-                           " (the camera is not calibrated)")
-        if D.size not in (0, 4, 5, 8):
-            raise BagError(f"{bag.path}: {topic}: distortion model {msg.distortion_model!r} with "
-                           f"{D.size} coefficients (expected 0, 4, 5 or 8: plumb_bob or "
-                           "rational_polynomial)")
-        if int(msg.width) <= 0 or int(msg.height) <= 0:
-            raise BagError(f"{bag.path}: {topic}: width and height must be positive, got "
-                           f"{msg.width}x{msg.height}")
-        return CameraIntrinsics(int(msg.width), int(msg.height), K.reshape(3, 3), D)
+        try:
+            return camera_from_info(msg, rectified=rectified)
+        except ValueError as exc:
+            raise BagError(f"{bag.path}: {topic}: {exc}") from None
     raise BagError(f"{bag.path}: topic {topic} (topics.camera_info) has no message")
 
 
@@ -227,8 +232,46 @@ def image_stamps(bag: _Bag) -> np.ndarray:
     return np.array(t)
 
 
-def decode_image(msg, msgtype: str) -> np.ndarray:
+def to_8bit(img: np.ndarray, bits: int | None = None) -> tuple[np.ndarray, int]:
+    """A 16-bit image as 8 bits: ``round(x * 255 / (2^bits - 1))``.
+
+    A 16-bit sample holds 10, 12, 14 or 16 bits of a sensor, and the message does not say
+    which. With ``bits`` None, each image's own: the smallest of `IMAGE_BITS` that holds its
+    brightest pixel. A saturated pixel (``2^bits - 1``) stays saturated (255), which the
+    glare rule of the measurement reads as washed out; contrast scaling does not move corners.
+
+    Returns
+    -------
+    img8 : array, uint8, the shape of ``img``
+    bits : int
+        The depth taken.
+    """
+    x = np.asarray(img)
+    peak = int(x.max()) if x.size else 0
+    if bits is None:
+        bits = next(b for b in IMAGE_BITS if peak < 2 ** b)
+    elif peak >= 2 ** bits:
+        raise ValueError(f"a pixel of {peak} does not fit image_bits={bits} (at most "
+                         f"{2 ** bits - 1}; give a larger image_bits, or auto)")
+    scale = 255.0 / (2 ** bits - 1)
+    return np.clip(np.rint(x * scale), 0, 255).astype(np.uint8), int(bits)
+
+
+def decode_image(msg, msgtype: str, bits: int | None = None) -> tuple[np.ndarray, int]:
     """An image message as a grey (H, W) or BGR (H, W, 3) uint8 array.
+
+    Parameters
+    ----------
+    msg : sensor_msgs Image or CompressedImage
+    msgtype : str
+    bits : int, optional
+        For 16-bit images: the bits a sample holds (`to_8bit`); None: each image's own.
+
+    Returns
+    -------
+    img : array, uint8
+    bits : int
+        8 for 8-bit images, else the depth `to_8bit` took.
 
     Raises
     ------
@@ -241,27 +284,40 @@ def decode_image(msg, msgtype: str) -> np.ndarray:
         img = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_UNCHANGED)
         if img is None:
             raise ValueError(f"compressed image ({msg.format!r}) does not decode")
+        if img.dtype == np.uint16:
+            if img.ndim == 3 and img.shape[2] == 4:
+                img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
+            return to_8bit(img, bits)
         if img.dtype != np.uint8:
-            raise ValueError(f"compressed image ({msg.format!r}) is not 8-bit")
-        return img
+            raise ValueError(f"compressed image ({msg.format!r}) is {img.dtype}, not 8 or 16 "
+                             "bit")
+        return img, 8
     enc = str(msg.encoding).lower()
-    if enc not in IMAGE_ENCODINGS:
+    if enc not in _CHANNELS:
         raise ValueError(f"image encoding {msg.encoding!r} is not supported (expected "
                          f"{', '.join(IMAGE_ENCODINGS)})")
     ch = _CHANNELS[enc]
+    wide = enc.endswith("16") or enc == "16uc1"
+    bpp = ch * (2 if wide else 1)
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     data = np.frombuffer(bytes(msg.data), np.uint8)
-    if step < w * ch or data.size < h * step:
+    if step < w * bpp or data.size < h * step:
         raise ValueError(f"image data of {data.size} bytes is short for {w}x{h} {enc} "
                          f"(step {step})")
-    img = data[:h * step].reshape(h, step)[:, :w * ch].reshape((h, w) if ch == 1 else (h, w, ch))
+    rows = np.ascontiguousarray(data[:h * step].reshape(h, step)[:, :w * bpp])
+    if wide:
+        rows = rows.view(">u2" if int(getattr(msg, "is_bigendian", 0)) else "<u2")
+        rows = rows.astype(np.uint16)
+    img = rows.reshape((h, w) if ch == 1 else (h, w, ch))
     if enc in _BAYER:
         if h < 2 or w < 2:
             raise ValueError(f"a {w}x{h} {enc} mosaic is too small to demosaic")
-        return cv2.cvtColor(np.ascontiguousarray(img), getattr(cv2, _BAYER[enc]))
-    convert = {"rgb8": cv2.COLOR_RGB2BGR, "bgra8": cv2.COLOR_BGRA2BGR,
-               "rgba8": cv2.COLOR_RGBA2BGR}.get(enc)
-    return cv2.cvtColor(np.ascontiguousarray(img), convert) if convert is not None else img.copy()
+        img = cv2.cvtColor(img, getattr(cv2, _BAYER[enc]))
+    else:
+        convert = {3: cv2.COLOR_RGB2BGR, 4: cv2.COLOR_RGBA2BGR}.get(ch) \
+            if enc.startswith("rgb") else {4: cv2.COLOR_BGRA2BGR}.get(ch)
+        img = cv2.cvtColor(img, convert) if convert is not None else img.copy()
+    return to_8bit(img, bits) if wide else (img, 8)
 
 
 def _encode_png(img: np.ndarray) -> bytes:
@@ -294,6 +350,7 @@ def _check_limits(bag_path: Path, periods: Sequence, joint_limits_rad: np.ndarra
 def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[str],
                nominal_dh: DHTable, joint_limits_rad: np.ndarray, board: Target | None,
                topics: BagTopics | None = None, still: StillOptions | None = None,
+               image_rectified: bool | None = None, image_bits: int | None = None,
                extra: dict | None = None) -> ImportResult:
     """Read a bag and write a dataset folder with one pose per still period.
 
@@ -313,6 +370,12 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         Default `BagTopics()`.
     still : StillOptions, optional
         Default `StillOptions()`.
+    image_rectified : bool, optional
+        The images are rectified (the camera is camera_info's P, no distortion); None: when
+        the image topic is named so (``image_rect*``, `rmc.camera_info.rectified_topic`).
+    image_bits : int, optional
+        The bits a 16-bit image's samples hold (one of `IMAGE_BITS`); None: each image's own
+        (`to_8bit`).
     extra : dict, optional
         Further keys for dataset.yaml (robot name, camera placement).
 
@@ -329,7 +392,10 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
     bag = _Bag(bag_path, topics)
     try:
         track = read_joint_track(bag, joint_names)
-        camera = read_camera(bag)
+        if image_rectified is None:
+            image_rectified = rectified_topic(topics.image)
+        cam = read_camera(bag, image_rectified)
+        camera = cam.camera
         t_img = image_stamps(bag)
         try:
             periods, method = still_periods(track, still)
@@ -360,20 +426,25 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         images = tuple(f"images/{i:04d}.png" for i in range(len(used)))
         pose_of = {msg_index: pose for pose, msg_index in enumerate(chosen)}
         tmp = root / ".images.partial"
+        depth_of = {}
         try:
             for msg_index, (_, msg) in enumerate(bag.messages("image", only=pose_of)):
                 if msg is None:
                     continue
                 where = f"{bag_path}: {topics.image} at {t_img[msg_index]:.3f} s"
                 try:
-                    img = decode_image(msg, bag.conn["image"][0].msgtype)
+                    img, depth = decode_image(msg, bag.conn["image"][0].msgtype, image_bits)
                 except ValueError as exc:
                     raise BagError(f"{where}: {exc}") from None
                 h, w = img.shape[:2]
-                if (w, h) != (camera.width, camera.height):
+                if (w, h) != cam.bag_size:
+                    whole = cam.bag_size == tuple(cam.info["calibrated_size"])
                     raise BagError(f"{where}: image is {w}x{h}, camera_info says "
-                                   f"{camera.width}x{camera.height}")
-                atomic_write_bytes(tmp / Path(images[pose_of[msg_index]]).name, _encode_png(img))
+                                   f"{cam.bag_size[0]}x{cam.bag_size[1]}"
+                                   f"{'' if whole else ' (by its roi and binning)'}")
+                depth_of[pose_of[msg_index]] = depth
+                atomic_write_bytes(tmp / Path(images[pose_of[msg_index]]).name,
+                                   _encode_png(cam.image(img)))
             tmp.rename(root / "images")
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -387,12 +458,19 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
                                "samples": p.n_samples, "image_stamp_s": float(t_img[c])}
                               for i, (p, c) in enumerate(zip(used, chosen))],
             "skipped_still_periods": [{"start_s": p.start_s, "end_s": p.end_s, "reason": r}
-                                      for p, r in skipped]}
+                                      for p, r in skipped],
+            "camera_info": cam.info}
+    depths = [depth_of[i] for i in range(len(used))]
+    if any(d != 8 for d in depths):  # 16-bit samples scaled to 8 bits (`to_8bit`)
+        info["image_bits"] = {"given": "auto" if image_bits is None else int(image_bits),
+                              "per_pose": depths}
     info.update(extra or {})
     write_dataset(root, nominal_dh=nominal_dh, joint_limits_rad=joint_limits_rad, poses=poses,
                   camera=camera, board=board, extra=info)
-    return ImportResult(root, poses, camera, tuple(used), t_img[chosen], tuple(skipped), method)
+    return ImportResult(root, poses, camera, tuple(used), t_img[chosen], tuple(skipped), method,
+                        cam.how)
 
 
-__all__ = ["BagTopics", "ImportResult", "IMAGE_ENCODINGS", "decode_image", "read_joint_track",
+__all__ = ["BagTopics", "ImportResult", "IMAGE_BITS", "IMAGE_ENCODINGS", "decode_image", "to_8bit",
+           "read_joint_track",
            "read_camera", "image_stamps", "import_bag"]

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .bag import BagTopics
+from .bag import IMAGE_BITS, BagTopics
 from .camera import CameraIntrinsics
 from .dh import N_JOINTS, DHTable
 from .exceptions import ConfigError
@@ -337,6 +337,27 @@ def bag_topics(cfg: Mapping[str, Any]) -> BagTopics:
     """``topics.joints``, ``topics.image``, ``topics.camera_info`` of rmc-import."""
     c = Section(cfg, "topics")
     return BagTopics(c.str("joints"), c.str("image"), c.str("camera_info"))
+
+
+def image_rectified(cfg: Mapping[str, Any]) -> bool | None:
+    """``image_rectified`` of rmc-import: true, false, or auto (None: by the topic's name)."""
+    v = cfg.get("image_rectified", "auto")
+    if v == "auto" or v is None:
+        return None
+    if isinstance(v, bool):
+        return v
+    raise ConfigError(f"image_rectified: expected auto, true or false, got {v!r}")
+
+
+def image_bits(cfg: Mapping[str, Any]) -> int | None:
+    """``image_bits`` of rmc-import: the bits a 16-bit image's samples hold, or auto (None)."""
+    v = cfg.get("image_bits", "auto")
+    if v == "auto" or v is None:
+        return None
+    if isinstance(v, int) and not isinstance(v, bool) and v in IMAGE_BITS:
+        return v
+    raise ConfigError(f"image_bits: expected auto or one of {', '.join(map(str, IMAGE_BITS))}, "
+                      f"got {v!r}")
 
 
 def still_options(cfg: Mapping[str, Any]) -> StillOptions:

@@ -104,10 +104,12 @@ def _image_msg(types, header, img: np.ndarray, encoding: str):
     if encoding == "rgb8":
         img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
     h, w = img.shape[:2]
-    ch = 1 if img.ndim == 2 else 3
-    step = w * ch + 4  # a padded row, as some drivers write
+    if encoding == "mono16":  # a 12-bit sensor's samples, little-endian
+        img = (img.astype("<u2") * 16).view(np.uint8)
+    row = img.reshape(h, -1)
+    step = row.shape[1] + 4  # a padded row, as some drivers write
     rows = np.zeros((h, step), np.uint8)
-    rows[:, :w * ch] = img.reshape(h, w * ch)
+    rows[:, :row.shape[1]] = row
     return types["sensor_msgs/msg/Image"](header=header, height=h, width=w, encoding=encoding,
                                           is_bigendian=0, step=step, data=rows.ravel())
 
@@ -117,11 +119,13 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
               encoding: str = "mono8", camera_size: tuple[int, int] | None = None,
               joint_names: tuple[str, ...] = WAM_JOINTS, velocities: bool = True,
               topics: dict | None = None, omit: tuple[str, ...] = (),
-              image_rate_hz: float = 10.0) -> Path:
+              image_rate_hz: float = 10.0, camera_info: dict | None = None) -> Path:
     """Write a bag of ``kind`` db3 | mcap | ros1 at ``path`` (a folder, or a .bag file).
 
     Joint states name the joints in a shuffled order and interleave messages of another joint
     group (a hand) on the same topic. ``omit`` drops topics (keys of `TOPICS`).
+    ``camera_info`` overrides its fields: ``distortion_model``, ``binning_x``, ``binning_y``,
+    ``roi`` (x_offset, y_offset, width, height), ``P`` (3, 4), ``R`` (3, 3).
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -162,15 +166,20 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
             events.append((t, "image", _image_msg(T, _stamp(T, t, ros1), img, encoding)))
     if "camera_info" not in omit:
         CameraInfo, ROI = T["sensor_msgs/msg/CameraInfo"], T["sensor_msgs/msg/RegionOfInterest"]
+        over = dict(camera_info or {})
+        x0, y0, rw, rh = over.pop("roi", (0, 0, 0, 0))
         for t in np.arange(rec.t_s[0], rec.t_s[-1], 1.0):
-            cal = {"D": np.zeros(5) if dist is None else dist, "K": K.ravel(),
-                   "R": np.eye(3).ravel(), "P": np.hstack([K, np.zeros((3, 1))]).ravel()}
+            cal = {"D": np.zeros(5) if dist is None else np.asarray(dist, float),
+                   "K": K.ravel(), "R": np.ravel(over.get("R", np.eye(3))),
+                   "P": np.ravel(over.get("P", np.hstack([K, np.zeros((3, 1))])))}
             if not ros1:
                 cal = {k.lower(): v for k, v in cal.items()}
             events.append((t, "camera_info", CameraInfo(
                 header=_stamp(T, t, ros1), height=height, width=width,
-                distortion_model="plumb_bob", binning_x=0, binning_y=0,
-                roi=ROI(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False), **cal)))
+                distortion_model=over.get("distortion_model", "plumb_bob"),
+                binning_x=over.get("binning_x", 0), binning_y=over.get("binning_y", 0),
+                roi=ROI(x_offset=x0, y_offset=y0, height=rh, width=rw, do_rectify=False),
+                **cal)))
     events.sort(key=lambda e: e[0])
     msgtype = {"joints": "sensor_msgs/msg/JointState", "image": img_type,
                "camera_info": "sensor_msgs/msg/CameraInfo"}

@@ -32,13 +32,15 @@ def main(cfg: DictConfig) -> None:
                          board=settings.board_spec(c["board"]),
                          topics=settings.bag_topics(c["topics"]),
                          still=settings.still_options(c),
+                         image_rectified=settings.image_rectified(c),
+                         image_bits=settings.image_bits(c),
                          extra={"robot": robot.name, **rig.info,
                                 **({} if rig.setup == "eye_to_hand" else
                                    {"setup": rig.setup})})
         for period, reason in res.skipped:
             print(f"skipped still period {period.start_s:.3f}..{period.end_s:.3f} s: {reason}")
         print(f"{len(res.poses)} still periods ({res.method}) -> {len(res.poses)} poses, "
-              f"camera {res.camera.width}x{res.camera.height}")
+              f"camera {res.camera.width}x{res.camera.height}, {res.camera_how}")
         print(f"wrote {res.root}")
 
 

@@ -116,6 +116,39 @@ def test_import_writes_a_dataset(tmp_path, wam):
     np.testing.assert_array_equal(ds.nominal_dh.values, expect.values)
 
 
+def test_import_of_a_rectified_binned_topic_takes_P_reduced(tmp_path):
+    """An image_rect topic of a 2x2-binned 32x24 camera: the dataset's camera is P reduced to
+    the 16x12 images (the pixel centres of rmc.camera_info), without distortion; with
+    image_rectified=false it is K and D; a value that is neither is one line."""
+    P = np.array([[38.0, 0, 16.5, 0], [0, 39, 11.5, 0], [0, 0, 1, 0]])
+    topics = {"image": "/camera/image_rect"}
+    bag = _bag(tmp_path, dist=np.array([0.1, 0, 0, 0, 0]), camera_size=(32, 24), topics=topics,
+               camera_info={"binning_x": 2, "binning_y": 2, "P": P})
+    common = (f"bag={bag}", "camera.position=[2,0.5,1.2]", "camera.look_at=[0,0.5,1.2]",
+              "topics.image=/camera/image_rect")
+    p = run("rmc-import", *common, f"out={tmp_path / 'ds'}", f"hydra.run.dir={tmp_path / 'r1'}")
+    assert p.returncode == 0, p.stderr
+    assert "camera 16x12, rectified images: camera_info's P; region 32x24 at (0, 0) binned " \
+           "2x2 of the calibrated 32x24" in p.stdout
+    cam = read_dataset(tmp_path / "ds").camera
+    np.testing.assert_allclose(cam.K, [[19, 0, 8], [0, 19.5, 5.5], [0, 0, 1]], atol=1e-12)
+    assert cam.dist.size == 0
+    p = run("rmc-import", *common, "image_rectified=false", f"out={tmp_path / 'ds2'}",
+            f"hydra.run.dir={tmp_path / 'r2'}")
+    assert p.returncode == 0, p.stderr
+    cam = read_dataset(tmp_path / "ds2").camera
+    np.testing.assert_allclose(cam.K, [[10, 0, 3.5], [0, 10, 2.5], [0, 0, 1]], atol=1e-12)
+    np.testing.assert_array_equal(cam.dist, [0.1, 0, 0, 0, 0])
+    p = run("rmc-import", *common, "image_rectified=maybe", f"out={tmp_path / 'ds3'}",
+            f"hydra.run.dir={tmp_path / 'r3'}")
+    assert p.returncode == 2 and p.stderr.strip().splitlines() == [
+        "rmc-import: error: image_rectified: expected auto, true or false, got 'maybe'"]
+    p = run("rmc-import", *common, "image_bits=11", f"out={tmp_path / 'ds4'}",
+            f"hydra.run.dir={tmp_path / 'r4'}")
+    assert p.returncode == 2 and p.stderr.strip().splitlines() == [
+        "rmc-import: error: image_bits: expected auto or one of 10, 12, 14, 16, got 11"]
+
+
 def test_import_eye_in_hand_writes_the_board_frame_model(tmp_path, wam):
     bag = _bag(tmp_path)
     p = run("rmc-import", f"bag={bag}", f"out={tmp_path / 'ds'}", "setup=eye_in_hand",

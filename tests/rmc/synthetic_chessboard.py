@@ -94,13 +94,18 @@ def _subpixel_grid(u0: int, v0: int, u1: int, v1: int, S: int) -> tuple[np.ndarr
 
 
 def _undistorted_subpixels(camera: CameraIntrinsics, u0: int, v0: int, u1: int, v1: int,
-                           S: int) -> tuple[np.ndarray, np.ndarray]:
+                           S: int, fisheye: np.ndarray | None = None
+                           ) -> tuple[np.ndarray, np.ndarray]:
     """Pinhole pixel coordinates (U, V), each ((v1-v0) S, (u1-u0) S), of the sub-pixel samples
     (`_subpixel_grid`) of the distorted ROI: exact at pixel centres, bilinear between them."""
     u, v = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
     pts = np.stack([u.ravel(), v.ravel()], axis=-1).reshape(-1, 1, 2)
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
-    und = cv2.undistortPoints(pts, camera.K, camera.dist, None, None, camera.K, crit)
+    if fisheye is not None:
+        und = cv2.fisheye.undistortPoints(pts, camera.K, fisheye, R=np.eye(3), P=camera.K,
+                                          criteria=crit)
+    else:
+        und = cv2.undistortPoints(pts, camera.K, camera.dist, None, None, camera.K, crit)
     und = und.reshape(v1 - v0, u1 - u0, 2).astype(np.float32)
     Ud, Vd = _subpixel_grid(u0, v0, u1, v1, S)
     big = cv2.remap(und, (Ud - u0).astype(np.float32), (Vd - v0).astype(np.float32),
@@ -112,7 +117,8 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec | CharucoSpec,
                 T_cam_board: np.ndarray, *, margin_m: float = 0.02, supersample: int = 8,
                 black: float = 25.0, white: float = 225.0, background: float = 110.0,
                 noise_sigma: float = 0.0, blur_sigma_px: float = 0.0, seed: int = 0,
-                occluders: list | None = None, occluder_grey: float = 70.0) -> np.ndarray:
+                occluders: list | None = None, occluder_grey: float = 70.0,
+                fisheye: np.ndarray | None = None) -> np.ndarray:
     """Render a grey chessboard (or ChArUco) view, through ``camera.dist`` when it has one.
 
     Parameters
@@ -133,6 +139,9 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec | CharucoSpec,
         Optional Gaussian blur (defocus), px.
     occluders : list of array (k, 2), optional
         Pixel polygons painted ``occluder_grey`` over the view (before blur and noise).
+    fisheye : array, shape (4,), optional
+        Render through OpenCV's fisheye (equidistant) model with these k1..k4 and
+        ``camera.K`` instead (``camera.dist`` must then be empty).
 
     Returns
     -------
@@ -142,7 +151,7 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec | CharucoSpec,
     tex, texel, x0 = (charuco_texture(board, margin_m) if isinstance(board, CharucoSpec)
                       else board_texture(board, margin_m))
     H_img_board = image_from_board(camera, T_cam_board)
-    distorted = bool(np.any(camera.dist != 0))
+    distorted = fisheye is not None or bool(np.any(camera.dist != 0))
     # the plate's outline in the image bounds the region worth supersampling
     h_t, w_t = tex.shape
     outline = np.array([[x0, x0, 1], [x0 + w_t * texel, x0, 1],
@@ -157,7 +166,13 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec | CharucoSpec,
         t = np.linspace(0, 1, 50)[:, None]
         edge = np.concatenate([outline[:2, k] * (1 - t) + outline[:2, (k + 1) % 4] * t
                                for k in range(4)])
-        uv = project(camera, T_cam_board, np.column_stack([edge, np.zeros(len(edge))])).T
+        edge3 = np.column_stack([edge, np.zeros(len(edge))])
+        if fisheye is not None:
+            R, t = T_cam_board[:3, :3], T_cam_board[:3, 3]
+            uv = cv2.fisheye.projectPoints(edge3.reshape(-1, 1, 3), cv2.Rodrigues(R)[0], t,
+                                           camera.K, fisheye)[0].reshape(-1, 2).T
+        else:
+            uv = project(camera, T_cam_board, edge3).T
         uv = np.clip(np.nan_to_num(uv, nan=0.0), -10, max(W, H) + 10)
     pad = 3 if distorted else 1
     u0, v0 = (max(0, int(np.floor(uv[k].min())) - pad) for k in (0, 1))
@@ -170,7 +185,7 @@ def render_view(camera: CameraIntrinsics, board: BoardSpec | CharucoSpec,
         # board (x, y) -> texel index coordinate (texel i covers [x0 + i d, x0 + (i+1) d))
         B = np.array([[1 / texel, 0, -x0 / texel - 0.5], [0, 1 / texel, -x0 / texel - 0.5],
                       [0, 0, 1]])
-        U, V = (_undistorted_subpixels(camera, u0, v0, u1, v1, S) if distorted
+        U, V = (_undistorted_subpixels(camera, u0, v0, u1, v1, S, fisheye) if distorted
                 else _subpixel_grid(u0, v0, u1, v1, S))
         M = B @ np.linalg.inv(H_img_board)
         w = M[2, 0] * U + M[2, 1] * V + M[2, 2]

@@ -93,7 +93,7 @@ def test_raw_images_decode_to_opencv_order(encoding):
     rows[:, :16 * ch] = img.reshape(12, -1)
     msg = _msg(encoding=encoding, height=12, width=16, step=16 * ch + 3, data=rows.ravel())
     expect = bgr[..., 0] if encoding == "mono8" else bgr
-    np.testing.assert_array_equal(decode_image(msg, "sensor_msgs/msg/Image"), expect)
+    np.testing.assert_array_equal(decode_image(msg, "sensor_msgs/msg/Image")[0], expect)
 
 
 def _mosaic(bgr: np.ndarray, layout: str) -> np.ndarray:
@@ -119,8 +119,8 @@ def test_bayer_mosaics_demosaic_to_their_colours(layout):
     rows = np.zeros((12, 19), np.uint8)                       # padded rows
     rows[:, :16] = raw
     msg = _msg(encoding=f"bayer_{layout}8", height=12, width=16, step=19, data=rows.ravel())
-    got = decode_image(msg, "sensor_msgs/msg/Image")
-    assert got.shape == (12, 16, 3)
+    got, depth = decode_image(msg, "sensor_msgs/msg/Image")
+    assert got.shape == (12, 16, 3) and depth == 8
     assert np.abs(got[2:-2, 2:-2].astype(int) - bgr[2:-2, 2:-2]).max() <= 1
 
 
@@ -130,12 +130,56 @@ def test_four_channel_images_lose_their_alpha(encoding):
     four = np.concatenate([bgr if encoding == "bgra8" else bgr[..., ::-1],
                            np.full((12, 16, 1), 77, np.uint8)], axis=2)
     msg = _msg(encoding=encoding, height=12, width=16, step=64, data=four.ravel())
-    np.testing.assert_array_equal(decode_image(msg, "sensor_msgs/msg/Image"), bgr)
+    np.testing.assert_array_equal(decode_image(msg, "sensor_msgs/msg/Image")[0], bgr)
+
+
+@pytest.mark.parametrize("encoding,big", [("mono16", 0), ("mono16", 1), ("16UC1", 0),
+                                          ("rgb16", 1), ("bayer_rggb16", 0)])
+def test_sixteen_bit_images_scale_by_the_depth_their_samples_hold(encoding, big):
+    """A 12-bit sensor's image in 16-bit samples (either byte order): each grey level x comes
+    back as round(x 255 / 4095) with image_bits=auto (its brightest pixel fits 12 bits and
+    not 10) and with image_bits=12; 4095, saturated, stays 255. image_bits=10 is refused."""
+    grey = (np.arange(12 * 16).reshape(12, 16) * 21 % 4001).astype(np.uint16)
+    grey[0, :2] = 4000, 4095
+    if encoding == "rgb16":
+        img = np.stack([grey // 2, grey, grey // 3], axis=-1)  # R, G, B
+        expect = np.rint(img[..., ::-1].astype(float) * 255 / 4095)
+    elif encoding.startswith("bayer"):
+        img = grey.copy()
+        img[:] = 3000  # a flat grey mosaic demosaics to that grey in every channel
+        img[0, 0] = 4000
+        expect = None
+    else:
+        img, expect = grey, np.rint(grey.astype(float) * 255 / 4095)
+    data = img.astype(">u2" if big else "<u2").tobytes()
+    step = 16 * (img.shape[2] if img.ndim == 3 else 1) * 2
+    msg = _msg(encoding=encoding, height=12, width=16, step=step, is_bigendian=big,
+               data=np.frombuffer(data, np.uint8))
+    for bits in (None, 12):
+        got, depth = decode_image(msg, "sensor_msgs/msg/Image", bits)
+        assert depth == 12 and got.dtype == np.uint8
+        if expect is None:
+            assert np.all(got[3:-3, 3:-3] == round(3000 * 255 / 4095))
+        else:
+            np.testing.assert_array_equal(got, expect)
+    if expect is not None and encoding != "rgb16":
+        assert got[0, 1] == 255 and got[0, 0] == 249
+    with pytest.raises(ValueError, match=r"a pixel of \d+ does not fit image_bits=10 \(at most"):
+        decode_image(msg, "sensor_msgs/msg/Image", 10)
+
+
+def test_a_sixteen_bit_png_scales_like_a_raw_one():
+    grey = np.array([[0, 512, 1023], [100, 200, 300]], np.uint16)  # 10 bits
+    ok, buf = cv2.imencode(".png", grey)
+    got, depth = decode_image(_msg(format="png", data=buf.ravel()),
+                              "sensor_msgs/msg/CompressedImage")
+    assert depth == 10
+    np.testing.assert_array_equal(got, np.rint(grey.astype(float) * 255 / 1023))
 
 
 def test_unsupported_encoding_and_bad_compressed_data():
-    with pytest.raises(ValueError, match="encoding '16UC1' is not supported"):
-        decode_image(_msg(encoding="16UC1", height=1, width=1, step=2, data=np.zeros(2, np.uint8)),
+    with pytest.raises(ValueError, match="encoding '32FC1' is not supported"):
+        decode_image(_msg(encoding="32FC1", height=1, width=1, step=4, data=np.zeros(4, np.uint8)),
                      "sensor_msgs/msg/Image")
     with pytest.raises(ValueError, match="does not decode"):
         decode_image(_msg(format="jpeg", data=np.arange(10, dtype=np.uint8)),
@@ -170,6 +214,21 @@ def test_import_writes_one_pose_per_still_period(tmp_path, q_stops, kind, encodi
     np.testing.assert_array_equal(ds.nominal_dh.values, np.eye(9, 4))
     meta = yaml.safe_load((tmp_path / "ds/dataset.yaml").read_text())
     assert meta["source"] == "rmc-import" and len(meta["still_periods"]) == 4
+
+
+def test_a_sixteen_bit_bag_imports_at_its_depth(tmp_path, q_stops):
+    """mono16 frames of a 12-bit sensor (8-bit levels x 16): written as the 8-bit levels
+    round(16 x 255 / 4095) x, within rounding; dataset.yaml lists the depth taken per pose."""
+    rec = stop_and_go(q_stops)
+    write_bag(tmp_path / "b", "db3", rec, still_image=lambda k: still_image(k)[..., 0] * 0 +
+              np.uint8(200 + 10 * k), moving_image=MOVING[..., 0], K=K, encoding="mono16")
+    _import(tmp_path / "b", tmp_path / "ds")
+    ds = read_dataset(tmp_path / "ds")
+    for k, name in enumerate(ds.poses.image):
+        img = cv2.imread(str(tmp_path / "ds" / name), cv2.IMREAD_UNCHANGED)
+        assert img.dtype == np.uint8 and np.all(img == round((200 + 10 * k) * 16 * 255 / 4095))
+    meta = yaml.safe_load((tmp_path / "ds/dataset.yaml").read_text())
+    assert meta["image_bits"] == {"given": "auto", "per_pose": [12, 12, 12, 12]}
 
 
 def test_position_criterion_when_the_bag_has_no_velocities(tmp_path, q_stops):
