@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .camera import CameraIntrinsics
-from .camera_info import ImageCamera, camera_from_info, rectified_topic
+from .camera_info import ImageCamera, camera_from_info, camera_info_fields, rectified_topic
 from .dataset import Poses, atomic_write_bytes, write_dataset
 from .dh import N_JOINTS, DHTable
 from .exceptions import BagError
@@ -213,14 +213,32 @@ def read_joint_track(bag: _Bag, joint_names: Sequence[str]) -> JointTrack:
 
 
 def read_camera(bag: _Bag, rectified: bool) -> ImageCamera:
-    """The camera of the images, from the first camera_info message (`rmc.camera_info`)."""
+    """The camera of the images, from the first camera_info message (`rmc.camera_info`).
+
+    Every later message must describe the same camera: one whose calibration, size, region or
+    binning changes (a camera recalibrated or reconfigured while recording) is refused with
+    the time and the field, since the images before and after it need different cameras.
+    """
     topic = bag.conn["camera_info"][0].topic
-    for _, msg in bag.messages("camera_info"):
-        try:
-            return camera_from_info(msg, rectified=rectified)
-        except ValueError as exc:
-            raise BagError(f"{bag.path}: {topic}: {exc}") from None
-    raise BagError(f"{bag.path}: topic {topic} (topics.camera_info) has no message")
+    first, cam = None, None
+    for t_ns, msg in bag.messages("camera_info"):
+        fields = camera_info_fields(msg)
+        if first is None:
+            try:
+                cam = camera_from_info(msg, rectified=rectified)
+            except ValueError as exc:
+                raise BagError(f"{bag.path}: {topic}: {exc}") from None
+            first = fields
+            continue
+        changed = [k for k in first if not np.array_equal(first[k], fields[k])]
+        if changed:
+            raise BagError(f"{bag.path}: {topic}: the camera changes at "
+                           f"{_stamp_s(msg, t_ns):.3f} s ({', '.join(changed)} differ from the "
+                           "first camera_info): rmc-import takes one camera per bag; split the "
+                           "recording there (ros2 bag convert, rosbag filter)")
+    if cam is None:
+        raise BagError(f"{bag.path}: topic {topic} (topics.camera_info) has no message")
+    return cam
 
 
 def image_stamps(bag: _Bag) -> np.ndarray:

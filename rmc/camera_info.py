@@ -90,6 +90,19 @@ def _field(msg, name: str):
     return getattr(msg, name.upper(), None) if v is None else v
 
 
+def camera_info_fields(msg) -> dict[str, np.ndarray]:
+    """The fields of a camera_info that fix the camera of its images, by name (K, D, R, P, the
+    size, the model, binning and roi), for telling whether two messages describe one camera."""
+    roi = getattr(msg, "roi", None)
+    return {"K": np.asarray(_field(msg, "k"), float), "D": np.asarray(_field(msg, "d"), float),
+            "R": np.asarray(_field(msg, "r"), float), "P": np.asarray(_field(msg, "p"), float),
+            "size": np.array([int(msg.width), int(msg.height)]),
+            "distortion_model": np.array(str(msg.distortion_model)),
+            "binning": np.array([int(msg.binning_x), int(msg.binning_y)]),
+            "roi": np.array([int(roi.x_offset), int(roi.y_offset), int(roi.width),
+                             int(roi.height)] if roi is not None else [0, 0, 0, 0])}
+
+
 def reduction(x0: int, y0: int, bx: int, by: int) -> np.ndarray:
     """``S`` of the module docstring: full-resolution pixels to the reduced image's, (3, 3)."""
     return np.array([[1.0 / bx, 0.0, -(x0 + (bx - 1) / 2.0) / bx],
@@ -180,5 +193,5 @@ def camera_from_info(msg, *, rectified: bool) -> ImageCamera:
                         "camera": "P" if P_img is not None else "K"})
 
 
-__all__ = ["DISTORTION_MODELS", "ImageCamera", "camera_from_info", "rectified_topic",
-           "reduction"]
+__all__ = ["DISTORTION_MODELS", "ImageCamera", "camera_from_info", "camera_info_fields",
+           "rectified_topic", "reduction"]

@@ -125,7 +125,8 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
     Joint states name the joints in a shuffled order and interleave messages of another joint
     group (a hand) on the same topic. ``omit`` drops topics (keys of `TOPICS`).
     ``camera_info`` overrides its fields: ``distortion_model``, ``binning_x``, ``binning_y``,
-    ``roi`` (x_offset, y_offset, width, height), ``P`` (3, 4), ``R`` (3, 3).
+    ``roi`` (x_offset, y_offset, width, height), ``P`` (3, 4), ``R`` (3, 3), and ``K_from``
+    (t_s, K): another K from that time on.
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -168,9 +169,11 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
         CameraInfo, ROI = T["sensor_msgs/msg/CameraInfo"], T["sensor_msgs/msg/RegionOfInterest"]
         over = dict(camera_info or {})
         x0, y0, rw, rh = over.pop("roi", (0, 0, 0, 0))
+        t_change, K_after = over.pop("K_from", (np.inf, K))  # a camera that changes at t_change
         for t in np.arange(rec.t_s[0], rec.t_s[-1], 1.0):
             cal = {"D": np.zeros(5) if dist is None else np.asarray(dist, float),
-                   "K": K.ravel(), "R": np.ravel(over.get("R", np.eye(3))),
+                   "K": (K if t < t_change else K_after).ravel(),
+                   "R": np.ravel(over.get("R", np.eye(3))),
                    "P": np.ravel(over.get("P", np.hstack([K, np.zeros((3, 1))])))}
             if not ros1:
                 cal = {k.lower(): v for k, v in cal.items()}

@@ -270,6 +270,11 @@ BAD = {
     "no still period": ({"still_s": 0.2}, "no still period of at least 0.5 s with every joint "
                                           "velocity below 0.01 rad/s"),
     "image size": ({"camera_size": (20, 12)}, "image is 16x12, camera_info says 20x12"),
+    "camera changes": ({"camera_info": {"K_from": (2.5, np.diag([21.0, 20, 1]))}},
+                       "/camera/camera_info: the camera changes at 3.000 s (K differ from the "
+                       "first camera_info): rmc-import takes one camera per bag"),
+    "fisheye coefficients": ({"camera_info": {"distortion_model": "equidistant"}},
+                             "distortion_model equidistant with 5 coefficients in D"),
     "joint names": ({"joint_names": tuple(f"j{k}" for k in range(1, 8))},
                     "names every joint of 'joints' (wam_j1"),
 }
