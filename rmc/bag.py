@@ -26,6 +26,7 @@ from __future__ import annotations
 import shutil
 from collections.abc import Container, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +88,8 @@ class ImportResult:
         The still criterion used (velocity or position).
     camera_how : str
         How the camera was taken from camera_info (`rmc.camera_info.ImageCamera.how`).
+    warnings : tuple of str
+        What the user should know about the images (JPEG below `JPEG_QUALITY_WARN`).
     """
 
     root: Path
@@ -97,6 +100,7 @@ class ImportResult:
     skipped: tuple[tuple[StillPeriod, str], ...] = field(default_factory=tuple)
     method: str = "velocity"
     camera_how: str = ""
+    warnings: tuple[str, ...] = ()
 
 
 # ----------------------------------------------------------------------------- bag reading
@@ -248,6 +252,57 @@ def image_stamps(bag: _Bag) -> np.ndarray:
         raise BagError(f"{bag.path}: topic {bag.conn['image'][0].topic} (topics.image) has no "
                        "message")
     return np.array(t)
+
+
+#: below this JPEG quality (IJG scale) the measured poses' covariances come out optimistic
+#: (docs/camera.md: mean Mahalanobis^2 6.6-7.7 for 6 at 50-70, 3.9-5.0 at 80-90 and for PNG)
+JPEG_QUALITY_WARN = 70
+
+
+def _jpeg_luma_table(data: bytes) -> np.ndarray | None:
+    """The first quantisation table (Tq = 0, zigzag order) of a JPEG's DQT segments, or None
+    when ``data`` is no JPEG or has none."""
+    if data[:2] != b"\xff\xd8":
+        return None
+    i = 2
+    while i + 4 <= len(data) and data[i] == 0xFF:
+        marker, length = data[i + 1], int.from_bytes(data[i + 2:i + 4], "big")
+        if marker == 0xDA:  # start of scan: no table before it
+            return None
+        if marker == 0xDB:
+            j, end = i + 4, i + 2 + length
+            while j < end:
+                precision, table = data[j] >> 4, data[j] & 0x0F
+                size = 128 if precision else 64
+                values = np.frombuffer(data[j + 1:j + 1 + size], ">u2" if precision else "u1")
+                if table == 0 and values.size == 64:
+                    return values.astype(float)
+                j += 1 + size
+        i += 2 + length
+    return None
+
+
+@lru_cache(maxsize=1)
+def _ijg_tables() -> np.ndarray:
+    """The luminance tables of the IJG qualities 1..100, shape (100, 64), from OpenCV's own
+    encoder (libjpeg's scaling of the standard table)."""
+    import cv2
+
+    grey = np.full((8, 8), 128, np.uint8)
+    return np.array([_jpeg_luma_table(cv2.imencode(".jpg", grey, [cv2.IMWRITE_JPEG_QUALITY,
+                                                                  q])[1].tobytes())
+                     for q in range(1, 101)])
+
+
+def jpeg_quality(data: bytes) -> int | None:
+    """The IJG quality (1..100) whose luminance table is nearest a JPEG's, or None for data
+    that is no JPEG. A camera's own encoder need not use IJG's tables: the nearest quality is
+    then an equivalent, not its setting."""
+    table = _jpeg_luma_table(bytes(data))
+    if table is None:
+        return None
+    d = np.abs(np.log(_ijg_tables()) - np.log(np.maximum(table, 1.0))).sum(axis=1)
+    return int(np.argmin(d)) + 1
 
 
 def to_8bit(img: np.ndarray, bits: int | None = None) -> tuple[np.ndarray, int]:
@@ -444,7 +499,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         images = tuple(f"images/{i:04d}.png" for i in range(len(used)))
         pose_of = {msg_index: pose for pose, msg_index in enumerate(chosen)}
         tmp = root / ".images.partial"
-        depth_of = {}
+        depth_of, quality_of = {}, {}
         try:
             for msg_index, (_, msg) in enumerate(bag.messages("image", only=pose_of)):
                 if msg is None:
@@ -461,6 +516,8 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
                                    f"{cam.bag_size[0]}x{cam.bag_size[1]}"
                                    f"{'' if whole else ' (by its roi and binning)'}")
                 depth_of[pose_of[msg_index]] = depth
+                if bag.conn["image"][0].msgtype == _COMPRESSED:
+                    quality_of[pose_of[msg_index]] = jpeg_quality(bytes(msg.data))
                 atomic_write_bytes(tmp / Path(images[pose_of[msg_index]]).name,
                                    _encode_png(cam.image(img)))
             tmp.rename(root / "images")
@@ -482,13 +539,24 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
     if any(d != 8 for d in depths):  # 16-bit samples scaled to 8 bits (`to_8bit`)
         info["image_bits"] = {"given": "auto" if image_bits is None else int(image_bits),
                               "per_pose": depths}
+    warnings = []
+    quality = [quality_of.get(i) for i in range(len(used))]
+    if any(q is not None for q in quality):
+        info["jpeg_quality"] = quality
+        low = [q for q in quality if q is not None and q < JPEG_QUALITY_WARN]
+        if low:
+            warnings.append(f"{len(low)} of {len(used)} images are JPEG below quality "
+                            f"{JPEG_QUALITY_WARN} (IJG scale, lowest {min(low)}): their poses' "
+                            "stated sigma is optimistic (docs/camera.md); record PNG or raw "
+                            "images, or JPEG at 80 or more")
     info.update(extra or {})
     write_dataset(root, nominal_dh=nominal_dh, joint_limits_rad=joint_limits_rad, poses=poses,
                   camera=camera, board=board, extra=info)
     return ImportResult(root, poses, camera, tuple(used), t_img[chosen], tuple(skipped), method,
-                        cam.how)
+                        cam.how, tuple(warnings))
 
 
-__all__ = ["BagTopics", "ImportResult", "IMAGE_BITS", "IMAGE_ENCODINGS", "decode_image", "to_8bit",
+__all__ = ["BagTopics", "ImportResult", "IMAGE_BITS", "IMAGE_ENCODINGS", "JPEG_QUALITY_WARN",
+           "decode_image", "jpeg_quality", "to_8bit",
            "read_joint_track",
            "read_camera", "image_stamps", "import_bag"]

@@ -96,10 +96,12 @@ def _stamp(types, t_s: float, ros1: bool):
 
 
 def _image_msg(types, header, img: np.ndarray, encoding: str):
-    if encoding in ("png", "jpeg"):
-        ok, buf = cv2.imencode(f".{'jpg' if encoding == 'jpeg' else 'png'}", img)
+    if encoding == "png" or encoding.startswith("jpeg"):  # jpeg, or jpegQ at quality Q
+        quality = int(encoding[4:] or 95)
+        ok, buf = cv2.imencode(".png" if encoding == "png" else ".jpg", img,
+                               [] if encoding == "png" else [cv2.IMWRITE_JPEG_QUALITY, quality])
         assert ok
-        return types["sensor_msgs/msg/CompressedImage"](header=header, format=encoding,
+        return types["sensor_msgs/msg/CompressedImage"](header=header, format=encoding[:4],
                                                          data=buf.ravel())
     if encoding == "rgb8":
         img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
@@ -144,7 +146,8 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
         plugin = StoragePlugin.MCAP if kind == "mcap" else StoragePlugin.SQLITE3
         writer = Writer(path, version=9, storage_plugin=plugin)
     serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
-    img_type = "sensor_msgs/msg/CompressedImage" if encoding in ("png", "jpeg") else \
+    img_type = "sensor_msgs/msg/CompressedImage" if encoding == "png" or \
+        encoding.startswith("jpeg") else \
         "sensor_msgs/msg/Image"
     h0, w0 = moving_image.shape[:2]
     width, height = camera_size or (w0, h0)

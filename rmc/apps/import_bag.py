@@ -37,6 +37,8 @@ def main(cfg: DictConfig) -> None:
                          extra={"robot": robot.name, **rig.info,
                                 **({} if rig.setup == "eye_to_hand" else
                                    {"setup": rig.setup})})
+        for warning in res.warnings:
+            print(f"warning: {warning}")
         for period, reason in res.skipped:
             print(f"skipped still period {period.start_s:.3f}..{period.end_s:.3f} s: {reason}")
         print(f"{len(res.poses)} still periods ({res.method}) -> {len(res.poses)} poses, "

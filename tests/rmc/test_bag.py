@@ -231,6 +231,37 @@ def test_a_sixteen_bit_bag_imports_at_its_depth(tmp_path, q_stops):
     assert meta["image_bits"] == {"given": "auto", "per_pose": [12, 12, 12, 12]}
 
 
+def test_jpeg_quality_is_read_from_the_quantisation_table():
+    """The IJG quality of JPEGs written by another encoder (Pillow's libjpeg, not OpenCV's,
+    whose tables the estimate compares with), and None for what is no JPEG."""
+    import io
+
+    from PIL import Image
+
+    from rmc.bag import jpeg_quality
+
+    img = np.random.default_rng(0).integers(0, 256, (48, 64), dtype=np.uint8)
+    for q in (20, 50, 69, 70, 85, 95):
+        buf = io.BytesIO()
+        Image.fromarray(img).save(buf, format="JPEG", quality=q)
+        assert jpeg_quality(buf.getvalue()) == q
+    assert jpeg_quality(cv2.imencode(".png", img)[1].tobytes()) is None
+    assert jpeg_quality(b"\xff\xd8\xff") is None
+
+
+def test_low_quality_jpeg_images_are_reported(tmp_path, q_stops):
+    rec = stop_and_go(q_stops)
+    for q, warned in ((50, True), (90, False)):
+        write_bag(tmp_path / f"b{q}", "db3", rec, still_image=still_image, moving_image=MOVING,
+                  K=K, encoding=f"jpeg{q}")
+        res = _import(tmp_path / f"b{q}", tmp_path / f"ds{q}")
+        meta = yaml.safe_load((tmp_path / f"ds{q}/dataset.yaml").read_text())
+        assert meta["jpeg_quality"] == [q] * 4
+        assert bool(res.warnings) == warned
+    assert res.warnings == () and "4 of 4 images are JPEG below quality 70 (IJG scale, " \
+        "lowest 50)" in _import(tmp_path / "b50", tmp_path / "again").warnings[0]
+
+
 def test_position_criterion_when_the_bag_has_no_velocities(tmp_path, q_stops):
     rec = stop_and_go(q_stops, noise_rad=1e-5, rng=np.random.default_rng(2))
     write_bag(tmp_path / "b", "mcap", rec, still_image=still_image, moving_image=MOVING, K=K,
