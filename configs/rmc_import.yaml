@@ -24,6 +24,11 @@ image_bits: auto           # auto (each image's own: the smallest of 10, 12, 14,
 # ROS driver (wam_node) publishes.
 joints: [wam_j1, wam_j2, wam_j3, wam_j4, wam_j5, wam_j6, wam_j7]
 settle_s: 0.5              # a still period lasts at least this long, s
+# The camera's clock against the joints': t_joints = t_image + time_offset_s. The import also
+# estimates it from when the images change (docs/camera.md) and refuses an offset that would
+# put a chosen image outside its still period; auto applies the estimate.
+time_offset_s: 0.0         # s, or auto
+max_time_offset_s: 2.0     # the estimate searches +- this, s
 still:
   method: auto             # auto (velocity when the joint states carry it) | velocity | position
   velocity_tol_rad_s: 0.01 # every joint slower than this

@@ -37,6 +37,7 @@ from .dataset import Poses, atomic_write_bytes, write_dataset
 from .dh import N_JOINTS, DHTable
 from .exceptions import BagError
 from .still import JointTrack, StillOptions, StillPeriod, still_periods
+from .sync import OffsetEstimate, estimate_offset, frame_change, reduced_grey
 from .targets import Target
 
 #: Bayer mosaics by the colours of their top-left 2x2 block, as ROS names them, and OpenCV's
@@ -89,7 +90,13 @@ class ImportResult:
     camera_how : str
         How the camera was taken from camera_info (`rmc.camera_info.ImageCamera.how`).
     warnings : tuple of str
-        What the user should know about the images (JPEG below `JPEG_QUALITY_WARN`).
+        What the user should know about the images (JPEG below `JPEG_QUALITY_WARN`, an
+        offset that could not be estimated).
+    time_offset_s : float
+        The offset used, ``t_joints = t_image + time_offset_s``, s; `image_t_s` is on the
+        joints' clock.
+    time_offset : OffsetEstimate or None
+        What the images say of it (`rmc.sync`).
     """
 
     root: Path
@@ -101,6 +108,8 @@ class ImportResult:
     method: str = "velocity"
     camera_how: str = ""
     warnings: tuple[str, ...] = ()
+    time_offset_s: float = 0.0
+    time_offset: OffsetEstimate | None = None
 
 
 # ----------------------------------------------------------------------------- bag reading
@@ -245,13 +254,56 @@ def read_camera(bag: _Bag, rectified: bool) -> ImageCamera:
     return cam
 
 
-def image_stamps(bag: _Bag) -> np.ndarray:
-    """Stamp of every image message, in bag order, s, shape (n_images,)."""
-    t = [_stamp_s(msg, t_ns) for t_ns, msg in bag.messages("image")]
+def image_stream(bag: _Bag, bits: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Stamp of every image message and its change against the previous one, in bag order.
+
+    Returns
+    -------
+    t_s : array, shape (n_images,)
+        Stamps, s (the image clock).
+    change : array, shape (n_images,)
+        `rmc.sync.frame_change` against the previous image, grey levels (NaN for the first
+        and for an image that does not decode: only the images an import uses must).
+    """
+    import cv2
+
+    compressed = bag.conn["image"][0].msgtype == _COMPRESSED
+    t, change, previous = [], [], None
+    for t_ns, msg in bag.messages("image"):
+        t.append(_stamp_s(msg, t_ns))
+        try:
+            if compressed:  # decoded at a quarter of the size: fast, and all the test needs
+                g = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8),
+                                 cv2.IMREAD_REDUCED_GRAYSCALE_4)
+                current = None if g is None else g.astype(np.float32)
+            else:
+                current = reduced_grey(decode_image(msg, _IMAGE, bits)[0])
+        except ValueError:
+            current = None
+        change.append(frame_change(previous, current) if current is not None else np.nan)
+        previous = current
     if not t:
         raise BagError(f"{bag.path}: topic {bag.conn['image'][0].topic} (topics.image) has no "
                        "message")
-    return np.array(t)
+    return np.array(t), np.array(change)
+
+
+def _clock_check(bag_path: Path, est: OffsetEstimate, offset_s: float, t_chosen: np.ndarray,
+                 used: Sequence[StillPeriod]) -> None:
+    """Refuse an image clock that the images show to be off by more than the still periods
+    forgive (`rmc.sync`): the chosen images, moved by the rest of the estimated offset, must
+    still lie in their periods."""
+    if not est.trusted:
+        return
+    moved = t_chosen + (est.offset_s - offset_s)
+    out = sum(not (p.start_s <= t <= p.end_s) for p, t in zip(used, moved))
+    if out:
+        raise BagError(f"{bag_path}: the images' clock looks {est.offset_s - offset_s:+.3f} s "
+                       f"off the joint states' (when the images change correlates with when "
+                       f"the joints move at {est.correlation:.2f}, at the offset given "
+                       f"{est.correlation_at_zero:.2f}): {out} of {len(used)} chosen images "
+                       f"would be taken outside their still period; give "
+                       f"time_offset_s={est.offset_s:.3f}, or auto")
 
 
 #: below this JPEG quality (IJG scale) the measured poses' covariances come out optimistic
@@ -424,6 +476,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
                nominal_dh: DHTable, joint_limits_rad: np.ndarray, board: Target | None,
                topics: BagTopics | None = None, still: StillOptions | None = None,
                image_rectified: bool | None = None, image_bits: int | None = None,
+               time_offset_s: float | None = 0.0, max_time_offset_s: float = 2.0,
                extra: dict | None = None) -> ImportResult:
     """Read a bag and write a dataset folder with one pose per still period.
 
@@ -449,6 +502,12 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
     image_bits : int, optional
         The bits a 16-bit image's samples hold (one of `IMAGE_BITS`); None: each image's own
         (`to_8bit`).
+    time_offset_s : float or None
+        ``t_joints = t_image + time_offset_s``, s; None: estimated from when the images change
+        (`rmc.sync`). An estimate, made either way, that the given offset would put a chosen
+        image outside its still period is refused.
+    max_time_offset_s : float
+        Largest offset the estimate searches, s.
     extra : dict, optional
         Further keys for dataset.yaml (robot name, camera placement).
 
@@ -469,7 +528,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
             image_rectified = rectified_topic(topics.image)
         cam = read_camera(bag, image_rectified)
         camera = cam.camera
-        t_img = image_stamps(bag)
+        t_img, change = image_stream(bag, image_bits)
         try:
             periods, method = still_periods(track, still)
         except ValueError as exc:  # still.method=velocity without velocities
@@ -481,6 +540,11 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
             raise BagError(f"{bag_path}: no still period of at least {still.settle_s:g} s with "
                            f"{tol} in {track.t_s.size} joint states over "
                            f"{track.t_s[-1] - track.t_s[0]:.3g} s")
+        est = estimate_offset(t_img, change, [(p.start_s, p.end_s) for p in periods],
+                              max_time_offset_s)
+        auto = time_offset_s is None
+        offset_s = (est.offset_s if est.trusted else 0.0) if auto else float(time_offset_s)
+        t_img = t_img + offset_s  # the joints' clock from here on
         # the image nearest the middle of each period, if it lies inside the period
         middle_s = np.array([p.middle_s for p in periods])
         nearest = np.argmin(np.abs(t_img[None, :] - middle_s[:, None]), axis=1)
@@ -495,6 +559,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         if not used:
             raise BagError(f"{bag_path}: none of the {len(periods)} still periods has an image "
                            f"on {topics.image} inside it")
+        _clock_check(bag_path, est, offset_s, t_img[chosen], used)
         _check_limits(bag_path, used, joint_limits_rad, joint_names)
         images = tuple(f"images/{i:04d}.png" for i in range(len(used)))
         pose_of = {msg_index: pose for pose, msg_index in enumerate(chosen)}
@@ -534,12 +599,19 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
                               for i, (p, c) in enumerate(zip(used, chosen))],
             "skipped_still_periods": [{"start_s": p.start_s, "end_s": p.end_s, "reason": r}
                                       for p, r in skipped],
-            "camera_info": cam.info}
+            "camera_info": cam.info,
+            "time_offset_s": {"used": offset_s, "given": "auto" if auto else offset_s,
+                              "estimated": est.offset_s, "correlation": est.correlation,
+                              "correlation_at_offset_given": est.correlation_at_zero,
+                              "trusted": est.trusted}}
     depths = [depth_of[i] for i in range(len(used))]
     if any(d != 8 for d in depths):  # 16-bit samples scaled to 8 bits (`to_8bit`)
         info["image_bits"] = {"given": "auto" if image_bits is None else int(image_bits),
                               "per_pose": depths}
     warnings = []
+    if auto and not est.trusted:
+        warnings.append("time_offset_s=auto: the images do not tell when the arm moved "
+                        f"(correlation {est.correlation:.2f}), so no offset is applied")
     quality = [quality_of.get(i) for i in range(len(used))]
     if any(q is not None for q in quality):
         info["jpeg_quality"] = quality
@@ -553,10 +625,10 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
     write_dataset(root, nominal_dh=nominal_dh, joint_limits_rad=joint_limits_rad, poses=poses,
                   camera=camera, board=board, extra=info)
     return ImportResult(root, poses, camera, tuple(used), t_img[chosen], tuple(skipped), method,
-                        cam.how, tuple(warnings))
+                        cam.how, tuple(warnings), offset_s, est)
 
 
 __all__ = ["BagTopics", "ImportResult", "IMAGE_BITS", "IMAGE_ENCODINGS", "JPEG_QUALITY_WARN",
            "decode_image", "jpeg_quality", "to_8bit",
            "read_joint_track",
-           "read_camera", "image_stamps", "import_bag"]
+           "read_camera", "image_stream", "import_bag"]

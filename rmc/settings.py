@@ -349,6 +349,21 @@ def image_rectified(cfg: Mapping[str, Any]) -> bool | None:
     raise ConfigError(f"image_rectified: expected auto, true or false, got {v!r}")
 
 
+def time_offset(cfg: Mapping[str, Any]) -> tuple[float | None, float]:
+    """``time_offset_s`` (a number of seconds, or auto: None) and ``max_time_offset_s`` of
+    rmc-import."""
+    v = cfg.get("time_offset_s", 0.0)
+    top = Section(cfg)
+    limit = top.float("max_time_offset_s", 2.0, positive=True)
+    if v == "auto":
+        return None, limit
+    try:
+        return top.float("time_offset_s", 0.0), limit
+    except ConfigError:
+        raise ConfigError(f"time_offset_s: expected a number of seconds or auto, got {v!r}"
+                          ) from None
+
+
 def image_bits(cfg: Mapping[str, Any]) -> int | None:
     """``image_bits`` of rmc-import: the bits a 16-bit image's samples hold, or auto (None)."""
     v = cfg.get("image_bits", "auto")

@@ -117,18 +117,22 @@ def _image_msg(types, header, img: np.ndarray, encoding: str):
 
 
 def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[int], np.ndarray],
-              moving_image: np.ndarray, K: np.ndarray, dist: np.ndarray | None = None,
+              moving_image: np.ndarray | Callable[[float], np.ndarray], K: np.ndarray,
+              dist: np.ndarray | None = None,
               encoding: str = "mono8", camera_size: tuple[int, int] | None = None,
               joint_names: tuple[str, ...] = WAM_JOINTS, velocities: bool = True,
               topics: dict | None = None, omit: tuple[str, ...] = (),
-              image_rate_hz: float = 10.0, camera_info: dict | None = None) -> Path:
+              image_rate_hz: float = 10.0, camera_info: dict | None = None,
+              image_clock_offset_s: float = 0.0) -> Path:
     """Write a bag of ``kind`` db3 | mcap | ros1 at ``path`` (a folder, or a .bag file).
 
     Joint states name the joints in a shuffled order and interleave messages of another joint
     group (a hand) on the same topic. ``omit`` drops topics (keys of `TOPICS`).
     ``camera_info`` overrides its fields: ``distortion_model``, ``binning_x``, ``binning_y``,
     ``roi`` (x_offset, y_offset, width, height), ``P`` (3, 4), ``R`` (3, 3), and ``K_from``
-    (t_s, K): another K from that time on.
+    (t_s, K): another K from that time on. ``moving_image`` may be a function of the time (a
+    view that changes while the arm moves). ``image_clock_offset_s`` is added to the images'
+    stamps: a camera clock that far ahead of the joints'.
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -149,7 +153,8 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
     img_type = "sensor_msgs/msg/CompressedImage" if encoding == "png" or \
         encoding.startswith("jpeg") else \
         "sensor_msgs/msg/Image"
-    h0, w0 = moving_image.shape[:2]
+    moving = moving_image if callable(moving_image) else (lambda t: moving_image)
+    h0, w0 = moving(0.0).shape[:2]
     width, height = camera_size or (w0, h0)
     shuffle = np.array([2, 0, 6, 1, 5, 3, 4])
     names = [joint_names[i] for i in shuffle]
@@ -166,8 +171,9 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
     if "image" not in omit:
         for t in image_times(rec, image_rate_hz):
             k = stop_index(rec, t)
-            img = still_image(k) if k >= 0 else moving_image
-            events.append((t, "image", _image_msg(T, _stamp(T, t, ros1), img, encoding)))
+            img = still_image(k) if k >= 0 else moving(t)
+            stamp = _stamp(T, t + image_clock_offset_s, ros1)
+            events.append((t, "image", _image_msg(T, stamp, img, encoding)))
     if "camera_info" not in omit:
         CameraInfo, ROI = T["sensor_msgs/msg/CameraInfo"], T["sensor_msgs/msg/RegionOfInterest"]
         over = dict(camera_info or {})

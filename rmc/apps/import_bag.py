@@ -25,6 +25,7 @@ def main(cfg: DictConfig) -> None:
         problem = output_folder_problem(out)
         if problem:
             raise ConfigError(f"out={out}: {problem}")
+        offset, max_offset = settings.time_offset(c)
         res = import_bag(original_path(top.str("bag")), out,
                          joint_names=settings.joint_names(c),
                          nominal_dh=rig.nominal,
@@ -34,6 +35,7 @@ def main(cfg: DictConfig) -> None:
                          still=settings.still_options(c),
                          image_rectified=settings.image_rectified(c),
                          image_bits=settings.image_bits(c),
+                         time_offset_s=offset, max_time_offset_s=max_offset,
                          extra={"robot": robot.name, **rig.info,
                                 **({} if rig.setup == "eye_to_hand" else
                                    {"setup": rig.setup})})
@@ -43,6 +45,11 @@ def main(cfg: DictConfig) -> None:
             print(f"skipped still period {period.start_s:.3f}..{period.end_s:.3f} s: {reason}")
         print(f"{len(res.poses)} still periods ({res.method}) -> {len(res.poses)} poses, "
               f"camera {res.camera.width}x{res.camera.height}, {res.camera_how}")
+        est = res.time_offset
+        print(f"image clock: t_joints = t_image {res.time_offset_s:+.3f} s"
+              + (f"; the images show {est.offset_s:+.3f} s (correlation {est.correlation:.2f} "
+                 f"of when they change with when the joints move)" if est.trusted else
+                 "; the images do not tell when the arm moved, so it is not checked"))
         print(f"wrote {res.root}")
 
 

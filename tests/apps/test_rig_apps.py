@@ -109,6 +109,9 @@ def test_import_writes_a_dataset(tmp_path, wam):
             "camera.look_at=[0,0.5,1.2]", f"hydra.run.dir={tmp_path / 'run'}")
     assert p.returncode == 0, p.stderr
     assert "3 still periods (velocity) -> 3 poses, camera 16x12" in p.stdout
+    # views of one grey level, which change as a whole (as an exposure does): no clock check
+    assert "image clock: t_joints = t_image +0.000 s; the images do not tell when the arm " \
+           "moved, so it is not checked" in p.stdout
     ds = read_dataset(tmp_path / "ds")
     assert len(ds.poses) == 3 and ds.poses.image[2] == "images/0002.png"
     # the same nominal model as rmc-nominal for the same placement (one function)
@@ -143,10 +146,16 @@ def test_import_of_a_rectified_binned_topic_takes_P_reduced(tmp_path):
             f"hydra.run.dir={tmp_path / 'r3'}")
     assert p.returncode == 2 and p.stderr.strip().splitlines() == [
         "rmc-import: error: image_rectified: expected auto, true or false, got 'maybe'"]
-    p = run("rmc-import", *common, "image_bits=11", f"out={tmp_path / 'ds4'}",
-            f"hydra.run.dir={tmp_path / 'r4'}")
-    assert p.returncode == 2 and p.stderr.strip().splitlines() == [
-        "rmc-import: error: image_bits: expected auto or one of 10, 12, 14, 16, got 11"]
+    for arg, message in (("image_bits=11", "image_bits: expected auto or one of 10, 12, 14, 16, "
+                                            "got 11"),
+                         ("time_offset_s=soon", "time_offset_s: expected a number of seconds or "
+                                                "auto, got 'soon'"),
+                         ("max_time_offset_s=0", "max_time_offset_s: expected a positive number, "
+                                                 "got 0")):
+        p = run("rmc-import", *common, arg, f"out={tmp_path / 'ds4'}",
+                f"hydra.run.dir={tmp_path / 'r4'}")
+        assert p.returncode == 2 and p.stderr.strip().splitlines() == [
+            f"rmc-import: error: {message}"]
 
 
 def test_import_eye_in_hand_writes_the_board_frame_model(tmp_path, wam):

@@ -53,27 +53,35 @@ def simulated_error(simulated) -> tuple[float, float]:
     return held_out_error(simulated)
 
 
+@pytest.mark.parametrize("clock_s", [0.0, 0.45])
 def test_a_ros2_bag_of_a_simulated_run_calibrates_as_well_as_the_run(simulated, simulated_error,
-                                                                     tmp_path):
+                                                                     tmp_path, clock_s):
+    """The bag's images stamped by the joints' clock, and by a camera clock 0.45 s ahead (0.6 s
+    stops: the middle image would be taken 0.15 s before its stop began); the second is
+    imported with time_offset_s=auto, which the images' motion must estimate."""
     pytest.importorskip("rosbags")
     from bagfiles import stop_and_go, write_bag
 
     ds = read_dataset(simulated)
     images = [cv2.imread(str(simulated / p), cv2.IMREAD_UNCHANGED) for p in ds.poses.image]
     # 100 Hz joint states with encoder noise, moving 0.4 s between 0.6 s stops; 10 Hz images
-    # (while moving: a view shifted by 40 px, which would spoil any pose it was taken for)
+    # (while moving: a view sliding by 20 px a frame, which would spoil any pose it was taken
+    # for)
     rec = stop_and_go(ds.poses.q_rad, still_s=0.6, move_s=0.4, noise_rad=5e-5,
                       rng=np.random.default_rng(0))
     bag = write_bag(tmp_path / "bag", "db3", rec, still_image=lambda k: images[k],
-                    moving_image=np.roll(images[-1], 40, axis=1), K=ds.camera.K,
-                    dist=ds.camera.dist, encoding="mono8")
+                    moving_image=lambda t: np.roll(images[-1], 40 + int(200 * t), axis=1),
+                    K=ds.camera.K, dist=ds.camera.dist, encoding="mono8",
+                    image_clock_offset_s=clock_s)
     p = subprocess.run([str(BIN / "rmc-import"), f"bag={bag}", f"out={tmp_path / 'imported'}",
-                        "settle_s=0.4",
+                        "settle_s=0.4", f"time_offset_s={'auto' if clock_s else 0}",
                         f"camera.position={CAMERA['position_base_m']}",
                         f"camera.look_at={CAMERA['target_base_m']}",
                         f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,
                        text=True, timeout=600)
     assert p.returncode == 0, p.stderr
+    meta = yaml.safe_load((tmp_path / "imported/dataset.yaml").read_text())["time_offset_s"]
+    assert meta["trusted"] and abs(meta["estimated"] + clock_s) <= 0.025, meta
     imported = read_dataset(tmp_path / "imported")
     assert len(imported.poses) == N_POSES
     np.testing.assert_allclose(imported.poses.q_rad, ds.poses.q_rad, atol=3e-5)

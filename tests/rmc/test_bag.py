@@ -262,6 +262,42 @@ def test_low_quality_jpeg_images_are_reported(tmp_path, q_stops):
         "lowest 50)" in _import(tmp_path / "b50", tmp_path / "again").warnings[0]
 
 
+def moving_view(t: float) -> np.ndarray:
+    """A textured 16x12 view that shifts with the time: the arm moving through the image."""
+    texture = np.random.default_rng(7).integers(0, 256, (12, 64, 3), dtype=np.uint8)
+    return np.ascontiguousarray(np.roll(texture, int(t * 40), axis=1)[:, :16])
+
+
+def test_an_image_clock_off_the_joints_is_refused_or_estimated(tmp_path):
+    """Image stamps 0.7 s ahead of the joint states (1 s stops: the middle image would be taken
+    0.2 s before its stop began): refused with the offset the images show; time_offset_s=auto
+    estimates it to a quarter of the image interval and gives every pose its own stop's
+    image; the same bag without the offset estimates 0 and imports."""
+    q = np.random.default_rng(5).uniform(-1.0, 1.0, (6, 7))
+    rec = stop_and_go(q)
+    write_bag(tmp_path / "late", "db3", rec, still_image=still_image, moving_image=moving_view,
+              K=K, encoding="bgr8", image_clock_offset_s=0.7)
+    with pytest.raises(BagError) as exc:
+        _import(tmp_path / "late", tmp_path / "ds0")
+    text = str(exc.value)
+    assert "the images' clock looks -0.7" in text and "give time_offset_s=-0.7" in text
+    assert "6 of 6 chosen images would be taken outside their still period" in text
+    for given in (None, -0.7):
+        res = _import(tmp_path / "late", tmp_path / f"ds{given}", time_offset_s=given)
+        assert abs(res.time_offset_s + 0.7) <= 0.025 and res.time_offset.trusted
+        assert res.time_offset.correlation > 0.9 > 0.5 > res.time_offset.correlation_at_zero
+        ds = read_dataset(tmp_path / f"ds{given}")
+        for k, name in enumerate(ds.poses.image):
+            np.testing.assert_array_equal(cv2.imread(str(tmp_path / f"ds{given}" / name)),
+                                          still_image(k))
+    write_bag(tmp_path / "sync", "db3", rec, still_image=still_image, moving_image=moving_view,
+              K=K, encoding="bgr8")
+    res = _import(tmp_path / "sync", tmp_path / "ds_sync")
+    assert abs(res.time_offset.offset_s) <= 0.025 and res.time_offset.trusted
+    meta = yaml.safe_load((tmp_path / "ds_sync/dataset.yaml").read_text())
+    assert meta["time_offset_s"]["used"] == 0.0 and meta["time_offset_s"]["trusted"]
+
+
 def test_position_criterion_when_the_bag_has_no_velocities(tmp_path, q_stops):
     rec = stop_and_go(q_stops, noise_rad=1e-5, rng=np.random.default_rng(2))
     write_bag(tmp_path / "b", "mcap", rec, still_image=still_image, moving_image=MOVING, K=K,
