@@ -92,6 +92,59 @@ def test_a_ros2_bag_of_a_simulated_run_calibrates_as_well_as_the_run(simulated, 
     assert pos <= 1.1 * simulated_error[0] and ang <= 1.1 * simulated_error[1]
 
 
+def _as_fisheye(img: np.ndarray, K: np.ndarray, K_fish: np.ndarray, D_fish: np.ndarray
+                ) -> np.ndarray:
+    """A pinhole view (camera K) as an equidistant lens (K_fish, D_fish) of the same size
+    would have seen it: each fisheye pixel's ray, looked up in the pinhole view (Lanczos)."""
+    h, w = img.shape[:2]
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    pts = np.stack([u.ravel(), v.ravel()], axis=-1).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+    src = cv2.fisheye.undistortPoints(pts, K_fish, D_fish, R=np.eye(3), P=K, criteria=crit)
+    src = src.reshape(h, w, 2).astype(np.float32)
+    return cv2.remap(img, src[..., 0], src[..., 1], cv2.INTER_LANCZOS4,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def test_a_fisheye_bag_of_a_simulated_run_calibrates_as_well_as_the_run(simulated,
+                                                                        simulated_error,
+                                                                        tmp_path):
+    """The run's views as a fisheye (equidistant) camera saw them, camera_info with that lens
+    and P = the run's pinhole: the import rectifies them back (two resamplings in all), and
+    the dataset calibrates as well as the run's."""
+    pytest.importorskip("rosbags")
+    from bagfiles import stop_and_go, write_bag
+
+    ds = read_dataset(simulated)
+    K = ds.camera.K
+    assert ds.camera.dist.size == 0 or not np.any(ds.camera.dist)
+    K_fish = K.copy()
+    D_fish = np.array([0.02, -0.005, 0.001, 0.0])
+    images = [_as_fisheye(cv2.imread(str(simulated / p), cv2.IMREAD_UNCHANGED), K, K_fish,
+                          D_fish) for p in ds.poses.image]
+    rec = stop_and_go(ds.poses.q_rad, still_s=0.6, move_s=0.4, noise_rad=5e-5,
+                      rng=np.random.default_rng(0))
+    bag = write_bag(tmp_path / "bag", "db3", rec, still_image=lambda k: images[k],
+                    moving_image=lambda t: np.roll(images[-1], 40 + int(200 * t), axis=1),
+                    K=K_fish, dist=D_fish, encoding="mono8",
+                    camera_info={"distortion_model": "equidistant",
+                                 "P": np.hstack([K, np.zeros((3, 1))])})
+    p = subprocess.run([str(BIN / "rmc-import"), f"bag={bag}", f"out={tmp_path / 'imported'}",
+                        "settle_s=0.4", f"camera.position={CAMERA['position_base_m']}",
+                        f"camera.look_at={CAMERA['target_base_m']}",
+                        f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,
+                       text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert "fisheye (equidistant) images rectified to the pinhole P" in p.stdout
+    imported = read_dataset(tmp_path / "imported")
+    np.testing.assert_array_equal(imported.camera.K, K)
+    assert imported.camera.dist.size == 0 and len(imported.poses) == N_POSES
+    pos, ang = held_out_error(tmp_path / "imported")
+    print(f"held-out relative RMS: simulated {simulated_error[0]:.4f} mm "
+          f"{simulated_error[1]:.4f} deg, through a fisheye bag {pos:.4f} mm {ang:.4f} deg")
+    assert pos <= 1.1 * simulated_error[0] and ang <= 1.1 * simulated_error[1]
+
+
 def _rough(position: np.ndarray, look_at: np.ndarray, offset_m: float, angle_deg: float):
     """A placement off by ``offset_m`` in position and ``angle_deg`` in viewing direction."""
     view = look_at - position
