@@ -263,7 +263,8 @@ def image_stream(bag: _Bag, bits: int | None = None) -> tuple[np.ndarray, np.nda
         Stamps, s (the image clock).
     change : array, shape (n_images,)
         `rmc.sync.frame_change` against the previous image, grey levels (NaN for the first
-        and for an image that does not decode: only the images an import uses must).
+        and for an image that does not decode: only the images an import uses must). 16-bit
+        frames are all scaled by the depth of the first (or ``bits``).
     """
     import cv2
 
@@ -277,7 +278,10 @@ def image_stream(bag: _Bag, bits: int | None = None) -> tuple[np.ndarray, np.nda
                                  cv2.IMREAD_REDUCED_GRAYSCALE_4)
                 current = None if g is None else g.astype(np.float32)
             else:
-                current = reduced_grey(decode_image(msg, _IMAGE, bits)[0])
+                img, depth = decode_image(msg, _IMAGE, bits)
+                current = reduced_grey(img)
+                if bits is None and depth != 8:
+                    bits = depth  # one scale for every frame: a per-frame one would flicker
         except ValueError:
             current = None
         change.append(frame_change(previous, current) if current is not None else np.nan)
