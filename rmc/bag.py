@@ -7,18 +7,12 @@ Each still period (`rmc.still`) gives one pose: the joint angles averaged over i
 image whose stamp is nearest its middle; a period without an image inside it is skipped with
 that reason.
 
-Times are the messages' header stamps, or the bag's receive time where a stamp is zero.
-Images: ``sensor_msgs/Image`` in ``mono8``, ``bgr8``, ``rgb8``, ``bgra8``, ``rgba8`` (the alpha
-dropped) or a raw Bayer mosaic (``bayer_rggb8``, ``_bggr8``, ``_gbrg8``, ``_grbg8``: a machine
-vision camera's raw output, demosaiced by OpenCV), rows of ``step`` bytes, and
-``sensor_msgs/CompressedImage`` (whatever OpenCV decodes), written as PNG. 16-bit images
-(``mono16``, ``16UC1``, ``bgr16``, ``rgb16``, ``bgra16``, ``rgba16``, ``bayer_*16``, either
-byte order, or a 16-bit PNG) are scaled to 8 bits by the depth their samples hold, which the
-message does not say: ``image_bits`` (10, 12, 14, 16), or by default each image's own, the
-smallest that holds its brightest pixel (`to_8bit`). The camera is the
-first ``camera_info``'s, for the images as they are (`rmc.camera_info`: its region and
-binning; ``K`` and ``D`` for raw images, ``P`` for rectified ones, a fisheye lens's raw images
-rectified by the import).
+Times are the messages' header stamps, or the bag's receive time where a stamp is zero; the
+images' clock is checked against the joints' (`rmc.sync`). Images are decoded by
+`rmc.ros_images` (8- and 16-bit encodings, Bayer mosaics, compressed images) and written as
+PNG. The camera is the first ``camera_info``'s, for the images as they are
+(`rmc.camera_info`: its region and binning; ``K`` and ``D`` for raw images, ``P`` for
+rectified ones, a fisheye lens's raw images rectified by the import).
 """
 
 from __future__ import annotations
@@ -26,7 +20,6 @@ from __future__ import annotations
 import shutil
 from collections.abc import Container, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -36,24 +29,19 @@ from .camera_info import ImageCamera, camera_from_info, camera_info_fields, rect
 from .dataset import Poses, atomic_write_bytes, write_dataset
 from .dh import N_JOINTS, DHTable
 from .exceptions import BagError
+from .ros_images import (
+    COMPRESSED_MSG,
+    IMAGE_MSG,
+    JPEG_QUALITY_WARN,
+    decode_image,
+    encode_png,
+    jpeg_quality,
+)
 from .still import JointTrack, StillOptions, StillPeriod, still_periods
 from .sync import OffsetEstimate, estimate_offset, frame_change, reduced_grey
 from .targets import Target
 
-#: Bayer mosaics by the colours of their top-left 2x2 block, as ROS names them, and OpenCV's
-#: demosaicing to BGR (OpenCV's own codes name the second row: RGGB is ``BayerBG``).
-_BAYER = {f"bayer_{layout}{depth}": f"COLOR_Bayer{layout.upper()}2BGR"
-          for layout in ("rggb", "bggr", "gbrg", "grbg") for depth in (8, 16)}
-_CHANNELS = {"mono8": 1, "bgr8": 3, "rgb8": 3, "bgra8": 4, "rgba8": 4,
-             "mono16": 1, "16uc1": 1, "bgr16": 3, "rgb16": 3, "bgra16": 4, "rgba16": 4,
-             **{k: 1 for k in _BAYER}}
-IMAGE_ENCODINGS = tuple(k.upper() if k == "16uc1" else k for k in _CHANNELS)
-#: the bit depths a 16-bit sample may hold (``image_bits=auto`` takes the smallest that holds
-#: an image's brightest pixel)
-IMAGE_BITS = (10, 12, 14, 16)
 _JOINT_STATE = "sensor_msgs/msg/JointState"
-_IMAGE = "sensor_msgs/msg/Image"
-_COMPRESSED = "sensor_msgs/msg/CompressedImage"
 _CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 
 
@@ -163,7 +151,7 @@ class _Bag:
         have = {c.topic: c.msgtype for c in self.reader.connections}
         self.conn = {}
         for key, topic, types in (("joints", topics.joints, (_JOINT_STATE,)),
-                                  ("image", topics.image, (_IMAGE, _COMPRESSED)),
+                                  ("image", topics.image, (IMAGE_MSG, COMPRESSED_MSG)),
                                   ("camera_info", topics.camera_info, (_CAMERA_INFO,))):
             if topic not in have:
                 raise BagError(f"{path}: topic {topic} (topics.{key}) is not in the bag "
@@ -268,7 +256,7 @@ def image_stream(bag: _Bag, bits: int | None = None) -> tuple[np.ndarray, np.nda
     """
     import cv2
 
-    compressed = bag.conn["image"][0].msgtype == _COMPRESSED
+    compressed = bag.conn["image"][0].msgtype == COMPRESSED_MSG
     t, change, previous = [], [], None
     for t_ns, msg in bag.messages("image"):
         t.append(_stamp_s(msg, t_ns))
@@ -278,7 +266,7 @@ def image_stream(bag: _Bag, bits: int | None = None) -> tuple[np.ndarray, np.nda
                                  cv2.IMREAD_REDUCED_GRAYSCALE_4)
                 current = None if g is None else g.astype(np.float32)
             else:
-                img, depth = decode_image(msg, _IMAGE, bits)
+                img, depth = decode_image(msg, IMAGE_MSG, bits)
                 current = reduced_grey(img)
                 if bits is None and depth != 8:
                     bits = depth  # one scale for every frame: a per-frame one would flicker
@@ -310,155 +298,6 @@ def _clock_check(bag_path: Path, est: OffsetEstimate, offset_s: float, t_chosen:
                        f"time_offset_s={est.offset_s:.3f}, or auto")
 
 
-#: below this JPEG quality (IJG scale) the measured poses' covariances come out optimistic
-#: (docs/camera.md: mean Mahalanobis^2 6.6-7.7 for 6 at 50-70, 3.9-5.0 at 80-90 and for PNG)
-JPEG_QUALITY_WARN = 70
-
-
-def _jpeg_luma_table(data: bytes) -> np.ndarray | None:
-    """The first quantisation table (Tq = 0, zigzag order) of a JPEG's DQT segments, or None
-    when ``data`` is no JPEG or has none."""
-    if data[:2] != b"\xff\xd8":
-        return None
-    i = 2
-    while i + 4 <= len(data) and data[i] == 0xFF:
-        marker, length = data[i + 1], int.from_bytes(data[i + 2:i + 4], "big")
-        if marker == 0xDA:  # start of scan: no table before it
-            return None
-        if marker == 0xDB:
-            j, end = i + 4, i + 2 + length
-            while j < end:
-                precision, table = data[j] >> 4, data[j] & 0x0F
-                size = 128 if precision else 64
-                values = np.frombuffer(data[j + 1:j + 1 + size], ">u2" if precision else "u1")
-                if table == 0 and values.size == 64:
-                    return values.astype(float)
-                j += 1 + size
-        i += 2 + length
-    return None
-
-
-@lru_cache(maxsize=1)
-def _ijg_tables() -> np.ndarray:
-    """The luminance tables of the IJG qualities 1..100, shape (100, 64), from OpenCV's own
-    encoder (libjpeg's scaling of the standard table)."""
-    import cv2
-
-    grey = np.full((8, 8), 128, np.uint8)
-    return np.array([_jpeg_luma_table(cv2.imencode(".jpg", grey, [cv2.IMWRITE_JPEG_QUALITY,
-                                                                  q])[1].tobytes())
-                     for q in range(1, 101)])
-
-
-def jpeg_quality(data: bytes) -> int | None:
-    """The IJG quality (1..100) whose luminance table is nearest a JPEG's, or None for data
-    that is no JPEG. A camera's own encoder need not use IJG's tables: the nearest quality is
-    then an equivalent, not its setting."""
-    table = _jpeg_luma_table(bytes(data))
-    if table is None:
-        return None
-    d = np.abs(np.log(_ijg_tables()) - np.log(np.maximum(table, 1.0))).sum(axis=1)
-    return int(np.argmin(d)) + 1
-
-
-def to_8bit(img: np.ndarray, bits: int | None = None) -> tuple[np.ndarray, int]:
-    """A 16-bit image as 8 bits: ``round(x * 255 / (2^bits - 1))``.
-
-    A 16-bit sample holds 10, 12, 14 or 16 bits of a sensor, and the message does not say
-    which. With ``bits`` None, each image's own: the smallest of `IMAGE_BITS` that holds its
-    brightest pixel. A saturated pixel (``2^bits - 1``) stays saturated (255), which the
-    glare rule of the measurement reads as washed out; contrast scaling does not move corners.
-
-    Returns
-    -------
-    img8 : array, uint8, the shape of ``img``
-    bits : int
-        The depth taken.
-    """
-    x = np.asarray(img)
-    peak = int(x.max()) if x.size else 0
-    if bits is None:
-        bits = next(b for b in IMAGE_BITS if peak < 2 ** b)
-    elif peak >= 2 ** bits:
-        raise ValueError(f"a pixel of {peak} does not fit image_bits={bits} (at most "
-                         f"{2 ** bits - 1}; give a larger image_bits, or auto)")
-    scale = 255.0 / (2 ** bits - 1)
-    return np.clip(np.rint(x * scale), 0, 255).astype(np.uint8), int(bits)
-
-
-def decode_image(msg, msgtype: str, bits: int | None = None) -> tuple[np.ndarray, int]:
-    """An image message as a grey (H, W) or BGR (H, W, 3) uint8 array.
-
-    Parameters
-    ----------
-    msg : sensor_msgs Image or CompressedImage
-    msgtype : str
-    bits : int, optional
-        For 16-bit images: the bits a sample holds (`to_8bit`); None: each image's own.
-
-    Returns
-    -------
-    img : array, uint8
-    bits : int
-        8 for 8-bit images, else the depth `to_8bit` took.
-
-    Raises
-    ------
-    ValueError
-        An encoding not in `IMAGE_ENCODINGS`, or data that does not decode.
-    """
-    import cv2
-
-    if msgtype == _COMPRESSED:
-        img = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise ValueError(f"compressed image ({msg.format!r}) does not decode")
-        if img.dtype == np.uint16:
-            if img.ndim == 3 and img.shape[2] == 4:
-                img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
-            return to_8bit(img, bits)
-        if img.dtype != np.uint8:
-            raise ValueError(f"compressed image ({msg.format!r}) is {img.dtype}, not 8 or 16 "
-                             "bit")
-        return img, 8
-    enc = str(msg.encoding).lower()
-    if enc not in _CHANNELS:
-        raise ValueError(f"image encoding {msg.encoding!r} is not supported (expected "
-                         f"{', '.join(IMAGE_ENCODINGS)})")
-    ch = _CHANNELS[enc]
-    wide = enc.endswith("16") or enc == "16uc1"
-    bpp = ch * (2 if wide else 1)
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    data = np.frombuffer(bytes(msg.data), np.uint8)
-    if step < w * bpp or data.size < h * step:
-        raise ValueError(f"image data of {data.size} bytes is short for {w}x{h} {enc} "
-                         f"(step {step})")
-    rows = np.ascontiguousarray(data[:h * step].reshape(h, step)[:, :w * bpp])
-    if wide:
-        rows = rows.view(">u2" if int(getattr(msg, "is_bigendian", 0)) else "<u2")
-        rows = rows.astype(np.uint16)
-    img = rows.reshape((h, w) if ch == 1 else (h, w, ch))
-    if enc in _BAYER:
-        if h < 2 or w < 2:
-            raise ValueError(f"a {w}x{h} {enc} mosaic is too small to demosaic")
-        img = cv2.cvtColor(img, getattr(cv2, _BAYER[enc]))
-    else:
-        convert = {3: cv2.COLOR_RGB2BGR, 4: cv2.COLOR_RGBA2BGR}.get(ch) \
-            if enc.startswith("rgb") else {4: cv2.COLOR_BGRA2BGR}.get(ch)
-        img = cv2.cvtColor(img, convert) if convert is not None else img.copy()
-    return to_8bit(img, bits) if wide else (img, 8)
-
-
-def _encode_png(img: np.ndarray) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:
-        raise RuntimeError("PNG encoding failed")
-    return buf.tobytes()
-
-
-# ----------------------------------------------------------------------------- the import
 def _check_limits(bag_path: Path, periods: Sequence, joint_limits_rad: np.ndarray,
                   joint_names: Sequence[str], tol_rad: float = 1e-6) -> None:
     """Refuse a still period whose mean joint angles lie outside the robot's joint limits
@@ -585,10 +424,10 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
                                    f"{cam.bag_size[0]}x{cam.bag_size[1]}"
                                    f"{'' if whole else ' (by its roi and binning)'}")
                 depth_of[pose_of[msg_index]] = depth
-                if bag.conn["image"][0].msgtype == _COMPRESSED:
+                if bag.conn["image"][0].msgtype == COMPRESSED_MSG:
                     quality_of[pose_of[msg_index]] = jpeg_quality(bytes(msg.data))
                 atomic_write_bytes(tmp / Path(images[pose_of[msg_index]]).name,
-                                   _encode_png(cam.image(img)))
+                                   encode_png(cam.image(img)))
             tmp.rename(root / "images")
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -632,7 +471,5 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
                         cam.how, tuple(warnings), offset_s, est)
 
 
-__all__ = ["BagTopics", "ImportResult", "IMAGE_BITS", "IMAGE_ENCODINGS", "JPEG_QUALITY_WARN",
-           "decode_image", "jpeg_quality", "to_8bit",
-           "read_joint_track",
-           "read_camera", "image_stream", "import_bag"]
+__all__ = ["BagTopics", "ImportResult", "read_joint_track", "read_camera", "image_stream",
+           "import_bag"]

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .bag import IMAGE_BITS, BagTopics
+from .bag import BagTopics
 from .camera import CameraIntrinsics
 from .dh import N_JOINTS, DHTable
 from .exceptions import ConfigError
@@ -24,6 +24,7 @@ from .parameters import JOINT_MODELS
 from .plan import PlanSettings
 from .residuals import MODES, PAIRINGS  # noqa: F401  (choices of the keys)
 from .robot import RobotSpec, robot_from_config
+from .ros_images import IMAGE_BITS
 from .setup import DEFAULT_SETUP, SETUPS
 from .still import STILL_METHODS, StillOptions
 from .targets import Target, target_from_mapping

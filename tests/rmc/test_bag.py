@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import yaml
 
-from rmc.bag import BagTopics, decode_image, import_bag
+from rmc.bag import BagTopics, import_bag
 from rmc.dataset import read_dataset
 from rmc.dh import DHTable
 from rmc.exceptions import BagError
+from rmc.ros_images import decode_image
 from rmc.still import JointTrack, StillOptions, _window_range, still_periods
 from rmc.targets import BoardSpec
 
@@ -238,7 +239,7 @@ def test_jpeg_quality_is_read_from_the_quantisation_table():
 
     from PIL import Image
 
-    from rmc.bag import jpeg_quality
+    from rmc.ros_images import jpeg_quality
 
     img = np.random.default_rng(0).integers(0, 256, (48, 64), dtype=np.uint8)
     for q in (20, 50, 69, 70, 85, 95):
