@@ -18,6 +18,7 @@ from conftest import CONFIGS, REPO, load_config
 from rmc.apps.identify import identify_folder
 from rmc.dataset import read_dataset
 from rmc.settings import identify_options
+from rmc.still import StillOptions
 
 pytestmark = pytest.mark.slow
 BIN = Path(sys.executable).parent
@@ -143,6 +144,63 @@ def test_a_fisheye_bag_of_a_simulated_run_calibrates_as_well_as_the_run(simulate
     print(f"held-out relative RMS: simulated {simulated_error[0]:.4f} mm "
           f"{simulated_error[1]:.4f} deg, through a fisheye bag {pos:.4f} mm {ang:.4f} deg")
     assert pos <= 1.1 * simulated_error[0] and ang <= 1.1 * simulated_error[1]
+
+
+def test_the_camera_clock_is_found_from_rendered_motion(tmp_path):
+    """A bag whose every frame is rendered: at the stops the true robot's view with fresh
+    image noise (1 grey level) in each frame, in between the arm rendered where it moves
+    (10 Hz), and the camera clock 0.45 s ahead of the joints' (0.6 s stops). The default
+    import is refused, and time_offset_s=auto finds the offset to a quarter of the frame
+    interval and gives every pose a frame of its own stop."""
+    pytest.importorskip("rosbags")
+    from bagfiles import stop_and_go, write_bag
+
+    from rmc.apps.calibrate import settings_from_config
+    from rmc.bag import import_bag
+    from rmc.exceptions import BagError
+    from sim.config import CONFIG_DIR
+    from sim.render import BoardRenderer
+    from sim.scene import build_scene_for
+    from sim.simulate import simulate_dataset
+
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
+        s = settings_from_config(compose("rmc_calibrate", overrides=["seed=3",
+                                                                    "experiment=smoke"]))
+    n = 8
+    sim = simulate_dataset(s.robot, s.placement, s.camera, s.board, s.plate, s.noise, s.errors,
+                           s.seed, n, view_limits=s.view_limits, render=False,
+                           render_spec=s.render)
+    rec = stop_and_go(np.asarray(sim.q_actual_rad), still_s=0.6, move_s=0.4)
+    scene = build_scene_for(sim.setup, sim.true_dh, s.robot, s.camera, s.board, s.plate,
+                            s.render)
+    rng = np.random.default_rng(0)
+
+    def noisy(img):
+        return np.clip(img + rng.normal(0.0, 1.0, img.shape), 0, 255).astype(np.uint8)
+
+    with BoardRenderer(scene) as renderer:
+        stops = [renderer.render(q) for q in sim.q_actual_rad]
+
+        def moving(t):
+            q = np.array([np.interp(t, rec.t_s, rec.q_rad[:, j]) for j in range(7)])
+            return noisy(renderer.render(q))
+
+        bag = write_bag(tmp_path / "bag", "db3", rec, still_image=lambda k: noisy(stops[k]),
+                        moving_image=moving, K=s.camera.K, encoding="mono8",
+                        image_clock_offset_s=0.45)
+    args = dict(joint_names=tuple(f"wam_j{k}" for k in range(1, 8)),
+                nominal_dh=sim.nominal_dh, joint_limits_rad=s.robot.joint_limits_rad,
+                board=s.board, still=StillOptions(settle_s=0.4))
+    with pytest.raises(BagError, match="the images' clock looks -0.4"):
+        import_bag(bag, tmp_path / "refused", **args)
+    res = import_bag(bag, tmp_path / "ds", time_offset_s=None, **args)
+    print(res.time_offset)
+    assert res.time_offset.trusted and abs(res.time_offset_s + 0.45) <= 0.025
+    assert len(res.poses) == n
+    for k, name in enumerate(res.poses.image):
+        got = cv2.imread(str(tmp_path / "ds" / name), cv2.IMREAD_UNCHANGED).astype(float)
+        off = [np.mean(np.abs(got - stop)) for stop in stops]
+        assert int(np.argmin(off)) == k and off[k] < 1.0, off  # its stop's view, noise apart
 
 
 def _rough(position: np.ndarray, look_at: np.ndarray, offset_m: float, angle_deg: float):
