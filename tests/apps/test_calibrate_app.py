@@ -344,7 +344,9 @@ def test_eye_in_hand_exported_mjcf_has_the_camera_on_the_flange(eih_smoke):
                    "1.04x) by chance: its held-out noise lies along the model's error (cross "
                    "term +0.20 floor^2; redrawn for the same model: mean 0, >= 0.20 in 0.45%); "
                    "image-free (benchmarks/eye_in_hand.py, 30 seeds) sigma is honest, the "
-                   "cross term +0.002 +- 0.010 and 97% of seeds meet 1.2x (docs/method.md 5.1)")
+                   "cross term +0.002 +- 0.010 and 97% of seeds meet 1.2x; rendered, 28 of "
+                   "seeds 0-29 do, and seed 0 is also the farthest from the truth (0.065 mm, "
+                   "median 0.045; docs/method.md 5.1)")
 def test_eye_in_hand_default_run_meets_the_default_targets(tmp_path):
     """rmc-calibrate setup=eye_in_hand at the default size meets the default run's targets:
     against the truth <= 0.3 mm and <= 0.03 deg held-out relative error, measured poses within
