@@ -253,13 +253,19 @@ def image_stream(bag: _Bag, bits: int | None = None) -> tuple[np.ndarray, np.nda
         `rmc.sync.frame_change` against the previous image, grey levels (NaN for the first
         and for an image that does not decode: only the images an import uses must). 16-bit
         frames are all scaled by the depth of the first (or ``bits``).
+
+    Raises
+    ------
+    BagError
+        No image, or images of more than one ``header.frame_id`` (two cameras on the topic).
     """
     import cv2
 
     compressed = bag.conn["image"][0].msgtype == COMPRESSED_MSG
-    t, change, previous = [], [], None
+    t, change, previous, frames = [], [], None, {}
     for t_ns, msg in bag.messages("image"):
         t.append(_stamp_s(msg, t_ns))
+        frames.setdefault(str(msg.header.frame_id), t[-1])
         try:
             if compressed:  # decoded at a quarter of the size: fast, and all the test needs
                 g = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8),
@@ -274,9 +280,14 @@ def image_stream(bag: _Bag, bits: int | None = None) -> tuple[np.ndarray, np.nda
             current = None
         change.append(frame_change(previous, current) if current is not None else np.nan)
         previous = current
+    topic = bag.conn["image"][0].topic
     if not t:
-        raise BagError(f"{bag.path}: topic {bag.conn['image'][0].topic} (topics.image) has no "
-                       "message")
+        raise BagError(f"{bag.path}: topic {topic} (topics.image) has no message")
+    if len(frames) > 1:  # two cameras on one topic: their frames would be taken as one's
+        first = sorted(frames.items(), key=lambda kv: kv[1])
+        raise BagError(f"{bag.path}: topic {topic} (topics.image) carries images of "
+                       f"{len(frames)} camera frames ({', '.join(repr(f) for f, _ in first[:3])}"
+                       f"; the second from {first[1][1]:.3f} s): record one camera per topic")
     return np.array(t), np.array(change)
 
 

@@ -86,13 +86,13 @@ def stop_index(rec: Recording, t_s: float) -> int:
     return int(np.argmax(inside)) if inside.any() else -1
 
 
-def _stamp(types, t_s: float, ros1: bool):
+def _stamp(types, t_s: float, ros1: bool, frame_id: str = "camera"):
     Time = types["builtin_interfaces/msg/Time"]
     Header = types["std_msgs/msg/Header"]
     sec = int(np.floor(t_s))
     stamp = Time(sec=sec, nanosec=int(round((t_s - sec) * 1e9)))
-    return Header(seq=0, stamp=stamp, frame_id="camera") if ros1 else \
-        Header(stamp=stamp, frame_id="camera")
+    return Header(seq=0, stamp=stamp, frame_id=frame_id) if ros1 else \
+        Header(stamp=stamp, frame_id=frame_id)
 
 
 def _image_msg(types, header, img: np.ndarray, encoding: str):
@@ -123,7 +123,8 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
               joint_names: tuple[str, ...] = WAM_JOINTS, velocities: bool = True,
               topics: dict | None = None, omit: tuple[str, ...] = (),
               image_rate_hz: float = 10.0, camera_info: dict | None = None,
-              image_clock_offset_s: float = 0.0) -> Path:
+              image_clock_offset_s: float = 0.0,
+              image_frames: tuple[str, ...] = ("camera",)) -> Path:
     """Write a bag of ``kind`` db3 | mcap | ros1 at ``path`` (a folder, or a .bag file).
 
     Joint states name the joints in a shuffled order and interleave messages of another joint
@@ -132,7 +133,8 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
     ``roi`` (x_offset, y_offset, width, height), ``P`` (3, 4), ``R`` (3, 3), and ``K_from``
     (t_s, K): another K from that time on. ``moving_image`` may be a function of the time (a
     view that changes while the arm moves). ``image_clock_offset_s`` is added to the images'
-    stamps: a camera clock that far ahead of the joints'.
+    stamps: a camera clock that far ahead of the joints'. ``image_frames``: the images'
+    ``header.frame_id``, in turn (two: two cameras publishing on one topic).
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -169,10 +171,10 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
                 header=_stamp(T, t, ros1), name=["bhand_spread", "bhand_f1"],
                 position=np.zeros(2), velocity=np.zeros(2), effort=np.zeros(0))))
     if "image" not in omit:
-        for t in image_times(rec, image_rate_hz):
+        for i, t in enumerate(image_times(rec, image_rate_hz)):
             k = stop_index(rec, t)
             img = still_image(k) if k >= 0 else moving(t)
-            stamp = _stamp(T, t + image_clock_offset_s, ros1)
+            stamp = _stamp(T, t + image_clock_offset_s, ros1, image_frames[i % len(image_frames)])
             events.append((t, "image", _image_msg(T, stamp, img, encoding)))
     if "camera_info" not in omit:
         CameraInfo, ROI = T["sensor_msgs/msg/CameraInfo"], T["sensor_msgs/msg/RegionOfInterest"]

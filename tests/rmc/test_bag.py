@@ -341,6 +341,10 @@ BAD = {
     "camera changes": ({"camera_info": {"K_from": (2.5, np.diag([21.0, 20, 1]))}},
                        "/camera/camera_info: the camera changes at 3.000 s (K differ from the "
                        "first camera_info): rmc-import takes one camera per bag"),
+    "two cameras": ({"image_frames": ("left_optical", "right_optical")},
+                    "topic /camera/image_raw (topics.image) carries images of 2 camera frames "
+                    "('left_optical', 'right_optical'; the second from 1.130 s): record one "
+                    "camera per topic"),
     "fisheye coefficients": ({"camera_info": {"distortion_model": "equidistant"}},
                              "distortion_model equidistant with 5 coefficients in D"),
     "joint names": ({"joint_names": tuple(f"j{k}" for k in range(1, 8))},
