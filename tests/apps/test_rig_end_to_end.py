@@ -93,6 +93,47 @@ def test_a_ros2_bag_of_a_simulated_run_calibrates_as_well_as_the_run(simulated, 
     assert pos <= 1.1 * simulated_error[0] and ang <= 1.1 * simulated_error[1]
 
 
+def test_a_wrist_camera_bag_of_a_simulated_run_calibrates_as_well_as_the_run(tmp_path):
+    """Eye-in-hand through the real rig's path: a simulated wrist-camera run recorded as a bag,
+    imported with setup=eye_in_hand and the board's placement as a user would give it; the
+    nominal model is the run's, and the dataset calibrates as well as the run's."""
+    pytest.importorskip("rosbags")
+    from bagfiles import stop_and_go, write_bag
+
+    run = tmp_path / "sim"
+    p = subprocess.run([str(BIN / "rmc-simulate"), "setup=eye_in_hand", f"poses.count={N_POSES}",
+                        "seed=5", "progress=false", f"hydra.run.dir={run}"], cwd=REPO,
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    ds = read_dataset(run / "dataset")
+    assert ds.setup == "eye_in_hand"
+    images = [cv2.imread(str(run / "dataset" / p), cv2.IMREAD_UNCHANGED) for p in ds.poses.image]
+    rec = stop_and_go(ds.poses.q_rad, still_s=0.6, move_s=0.4, noise_rad=5e-5,
+                      rng=np.random.default_rng(0))
+    bag = write_bag(tmp_path / "bag", "db3", rec, still_image=lambda k: images[k],
+                    moving_image=lambda t: np.roll(images[-1], 40 + int(200 * t), axis=1),
+                    K=ds.camera.K, dist=ds.camera.dist, encoding="mono8")
+    setup = load_config("setup/eye_in_hand.yaml")
+    placement = setup["board"]["placement"]
+    p = subprocess.run([str(BIN / "rmc-import"), f"bag={bag}", f"out={tmp_path / 'imported'}",
+                        "settle_s=0.4", "setup=eye_in_hand",
+                        f"board.placement.position_base_m={placement['position_base_m']}",
+                        f"board.placement.facing_base={placement['facing_base']}",
+                        f"camera.mount={setup['camera']['mount']}",
+                        f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,
+                       text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    imported = read_dataset(tmp_path / "imported")
+    assert imported.setup == "eye_in_hand" and len(imported.poses) == N_POSES
+    np.testing.assert_allclose(imported.poses.q_rad, ds.poses.q_rad, atol=3e-5)
+    np.testing.assert_allclose(imported.nominal_dh.values, ds.nominal_dh.values, atol=1e-12)
+    simulated_error = held_out_error(run / "dataset")
+    pos, ang = held_out_error(tmp_path / "imported")
+    print(f"held-out relative RMS: simulated {simulated_error[0]:.4f} mm "
+          f"{simulated_error[1]:.4f} deg, imported from the bag {pos:.4f} mm {ang:.4f} deg")
+    assert pos <= 1.1 * simulated_error[0] and ang <= 1.1 * simulated_error[1]
+
+
 def _as_fisheye(img: np.ndarray, K: np.ndarray, K_fish: np.ndarray, D_fish: np.ndarray
                 ) -> np.ndarray:
     """A pinhole view (camera K) as an equidistant lens (K_fish, D_fish) of the same size
