@@ -24,8 +24,12 @@ model's terms that the data do not support are fixed at their nominal 0 by backw
 elimination (docs/nongeometric.md): while the smallest ``|x_k| / sigma_k`` of the identified
 joint terms is below the two-sided normal quantile ``z_(1 - p/2)`` (Wald test of ``x_k = 0``),
 that term is fixed (the linear estimate and its covariance conditioned on ``x_k = 0``); then
-the fit and the outlier test are repeated with the fixed terms held at 0. The DH parameters
-are never tested. kappa is reported on the unweighted Jacobian of the kept columns: raw
+the fit and the outlier test are repeated with the fixed terms held at 0. The reported
+covariance of the kept parameters is that of the same fit with the fixed terms free: a term
+fixed at 0 whose true value is 1-2.6 sigma biases the others by what the conditioned
+covariance leaves out, so sigma after a selection is not that of a model chosen in advance
+(docs/nongeometric.md: over 100 seeds the conditioned sigma was up to 1.39x optimistic). The DH
+parameters are never tested. kappa is reported on the unweighted Jacobian of the kept columns: raw
 (m, rad), with unit-norm columns, and in mm and degrees on rows and columns alike
 (`condition_number_mm_deg`, the units of the paper's tables).
 """
@@ -557,8 +561,19 @@ def _identify_observations(nominal: DHTable | Parameters, obs: Observations,
         if fixed.any():        # the views are tested again under the reduced model
             sub, fit, noise, outliers = _fit_without_outliers(params0, obs, kind, options,
                                                               weighting, structural, fixed)
+            noise = (_covariance_with_terms_free(fit, kind, fixed), *noise[1:])
     return _identification(fit, kind, options, weighting, tuple(outliers), noise,
                            tuple(fixed_terms))
+
+
+def _covariance_with_terms_free(fit: _Fit, kind, fixed: np.ndarray) -> np.ndarray:
+    """The covariance of ``fit``'s kept parameters (r, r) as if the ``fixed`` columns were
+    free: the same rows, weights and residual, the fixed terms' columns added (module
+    docstring: sigma after the significance test)."""
+    freed = fit.keep | fixed
+    cov = _noise(replace(fit, keep=freed, svd=None, full_rank=False), kind)[0]
+    sel = fit.keep[freed]
+    return cov[np.ix_(sel, sel)]
 
 
 def _fit_without_outliers(params0: Parameters, obs: Observations, kind,

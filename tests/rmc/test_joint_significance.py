@@ -43,7 +43,8 @@ def _identify(nominal, wam, q, tau, T, joint_model, p=0.0):
 def test_without_joint_errors_every_term_is_fixed_and_the_fit_is_the_geometric_one(nominal,
                                                                                    wam):
     """No joint errors: at p = 0.01 all 13 identifiable joint terms fail the test (seed 0), are
-    reported with |x|/sigma below z = 2.576, and the result is the geometric calibration."""
+    reported with |x|/sigma below z = 2.576, and the result is the geometric calibration, with
+    the sigma of the model whose terms are free."""
     q, tau, _, _, T = _case(nominal, wam, 0)
     geometric = _identify(nominal, wam, q, tau, T, "geometric")
     tested = _identify(nominal, wam, q, tau, T, "compliance_ratio", 0.01)
@@ -62,8 +63,11 @@ def test_without_joint_errors_every_term_is_fixed_and_the_fit_is_the_geometric_o
     assert np.all(tested.error[joint] == 0) and not tested.identified[joint].any()
     assert np.allclose(tested.calibrated.flat, geometric.calibrated.flat, atol=1e-12)
     assert tested.rank == geometric.rank
-    assert np.allclose(tested.std[:N_PARAMS], geometric.std[:N_PARAMS], equal_nan=True,
-                       rtol=1e-9)
+    # sigma is not the geometric fit's (conditioned on the fixed terms) but that of the same
+    # fit with them free: the full model's, to the noise levels' estimate from its residual
+    ok = tested.identified[:N_PARAMS]
+    np.testing.assert_allclose(tested.std[:N_PARAMS][ok], full.std[:N_PARAMS][ok], rtol=1e-4)
+    assert (tested.std[:N_PARAMS][ok] / geometric.std[:N_PARAMS][ok]).max() > 1.3  # 1.49
 
 
 def test_joint_errors_the_data_show_are_kept(nominal, wam):

@@ -97,3 +97,42 @@ def test_extended_model_without_joint_errors_matches_the_geometric_one(robot, pl
                 assert np.all(np.abs(ident.error[36:][ok]) <= 4 * ident.std[36:][ok])
     ratio = np.mean(rms["compliance_ratio"]) / np.mean(rms["geometric"])
     assert 0.95 <= ratio <= 1.05, (ratio, rms)
+
+
+def test_sigma_after_the_significance_test_is_honest_over_seeds():
+    """Transmission-ratio errors of 5e-4, no compliance, the default rig's visible poses
+    (`sim.simulate.simulate_dataset` without images, 40 + 20): at joint_model_p = 0.01 the test
+    fixes ratios the poses see at 1-2.6 sigma, which bias the DH parameters by what a
+    covariance conditioned on them leaves out. With the sigma of the same fit with those terms
+    free, the DH errors' normalised RMS over 40 seeds is within 0.8-1.25 (conditioned, as
+    before: 1.39, docs/nongeometric.md)."""
+    from rmc.metrics import effective_truth
+    from sim.simulate import simulate_dataset
+    from sim.synthetic import calibrate_without_images
+    from sim.truth import JointErrors, WithJointErrors
+
+    robot = config.robot_spec(config.load_group("robot", "wam"))
+    cam, board = config.load_group("camera", "default"), config.load_group("board", "default")
+    rig = (robot, config.camera_placement(cam), config.camera_intrinsics(cam),
+           config.board_spec(board), config.plate_spec(board),
+           config.noise_spec(config.load_group("noise", "default")))
+    errors = WithJointErrors(config.error_model(config.load_group("errors", "random")),
+                             JointErrors(0.0, 5e-4))
+    z, fixed = [], 0
+    for seed in range(40):
+        sim = simulate_dataset(*rig, errors, seed, N_CAL + N_VAL, render=False)
+        rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(5)[4])
+        T = measured_poses(sim.T_cam_board, PoseNoise(), rng)
+        ident = calibrate_without_images(
+            sim, T, N_CAL, IdentifyOptions(joint_model="compliance_ratio", joint_model_p=0.01,
+                                           seed=seed), robot.joint_limits_rad).identification
+        ok = np.asarray(ident.identified)[:36]
+        eff = effective_truth(sim.injected_errors, ok)
+        z.append((np.asarray(ident.error)[:36] - eff)[ok] / np.asarray(ident.std)[:36][ok])
+        fixed += len(ident.joint_terms_fixed)
+    z = np.concatenate(z)
+    rms = float(np.sqrt(np.mean(z**2)))
+    print(f"DH normalised RMS {rms:.3f}, {np.mean(np.abs(z) < 3):.3f} within 3 sigma, "
+          f"{fixed} terms fixed")
+    assert fixed > 40 * 6  # most of the 13 terms are fixed in every seed
+    assert 0.8 <= rms <= 1.25 and np.mean(np.abs(z) < 3) >= 0.97
