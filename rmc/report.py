@@ -442,6 +442,9 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
            " (7.theta, 7.d)." if inp.injected is not None else "."), "",
         table_ii(inp), "",
         *([further_parameters(inp), ""] if further_parameters(inp) else []),
+        *([f"σ with {len(fixed)} joint terms fixed by the significance test is that of the "
+           "same fit with them free: the terms the data could not rule out are in it "
+           "(docs/nongeometric.md).", ""] if fixed else []),
         *(["![joint model](fig_joint_parameters.png)", ""] if joint_fig else []),
         "![parameters](fig_parameters.png)", "",
         "![singular values](fig_singular_values.png)", "",
