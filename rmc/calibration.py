@@ -8,6 +8,7 @@ from pathlib import Path
 from .dataset import write_yaml
 from .identify import PAPER_CONDITION_NUMBER, Identification
 from .metrics import ErrorFigures, Validation, error_figures, validate
+from .robust import chance_label
 
 
 def calibration_record(ident: Identification, validation: Validation | None = None,
@@ -101,7 +102,8 @@ def summary(ident: Identification, validation: Validation | None = None) -> str:
         f"unidentified: {', '.join(ident.unidentified) or 'none'}",
         "outlier views left out: " + (", ".join(
             f"{o.pose_id} ({o.normalised_residual:.1f} sigma, {o.position_mm:.3f} mm, "
-            f"{o.orientation_deg:.4f} deg)" for o in ident.outlier_views) or "none"),
+            f"{o.orientation_deg:.4f} deg, chance among clean views {chance_label(o.chance)})"
+            for o in ident.outlier_views) or "none"),
         *([_outlier_corners_line(ident)] if ident.residual == "pixels" else []),
         f"stopped: {ident.stop_reason} after {ident.iterations} iterations",
         f"residual RMS ({ident.mode}): {ident.rms_before[0]:.4g} mm, {ident.rms_before[1]:.4g} deg"

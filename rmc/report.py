@@ -24,6 +24,7 @@ from .metrics import (
 )
 from .parameters import DISPLAY_UNITS
 from .pose_errors import Pairing
+from .robust import chance_label
 
 
 @dataclass(frozen=True)
@@ -495,12 +496,14 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
     md += ["## Outlier views", "",
            "Views left out by the view-level outlier test (identify.outlier_p): the "
            "normalised residual is the test statistic in standard deviations, the position and "
-           "orientation the estimated displacement of the view's measurement.", ""]
+           "orientation the estimated displacement of the view's measurement, the chance how "
+           "often clean views alone would give one this far out (a few per cent: the worst "
+           "view of a clean set; ~0: a view measured wrong).", ""]
     if ident.outlier_views:
-        md += ["| pose_id | normalised residual | position [mm] | orientation [deg] |",
-               "|---|---|---|---|"]
+        md += ["| pose_id | normalised residual | position [mm] | orientation [deg] | "
+               "chance among clean views |", "|---|---|---|---|---|"]
         md += [f"| {o.pose_id} | {o.normalised_residual:.1f} | {o.position_mm:.3f} | "
-               f"{o.orientation_deg:.4f} |" for o in ident.outlier_views]
+               f"{o.orientation_deg:.4f} | {chance_label(o.chance)} |" for o in ident.outlier_views]
     else:
         md += ["None."]
     if ident.outlier_corners:

@@ -50,18 +50,25 @@ class OutlierView:
         with ``sqrt`` of the chi^2_6 quantile of ``outlier_p``, 4.74 at 1e-3).
     position_mm, orientation_deg : float
         Size of the estimated displacement ``nabla_i`` of the view's measurement.
+    chance : float
+        How often views that are all clean would give one statistic this large:
+        ``1 - (1 - P(chi^2_6 > T_i / s^2))^n`` over the ``n`` views tested. A view at the
+        bound among 40 has 4 % (``outlier_p`` 1e-3 per view); a view displaced by millimetres
+        has ~0. It tells a view measured wrong from one that is only the worst of the set.
     """
 
     pose_id: int
     normalised_residual: float
     position_mm: float
     orientation_deg: float
+    chance: float = float("nan")
 
     def as_dict(self) -> dict:
         return {"pose_id": int(self.pose_id),
                 "normalised_residual": float(self.normalised_residual),
                 "position_mm": float(self.position_mm),
-                "orientation_deg": float(self.orientation_deg)}
+                "orientation_deg": float(self.orientation_deg),
+                "chance": float(self.chance)}
 
 
 @dataclass(frozen=True)
@@ -173,12 +180,21 @@ def robust_variance_factor(T: np.ndarray, threshold: float, iterations: int = 10
     return s2
 
 
+def chance_label(p: float) -> str:
+    """`OutlierView.chance` for people: ``1.2%``, ``<0.001%``, ``n/a``."""
+    return "n/a" if not np.isfinite(p) else "<0.001%" if p < 1e-5 else f"{100 * p:.2g}%"
+
+
 def outlier_view(pose_id: int, test: ViewTest, k: int) -> OutlierView:
+    from scipy.special import chdtrc  # chi^2 survival function
+
     d = test.displacement[k]
+    p = float(chdtrc(6, test.statistic[k]))
+    chance = -np.expm1(test.statistic.size * np.log1p(-p)) if p < 1 else 1.0
     return OutlierView(int(pose_id), float(np.sqrt(test.statistic[k])),
                        float(np.linalg.norm(d[:3]) * 1e3),
-                       float(np.rad2deg(np.linalg.norm(d[3:]))))
+                       float(np.rad2deg(np.linalg.norm(d[3:]))), float(chance))
 
 
 __all__ = ["OutlierView", "ViewTerms", "ViewTest", "view_statistics", "outlier_view",
-           "CHI2_6_MEDIAN", "robust_variance_factor"]
+           "chance_label", "CHI2_6_MEDIAN", "robust_variance_factor"]

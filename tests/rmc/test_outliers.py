@@ -58,6 +58,7 @@ def test_one_displaced_view_is_found_and_the_rest_is_the_clean_calibration(
     assert [o.pose_id for o in res.outlier_views] == [117]
     o = res.outlier_views[0]
     assert o.normalised_residual > 10 and 1.5 < o.position_mm < 2.5
+    assert o.chance < 1e-12  # no clean set of 40 views goes this far
     clean = np.delete(np.arange(40), bad)
     ref = identify(nominal, q[clean], T[clean], opts, wam.joint_limits_rad,
                    covariance=None if C is None else C[clean])
@@ -135,3 +136,19 @@ def test_outliers_and_kappa_reach_calibration_yaml_summary_and_report(nominal, w
     assert "outlier views left out: 12 (" in text and "the paper: 208.88" in text
     md = write_report(tmp_path, ReportInputs(res, val, q, T_bad)).read_text()
     assert "## Outlier views" in md and "| 12 |" in md and "208.88" in md
+
+
+def test_the_chance_of_an_outlier_is_that_of_the_largest_of_n_clean_statistics():
+    """OutlierView.chance, 1 - (1 - P(chi^2_6 > T))^n, against the largest of n = 40 chi^2_6
+    draws simulated 200 000 times: the share of sets whose largest exceeds T."""
+    from rmc.robust import ViewTest, chance_label, outlier_view
+
+    rng = np.random.default_rng(3)
+    largest = rng.chisquare(6, (200_000, 40)).max(axis=1)
+    for T in (22.46, 25.3, 30.0):  # the bound at 1e-3, 5.03 sigma, 5.5 sigma
+        stat = np.full(40, 3.0)
+        stat[7] = T
+        o = outlier_view(5, ViewTest(stat, np.zeros((40, 6)), 1.0, 22.46), 7)
+        mc = float(np.mean(largest > T))
+        assert o.chance == pytest.approx(mc, rel=0.05, abs=2e-4), (T, o.chance, mc)
+    assert chance_label(0.0123) == "1.2%" and chance_label(1e-7) == "<0.001%"
