@@ -304,7 +304,7 @@ def _clock_check(bag_path: Path, est: OffsetEstimate, offset_s: float, t_chosen:
         raise BagError(f"{bag_path}: the images' clock looks {est.offset_s - offset_s:+.3f} s "
                        f"off the joint states' (when the images change correlates with when "
                        f"the joints move at {est.correlation:.2f}, at the offset given "
-                       f"{est.correlation_at_zero:.2f}): {out} of {len(used)} chosen images "
+                       f"{est.correlation_at(offset_s):.2f}): {out} of {len(used)} chosen images "
                        f"would be taken outside their still period; give "
                        f"time_offset_s={est.offset_s:.3f}, or auto")
 
@@ -456,7 +456,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
             "camera_info": cam.info,
             "time_offset_s": {"used": offset_s, "given": "auto" if auto else offset_s,
                               "estimated": est.offset_s, "correlation": est.correlation,
-                              "correlation_at_offset_given": est.correlation_at_zero,
+                              "correlation_at_offset_given": est.correlation_at(offset_s),
                               "trusted": est.trusted}}
     depths = [depth_of[i] for i in range(len(used))]
     if any(d != 8 for d in depths):  # 16-bit samples scaled to 8 bits (`to_8bit`)

@@ -28,7 +28,7 @@ is at least `MIN_CORRELATION` and beats ``rho(0)`` by `MIN_GAIN` (or it is 0 any
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -75,12 +75,23 @@ class OffsetEstimate:
         ``rho(0)``.
     trusted : bool
         Whether the estimate is trusted (module docstring).
+    grid_s, correlations : array, shape (k,)
+        The offsets searched, s, and ``rho`` at each (empty when there is no estimate).
     """
 
     offset_s: float
     correlation: float
     correlation_at_zero: float
     trusted: bool
+    grid_s: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    correlations: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    def correlation_at(self, offset_s: float) -> float:
+        """``rho`` at the searched offset nearest ``offset_s`` (NaN without an estimate or
+        beyond the range searched)."""
+        if self.grid_s.size == 0 or not self.grid_s[0] <= offset_s <= self.grid_s[-1]:
+            return float("nan")
+        return float(self.correlations[int(np.argmin(np.abs(self.grid_s - offset_s)))])
 
 
 def estimate_offset(t_image_s: np.ndarray, change: np.ndarray,
@@ -117,18 +128,21 @@ def estimate_offset(t_image_s: np.ndarray, change: np.ndarray,
     step = max(0.25 * float(np.median(np.diff(np.sort(t)))), 1e-3)
     n = int(np.ceil(max_offset_s / step))
     deltas = step * np.arange(-n, n + 1)
-    tt = t_mid[None, :] + deltas[:, None]                        # (n_delta, n_pairs)
-    k = np.searchsorted(starts, tt, side="right") - 1            # the period starting before
-    inside = (k >= 0) & (tt <= ends[np.clip(k, 0, None)])
-    y = (~inside).astype(float)                                  # 1: the joints move
     xc = x - x.mean()
-    yc = y - y.mean(axis=1, keepdims=True)
-    denom = np.sqrt((xc ** 2).sum() * (yc ** 2).sum(axis=1))
-    rho = np.where(denom > 0, (yc @ xc) / np.where(denom > 0, denom, 1.0), -np.inf)
+    rho = np.empty(deltas.size)
+    for a in range(0, deltas.size, 64):  # 64 offsets at a time: memory of 64 x n_pairs
+        tt = t_mid[None, :] + deltas[a:a + 64, None]             # (offsets, pairs)
+        k = np.searchsorted(starts, tt, side="right") - 1        # the period starting before
+        inside = (k >= 0) & (tt <= ends[np.clip(k, 0, None)])
+        yc = (~inside).astype(float)                             # 1: the joints move
+        yc -= yc.mean(axis=1, keepdims=True)
+        denom = np.sqrt((xc ** 2).sum() * (yc ** 2).sum(axis=1))
+        rho[a:a + 64] = np.where(denom > 0, (yc @ xc) / np.where(denom > 0, denom, 1.0),
+                                 -np.inf)
     best = int(np.argmax(rho))
     rho0 = float(rho[n])
     if not np.isfinite(rho[best]):
-        return OffsetEstimate(0.0, float("nan"), rho0, False)
+        return OffsetEstimate(0.0, float("nan"), rho0, False, deltas, rho)
     # the middle of the plateau of best correlation (a change seen at the edges of a move fits
     # a range of offsets equally well)
     lo = hi = best
@@ -141,7 +155,7 @@ def estimate_offset(t_image_s: np.ndarray, change: np.ndarray,
     trusted = bool(len(x) >= MIN_PAIRS and lo > 0 and hi < len(rho) - 1 and
                    rho[best] >= MIN_CORRELATION and
                    (rho[best] - rho0 >= MIN_GAIN or abs(offset) <= step))
-    return OffsetEstimate(offset, float(rho[best]), rho0, trusted)
+    return OffsetEstimate(offset, float(rho[best]), rho0, trusted, deltas, rho)
 
 
 __all__ = ["MIN_CORRELATION", "MIN_GAIN", "MIN_PAIRS", "OffsetEstimate", "estimate_offset",
