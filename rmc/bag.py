@@ -38,7 +38,13 @@ from .ros_images import (
     jpeg_quality,
 )
 from .still import JointTrack, StillOptions, StillPeriod, still_periods
-from .sync import OffsetEstimate, estimate_offset, frame_change, reduced_grey
+from .sync import (
+    OffsetEstimate,
+    estimate_offset,
+    frame_change,
+    reduced_grey,
+    reduced_grey_compressed,
+)
 from .targets import Target
 
 _JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -259,7 +265,6 @@ def image_stream(bag: _Bag, bits: int | None = None) -> tuple[np.ndarray, np.nda
     BagError
         No image, or images of more than one ``header.frame_id`` (two cameras on the topic).
     """
-    import cv2
 
     compressed = bag.conn["image"][0].msgtype == COMPRESSED_MSG
     t, change, previous, frames = [], [], None, {}
@@ -267,10 +272,8 @@ def image_stream(bag: _Bag, bits: int | None = None) -> tuple[np.ndarray, np.nda
         t.append(_stamp_s(msg, t_ns))
         frames.setdefault(str(msg.header.frame_id), t[-1])
         try:
-            if compressed:  # decoded at a quarter of the size: fast, and all the test needs
-                g = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8),
-                                 cv2.IMREAD_REDUCED_GRAYSCALE_4)
-                current = None if g is None else g.astype(np.float32)
+            if compressed:  # decoded at the reduced size by the codec: fast
+                current = reduced_grey_compressed(msg.data)
             else:
                 img, depth = decode_image(msg, IMAGE_MSG, bits)
                 current = reduced_grey(img)

@@ -52,6 +52,17 @@ def reduced_grey(img: np.ndarray) -> np.ndarray:
     return cv2.resize(g, size, interpolation=cv2.INTER_AREA).astype(np.float32)
 
 
+def reduced_grey_compressed(data: bytes) -> np.ndarray | None:
+    """A compressed frame (JPEG, PNG) as `reduced_grey` would give it, decoded at the reduced
+    size by the codec itself (fast); None when it does not decode."""
+    import cv2
+
+    flag = {2: cv2.IMREAD_REDUCED_GRAYSCALE_2, 4: cv2.IMREAD_REDUCED_GRAYSCALE_4,
+            8: cv2.IMREAD_REDUCED_GRAYSCALE_8}[REDUCE]
+    g = cv2.imdecode(np.frombuffer(bytes(data), np.uint8), flag)
+    return None if g is None else g.astype(np.float32)
+
+
 def frame_change(previous: np.ndarray | None, current: np.ndarray) -> float:
     """``mean |d - median(d)|``, ``d = current - previous``, of two `reduced_grey` frames,
     grey levels; NaN without a previous frame or for frames of different sizes."""
@@ -159,4 +170,4 @@ def estimate_offset(t_image_s: np.ndarray, change: np.ndarray,
 
 
 __all__ = ["MIN_CORRELATION", "MIN_GAIN", "MIN_PAIRS", "OffsetEstimate", "estimate_offset",
-           "frame_change", "reduced_grey"]
+           "frame_change", "reduced_grey", "reduced_grey_compressed"]
