@@ -12,7 +12,7 @@ images' clock is checked against the joints' (`rmc.sync`). Images are decoded by
 `rmc.ros_images` (8- and 16-bit encodings, Bayer mosaics, compressed images) and written as
 PNG. The camera is the first ``camera_info``'s, for the images as they are
 (`rmc.camera_info`: its region and binning; ``K`` and ``D`` for raw images, ``P`` for
-rectified ones, a fisheye lens's raw images rectified by the import).
+rectified ones; a fisheye lens kept as its `equidistant` model).
 """
 
 from __future__ import annotations
@@ -441,7 +441,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
                 if bag.conn["image"][0].msgtype == COMPRESSED_MSG:
                     quality_of[pose_of[msg_index]] = jpeg_quality(bytes(msg.data))
                 atomic_write_bytes(tmp / Path(images[pose_of[msg_index]]).name,
-                                   encode_png(cam.image(img)))
+                                   encode_png(img))
             tmp.rename(root / "images")
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)

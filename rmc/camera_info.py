@@ -17,13 +17,11 @@ distortion acts on normalised coordinates and is the same for every region and b
 Which camera the images have:
 
 - **raw images** (``image_raw``, ``image``, ``image_color``) through a ``plumb_bob`` lens
-  (``D`` = k1, k2, p1, p2, k3) or a ``rational_polynomial`` one (k1, k2, p1, p2, k3, k4, k5,
-  k6): ``K'`` and ``D``, OpenCV's model, which rmc measures with;
-- **raw images through an ``equidistant`` lens** (a fisheye: k1..k4 of OpenCV's
-  ``cv::fisheye``): rmc's measurement has no fisheye model, so each image is rectified to the
-  pinhole camera ``P'[:, :3]`` (``K'`` where ``P`` is zero; ``R`` the rectifying rotation) by
-  ``cv2.fisheye.initUndistortRectifyMap`` and Lanczos interpolation, and the dataset's camera
-  is that pinhole without distortion;
+  (``D`` = k1, k2, p1, p2, k3), a ``rational_polynomial`` one (k1, k2, p1, p2, k3, k4, k5,
+  k6) or an ``equidistant`` one (a fisheye: k1..k4 of OpenCV's ``cv::fisheye``): ``K'`` and
+  ``D`` with that model (`rmc.camera`), which rmc measures with, the images as they are (a
+  fisheye is not resampled: rectified, its views were 1.6 times further from the truth,
+  docs/camera.md);
 - **rectified images** (``image_rect``, ``image_rect_color``: ``image_proc`` has removed the
   distortion already): ``P'[:, :3]`` without distortion.
 
@@ -54,9 +52,6 @@ class ImageCamera:
         Of the written images (their size, K, distortion).
     bag_size : tuple of 2 int
         ``(width, height)`` of the bag's images, px.
-    maps : tuple of 2 arrays (height, width) float32, or None
-        ``cv2.remap`` maps from a bag image to the written one (a fisheye rectified), or None
-        when the bag's images are written as they are.
     how : str
         What was taken, one line (for the printout).
     info : dict
@@ -65,18 +60,8 @@ class ImageCamera:
 
     camera: CameraIntrinsics
     bag_size: tuple[int, int]
-    maps: tuple[np.ndarray, np.ndarray] | None = None
     how: str = ""
     info: dict = field(default_factory=dict)
-
-    def image(self, img: np.ndarray) -> np.ndarray:
-        """A bag image as the dataset holds it (rectified when `maps` are set)."""
-        if self.maps is None:
-            return img
-        import cv2
-
-        return cv2.remap(img, self.maps[0], self.maps[1], cv2.INTER_LANCZOS4,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 def rectified_topic(topic: str) -> bool:
@@ -133,7 +118,6 @@ def camera_from_info(msg, *, rectified: bool) -> ImageCamera:
     K = np.asarray(_field(msg, "k"), dtype=float).reshape(-1)
     D = np.asarray(_field(msg, "d"), dtype=float).reshape(-1)
     P = np.asarray(_field(msg, "p"), dtype=float).reshape(-1)
-    R = np.asarray(_field(msg, "r"), dtype=float).reshape(-1)
     if K.size != 9 or not np.any(K):
         raise ValueError(f"K is {'all zero' if K.size == 9 else 'not 3x3'} (the camera is not "
                          "calibrated)")
@@ -171,27 +155,14 @@ def camera_from_info(msg, *, rectified: bool) -> ImageCamera:
             raise ValueError("P is zero or not 3x4, and rectified images need it (or give "
                              "image_rectified=false for raw images)")
         cam = CameraIntrinsics(size[0], size[1], P_img[:, :3])
-        return ImageCamera(cam, size, None, f"rectified images: camera_info's P{reduced}",
+        return ImageCamera(cam, size, f"rectified images: camera_info's P{reduced}",
                            {**info, "images": "rectified", "camera": "P"})
-    if model != "equidistant":
-        cam = CameraIntrinsics(size[0], size[1], K_img, D)
-        return ImageCamera(cam, size, None, f"raw images: camera_info's K and D ({model})"
-                           f"{reduced}", {**info, "images": "raw", "camera": "K, D"})
-    import cv2
-
-    if D.size != 4:
+    if model == "equidistant" and D.size != 4:
         raise ValueError(f"distortion_model equidistant needs 4 coefficients in D, got {D.size}")
-    K_new = P_img[:, :3] if P_img is not None else K_img
-    R_rect = R.reshape(3, 3) if R.size == 9 and np.allclose(R.reshape(3, 3) @ R.reshape(3, 3).T,
-                                                             np.eye(3), atol=1e-6) else np.eye(3)
-    maps = cv2.fisheye.initUndistortRectifyMap(K_img, D, R_rect, K_new, size, cv2.CV_32FC1)
-    cam = CameraIntrinsics(size[0], size[1], K_new)
-    return ImageCamera(cam, size, (maps[0], maps[1]),
-                       f"fisheye (equidistant) images rectified to the pinhole "
-                       f"{'P' if P_img is not None else 'K'}{reduced}",
-                       {**info, "images": "rectified by rmc-import",
-                        "camera": "P" if P_img is not None else "K"})
-
+    cam = CameraIntrinsics(size[0], size[1], K_img, D,
+                           "equidistant" if model == "equidistant" else "plumb_bob")
+    return ImageCamera(cam, size, f"raw images: camera_info's K and D ({model})"
+                       f"{reduced}", {**info, "images": "raw", "camera": "K, D"})
 
 __all__ = ["DISTORTION_MODELS", "ImageCamera", "camera_from_info", "camera_info_fields",
            "rectified_topic", "reduction"]

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .camera import CameraIntrinsics
+from .camera import DISTORTION_MODELS, CameraIntrinsics
 from .dh import N_JOINTS, N_ROWS, PARAMETER_NAMES, DHTable
 from .exceptions import DatasetError
 from .geometry import pose_from_vector, pose_vector
@@ -80,7 +80,7 @@ MAX_DH_ANGLE_RAD = 2 * np.pi + 1e-9
 #: dataset.yaml's keys that rmc reads (others are informative, kept in ``Dataset.meta``), and
 #: those of its ``camera``.
 DATASET_KEYS = ("nominal_dh", "joint_limits", "camera", "board", "setup", "validation_pose_ids")
-CAMERA_KEYS = ("width", "height", "K", "dist")
+CAMERA_KEYS = ("width", "height", "K", "dist", "distortion_model")
 
 
 # ----------------------------------------------------------------------------- dataclasses
@@ -848,11 +848,19 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
             dist = np.array(cam.get("dist") or [], dtype=float).reshape(-1)
         except (TypeError, ValueError):
             dist = np.array([np.nan])
-        if dist.size not in (0, 4, 5, 8) or not np.all(np.isfinite(dist)):
-            raise DatasetError(f"{ypath}: field 'camera.dist': expected 0, 4, 5 or 8 numbers, "
+        model = cam.get("distortion_model", "plumb_bob")
+        if model not in DISTORTION_MODELS:
+            raise DatasetError(f"{ypath}: field 'camera.distortion_model': expected one of "
+                               f"{', '.join(DISTORTION_MODELS)}, got {model!r}")
+        counts = DISTORTION_MODELS[model]
+        if dist.size not in counts or not np.all(np.isfinite(dist)):
+            what = ("4 numbers (k1..k4 of an equidistant lens)" if model == "equidistant"
+                    else "0, 4, 5 or 8 numbers")
+            raise DatasetError(f"{ypath}: field 'camera.dist': expected {what}, "
                                f"got {cam.get('dist')!r}")
         camera = CameraIntrinsics(_number(ypath, "camera.width", cam.get("width"), int),
-                                  _number(ypath, "camera.height", cam.get("height"), int), K, dist)
+                                  _number(ypath, "camera.height", cam.get("height"), int), K, dist,
+                                  model)
     if meta.get("board") is not None:
         try:
             board = target_from_mapping(meta["board"], "board")
@@ -974,8 +982,11 @@ def write_corners(path: Path | str, c: Corners) -> None:
 
 
 def camera_to_yaml(camera: CameraIntrinsics) -> dict:
-    return {"width": camera.width, "height": camera.height,
-            "K": camera.K.tolist(), "dist": camera.dist.tolist()}
+    out = {"width": camera.width, "height": camera.height,
+           "K": camera.K.tolist(), "dist": camera.dist.tolist()}
+    if camera.distortion_model != "plumb_bob":   # the default is left implicit
+        out["distortion_model"] = camera.distortion_model
+    return out
 
 
 def dataset_meta(nominal_dh: DHTable, joint_limits_rad: np.ndarray,

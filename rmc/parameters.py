@@ -77,6 +77,14 @@ DH_BLOCK = ParameterBlock("dh", PARAMETER_NAMES,
 #: OpenCV's distortion k1, k2, p1, p2, k3 (unit 1).
 INTRINSICS_BLOCK = ParameterBlock("intrinsics", ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2",
                                                  "k3"), ("px",) * 4 + ("1",) * 5)
+#: The same through a fisheye (`rmc.camera`, ``equidistant``): its k1..k4 (unit 1).
+EQUIDISTANT_INTRINSICS_BLOCK = ParameterBlock("intrinsics", ("fx", "fy", "cx", "cy", "k1", "k2",
+                                                             "k3", "k4"), ("px",) * 4 + ("1",) * 4)
+
+
+def intrinsics_block(distortion_model: str) -> ParameterBlock:
+    """The ``intrinsics`` block of a lens model (`rmc.camera.DISTORTION_MODELS`)."""
+    return EQUIDISTANT_INTRINSICS_BLOCK if distortion_model == "equidistant" else INTRINSICS_BLOCK
 
 
 def joint_block(joint_model: str) -> ParameterBlock | None:
@@ -196,6 +204,7 @@ def as_parameters(model: DHTable | Parameters) -> Parameters:
     return model if isinstance(model, Parameters) else Parameters.from_dh(model)
 
 
-__all__ = ["ParameterBlock", "Parameters", "DH_BLOCK", "INTRINSICS_BLOCK", "DISPLAY_UNITS",
+__all__ = ["ParameterBlock", "Parameters", "DH_BLOCK", "INTRINSICS_BLOCK",
+           "EQUIDISTANT_INTRINSICS_BLOCK", "intrinsics_block", "DISPLAY_UNITS",
            "JOINT_MODELS",
            "as_parameters", "joint_block"]

@@ -30,7 +30,10 @@ cx, cy, k1, k2, p1, p2, k3; `rmc.parameters.INTRINSICS_BLOCK`) is estimated join
 ``d u/d fx = x_d``, ``d v/d fy = y_d``, ``d u/d cx = d v/d cy = 1``, and the distortion
 columns are ``[[fx, s], [0, fy]]`` times ``d(x_d, y_d)/d k``: ``(x, y) r^2``, ``(x, y) r^4``,
 ``(x, y) r^6`` for k1, k2, k3, ``(2 x y, r^2 + 2 y^2)`` for p1, ``(r^2 + 2 x^2, 2 x y)`` for p2.
-All of it is vectorised over the corners.
+Through a fisheye (`rmc.camera`, ``equidistant``) ``(x_d, y_d) = (theta_d / r) (x, y)``:
+``d(x_d, y_d)/d(x, y) = s I + (s'/r) (x, y)^T (x, y)`` with ``s = theta_d / r``, and the block
+is fx, fy, cx, cy, k1..k4 with ``d(x_d, y_d)/d k_i = (x, y) theta^(2i+1) / r``
+(`rmc.camera.equidistant_distort`). All of it is vectorised over the corners.
 
 Noise (``identify.weighting: none``): independent corners with one pixel variance,
 ``s^2 = |e|^2 / (m - r)``, and the covariance of the estimate ``s^2 (J^T J)^-1``. Weighted
@@ -94,11 +97,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .camera import CameraIntrinsics
+from .camera import CameraIntrinsics, equidistant_distort
 from .dh import THETA
 from .geometry import skew
 from .kinematics import board_motion, board_pose
-from .parameters import INTRINSICS_BLOCK, Parameters
+from .parameters import Parameters, intrinsics_block
 from .robust import ViewTerms
 from .setup import DEFAULT_SETUP, camera_view, check_setup
 
@@ -201,15 +204,19 @@ class CornerObservations:
 
 
 def camera_values(camera: CameraIntrinsics) -> np.ndarray:
-    """``[fx, fy, cx, cy, k1, k2, p1, p2, k3]`` of a camera, shape (9,)."""
+    """``[fx, fy, cx, cy, k1, k2, p1, p2, k3]`` of a camera, shape (9,); through a fisheye
+    ``[fx, fy, cx, cy, k1, k2, k3, k4]``, shape (8,) (`rmc.parameters.intrinsics_block`)."""
+    K = camera.K
+    if camera.equidistant:
+        return np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], camera.dist]
     d = np.zeros(5)
     d[:camera.dist.size] = camera.dist[:5]
-    K = camera.K
     return np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], d]
 
 
 def _camera_of(params: Parameters, corners: CornerObservations) -> tuple[np.ndarray, float]:
-    """Intrinsics vector (9,) and skew: the parameters' block when free, else the camera's."""
+    """Intrinsics vector (`camera_values`) and skew: the parameters' block when free, else
+    the camera's."""
     skew_px = float(corners.camera.K[0, 1])
     if params.has("intrinsics"):
         return params.block("intrinsics"), skew_px
@@ -220,53 +227,69 @@ def _camera_of(params: Parameters, corners: CornerObservations) -> tuple[np.ndar
 class _Projection:
     uv: np.ndarray          # (k, 2)
     duv_dX: np.ndarray      # (k, 2, 3)
-    duv_dc: np.ndarray      # (k, 2, 9)
+    duv_dc: np.ndarray      # (k, 2, 9), or (k, 2, 8) through a fisheye
     X_rel: np.ndarray       # (k, 3): X_cam - p_i
 
 
 def project_corners(cam: np.ndarray, skew_px: float, T_cam_board: np.ndarray,
-                    view: np.ndarray, X_board: np.ndarray) -> _Projection:
+                    view: np.ndarray, X_board: np.ndarray,
+                    distortion_model: str = "plumb_bob") -> _Projection:
     """Project corners and differentiate the projection (module docstring).
 
     Parameters
     ----------
-    cam : array, shape (9,)
-        fx, fy, cx, cy (px), k1, k2, p1, p2, k3.
+    cam : array, shape (9,) or (8,)
+        fx, fy, cx, cy (px), k1, k2, p1, p2, k3; through a fisheye fx, fy, cx, cy, k1..k4
+        (`camera_values`).
     skew_px : float
     T_cam_board : array, shape (n_views, 4, 4)
     view : array of int, shape (k,)
     X_board : array, shape (k, 3)
+    distortion_model : {'plumb_bob', 'equidistant'}
     """
-    fx, fy, cx, cy, k1, k2, p1, p2, k3 = cam
     R, p = T_cam_board[view, :3, :3], T_cam_board[view, :3, 3]
     X_rel = np.einsum("kij,kj->ki", R, X_board)
     X = X_rel + p
     z = X[:, 2]
     x, y = X[:, 0] / z, X[:, 1] / z
+    if distortion_model == "equidistant":
+        fx, fy, cx, cy = cam[:4]
+        xd, yd, Dd, dist_dir = equidistant_distort(x, y, cam[4:8], derivatives=True)
+        return _finish_projection(fx, fy, cx, cy, skew_px, x, y, z, xd, yd, Dd, dist_dir,
+                                  X_rel)
+    fx, fy, cx, cy, k1, k2, p1, p2, k3 = cam
     r2 = x * x + y * y
     radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     drad = k1 + r2 * (2 * k2 + 3 * k3 * r2)                   # d radial / d r^2
     xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
     yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-    uv = np.stack([fx * xd + skew_px * yd + cx, fy * yd + cy], axis=1)
     k = x.size
     Dd = np.empty((k, 2, 2))                                  # d(xd, yd) / d(x, y)
     Dd[:, 0, 0] = radial + 2 * x * x * drad + 2 * p1 * y + 6 * p2 * x
     Dd[:, 0, 1] = 2 * x * y * drad + 2 * p1 * x + 2 * p2 * y
     Dd[:, 1, 0] = 2 * x * y * drad + 2 * p1 * x + 2 * p2 * y
     Dd[:, 1, 1] = radial + 2 * y * y * drad + 6 * p1 * y + 2 * p2 * x
-    Kd = np.array([[fx, skew_px], [0.0, fy]])
-    Dn = np.zeros((k, 2, 3))                                  # d(x, y) / dX
-    Dn[:, 0, 0] = Dn[:, 1, 1] = 1.0 / z
-    Dn[:, 0, 2], Dn[:, 1, 2] = -x / z, -y / z
-    duv_dX = np.einsum("ab,kbc,kcd->kad", Kd, Dd, Dn)
     dist_dir = np.empty((k, 2, 5))                            # d(xd, yd) / d(k1, k2, p1, p2, k3)
     dist_dir[:, 0, 0], dist_dir[:, 1, 0] = x * r2, y * r2
     dist_dir[:, 0, 1], dist_dir[:, 1, 1] = x * r2**2, y * r2**2
     dist_dir[:, 0, 2], dist_dir[:, 1, 2] = 2 * x * y, r2 + 2 * y * y
     dist_dir[:, 0, 3], dist_dir[:, 1, 3] = r2 + 2 * x * x, 2 * x * y
     dist_dir[:, 0, 4], dist_dir[:, 1, 4] = x * r2**3, y * r2**3
-    duv_dc = np.zeros((k, 2, 9))
+    return _finish_projection(fx, fy, cx, cy, skew_px, x, y, z, xd, yd, Dd, dist_dir, X_rel)
+
+
+def _finish_projection(fx, fy, cx, cy, skew_px, x, y, z, xd, yd, Dd, dist_dir, X_rel
+                       ) -> _Projection:
+    """Pixels and derivatives from a lens model's ``(x_d, y_d)``, ``d(x_d, y_d)/d(x, y)``
+    (k, 2, 2) and ``d(x_d, y_d)/d(coefficients)`` (k, 2, n_dist)."""
+    uv = np.stack([fx * xd + skew_px * yd + cx, fy * yd + cy], axis=1)
+    k = x.size
+    Kd = np.array([[fx, skew_px], [0.0, fy]])
+    Dn = np.zeros((k, 2, 3))                                  # d(x, y) / dX
+    Dn[:, 0, 0] = Dn[:, 1, 1] = 1.0 / z
+    Dn[:, 0, 2], Dn[:, 1, 2] = -x / z, -y / z
+    duv_dX = np.einsum("ab,kbc,kcd->kad", Kd, Dd, Dn)
+    duv_dc = np.zeros((k, 2, 4 + dist_dir.shape[2]))
     duv_dc[:, 0, 0], duv_dc[:, 1, 1] = xd, yd
     duv_dc[:, 0, 2] = duv_dc[:, 1, 3] = 1.0
     duv_dc[:, :, 4:] = np.einsum("ab,kbc->kac", Kd, dist_dir)
@@ -289,7 +312,8 @@ def corner_errors(corners: CornerObservations, T_chain: np.ndarray,
     cam = camera_values(corners.camera) if cam is None else np.asarray(cam, dtype=float)
     T = camera_view(corners.setup, np.asarray(T_chain, dtype=float))
     uv = project_corners(cam, float(corners.camera.K[0, 1]), T, corners.view,
-                         corners.object_points_m[corners.corner_id]).uv
+                         corners.object_points_m[corners.corner_id],
+                         corners.camera.distortion_model).uv
     return corners.uv_px - uv
 
 
@@ -355,8 +379,8 @@ class Pixels:
         if corners is None:
             raise ValueError("identify.residual=pixels needs the detected corners")
         extra = [(b, params.block(b.name)) for b in params.blocks[1:]]
-        return Parameters.from_dh(params.dh, extra + [(INTRINSICS_BLOCK,
-                                                       camera_values(corners.camera))])
+        block = intrinsics_block(corners.camera.distortion_model)
+        return Parameters.from_dh(params.dh, extra + [(block, camera_values(corners.camera))])
 
     @staticmethod
     def _corners(obs) -> CornerObservations:
@@ -375,7 +399,7 @@ class Pixels:
         cam, s = _camera_of(params, c)
         m = board_motion(params, obs.q_rad, obs.tau_Nm)
         pr = project_corners(cam, s, camera_view(c.setup, m.T_cam_board), c.view,
-                             c.object_points_m[c.corner_id])
+                             c.object_points_m[c.corner_id], c.camera.distortion_model)
         return c, m, pr
 
     def errors_and_jacobian(self, params, obs) -> tuple[np.ndarray, np.ndarray]:
@@ -411,7 +435,8 @@ class Pixels:
         view = np.repeat(np.arange(n), n_ids)
         cid = np.tile(np.arange(n_ids), n)
         cam, s = _camera_of(params, c)
-        uv = project_corners(cam, s, camera_view(c.setup, T), view, c.object_points_m[cid]).uv
+        uv = project_corners(cam, s, camera_view(c.setup, T), view, c.object_points_m[cid],
+                             c.camera.distortion_model).uv
         ok = np.all(np.isfinite(uv), axis=1)
         return Observations(q_rad, T, tau_Nm,
                             corners=CornerObservations(view[ok], cid[ok], uv[ok],

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .bag import BagTopics
-from .camera import CameraIntrinsics
+from .camera import DISTORTION_MODELS, CameraIntrinsics
 from .dh import N_JOINTS, DHTable
 from .exceptions import ConfigError
 from .identify import INTRINSICS, RESIDUALS, WEIGHTINGS, IdentifyOptions
@@ -141,10 +141,15 @@ def robot_spec(cfg: Mapping[str, Any]) -> RobotSpec:
 
 def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:
     """configs/camera: the MuJoCo camera's intrinsics (docs/method.md §9), with the lens's
-    ``dist`` (OpenCV k1, k2, p1, p2, k3; zeros when absent)."""
+    ``distortion_model`` (``plumb_bob``, the default, or ``equidistant``: a fisheye) and
+    ``dist`` (plumb_bob: OpenCV k1, k2, p1, p2, k3, zeros when absent; equidistant: k1..k4).
+    A fisheye's ``fovy_deg`` sets its focal length as a pinhole's would."""
     c = Section(cfg, "camera")
     cam = CameraIntrinsics.from_fovy(c.int("width", min=1), c.int("height", min=1),
                                      c.float("fovy_deg", min=1e-3, max=179.0))
+    model = c.str("distortion_model", "plumb_bob", choices=tuple(DISTORTION_MODELS))
+    if model == "equidistant":
+        return CameraIntrinsics(cam.width, cam.height, cam.K, c.array("dist", (4,)), model)
     dist = c.array("dist", (5,), (0.0,) * 5)
     return cam if not np.any(dist) else CameraIntrinsics(cam.width, cam.height, cam.K, dist)
 
@@ -322,14 +327,17 @@ def rig_nominal(cfg: Mapping[str, Any], robot: RobotSpec) -> RigNominal:
 
 
 def optional_camera(cfg: Mapping[str, Any]) -> CameraIntrinsics | None:
-    """``camera.width, height, K[, dist]`` of rmc-nominal; None when ``camera.K`` is not given."""
+    """``camera.width, height, K[, dist, distortion_model]`` of rmc-nominal; None when
+    ``camera.K`` is not given."""
     c = Section(cfg, "camera")
     if c.mapping.get("K") is None:
         return None
     try:
         return CameraIntrinsics(c.int("width", min=1), c.int("height", min=1),
                                 c.array("K", (3, 3)),
-                                np.array(c.mapping.get("dist") or [], dtype=float))
+                                np.array(c.mapping.get("dist") or [], dtype=float),
+                                c.str("distortion_model", "plumb_bob",
+                                      choices=tuple(DISTORTION_MODELS)))
     except ValueError as exc:
         raise ConfigError(f"camera: {exc}") from None
 

@@ -5,9 +5,11 @@ MuJoCo renders pinhole views only. A camera with distortion coefficients ``dist`
 
     u = K · d(x),   d(x) = x (1 + k1 r² + k2 r⁴ + k3 r⁶) + tangential(p1, p2),  r = |x|
 
-(`rmc.camera.project`, equal to `cv2.projectPoints`). So the distorted image is
-``I(u) = I_ideal(d⁻¹(K⁻¹ u))``: for every output pixel centre, `cv2.undistortPoints`
-inverts the model (checked by distorting back, to 1e-6 px), and the ideal view is sampled
+(`rmc.camera.project`, equal to `cv2.projectPoints`), and a fisheye (``equidistant``, k1..k4)
+to ``d(x) = (θ_d / r) x``, ``θ_d = θ (1 + k1 θ² + ... + k4 θ⁸)``, ``θ = atan r`` (equal to
+`cv2.fisheye.projectPoints`). So the distorted image is ``I(u) = I_ideal(d⁻¹(K⁻¹ u))``: for
+every output pixel centre `rmc.camera.normalised_points` inverts the model (checked by
+distorting back, to 1e-6 px), and the ideal view is sampled
 there. The ideal view is rendered ``supersample`` times finer than the output, with a field of
 view wide enough to hold every ``d⁻¹(K⁻¹ u)``, low-passed by a centred box of one output pixel
 (a trapezoid kernel of ``supersample`` source pixels, so no shift) and sampled bilinearly
@@ -22,7 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from rmc.camera import CameraIntrinsics, project
+from rmc.camera import CameraIntrinsics, normalised_points, project
 
 #: Source pixels kept beyond the farthest sample (bilinear taps plus the low-pass kernel).
 _PAD_PX = 4
@@ -30,8 +32,9 @@ _ROUND_TRIP_PX = 1e-6
 
 
 def has_distortion(camera: CameraIntrinsics) -> bool:
-    """Whether the camera has any non-zero distortion coefficient."""
-    return bool(np.any(np.asarray(camera.dist) != 0))
+    """Whether the camera's image is not its ``K``'s pinhole view (any non-zero coefficient,
+    or a fisheye)."""
+    return camera.distorted
 
 
 @dataclass(frozen=True)
@@ -122,10 +125,7 @@ def _border_pixels(camera: CameraIntrinsics) -> np.ndarray:
 
 def _undistort(camera: CameraIntrinsics, uv: np.ndarray) -> np.ndarray:
     """``d⁻¹(K⁻¹ u)`` of pixels ``uv`` (n, 2), checked by distorting back; shape (n, 2)."""
-    # OpenCV iterates 5 times by default, short of convergence at strong distortion
-    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-9)
-    xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), camera.K, camera.dist, R=None, P=None,
-                             criteria=criteria).reshape(-1, 2)
+    xy = normalised_points(camera, uv)
     back = project(camera, np.eye(4), np.column_stack([xy, np.ones(len(xy))]))
     err = float(np.max(np.linalg.norm(back - uv, axis=1))) if len(uv) else 0.0
     if not np.all(np.isfinite(xy)) or not err <= _ROUND_TRIP_PX:

@@ -511,7 +511,7 @@ def mujoco_fovy_deg(camera: CameraIntrinsics) -> float:
     expected_c = ((camera.width - 1) / 2.0, (camera.height - 1) / 2.0)
     if (not np.isclose(K[0, 0], K[1, 1], rtol=1e-12) or K[0, 1] != 0
             or not np.allclose((K[0, 2], K[1, 2]), expected_c, atol=1e-9)
-            or np.any(camera.dist != 0)):
+            or camera.distorted):
         raise ValueError("a MuJoCo camera has fx = fy, principal point ((W-1)/2, (H-1)/2), "
                          "no skew and no distortion; build it with CameraIntrinsics.from_fovy")
     return float(np.rad2deg(2.0 * np.arctan((camera.height / 2.0) / K[1, 1])))

@@ -78,7 +78,7 @@ from scipy.ndimage import label as ndimage_label
 from scipy.ndimage import maximum_filter
 from scipy.special import erf
 
-from ..camera import BoardSpec, CameraIntrinsics, project
+from ..camera import BoardSpec, CameraIntrinsics, pinhole_points, project
 from ..dataset import LEFT_OUT_REASONS
 from ..targets import CharucoSpec, Target
 from .images import _blank_std, _to_gray_u8
@@ -1140,11 +1140,9 @@ def refine_charuco_why(gray: np.ndarray, board: CharucoSpec, ids: np.ndarray,
 def _pinhole(uv: np.ndarray, camera: CameraIntrinsics | None) -> np.ndarray:
     """Pixels (k, 2) undistorted through ``camera`` and mapped back by its ``K`` (a plane's
     points lie on a homography there); unchanged without a camera or distortion."""
-    if camera is None or not camera.dist.size:
+    if camera is None:
         return np.asarray(uv, dtype=np.float64)
-    return cv2.undistortPoints(
-        np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2), camera.K, camera.dist, None, None,
-        camera.K, (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)).reshape(-1, 2)
+    return pinhole_points(camera, uv)
 
 
 def _local_pinhole(uv: np.ndarray, camera: CameraIntrinsics | None
@@ -1152,7 +1150,7 @@ def _local_pinhole(uv: np.ndarray, camera: CameraIntrinsics | None
     """`_pinhole` of the points (k, 2) and its Jacobian there (k, 2, 2), by central differences
     of 1 px (the undistortion varies by about 1e-4 px/px^2 at k1 = -0.2: 0.15 px at 40 px)."""
     k = len(uv)
-    if camera is None or not camera.dist.size:
+    if camera is None or not camera.distorted:
         return np.asarray(uv, dtype=np.float64), np.broadcast_to(np.eye(2), (k, 2, 2))
     e = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.float64)
     q = _pinhole((uv[:, None, :] + e[None]).reshape(-1, 2), camera).reshape(k, 5, 2)

@@ -1,4 +1,5 @@
-"""Camera intrinsics from the views themselves (``cv2.calibrateCamera``)."""
+"""Camera intrinsics from the views themselves (``cv2.calibrateCamera``; through a fisheye,
+``cv2.fisheye.calibrate``)."""
 
 from __future__ import annotations
 
@@ -39,7 +40,9 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
     max_rms_px : float
         Raise if the calibration's overall reprojection RMS is larger, px.
     camera_guess : CameraIntrinsics, optional
-        Start from these intrinsics.
+        Start from these intrinsics. An ``equidistant`` guess (a fisheye) is calibrated with
+        ``cv2.fisheye.calibrate``: its k1..k4, fx, fy, cx, cy (no skew; ``n_dist`` and
+        ``fix_aspect_ratio`` do not apply).
 
     Returns
     -------
@@ -61,6 +64,8 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
     obj = [X_all[s] for s in seen]
     img = [np.asarray(c, dtype=np.float32).reshape(-1, 2)[s].reshape(-1, 1, 2)
            for c, s in zip(corners_px, seen)]
+    if camera_guess is not None and camera_guess.equidistant:
+        return _calibrate_fisheye(obj, img, camera_guess, max_rms_px)
     flags = 0
     if n_dist == 0:
         flags |= cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2
@@ -98,3 +103,44 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
         raise RmcError(f"intrinsic calibration RMS {rms:.2f} px > {max_rms_px:.2f} px")
     d = np.asarray(dist, dtype=float).reshape(-1)[:5]
     return CameraIntrinsics(W, H, K, d[:4] if n_dist == 4 else d)
+
+
+_FISHEYE_CRITERIA = (3, 100, 1e-12)   # cv2.TERM_CRITERIA_COUNT | EPS
+
+
+def _calibrate_fisheye(obj: list, img: list, guess: CameraIntrinsics, max_rms_px: float
+                       ) -> CameraIntrinsics:
+    """`calibrate_intrinsics` through an equidistant lens: ``cv2.fisheye.calibrate`` from the
+    guess, the same outlier refit, the same RMS limit."""
+    flags = (cv2.fisheye.CALIB_USE_INTRINSIC_GUESS | cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC
+             | cv2.fisheye.CALIB_FIX_SKEW)
+    size = (guess.width, guess.height)
+
+    def fit(obj, img, K, D):
+        o = [np.asarray(X, np.float64).reshape(-1, 1, 3) for X in obj]
+        i = [np.asarray(u, np.float64).reshape(-1, 1, 2) for u in img]
+        try:
+            return cv2.fisheye.calibrate(o, i, size, K.copy(), D.copy().reshape(4, 1),
+                                         flags=flags, criteria=_FISHEYE_CRITERIA)
+        except cv2.error as exc:  # an ill-conditioned view set: OpenCV's own check
+            raise RmcError(f"fisheye intrinsic calibration failed: "
+                           f"{str(exc).strip().splitlines()[-1]}") from None
+
+    rms, K, D, rvecs, tvecs = fit(obj, img, np.array(guess.K, np.float64),
+                                  np.array(guess.dist, np.float64))
+    res = [np.linalg.norm(cv2.fisheye.projectPoints(np.asarray(X, np.float64).reshape(-1, 1, 3),
+                                                    r, t, K, D)[0].reshape(-1, 2)
+                          - u.reshape(-1, 2), axis=1)
+           for X, r, t, u in zip(obj, rvecs, tvecs, img)]
+    allres = np.concatenate(res)
+    limit = max(_OUTLIER_MIN_PX, _OUTLIER_MADS * 1.4826 * float(np.median(allres)))
+    if np.any(allres > limit):
+        keep = [r <= limit for r in res]
+        log.info("intrinsics: %d of %d corners off by more than %.2f px left out",
+                 int((allres > limit).sum()), allres.size, limit)
+        rms, K, D, _, _ = fit([X[k] for X, k in zip(obj, keep)],
+                              [u[k] for u, k in zip(img, keep)], K, D)
+    if not rms <= max_rms_px:
+        raise RmcError(f"intrinsic calibration RMS {rms:.2f} px > {max_rms_px:.2f} px")
+    return CameraIntrinsics(guess.width, guess.height, K, np.asarray(D, float).reshape(-1),
+                            "equidistant")

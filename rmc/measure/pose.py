@@ -2,7 +2,9 @@
 
 With corners ``u_k`` (px) of object points ``X_k`` (corner ids carried, so any subset works),
 ``solvePnP`` (IPPE, planar) gives a start and ``solvePnPRefineLM`` minimises
-``sum_k |pi(K, d; R(r) X_k + t) - u_k|^2`` over ``(r, t)``.
+``sum_k |pi(K, d; R(r) X_k + t) - u_k|^2`` over ``(r, t)``. Through a fisheye (`equidistant`
+lens, `rmc.camera`) OpenCV has neither: IPPE runs on the corners' ideal normalised points and
+the same Levenberg-Marquardt on ``cv2.fisheye.projectPoints`` (its Jacobian) refines in pixels.
 
 Robust refit: with ``e_k = |pi(...) - u_k|`` of the fit, a corner is *used* when
 ``e_k <= max(0.25 px, 6 * 1.4826 * median_used(e))``; the fit is redone on the used corners
@@ -48,7 +50,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..camera import CameraIntrinsics, project
+from ..camera import CameraIntrinsics, normalised_points, project
 from ..geometry import so3_exp, transform
 from ..targets import Target
 from .rejections import RejectReason, ViewRejected
@@ -75,6 +77,62 @@ SHARED_MIN_SIGMAS = 1.0  # a shared share b within this many of its white-noise 
 
 def _dist_or_none(camera: CameraIntrinsics) -> np.ndarray | None:
     return camera.dist if camera.dist.size else None
+
+
+def _initial_pose(X: np.ndarray, uv: np.ndarray, camera: CameraIntrinsics
+                  ) -> tuple[bool, np.ndarray, np.ndarray]:
+    """``solvePnP`` (IPPE); through a fisheye on the corners' ideal normalised points (OpenCV's
+    PnP knows only the plumb_bob lens)."""
+    if camera.equidistant:
+        xy = normalised_points(camera, uv)
+        return cv2.solvePnP(X, xy, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE)
+    return cv2.solvePnP(X, uv, camera.K, _dist_or_none(camera), flags=cv2.SOLVEPNP_IPPE)
+
+
+def _refine(X: np.ndarray, uv: np.ndarray, camera: CameraIntrinsics, rvec: np.ndarray,
+            tvec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pose minimising the corners' squared pixel errors, from ``(rvec, tvec)``:
+    ``solvePnPRefineLM``, or for a fisheye the same Levenberg-Marquardt on
+    ``cv2.fisheye.projectPoints`` and its Jacobian (pixels, not normalised points: the
+    corners' noise is in pixels)."""
+    if not camera.equidistant:
+        return cv2.solvePnPRefineLM(X, uv, camera.K, _dist_or_none(camera), rvec, tvec,
+                                    criteria=_LM_CRITERIA)
+    p = np.r_[np.ravel(rvec), np.ravel(tvec)].astype(np.float64)
+    target = np.asarray(uv, dtype=np.float64).reshape(-1)
+
+    def errors(p):
+        uvp, J = _fisheye_projection(X, p[:3], p[3:], camera)
+        return uvp.reshape(-1) - target, J[:, 8:14]        # om, T
+
+    e, J = errors(p)
+    cost, lam = float(e @ e), 1e-3
+    for _ in range(_LM_CRITERIA[1]):
+        A, g = J.T @ J, J.T @ e
+        step = -np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
+        e_new, J_new = errors(p + step)
+        cost_new = float(e_new @ e_new)
+        if cost_new <= cost:
+            p, e, J, done = p + step, e_new, J_new, cost - cost_new <= 1e-14 * cost
+            cost, lam = cost_new, max(lam / 10.0, 1e-12)
+            if done or np.abs(step).max() < _LM_CRITERIA[2]:
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e12:
+                break
+    return p[:3].reshape(3, 1), p[3:].reshape(3, 1)
+
+
+def _fisheye_projection(X: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
+                        camera: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """``cv2.fisheye.projectPoints``: pixels (k, 2) and the Jacobian (2k, 15) with columns f
+    (2), c (2), k1..k4, rotation vector (3), translation (3), skew."""
+    uvp, J = cv2.fisheye.projectPoints(
+        np.asarray(X, dtype=np.float64).reshape(-1, 1, 3), np.asarray(rvec, np.float64).ravel(),
+        np.asarray(tvec, np.float64).ravel(), camera.K, camera.dist,
+        alpha=float(camera.K[0, 1] / camera.K[0, 0]))
+    return uvp.reshape(-1, 2), J
 
 
 @dataclass(frozen=True)
@@ -151,6 +209,9 @@ def _as_subset(corners_px: np.ndarray, board: Target,
 def _pose_jacobian(X: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
                    camera: CameraIntrinsics) -> np.ndarray:
     """d(u, v)/d[t, r], shape (2k, 6) (rows u_1, v_1, u_2, ...)."""
+    if camera.equidistant:
+        J = _fisheye_projection(X, rvec, tvec, camera)[1]
+        return np.concatenate([J[:, 11:14], J[:, 8:11]], axis=1)
     _, J = cv2.projectPoints(X, rvec, tvec, camera.K, _dist_or_none(camera))
     return np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
 
@@ -280,11 +341,10 @@ def fit_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
     ids, X, uv = _as_subset(corners_px, board, corner_ids)
     if len(ids) < 4:
         raise ViewRejected(RejectReason.POSE_FAILED, f"{len(ids)} corners (PnP needs 4)")
-    K, dist = camera.K, _dist_or_none(camera)
-    ok, rvec, tvec = cv2.solvePnP(X, uv, K, dist, flags=cv2.SOLVEPNP_IPPE)
+    ok, rvec, tvec = _initial_pose(X, uv, camera)
     if not ok:
         raise ViewRejected(RejectReason.POSE_FAILED, "solvePnP (IPPE) found no solution")
-    rvec, tvec = cv2.solvePnPRefineLM(X, uv, K, dist, rvec, tvec, criteria=_LM_CRITERIA)
+    rvec, tvec = _refine(X, uv, camera, rvec, tvec)
     used = np.ones(len(ids), bool)
     robust_ok = True
 
@@ -302,12 +362,11 @@ def fit_pose(corners_px: np.ndarray, board: Target, camera: CameraIntrinsics, *,
             break
         if (~new_used).sum() > max_outlier_share * len(ids) or new_used.sum() < 4:
             robust_ok, used = False, np.ones(len(ids), bool)
-            rvec, tvec = cv2.solvePnPRefineLM(X, uv, K, dist, rvec, tvec, criteria=_LM_CRITERIA)
+            rvec, tvec = _refine(X, uv, camera, rvec, tvec)
             r = residual(rvec, tvec)
             break
         used = new_used
-        rvec, tvec = cv2.solvePnPRefineLM(X[used], uv[used], K, dist, rvec, tvec,
-                                          criteria=_LM_CRITERIA)
+        rvec, tvec = _refine(X[used], uv[used], camera, rvec, tvec)
         r = residual(rvec, tvec)
     if (~used).any():
         log.info("%d of %d corners off by more than %.2f px: pose refit without them",

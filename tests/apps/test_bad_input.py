@@ -160,13 +160,22 @@ BAD = {  # what the user does to the rig's dataset -> what the one line must say
     "dist with text": (
         lambda d: _yaml(d / "dataset.yaml", **{"camera.dist": [0.1, "k2", 0, 0, 0]}),
         "dataset.yaml", "field 'camera.dist': expected 0, 4, 5 or 8 numbers, got [0.1, 'k2'"),
+    "fisheye with five coefficients": (
+        lambda d: _yaml(d / "dataset.yaml", **{"camera.distortion_model": "equidistant",
+                                               "camera.dist": [0.1, 0, 0, 0, 0]}),
+        "dataset.yaml", "field 'camera.dist': expected 4 numbers (k1..k4 of an equidistant "
+                        "lens), got [0.1, 0, 0, 0, 0]"),
+    "unknown lens model": (
+        lambda d: _yaml(d / "dataset.yaml", **{"camera.distortion_model": "fisheye"}),
+        "dataset.yaml", "field 'camera.distortion_model': expected one of plumb_bob, "
+                        "equidistant, got 'fisheye'"),
     "board square in mm": (
         lambda d: _yaml(d / "dataset.yaml", **{"board.square_m": 35}),
         "dataset.yaml", "field 'board.square_m': 35 m is no printed square (millimetres?"),
     "distortion under another key": (
         lambda d: _yaml(d / "dataset.yaml", **{"camera.distortion": [0.1, 0, 0, 0, 0]}),
         "dataset.yaml", "field 'camera.distortion': not a camera key (expected width, height, "
-                        "K, dist)"),
+                        "K, dist, distortion_model)"),
     "DH angles in degrees": (
         lambda d: _yaml(d / "dataset.yaml", nominal_dh=_dh_in_degrees(d)),
         "dataset.yaml", "field 'nominal_dh' [0][0]: theta = 180 rad is more than a turn "

@@ -151,9 +151,9 @@ def _as_fisheye(img: np.ndarray, K: np.ndarray, K_fish: np.ndarray, D_fish: np.n
 def test_a_fisheye_bag_of_a_simulated_run_calibrates_as_well_as_the_run(simulated,
                                                                         simulated_error,
                                                                         tmp_path):
-    """The run's views as a fisheye (equidistant) camera saw them, camera_info with that lens
-    and P = the run's pinhole: the import rectifies them back (two resamplings in all), and
-    the dataset calibrates as well as the run's."""
+    """The run's views as a fisheye (equidistant) camera saw them (one resampling), camera_info
+    with that lens and P = the run's pinhole: the import keeps the raw images and the lens,
+    and the dataset calibrates as well as the run's."""
     pytest.importorskip("rosbags")
     from bagfiles import stop_and_go, write_bag
 
@@ -177,10 +177,11 @@ def test_a_fisheye_bag_of_a_simulated_run_calibrates_as_well_as_the_run(simulate
                         f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO, capture_output=True,
                        text=True, timeout=600)
     assert p.returncode == 0, p.stderr
-    assert "fisheye (equidistant) images rectified to the pinhole P" in p.stdout
+    assert "raw images: camera_info's K and D (equidistant)" in p.stdout
     imported = read_dataset(tmp_path / "imported")
-    np.testing.assert_array_equal(imported.camera.K, K)
-    assert imported.camera.dist.size == 0 and len(imported.poses) == N_POSES
+    np.testing.assert_array_equal(imported.camera.K, K_fish)
+    np.testing.assert_array_equal(imported.camera.dist, D_fish)
+    assert imported.camera.equidistant and len(imported.poses) == N_POSES
     pos, ang = held_out_error(tmp_path / "imported")
     print(f"held-out relative RMS: simulated {simulated_error[0]:.4f} mm "
           f"{simulated_error[1]:.4f} deg, through a fisheye bag {pos:.4f} mm {ang:.4f} deg")

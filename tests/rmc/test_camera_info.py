@@ -57,7 +57,7 @@ def test_a_binned_region_puts_the_board_where_it_is():
     for ros1 in (False, True):
         cam = camera_from_info(info(ros1, K=K, D=np.zeros(5), binning=(b, b),
                                     roi=(x0, y0, w, h)), rectified=False)
-        assert cam.bag_size == (400, 300) and cam.maps is None
+        assert cam.bag_size == (400, 300)
         np.testing.assert_allclose(cam.camera.K, [[800, 0, 219.5], [0, 800, 179.5], [0, 0, 1]])
     ros_K = np.diag([1 / b, 1 / b, 1]) @ (K - np.array([[0, 0, x0], [0, 0, y0], [0, 0, 0]]))
     full = CameraIntrinsics(1280, 960, K)
@@ -75,21 +75,27 @@ def test_a_binned_region_puts_the_board_where_it_is():
         assert np.abs(dp_ros[:2]).min() > 3e-4 and d2_ros > 1000  # 0.38-0.39 mm, d2 1e4
 
 
-# a fisheye of about 150 degrees across (f 420 px at 1280x960), rectified to a 380 px pinhole
+# a fisheye of about 150 degrees across (f 420 px at 1280x960); P a 380 px pinhole, which
+# the import rectified to before it measured through the lens itself
 FISH_K = np.array([[420.0, 0, 639.5], [0, 420.0, 479.5], [0, 0, 1]])
 FISH_D = np.array([0.05, -0.01, 0.003, -0.0005])
 FISH_P = np.hstack([np.array([[380.0, 0, 640], [0, 380, 480], [0, 0, 1]]), np.zeros((3, 1))])
 
 
-def test_fisheye_views_are_rectified_to_a_pinhole_that_measures_them():
-    """An equidistant lens's raw views (rendered through OpenCV's fisheye model) come out as
-    the pinhole P with no distortion, and measure to the rendered pose. Read as plumb_bob
-    (what the import did before: 4 coefficients taken for k1, k2, p1, p2) no view measures."""
+def test_fisheye_views_are_measured_through_their_own_lens():
+    """An equidistant lens's raw views (rendered through OpenCV's fisheye model by the test's
+    own renderer) are measured as they are, through `rmc.camera`'s equidistant model, to the
+    rendered pose; closer than when rectified to the pinhole P first (what the import did
+    before); and read as plumb_bob (4 coefficients taken for k1, k2, p1, p2) no view measures."""
     cam = camera_from_info(info(K=FISH_K, D=FISH_D, P=FISH_P, model="equidistant"),
                            rectified=False)
-    np.testing.assert_array_equal(cam.camera.K, FISH_P[:, :3])
-    assert cam.camera.dist.size == 0 and cam.maps is not None
-    assert cam.info["images"] == "rectified by rmc-import"
+    assert cam.camera.equidistant and cam.info["images"] == "raw"
+    np.testing.assert_array_equal(cam.camera.K, FISH_K)
+    np.testing.assert_array_equal(cam.camera.dist, FISH_D)
+    pinhole = CameraIntrinsics(1280, 960, FISH_P[:, :3])
+    maps = cv2.fisheye.initUndistortRectifyMap(FISH_K, FISH_D, np.eye(3), pinhole.K,
+                                               (1280, 960), cv2.CV_32FC1)
+    native, rectified = [], []
     for k, (dist, tx, ty, off) in enumerate([(0.5, 20, -15, (0.0, 0.0)),
                                              (0.45, 35, 10, (-0.2, -0.1)),
                                              (0.65, 5, 35, (0.2, 0.15))]):
@@ -97,14 +103,21 @@ def test_fisheye_views_are_rectified_to_a_pinhole_that_measures_them():
         T[:2, 3] += off
         raw = synth.render_view(CameraIntrinsics(1280, 960, FISH_K), BOARD, T, fisheye=FISH_D,
                                 supersample=4, noise_sigma=1.0, seed=k)
-        dp, dr, d2 = pose_error(measure_views([cam.image(raw)], BOARD, cam.camera, workers=1,
+        dp, dr, d2 = pose_error(measure_views([raw], BOARD, cam.camera, workers=1,
                                               progress=False), T)
-        assert np.linalg.norm(dp) < 6e-5 and np.rad2deg(dr) < 0.03 and d2 < 16.8, (dp, dr, d2)
+        assert np.linalg.norm(dp) < 4e-5 and np.rad2deg(dr) < 0.03 and d2 < 16.8, (dp, dr, d2)
+        native.append(np.linalg.norm(dp))
+        rect = cv2.remap(raw, maps[0], maps[1], cv2.INTER_LANCZOS4)
+        rectified.append(np.linalg.norm(pose_error(measure_views(
+            [rect], BOARD, pinhole, workers=1, progress=False), T)[0]))
         wrong = measure_views([raw], BOARD, CameraIntrinsics(1280, 960, FISH_K, FISH_D),
                               workers=1, progress=False)
         assert len(wrong.pose_id) == 0
         assert wrong.rejections[0].reason in (RejectReason.REPROJECTION,
                                               RejectReason.POSE_UNCERTAIN)
+    # 0.013, 0.021, 0.032 mm against 0.021, 0.023, 0.036 (30 views: median 0.031 against
+    # 0.050 mm, docs/camera.md)
+    assert all(n < r for n, r in zip(native, rectified)), (native, rectified)
 
 
 def test_rectified_images_take_P_and_raw_ones_K_and_D():
@@ -144,9 +157,9 @@ def test_a_camera_info_rmc_cannot_read_says_why(kw, rectified, message):
     assert message in str(exc.value) and "\n" not in str(exc.value)
 
 
-def test_a_fisheye_bag_imports_as_rectified_pinhole_views(tmp_path):
-    """Through rmc-import's function: the written image is the rectified bag image, the
-    dataset's camera the pinhole P, and dataset.yaml says how it was taken."""
+def test_a_fisheye_bag_imports_with_its_own_lens(tmp_path):
+    """Through rmc-import's function: the written image is the bag's image as it was, the
+    dataset's camera the equidistant K and D, and dataset.yaml says how it was taken."""
     from bagfiles import WAM_JOINTS, stop_and_go, write_bag
 
     from rmc.bag import import_bag
@@ -165,17 +178,16 @@ def test_a_fisheye_bag_imports_as_rectified_pinhole_views(tmp_path):
     res = import_bag(tmp_path / "b", tmp_path / "ds", joint_names=WAM_JOINTS,
                      nominal_dh=DHTable(np.eye(9, 4)), joint_limits_rad=np.tile([-2.0, 2], (7, 1)),
                      board=BOARD)
-    assert res.camera_how.startswith("fisheye (equidistant) images rectified to the pinhole P")
+    assert res.camera_how == "raw images: camera_info's K and D (equidistant)"
     ds = read_dataset(tmp_path / "ds")
-    np.testing.assert_array_equal(ds.camera.K, P[:, :3])
-    assert ds.camera.dist.size == 0
-    cam = camera_from_info(info(K=K, D=D, P=P, model="equidistant", size=(32, 24)),
-                           rectified=False)
+    assert ds.camera.distortion_model == "equidistant"
+    np.testing.assert_array_equal(ds.camera.K, K)
+    np.testing.assert_array_equal(ds.camera.dist, D)
     for k, name in enumerate(ds.poses.image):
-        got = cv2.imread(str(tmp_path / "ds" / name), cv2.IMREAD_UNCHANGED)
-        np.testing.assert_array_equal(got, cam.image(stills[k]))
-        assert np.any(got != stills[k])
+        np.testing.assert_array_equal(
+            cv2.imread(str(tmp_path / "ds" / name), cv2.IMREAD_UNCHANGED), stills[k])
     meta = yaml.safe_load((tmp_path / "ds/dataset.yaml").read_text())
+    assert meta["camera"]["distortion_model"] == "equidistant"
     assert meta["camera_info"] == {"distortion_model": "equidistant", "binning": [1, 1],
                                    "roi": [0, 0, 32, 24], "calibrated_size": [32, 24],
-                                   "images": "rectified by rmc-import", "camera": "P"}
+                                   "images": "raw", "camera": "K, D"}

@@ -20,6 +20,9 @@ from rmc.targets import BoardSpec
 BOARD = BoardSpec(9, 6, 0.035)
 PINHOLE = CameraIntrinsics.from_fovy(1280, 960, 30.0)
 DISTORTED = CameraIntrinsics(1280, 960, PINHOLE.K, [-0.12, 0.06, 8e-4, -5e-4, 0.02])
+# a fisheye of 60 degrees across the height (its k from a real 150-degree lens, scaled up)
+FISHEYE = CameraIntrinsics(1280, 960, CameraIntrinsics.from_fovy(1280, 960, 60.0).K,
+                           [0.08, -0.05, 0.02, -0.01], "equidistant")
 
 
 def _errors(rng, keep=None):
@@ -29,25 +32,29 @@ def _errors(rng, keep=None):
 
 
 def _true_camera(camera, rng):
-    c = camera_values(camera) + np.r_[rng.normal(0, 5, 4), rng.normal(0, 0.01, 2),
-                                      rng.normal(0, 2e-4, 2), rng.normal(0, 0.005)]
+    if camera.equidistant:
+        c = camera_values(camera) + np.r_[rng.normal(0, 5, 4), rng.normal(0, 0.005, 4)]
+    else:
+        c = camera_values(camera) + np.r_[rng.normal(0, 5, 4), rng.normal(0, 0.01, 2),
+                                          rng.normal(0, 2e-4, 2), rng.normal(0, 0.005)]
     K = np.array([[c[0], 0, c[2]], [0, c[1], c[3]], [0, 0, 1.0]])
-    return c, CameraIntrinsics(camera.width, camera.height, K, c[4:])
+    return c, CameraIntrinsics(camera.width, camera.height, K, c[4:], camera.distortion_model)
 
 
 @pytest.mark.parametrize("camera,free", [(PINHOLE, False), (DISTORTED, False),
-                                         (DISTORTED, True)])
+                                         (DISTORTED, True), (FISHEYE, False), (FISHEYE, True)])
 def test_jacobian_against_central_differences(nominal, wam, camera, free):
     rng = np.random.default_rng(1)
     q, _, corners = corner_views(rng, wam, nominal + _errors(rng), camera, BOARD, 6, 0.3)
     obs = Observations(q, forward_kinematics(nominal, q), corners=corners)
     kind = Pixels("free" if free else "fixed")
     params = kind.parameters(Parameters.from_dh(nominal + _errors(rng)), corners)
+    n_cam = 8 if camera.equidistant else 9
     if free:  # away from the camera's own values, so that the intrinsics columns matter
-        params = params + np.r_[np.zeros(N_PARAMS), 3.0, -2.0, 1.5, 1.0, 0.01, -0.01, 1e-4,
-                                -1e-4, 0.003]
+        params = params + np.r_[np.zeros(N_PARAMS), 3.0, -2.0, 1.5, 1.0, 0.01, -0.01,
+                                (1e-4, -1e-4, 0.003) if n_cam == 9 else (0.004, -0.002)]
     e, J = kind.errors_and_jacobian(params, obs)
-    assert J.shape == (2 * len(corners), N_PARAMS + (9 if free else 0))
+    assert J.shape == (2 * len(corners), N_PARAMS + (n_cam if free else 0))
     np.testing.assert_allclose(e, kind.errors(params, obs), atol=1e-12)
     h = np.full(params.size, 1e-7)
     if free:
@@ -76,20 +83,22 @@ def test_structure_is_absolute(nominal, wam):
     assert rank == 34 + 9 and sorted(np.array(params.names)[~keep]) == ["n.d", "n.theta"]
 
 
+@pytest.mark.parametrize("camera", [DISTORTED, FISHEYE])
 @pytest.mark.parametrize("free", [False, True])
-def test_noise_free_corners_recover_the_errors(nominal, wam, free):
+def test_noise_free_corners_recover_the_errors(nominal, wam, free, camera):
     rng = np.random.default_rng(3)
     keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
     delta = _errors(rng, keep)
-    c_true, cam_true = _true_camera(DISTORTED, rng) if free else (None, DISTORTED)
+    c_true, cam_true = _true_camera(camera, rng) if free else (None, camera)
     # 16 views: full rank with room to spare (43 parameters, 1728 rows), a third of the time
-    q, _, corners = corner_views(rng, wam, nominal + delta, DISTORTED, BOARD, 16,
+    q, _, corners = corner_views(rng, wam, nominal + delta, camera, BOARD, 16,
                                  true_camera=cam_true)
     opts = IdentifyOptions(mode="absolute", residual="pixels",
                            intrinsics="free" if free else "fixed")
     res = identify(nominal, q, forward_kinematics(nominal, q), opts, wam.joint_limits_rad,
                    corners=corners)
-    assert res.converged and res.rank == (43 if free else 34) and res.mode == "pixels"
+    n_cam = len(camera_values(camera)) if free else 0
+    assert res.converged and res.rank == 34 + n_cam and res.mode == "pixels"
     assert sorted(res.unidentified) == ["n.d", "n.theta"]
     np.testing.assert_allclose(res.error[:N_PARAMS], delta, atol=1e-9)
     if free:
@@ -98,29 +107,31 @@ def test_noise_free_corners_recover_the_errors(nominal, wam, free):
     assert res.sigma_hat < 1e-6 and res.outlier_views == ()
 
 
-@pytest.mark.parametrize("outlier_p", [0.0, 1e-3])
+@pytest.mark.parametrize("outlier_p,camera", [(0.0, DISTORTED), (1e-3, DISTORTED),
+                                               (1e-3, FISHEYE)])
 @pytest.mark.parametrize("free", [False, True])
 @pytest.mark.parametrize("seeds,views", [(8, 12), pytest.param(25, 20, marks=pytest.mark.slow)])
-def test_pixel_sigma_is_honest(nominal, wam, free, seeds, views, outlier_p):
+def test_pixel_sigma_is_honest(nominal, wam, free, seeds, views, outlier_p, camera):
     """0.1 px corner noise over seeded simulations: >= 95% of identified errors within 3
     sigma and normalised RMS in 0.8-1.25; the pixel noise is estimated from the residual.
     The fast variant (8 seeds x 12 views: about 300 normalised errors, the RMS known to
     +-5%) catches a sigma wrong by a third; the slow one has the full statistics. With the
-    corner and view tests on (``outlier_p`` 1e-3) clean data keep the same sigma."""
+    corner and view tests on (``outlier_p`` 1e-3) clean data keep the same sigma, through a
+    fisheye too."""
     keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
     z = []
     for seed in range(seeds):
         rng = np.random.default_rng(700 + seed)
         delta = _errors(rng, keep)
-        c_true, cam_true = _true_camera(DISTORTED, rng) if free else (None, DISTORTED)
-        q, _, corners = corner_views(rng, wam, nominal + delta, DISTORTED, BOARD, views, 0.1,
+        c_true, cam_true = _true_camera(camera, rng) if free else (None, camera)
+        q, _, corners = corner_views(rng, wam, nominal + delta, camera, BOARD, views, 0.1,
                                      true_camera=cam_true)
         res = identify(nominal, q, forward_kinematics(nominal, q),
                        IdentifyOptions(residual="pixels", intrinsics="free" if free else "fixed",
                                        outlier_p=outlier_p), corners=corners)
         assert res.sigma_hat == pytest.approx(0.1, rel=0.1)
         assert sum(len(o.corner_ids) for o in res.outlier_corners) <= 2
-        truth = np.r_[delta, c_true - camera_values(DISTORTED)] if free else delta
+        truth = np.r_[delta, c_true - camera_values(camera)] if free else delta
         z.append(((res.error - truth) / res.std)[res.identified])
     z = np.concatenate(z)
     assert np.mean(np.abs(z) < 3) >= 0.95

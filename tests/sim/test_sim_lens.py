@@ -1,6 +1,6 @@
 """Lens distortion: the resampling inverts OpenCV's model, rendered corners land where
-`cv2.projectPoints` puts them, the dataset carries the coefficients, and an undistorted
-camera renders as before (no resampling at all)."""
+`cv2.projectPoints` (a fisheye: `cv2.fisheye.projectPoints`) puts them, the dataset carries
+the coefficients, and an undistorted camera renders as before (no resampling at all)."""
 
 from __future__ import annotations
 
@@ -19,16 +19,26 @@ from sim.scene import build_scene, render_camera
 from sim.truth import true_robot
 
 DIST = [-0.2, 0.0, 0.0, 0.0, 0.0]
+FISH_D = [0.05, -0.01, 0.003, -0.0005]
 SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
 
 
-def _camera(camera_cfg, dist):
-    return config.camera_intrinsics(dict(camera_cfg, dist=list(dist)))
+def _camera(camera_cfg, dist, model="plumb_bob"):
+    return config.camera_intrinsics(dict(camera_cfg, dist=list(dist), distortion_model=model))
 
 
-@pytest.fixture(scope="module")
-def lens_camera(camera_cfg):
-    return _camera(camera_cfg, DIST)
+def _opencv_projection(cam, X, rvec, tvec):
+    """OpenCV's own projection of the camera's lens model, (n, 2)."""
+    X = np.asarray(X, dtype=np.float64).reshape(-1, 1, 3)
+    if cam.equidistant:
+        return cv2.fisheye.projectPoints(X, rvec, tvec, cam.K, cam.dist)[0].reshape(-1, 2)
+    return cv2.projectPoints(X, rvec, tvec, cam.K, cam.dist)[0].reshape(-1, 2)
+
+
+@pytest.fixture(scope="module", params=["plumb_bob", "equidistant"])
+def lens_camera(camera_cfg, request):
+    return (_camera(camera_cfg, DIST) if request.param == "plumb_bob"
+            else _camera(camera_cfg, FISH_D, "equidistant"))
 
 
 def test_camera_dist_comes_from_the_config(camera_cfg, camera):
@@ -39,14 +49,23 @@ def test_camera_dist_comes_from_the_config(camera_cfg, camera):
     from rmc.exceptions import ConfigError
     with pytest.raises(ConfigError, match="camera.dist"):
         _camera(camera_cfg, [0.1, 0.0])
+    fish = _camera(camera_cfg, FISH_D, "equidistant")
+    assert fish.equidistant and fish.dist.tolist() == FISH_D and has_distortion(fish)
+    with pytest.raises(ConfigError, match="camera.dist: expected a list of 4 numbers"):
+        _camera(camera_cfg, DIST, "equidistant")
+    with pytest.raises(ConfigError, match="camera.distortion_model: expected one of "
+                                          "plumb_bob, equidistant, got 'fisheye'"):
+        _camera(camera_cfg, FISH_D, "fisheye")
 
 
-@pytest.mark.parametrize("dist", [DIST, [0.1, -0.05, 2e-3, -1e-3, 0.02]])
-def test_sampling_positions_distort_back_onto_the_output_pixels(camera_cfg, dist):
+@pytest.mark.parametrize("dist,model", [(DIST, "plumb_bob"),
+                                        ([0.1, -0.05, 2e-3, -1e-3, 0.02], "plumb_bob"),
+                                        (FISH_D, "equidistant")])
+def test_sampling_positions_distort_back_onto_the_output_pixels(camera_cfg, dist, model):
     # Reconstruct from the bilinear taps where each output pixel samples the ideal render,
-    # turn that into an ideal ray and distort it with cv2.projectPoints: it must come back
+    # turn that into an ideal ray and distort it with OpenCV's projection: it must come back
     # to the pixel's centre.
-    cam = _camera(camera_cfg, dist)
+    cam = _camera(camera_cfg, dist, model)
     lens = lens_resampler(cam, supersample=2)
     rc = lens.render_camera
     assert rc.K[0, 0] == pytest.approx(2 * cam.K[0, 0], rel=1e-12)
@@ -59,7 +78,7 @@ def test_sampling_positions_distort_back_onto_the_output_pixels(camera_cfg, dist
     x = (px[pick] - rc.K[0, 2]) / rc.K[0, 0]
     y = (py[pick] - rc.K[1, 2]) / rc.K[1, 1]
     rays = np.column_stack([x, y, np.ones_like(x)])
-    uv, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), cam.K, cam.dist)
+    uv = _opencv_projection(cam, rays, np.zeros(3), np.zeros(3))
     u, v = pick % cam.width, pick // cam.width
     err = np.linalg.norm(uv.reshape(-1, 2) - np.column_stack([u, v]), axis=1)
     assert err.max() < 2e-3  # float32 weights on a ~2700 px wide render
@@ -115,12 +134,13 @@ def test_distorted_views_put_corners_where_projectpoints_does(robot, placement, 
             T = forward_kinematics(scene.dh, qi[None])[0]
             uv = project(lens_camera, T, X)
             rvec, _ = cv2.Rodrigues(T[:3, :3])
-            uv_cv = cv2.projectPoints(X, rvec, T[:3, 3], lens_camera.K, lens_camera.dist)[0]
-            assert np.abs(uv - uv_cv.reshape(-1, 2)).max() < 1e-6
+            uv_cv = _opencv_projection(lens_camera, X, rvec, T[:3, 3])
+            assert np.abs(uv - uv_cv).max() < 1e-6
             e_all.append(np.linalg.norm(refined - uv, axis=1))
             shift.append(np.linalg.norm(project(pinhole, T, X) - uv, axis=1).max())
     e = np.concatenate(e_all)
-    print(f"k1=-0.2: corner error vs projectPoints median {np.median(e):.3f} px, max "
+    print(f"{lens_camera.distortion_model} {lens_camera.dist.tolist()}: corner error vs "
+          f"OpenCV's projection median {np.median(e):.3f} px, max "
           f"{e.max():.3f} (distortion moves corners up to {max(shift):.1f} px)")
     assert max(shift) > 10.0  # the test would see a render without distortion
     assert e.max() <= 0.12 and np.sqrt(np.mean(e ** 2)) <= 0.08
