@@ -79,6 +79,20 @@ def _dist_or_none(camera: CameraIntrinsics) -> np.ndarray | None:
     return camera.dist if camera.dist.size else None
 
 
+def _skew_free(camera: CameraIntrinsics, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(K without its skew, the pixels that camera sees)`` for OpenCV's plumb_bob PnP, which
+    ignores ``K[0, 1]``: ``u' = u - s (v - cy) / fy`` is exactly ``fx x_d + cx`` (the fit's
+    noise weighting changes by ``O(s / fy)``)."""
+    s = float(camera.K[0, 1])
+    if s == 0.0:
+        return camera.K, uv
+    K = camera.K.copy()
+    K[0, 1] = 0.0
+    uv = np.array(uv, dtype=np.float64).reshape(-1, 2)
+    uv[:, 0] -= s * (uv[:, 1] - K[1, 2]) / K[1, 1]
+    return K, uv
+
+
 def _initial_pose(X: np.ndarray, uv: np.ndarray, camera: CameraIntrinsics
                   ) -> tuple[bool, np.ndarray, np.ndarray]:
     """``solvePnP`` (IPPE); through a fisheye on the corners' ideal normalised points (OpenCV's
@@ -86,7 +100,8 @@ def _initial_pose(X: np.ndarray, uv: np.ndarray, camera: CameraIntrinsics
     if camera.equidistant:
         xy = normalised_points(camera, uv)
         return cv2.solvePnP(X, xy, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE)
-    return cv2.solvePnP(X, uv, camera.K, _dist_or_none(camera), flags=cv2.SOLVEPNP_IPPE)
+    K, uv = _skew_free(camera, uv)
+    return cv2.solvePnP(X, uv, K, _dist_or_none(camera), flags=cv2.SOLVEPNP_IPPE)
 
 
 def _refine(X: np.ndarray, uv: np.ndarray, camera: CameraIntrinsics, rvec: np.ndarray,
@@ -96,7 +111,8 @@ def _refine(X: np.ndarray, uv: np.ndarray, camera: CameraIntrinsics, rvec: np.nd
     ``cv2.fisheye.projectPoints`` and its Jacobian (pixels, not normalised points: the
     corners' noise is in pixels)."""
     if not camera.equidistant:
-        return cv2.solvePnPRefineLM(X, uv, camera.K, _dist_or_none(camera), rvec, tvec,
+        K, uv = _skew_free(camera, uv)
+        return cv2.solvePnPRefineLM(X, uv, K, _dist_or_none(camera), rvec, tvec,
                                     criteria=_LM_CRITERIA)
     p = np.r_[np.ravel(rvec), np.ravel(tvec)].astype(np.float64)
     target = np.asarray(uv, dtype=np.float64).reshape(-1)
@@ -212,8 +228,11 @@ def _pose_jacobian(X: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
     if camera.equidistant:
         J = _fisheye_projection(X, rvec, tvec, camera)[1]
         return np.concatenate([J[:, 11:14], J[:, 8:11]], axis=1)
-    _, J = cv2.projectPoints(X, rvec, tvec, camera.K, _dist_or_none(camera))
-    return np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
+    K = _skew_free(camera, np.zeros((0, 2)))[0]
+    _, J = cv2.projectPoints(X, rvec, tvec, K, _dist_or_none(camera))
+    J = np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
+    J[0::2] += camera.K[0, 1] / K[1, 1] * J[1::2]    # u = u' + s (v - cy) / fy
+    return J
 
 
 def white_noise_covariance(T_cam_board: np.ndarray, object_points: np.ndarray,

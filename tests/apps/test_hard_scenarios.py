@@ -1,9 +1,10 @@
 """Issue 11's hard scenarios end to end (configs/experiment/hard_*.yaml, docs/measurement.md):
 images rendered with other settings than the defaults (camera 1.5-2.5 m from the board,
-24 deg field, coarser texture, no MSAA, a side light), the arm in front of the board, a lens,
-blur, noise and light jitter, a ChArUco board. Each run is checked against the simulation's
-truth: the calibrated model's held-out relative error, every measured board pose against the
-true one, and which views were measured against which corners the arm hid (truth.yaml)."""
+24 deg field, coarser texture, no MSAA, a side light), the arm in front of the board, a lens
+(or a fisheye), blur, noise and light jitter, a ChArUco board. Each run is checked against
+the simulation's truth: the calibrated model's held-out relative error, every measured board
+pose against the true one, and which views were measured against which corners the arm hid
+(truth.yaml)."""
 
 import json
 import os
@@ -75,7 +76,8 @@ def test_hard_sharp_small_black_phase_and_hidden_corners(tmp_path):
 
 # The issue's done-when figures: (translation mm, rotation deg) held-out against the truth.
 TARGETS = {"hard_sharp": (0.12, 0.015), "hard_lens": (0.2, 0.03), "hard_charuco": (0.15, 0.02),
-           "hard_glare": (0.15, 0.02)}  # hard_charuco with glare in half of the views
+           "hard_glare": (0.15, 0.02),    # hard_charuco with glare in half of the views
+           "hard_fisheye": (0.2, 0.03)}   # hard_lens through a fisheye (its targets)
 _RUNS: dict[str, tuple[Path, dict]] = {}
 
 

@@ -160,3 +160,23 @@ def test_fisheye_intrinsics_from_the_views():
     assert 0.12 < np.mean(rms) < 0.145    # 0.134: |e| of 0.1 px a coordinate, less the fit's
     off = [fit_pose(v, BOARD, guess, robust=False).reproj_rms_px for v in views]
     assert np.mean(off) > 0.9              # 0.98 px
+
+
+def test_a_skewed_plumb_bob_camera_is_fitted_with_its_skew():
+    """OpenCV's PnP ignores ``K[0, 1]``; `fit_pose` takes it out of the corners first, so
+    exact corners of a camera with a 0.4 px skew give the exact pose (without that: 0.046 px
+    RMS, 0.35 mm in depth and 1.1e-3 rad off), and the pose Jacobian is the projection's."""
+    cam = CameraIntrinsics(1280, 960, K_SKEW, PLUMB_D)
+    X = BOARD.object_points()
+    r, t = np.array([0.3, -0.25, 0.1]), np.array([0.05, -0.04, 0.45])
+    T = transform(so3_exp(r), t)
+    fit = fit_pose(project(cam, T, X), BOARD, cam, robust=False)
+    np.testing.assert_allclose(pose_vector(fit.T_cam_board), pose_vector(T), atol=1e-9)
+    assert fit.reproj_rms_px < 1e-5
+    J = _pose_jacobian(X, r, t, cam)
+    h = 1e-7
+    for k in range(6):
+        d = np.eye(6)[k] * h
+        fd = (project(cam, transform(so3_exp(r + d[3:]), t + d[:3]), X)
+              - project(cam, transform(so3_exp(r - d[3:]), t - d[:3]), X)) / (2 * h)
+        np.testing.assert_allclose(J[:, k], fd.reshape(-1), rtol=1e-6, atol=1e-5)
