@@ -31,6 +31,7 @@ import io
 import math
 import os
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -979,6 +980,21 @@ def write_corners(path: Path | str, c: Corners) -> None:
     for p, i, (u, v) in zip(c.pose_id, c.corner_id, c.uv_px):
         w.writerow([int(p), int(i), _fmt(u), _fmt(v)])
     atomic_write_text(path, buf.getvalue())
+
+
+def lens_label(camera: Mapping[str, Any], digits: int = 5) -> str:
+    """A dataset.yaml camera's coefficients, named by their model when it is not plumb_bob:
+    ``[-0.2, 0.0, 0.0, 0.0, 0.0]``, ``equidistant [0.05, -0.01, 0.003, -0.0005]``."""
+    d = str(np.round(np.asarray(camera["dist"], dtype=float), digits).tolist())
+    model = camera.get("distortion_model", "plumb_bob")
+    return d if model == "plumb_bob" else f"{model} {d}"
+
+
+def intrinsics_line(camera: Mapping[str, Any]) -> str:
+    """The printout's line of intrinsics estimated from the views (a dataset.yaml camera)."""
+    K = np.asarray(camera["K"], dtype=float)
+    return (f"estimated intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} "
+            f"cy {K[1, 2]:.2f} px, dist {lens_label(camera, 4)}")
 
 
 def camera_to_yaml(camera: CameraIntrinsics) -> dict:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import atomic_write_text
+from .dataset import atomic_write_text, lens_label
 from .dh import COLS, IS_ANGLE, PARAMETER_NAMES, ROWS, DHTable
 from .identify import PAPER_CONDITION_NUMBER, Identification, singular_threshold
 from .kinematics import board_pose
@@ -162,11 +162,11 @@ def _intrinsics_section(est: dict, known: dict | None) -> list[str]:
              "(`intrinsics=estimate`).", "",
              "| | fx [px] | fy [px] | cx [px] | cy [px] | dist |", "|---|---|---|---|---|---|",
              f"| estimated | {Ke[0, 0]:.2f} | {Ke[1, 1]:.2f} | {Ke[0, 2]:.2f} | {Ke[1, 2]:.2f} | "
-             f"{np.round(est['dist'], 5).tolist()} |"]
+             f"{lens_label(est)} |"]
     if known is not None:
         Kk = np.asarray(known["K"], float)
         lines.append(f"| dataset.yaml | {Kk[0, 0]:.2f} | {Kk[1, 1]:.2f} | {Kk[0, 2]:.2f} | "
-                     f"{Kk[1, 2]:.2f} | {np.round(known['dist'], 5).tolist()} |")
+                     f"{Kk[1, 2]:.2f} | {lens_label(known)} |")
         df = (Ke[0, 0] - Kk[0, 0]) / Kk[0, 0]
         lines += ["", f"The focal lengths differ by {100 * df:+.3f}%."]
     lines += ["", "A focal length off by a fraction δ scales every measured distance along the "

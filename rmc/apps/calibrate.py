@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from ..dataset import intrinsics_line
 from ..measure import INTRINSICS
 from ..settings import Section, identify_options, pose_sigma_limit_m
 from ._common import (
@@ -128,10 +129,7 @@ def main(cfg: DictConfig) -> None:
         for line in truth_lines(m):
             print(line)
         if m.get("estimated_camera"):
-            K = np.asarray(m["estimated_camera"]["K"])
-            print(f"estimated intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} "
-                  f"cy {K[1, 2]:.2f} px, dist "
-                  f"{np.round(m['estimated_camera']['dist'], 4).tolist()}")
+            print(intrinsics_line(m["estimated_camera"]))
         acc = m["measurement_accuracy"]
         print(f"measured board poses vs truth: median {acc['median_position_mm']:.3f} mm, "
               f"{acc['median_orientation_deg']:.4f} deg")

@@ -6,11 +6,16 @@ absent), identifies the DH errors and writes calibration.yaml into the Hydra run
 
 from __future__ import annotations
 
-import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from ..calibration import summary, truth_lines
-from ..dataset import camera_to_yaml, corners_line, read_dataset, write_measurements
+from ..dataset import (
+    camera_to_yaml,
+    corners_line,
+    intrinsics_line,
+    read_dataset,
+    write_measurements,
+)
 from ..exceptions import ConfigError, TooFewPosesError
 from ..identify import IdentifyOptions
 from ..measure import INTRINSICS, measure_dataset
@@ -92,9 +97,7 @@ def main(cfg: DictConfig) -> None:
         for line in truth_lines(res.metrics):
             print(line)
         if estimated is not None:
-            K = estimated.K
-            print(f"estimated intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} "
-                  f"cy {K[1, 2]:.2f} px, dist {np.round(estimated.dist, 4).tolist()}")
+            print(intrinsics_line(camera_to_yaml(estimated)))
         for pid, reason in rejections:
             print(f"rejected view {pid}: {reason}")
         if res.metrics.get("corners_left_out") is not None:

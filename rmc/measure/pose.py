@@ -79,17 +79,23 @@ def _dist_or_none(camera: CameraIntrinsics) -> np.ndarray | None:
     return camera.dist if camera.dist.size else None
 
 
-def _skew_free(camera: CameraIntrinsics, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(K without its skew, the pixels that camera sees)`` for OpenCV's plumb_bob PnP, which
-    ignores ``K[0, 1]``: ``u' = u - s (v - cy) / fy`` is exactly ``fx x_d + cx`` (the fit's
-    noise weighting changes by ``O(s / fy)``)."""
-    s = float(camera.K[0, 1])
-    if s == 0.0:
-        return camera.K, uv
+def _skew_free_K(camera: CameraIntrinsics) -> np.ndarray:
+    """``K`` without its skew ``K[0, 1]``, which OpenCV's plumb_bob PnP and projectPoints
+    ignore."""
     K = camera.K.copy()
     K[0, 1] = 0.0
+    return K
+
+
+def _skew_free(camera: CameraIntrinsics, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(K without its skew, the pixels that camera sees)`` for OpenCV's plumb_bob PnP:
+    ``u' = u - s (v - cy) / fy`` is exactly ``fx x_d + cx`` (the fit's noise weighting changes
+    by ``O(s / fy)``)."""
+    if camera.K[0, 1] == 0.0:
+        return camera.K, uv
+    K = _skew_free_K(camera)
     uv = np.array(uv, dtype=np.float64).reshape(-1, 2)
-    uv[:, 0] -= s * (uv[:, 1] - K[1, 2]) / K[1, 1]
+    uv[:, 0] -= camera.K[0, 1] * (uv[:, 1] - K[1, 2]) / K[1, 1]
     return K, uv
 
 
@@ -228,7 +234,7 @@ def _pose_jacobian(X: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,
     if camera.equidistant:
         J = _fisheye_projection(X, rvec, tvec, camera)[1]
         return np.concatenate([J[:, 11:14], J[:, 8:11]], axis=1)
-    K = _skew_free(camera, np.zeros((0, 2)))[0]
+    K = _skew_free_K(camera)
     _, J = cv2.projectPoints(X, rvec, tvec, K, _dist_or_none(camera))
     J = np.concatenate([J[:, 3:6], J[:, 0:3]], axis=1)
     J[0::2] += camera.K[0, 1] / K[1, 1] * J[1::2]    # u = u' + s (v - cy) / fy

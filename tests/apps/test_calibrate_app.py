@@ -278,20 +278,27 @@ def test_identify_with_intrinsics_estimated_from_the_views(smoke, tmp_path):
         v["validation_before"]["relative_position_mm"] / 5
 
 
-def test_estimated_intrinsics_are_recorded_and_shown(tmp_path):
+@pytest.mark.parametrize("lens", [(), ("camera.distortion_model=equidistant",
+                                          "camera.dist=[0.05,-0.01,0.003,-0.0005]")])
+def test_estimated_intrinsics_are_recorded_and_shown(tmp_path, lens):
+    """Also through a fisheye: calibrated as one (cv2.fisheye.calibrate), and the record, the
+    printout and the report name its model."""
     out = tmp_path / "est"
-    p = run("rmc-calibrate", "experiment=smoke", "measure.intrinsics=estimate",
+    p = run("rmc-calibrate", "experiment=smoke", "measure.intrinsics=estimate", *lens,
             f"hydra.run.dir={out}", "allow_warnings=true")
     assert p.returncode == 0, p.stderr
-    assert "estimated intrinsics: fx" in p.stdout
+    fisheye = "equidistant [" if lens else ""
+    assert "estimated intrinsics: fx" in p.stdout and f"px, dist {fisheye}" in p.stdout
     cal = yaml.safe_load((out / "calibration.yaml").read_text())
     m = json.loads((out / "metrics.json").read_text())
     K_true = np.array(read_dataset(out / "dataset").camera.K)
     for K in (np.array(cal["estimated_camera"]["K"]), np.array(m["estimated_camera"]["K"])):
         assert abs(K[0, 0] / K_true[0, 0] - 1) < 0.01
+    assert cal["estimated_camera"].get("distortion_model") == ("equidistant" if lens else None)
     report = (out / "report.md").read_text()
     assert "## Intrinsics estimated from the views" in report
     assert "The focal lengths differ by" in report and "| dataset.yaml |" in report
+    assert report.count("| equidistant [") == (2 if lens else 0)
 
 
 # ----------------------------------------------------------------------------- eye-in-hand
