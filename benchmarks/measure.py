@@ -10,11 +10,12 @@ Prints one JSON object per line:
 * ``measure_views``: wall-clock ms per view of the whole batch (PNG files in, poses out) in
   this process and in a process pool;
 * ``condition`` (``--conditions``): the domain-randomised grid (`CONDITIONS`: both chessboard
-  phases and ChArUco, distortion on/off, blur 0-1.5 px, noise 0-4 grey levels, light jitter,
-  an arm occluding the board, glare): accepted share, per-corner error against the true projection
-  (median, p95, max, px, over the corners the accepted views gave), per-view pose error
-  (median, p95, max, mm and deg), the share of accepted views within 3 sigma of their own
-  covariance (``e^T C^-1 e <= chi2_6(0.9973) = 20.06``) and the Mahalanobis distance
+  phases and ChArUco, distortion on/off, a fisheye, blur 0-1.5 px, noise 0-4 grey levels,
+  light jitter, an arm occluding the board, glare): accepted share, per-corner error against
+  the true projection (median, p95, max, px, over the corners the accepted views gave),
+  per-view pose error (median, p95, max, mm and deg), the share of accepted views within 3
+  sigma of their own covariance (``e^T C^-1 e <= chi2_6(0.9973) = 20.06``) and the Mahalanobis
+  distance
   ``sqrt(e^T C^-1 e)`` (median, p95, max; about 2.3 median if the covariances were exact, less
   where they are conservative), wall-clock and CPU ms per view (one
   process, one OpenCV thread, image array to pose; on a shared machine the CPU time is the
@@ -28,7 +29,7 @@ rendered exactly by ``tests/rmc/synthetic_chessboard.py`` (board 9x6 corners, 35
 1.5-2.5 m away, tilts up to 40 deg, grey-level noise sigma 1).
 
     .venv/bin/python benchmarks/measure.py [--views 12] [--threads 1] [--conditions [NAME ...]]
-        [--rendered [default|hard_sharp|hard_lens|hard_charuco ...]]
+        [--rendered [default|hard_sharp|hard_lens|hard_fisheye|hard_charuco ...]]
 """
 
 from __future__ import annotations
@@ -68,7 +69,9 @@ class Condition:
 
     ``target``: ``white`` / ``black`` (chessboard phase, measured with ``origin_square:
     auto``), ``charuco`` (35 mm squares, 26 mm markers) or ``charuco40`` (40 / 28 mm);
-    ``dist``: k1 = -0.2 lens; ``blur_px``: Gaussian blur sigma;
+    ``dist``: k1 = -0.2 lens; ``fisheye``: an equidistant lens of the same focal length
+    (k = 0.05, -0.01, 0.003, -0.0005), measured through its own model; ``blur_px``: Gaussian
+    blur sigma;
     ``noise``: grey-level noise sigma; ``light``: per-view gain jitter (uniform +-);
     ``occluded``: an arm (a 50-90 px bar) across the board in every view; ``glare``: a
     specular highlight on the board in every view (`glare_params`).
@@ -77,6 +80,7 @@ class Condition:
     name: str
     target: str = "white"
     dist: bool = False
+    fisheye: bool = False
     blur_px: float = 0.0
     noise: float = 1.0
     light: float = 0.0
@@ -111,7 +115,10 @@ CONDITIONS = (
               blur_px=0.6, noise=1.5, light=0.2, occluded=True),
     Condition("white_glare", glare=True),
     Condition("charuco_glare", "charuco", glare=True),
+    Condition("white_fisheye", fisheye=True),
+    Condition("charuco_fisheye", "charuco", fisheye=True),
 )
+FISHEYE_D = (0.05, -0.01, 0.003, -0.0005)
 CHESSBOARD = BoardSpec(9, 6, 0.035)
 CHARUCO = CharucoSpec((10, 7), 0.035, 0.026, "DICT_5X5_100")
 # the board scenario (c) prints for 2 m (docs/measurement.md): 6 mm of paper around a corner
@@ -146,7 +153,9 @@ def render_condition(cond: Condition, n_views: int, seed: int = 0, synth=None):
     synth = synth or _synth()
     rng = np.random.default_rng([seed, sum(map(ord, cond.name))])
     K = CameraIntrinsics.from_fovy(1280, 960, 30.0).K
-    camera = CameraIntrinsics(1280, 960, K, [-0.2, 0.05, 0.0, 0.0, 0.0] if cond.dist else [])
+    camera = (CameraIntrinsics(1280, 960, K, FISHEYE_D, "equidistant") if cond.fisheye else
+              CameraIntrinsics(1280, 960, K, [-0.2, 0.05, 0.0, 0.0, 0.0] if cond.dist else []))
+    lens = {"fisheye": np.array(FISHEYE_D)} if cond.fisheye else {}
     charuco = {"charuco": CHARUCO, "charuco40": CHARUCO_2M}.get(cond.target)
     board = charuco or CHESSBOARD.with_origin_square(cond.target)
     X = board.object_points()
@@ -165,10 +174,11 @@ def render_condition(cond: Condition, n_views: int, seed: int = 0, synth=None):
             d = np.array([np.cos(ang), np.sin(ang)])
             n = np.array([-d[1], d[0]]) * w / 2
             occ = [np.array([c - 2000 * d - n, c - 2000 * d + n, c + n, c - n])]
-        img = synth.render_view(camera, board, T, supersample=4, black=25 * gain,
-                                white=225 * gain, background=110 * gain,
-                                noise_sigma=cond.noise, blur_sigma_px=cond.blur_px,
-                                seed=int(rng.integers(1 << 30)), occluders=occ)
+        img = synth.render_view(CameraIntrinsics(1280, 960, K) if cond.fisheye else camera,
+                                board, T, supersample=4, black=25 * gain, white=225 * gain,
+                                background=110 * gain, noise_sigma=cond.noise,
+                                blur_sigma_px=cond.blur_px, seed=int(rng.integers(1 << 30)),
+                                occluders=occ, **lens)
         if cond.glare:
             c = project(camera, T, X[rng.integers(len(X))][None])[0]
             img = synth.add_highlight(img, c, *glare_params(rng))
@@ -214,7 +224,7 @@ def _figures(res, truth: np.ndarray, camera: CameraIntrinsics, X: np.ndarray, n_
             res.corner_counts.summary(res.pose_id)["corners_left_out"]}
 
 
-RENDERED = ("default", "hard_sharp", "hard_lens", "hard_charuco")
+RENDERED = ("default", "hard_sharp", "hard_lens", "hard_fisheye", "hard_charuco")
 
 
 def run_rendered(scenario: str, n_views: int, seed: int = 0) -> dict:
