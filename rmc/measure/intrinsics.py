@@ -83,10 +83,26 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
         f0 = float(max(W, H))
         K0 = np.array([[f0, 0, (W - 1) / 2], [0, f0, (H - 1) / 2], [0, 0, 1.0]])
         d0 = np.zeros(5)
-    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, (W, H), K0, d0, flags=flags)
+
+    def fit(obj, img, K, d, again):
+        return cv2.calibrateCamera(obj, img, (W, H), K, d,
+                                   flags=flags | (cv2.CALIB_USE_INTRINSIC_GUESS if again else 0))
+
+    K, dist = _fit_and_refit(fit, lambda X, r, t, K, d: cv2.projectPoints(X, r, t, K, d)[0],
+                             obj, img, K0, d0, max_rms_px)
+    d = np.asarray(dist, dtype=float).reshape(-1)[:5]
+    return CameraIntrinsics(W, H, K, d[:4] if n_dist == 4 else d)
+
+
+def _fit_and_refit(fit, project, obj: list, img: list, K0: np.ndarray, d0: np.ndarray,
+                   max_rms_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(K, dist)`` of ``fit(obj, img, K, d, again) -> (rms, K, d, rvecs, tvecs)`` from
+    ``(K0, d0)``, fitted again without clear outliers (``project(X, r, t, K, d)``: the views'
+    pixels), and the RMS limit."""
+    rms, K, dist, rvecs, tvecs = fit(obj, img, K0, d0, False)
     # A corner that sub-pixel refinement pulled onto a neighbouring edge biases K: drop clear
     # outliers (> 0.5 px and > 6 robust sigmas of the first fit) and fit again.
-    res = [np.linalg.norm(cv2.projectPoints(X, r, t, K, dist)[0].reshape(-1, 2)
+    res = [np.linalg.norm(np.asarray(project(X, r, t, K, dist)).reshape(-1, 2)
                           - i.reshape(-1, 2), axis=1)
            for X, r, t, i in zip(obj, rvecs, tvecs, img)]
     allres = np.concatenate(res)
@@ -95,14 +111,11 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
         keep = [r <= limit for r in res]
         log.info("intrinsics: %d of %d corners off by more than %.2f px left out",
                  int((allres > limit).sum()), allres.size, limit)
-        obj = [X[k] for X, k in zip(obj, keep)]
-        img = [i[k] for i, k in zip(img, keep)]
-        rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, (W, H), K, dist,
-                                                 flags=flags | cv2.CALIB_USE_INTRINSIC_GUESS)
+        rms, K, dist, _, _ = fit([X[k] for X, k in zip(obj, keep)],
+                                 [i[k] for i, k in zip(img, keep)], K, dist, True)
     if not rms <= max_rms_px:
         raise RmcError(f"intrinsic calibration RMS {rms:.2f} px > {max_rms_px:.2f} px")
-    d = np.asarray(dist, dtype=float).reshape(-1)[:5]
-    return CameraIntrinsics(W, H, K, d[:4] if n_dist == 4 else d)
+    return K, dist
 
 
 _FISHEYE_CRITERIA = (3, 100, 1e-12)   # cv2.TERM_CRITERIA_COUNT | EPS
@@ -116,31 +129,22 @@ def _calibrate_fisheye(obj: list, img: list, guess: CameraIntrinsics, max_rms_px
              | cv2.fisheye.CALIB_FIX_SKEW)
     size = (guess.width, guess.height)
 
-    def fit(obj, img, K, D):
-        o = [np.asarray(X, np.float64).reshape(-1, 1, 3) for X in obj]
-        i = [np.asarray(u, np.float64).reshape(-1, 1, 2) for u in img]
+    def points(X):
+        return np.asarray(X, np.float64).reshape(-1, 1, 3)
+
+    def fit(obj, img, K, D, again):
         try:
-            return cv2.fisheye.calibrate(o, i, size, K.copy(), D.copy().reshape(4, 1),
-                                         flags=flags, criteria=_FISHEYE_CRITERIA)
+            return cv2.fisheye.calibrate([points(X) for X in obj],
+                                         [np.asarray(u, np.float64).reshape(-1, 1, 2)
+                                          for u in img], size, K.copy(),
+                                         D.copy().reshape(4, 1), flags=flags,
+                                         criteria=_FISHEYE_CRITERIA)
         except cv2.error as exc:  # an ill-conditioned view set: OpenCV's own check
             raise RmcError(f"fisheye intrinsic calibration failed: "
                            f"{str(exc).strip().splitlines()[-1]}") from None
 
-    rms, K, D, rvecs, tvecs = fit(obj, img, np.array(guess.K, np.float64),
-                                  np.array(guess.dist, np.float64))
-    res = [np.linalg.norm(cv2.fisheye.projectPoints(np.asarray(X, np.float64).reshape(-1, 1, 3),
-                                                    r, t, K, D)[0].reshape(-1, 2)
-                          - u.reshape(-1, 2), axis=1)
-           for X, r, t, u in zip(obj, rvecs, tvecs, img)]
-    allres = np.concatenate(res)
-    limit = max(_OUTLIER_MIN_PX, _OUTLIER_MADS * 1.4826 * float(np.median(allres)))
-    if np.any(allres > limit):
-        keep = [r <= limit for r in res]
-        log.info("intrinsics: %d of %d corners off by more than %.2f px left out",
-                 int((allres > limit).sum()), allres.size, limit)
-        rms, K, D, _, _ = fit([X[k] for X, k in zip(obj, keep)],
-                              [u[k] for u, k in zip(img, keep)], K, D)
-    if not rms <= max_rms_px:
-        raise RmcError(f"intrinsic calibration RMS {rms:.2f} px > {max_rms_px:.2f} px")
+    K, D = _fit_and_refit(fit, lambda X, r, t, K, D: cv2.fisheye.projectPoints(
+        points(X), r, t, K, D)[0], obj, img, np.array(guess.K, np.float64),
+        np.array(guess.dist, np.float64), max_rms_px)
     return CameraIntrinsics(guess.width, guess.height, K, np.asarray(D, float).reshape(-1),
                             "equidistant")
