@@ -200,7 +200,8 @@ class CornerObservations:
         """Bytes that identify the target, the nominal camera and the setup (structural-rank
         cache)."""
         return b"".join([self.object_points_m.tobytes(), self.camera.K.tobytes(),
-                         self.camera.dist.tobytes(), self.setup.encode()])
+                         self.camera.dist.tobytes(), self.camera.distortion_model.encode(),
+                         self.setup.encode()])
 
 
 def camera_values(camera: CameraIntrinsics) -> np.ndarray:
