@@ -80,11 +80,18 @@ INTRINSICS_BLOCK = ParameterBlock("intrinsics", ("fx", "fy", "cx", "cy", "k1", "
 #: The same through a fisheye (`rmc.camera`, ``equidistant``): its k1..k4 (unit 1).
 EQUIDISTANT_INTRINSICS_BLOCK = ParameterBlock("intrinsics", ("fx", "fy", "cx", "cy", "k1", "k2",
                                                              "k3", "k4"), ("px",) * 4 + ("1",) * 4)
+#: The same for OpenCV's rational model (ROS's ``rational_polynomial``, 8 coefficients).
+RATIONAL_INTRINSICS_BLOCK = ParameterBlock(
+    "intrinsics", ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"),
+    ("px",) * 4 + ("1",) * 8)
 
 
-def intrinsics_block(distortion_model: str) -> ParameterBlock:
-    """The ``intrinsics`` block of a lens model (`rmc.camera.DISTORTION_MODELS`)."""
-    return EQUIDISTANT_INTRINSICS_BLOCK if distortion_model == "equidistant" else INTRINSICS_BLOCK
+def intrinsics_block(distortion_model: str, n_dist: int = 5) -> ParameterBlock:
+    """The ``intrinsics`` block of a lens model (`rmc.camera.DISTORTION_MODELS`) with ``n_dist``
+    coefficients (plumb_bob: 8 is the rational model, fewer the five of ``INTRINSICS_BLOCK``)."""
+    if distortion_model == "equidistant":
+        return EQUIDISTANT_INTRINSICS_BLOCK
+    return RATIONAL_INTRINSICS_BLOCK if n_dist == 8 else INTRINSICS_BLOCK
 
 
 def joint_block(joint_model: str) -> ParameterBlock | None:
@@ -205,6 +212,6 @@ def as_parameters(model: DHTable | Parameters) -> Parameters:
 
 
 __all__ = ["ParameterBlock", "Parameters", "DH_BLOCK", "INTRINSICS_BLOCK",
-           "EQUIDISTANT_INTRINSICS_BLOCK", "intrinsics_block", "DISPLAY_UNITS",
-           "JOINT_MODELS",
+           "EQUIDISTANT_INTRINSICS_BLOCK", "RATIONAL_INTRINSICS_BLOCK", "intrinsics_block",
+           "DISPLAY_UNITS", "JOINT_MODELS",
            "as_parameters", "joint_block"]

@@ -30,6 +30,9 @@ cx, cy, k1, k2, p1, p2, k3; `rmc.parameters.INTRINSICS_BLOCK`) is estimated join
 ``d u/d fx = x_d``, ``d v/d fy = y_d``, ``d u/d cx = d v/d cy = 1``, and the distortion
 columns are ``[[fx, s], [0, fy]]`` times ``d(x_d, y_d)/d k``: ``(x, y) r^2``, ``(x, y) r^4``,
 ``(x, y) r^6`` for k1, k2, k3, ``(2 x y, r^2 + 2 y^2)`` for p1, ``(r^2 + 2 x^2, 2 x y)`` for p2.
+OpenCV's rational model (8 coefficients, ROS's ``rational_polynomial``) divides the radial
+factor by ``q = 1 + k4 r^2 + k5 r^4 + k6 r^6``: k1..k3's columns are divided by ``q``, and k4..k6
+add ``-(x, y) radial r^(2i) / q``, ``radial = (1 + k1 r^2 + k2 r^4 + k3 r^6) / q``.
 Through a fisheye (`rmc.camera`, ``equidistant``) ``(x_d, y_d) = (theta_d / r) (x, y)``:
 ``d(x_d, y_d)/d(x, y) = s I + (s'/r) (x, y)^T (x, y)`` with ``s = theta_d / r``, and the block
 is fx, fy, cx, cy, k1..k4 with ``d(x_d, y_d)/d k_i = (x, y) theta^(2i+1) / r``
@@ -126,8 +129,8 @@ class CornerObservations:
     object_points_m : array, shape (n_ids, 3)
         The target's corners in the board frame (`rmc.targets`).
     camera : CameraIntrinsics
-        Nominal intrinsics (the starting point when they are free). 0, 4 or 5 distortion
-        coefficients.
+        Nominal intrinsics (the starting point when they are free): either lens model of
+        `rmc.camera`, plumb_bob with any of its 0, 4, 5 or 8 coefficients.
     setup : {'eye_to_hand', 'eye_in_hand'}
         What the chain the corners are compared with ends at (`rmc.setup`): the board in the
         camera frame, or the camera in the board frame.
@@ -152,9 +155,6 @@ class CornerObservations:
             raise ValueError(f"object_points_m must have shape (n_ids, 3), got {X.shape}")
         if cid.size and (cid.min() < 0 or cid.max() >= X.shape[0]):
             raise ValueError(f"corner ids must be rows of the {X.shape[0]} object points")
-        if self.camera.dist.size == 8:
-            raise ValueError("the pixels residual supports 0, 4 or 5 distortion coefficients "
-                             "(k1, k2, p1, p2, k3), not the rational model")
         check_setup(self.setup)
         for name, v in (("view", view), ("corner_id", cid), ("uv_px", uv),
                         ("object_points_m", X)):
@@ -206,9 +206,11 @@ class CornerObservations:
 
 def camera_values(camera: CameraIntrinsics) -> np.ndarray:
     """``[fx, fy, cx, cy, k1, k2, p1, p2, k3]`` of a camera, shape (9,); through a fisheye
-    ``[fx, fy, cx, cy, k1, k2, k3, k4]``, shape (8,) (`rmc.parameters.intrinsics_block`)."""
+    ``[fx, fy, cx, cy, k1, k2, k3, k4]``, shape (8,); with OpenCV's rational model
+    ``[fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6]``, shape (12,)
+    (`rmc.parameters.intrinsics_block`)."""
     K = camera.K
-    if camera.equidistant:
+    if camera.equidistant or camera.dist.size == 8:
         return np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], camera.dist]
     d = np.zeros(5)
     d[:camera.dist.size] = camera.dist[:5]
@@ -239,9 +241,9 @@ def project_corners(cam: np.ndarray, skew_px: float, T_cam_board: np.ndarray,
 
     Parameters
     ----------
-    cam : array, shape (9,) or (8,)
-        fx, fy, cx, cy (px), k1, k2, p1, p2, k3; through a fisheye fx, fy, cx, cy, k1..k4
-        (`camera_values`).
+    cam : array, shape (9,), (12,) or (8,)
+        fx, fy, cx, cy (px), k1, k2, p1, p2, k3[, k4, k5, k6 of the rational model]; through a
+        fisheye fx, fy, cx, cy, k1..k4 (`camera_values`).
     skew_px : float
     T_cam_board : array, shape (n_views, 4, 4)
     view : array of int, shape (k,)
@@ -258,10 +260,14 @@ def project_corners(cam: np.ndarray, skew_px: float, T_cam_board: np.ndarray,
         xd, yd, Dd, dist_dir = equidistant_distort(x, y, cam[4:8], derivatives=True)
         return _finish_projection(fx, fy, cx, cy, skew_px, x, y, z, xd, yd, Dd, dist_dir,
                                   X_rel)
-    fx, fy, cx, cy, k1, k2, p1, p2, k3 = cam
+    fx, fy, cx, cy, k1, k2, p1, p2, k3 = cam[:9]
+    k4, k5, k6 = cam[9:12] if len(cam) == 12 else (0.0, 0.0, 0.0)
     r2 = x * x + y * y
-    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    drad = k1 + r2 * (2 * k2 + 3 * k3 * r2)                   # d radial / d r^2
+    num = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    den = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))                 # 1 but for the rational model
+    radial = num / den
+    # d radial / d r^2
+    drad = (k1 + r2 * (2 * k2 + 3 * k3 * r2) - radial * (k4 + r2 * (2 * k5 + 3 * k6 * r2))) / den
     xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
     yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
     k = x.size
@@ -270,12 +276,14 @@ def project_corners(cam: np.ndarray, skew_px: float, T_cam_board: np.ndarray,
     Dd[:, 0, 1] = 2 * x * y * drad + 2 * p1 * x + 2 * p2 * y
     Dd[:, 1, 0] = 2 * x * y * drad + 2 * p1 * x + 2 * p2 * y
     Dd[:, 1, 1] = radial + 2 * y * y * drad + 6 * p1 * y + 2 * p2 * x
-    dist_dir = np.empty((k, 2, 5))                            # d(xd, yd) / d(k1, k2, p1, p2, k3)
-    dist_dir[:, 0, 0], dist_dir[:, 1, 0] = x * r2, y * r2
-    dist_dir[:, 0, 1], dist_dir[:, 1, 1] = x * r2**2, y * r2**2
+    dist_dir = np.empty((k, 2, len(cam) - 4))   # d(xd, yd) / d(k1, k2, p1, p2, k3[, k4..k6])
+    dist_dir[:, 0, 0], dist_dir[:, 1, 0] = x * r2 / den, y * r2 / den
+    dist_dir[:, 0, 1], dist_dir[:, 1, 1] = x * r2**2 / den, y * r2**2 / den
     dist_dir[:, 0, 2], dist_dir[:, 1, 2] = 2 * x * y, r2 + 2 * y * y
     dist_dir[:, 0, 3], dist_dir[:, 1, 3] = r2 + 2 * x * x, 2 * x * y
-    dist_dir[:, 0, 4], dist_dir[:, 1, 4] = x * r2**3, y * r2**3
+    dist_dir[:, 0, 4], dist_dir[:, 1, 4] = x * r2**3 / den, y * r2**3 / den
+    for i in range(len(cam) - 9):                             # k4..k6: the denominator's
+        dist_dir[:, :, 5 + i] = -(radial * r2 ** (i + 1) / den)[:, None] * np.stack([x, y], 1)
     return _finish_projection(fx, fy, cx, cy, skew_px, x, y, z, xd, yd, Dd, dist_dir, X_rel)
 
 
@@ -380,7 +388,7 @@ class Pixels:
         if corners is None:
             raise ValueError("identify.residual=pixels needs the detected corners")
         extra = [(b, params.block(b.name)) for b in params.blocks[1:]]
-        block = intrinsics_block(corners.camera.distortion_model)
+        block = intrinsics_block(corners.camera.distortion_model, corners.camera.dist.size)
         return Parameters.from_dh(params.dh, extra + [(block, camera_values(corners.camera))])
 
     @staticmethod

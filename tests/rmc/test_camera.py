@@ -43,11 +43,12 @@ def test_equidistant_projection_is_opencvs_fisheye():
     np.testing.assert_allclose(ours, cv.reshape(-1, 2), atol=1e-9)
 
 
-def test_plumb_bob_projection_is_opencvs():
+@pytest.mark.parametrize("dist", [PLUMB_D, np.r_[PLUMB_D, 0.05, -0.02, 0.01]])  # 8: rational
+def test_plumb_bob_projection_is_opencvs(dist):
     X = _points(np.random.default_rng(1), max_angle_deg=35.0)
     K = K_SKEW * [[1, 0, 1], [1, 1, 1], [1, 1, 1]]    # cv2.projectPoints has no skew
-    cam = CameraIntrinsics(1280, 960, K, PLUMB_D)
-    cv, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), K, PLUMB_D)
+    cam = CameraIntrinsics(1280, 960, K, dist)
+    cv, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), K, dist)
     np.testing.assert_allclose(project(cam, np.eye(4), X), cv.reshape(-1, 2), atol=1e-9)
 
 

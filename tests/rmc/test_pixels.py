@@ -20,6 +20,9 @@ from rmc.targets import BoardSpec
 BOARD = BoardSpec(9, 6, 0.035)
 PINHOLE = CameraIntrinsics.from_fovy(1280, 960, 30.0)
 DISTORTED = CameraIntrinsics(1280, 960, PINHOLE.K, [-0.12, 0.06, 8e-4, -5e-4, 0.02])
+# OpenCV's rational model (ROS's rational_polynomial: 8 coefficients)
+RATIONAL = CameraIntrinsics(1280, 960, PINHOLE.K,
+                            [-0.1, 0.05, 5e-4, -3e-4, 0.01, 0.05, -0.02, 0.01])
 # a fisheye of 60 degrees across the height (its k from a real 150-degree lens, scaled up)
 FISHEYE = CameraIntrinsics(1280, 960, CameraIntrinsics.from_fovy(1280, 960, 60.0).K,
                            [0.08, -0.05, 0.02, -0.01], "equidistant")
@@ -34,6 +37,9 @@ def _errors(rng, keep=None):
 def _true_camera(camera, rng):
     if camera.equidistant:
         c = camera_values(camera) + np.r_[rng.normal(0, 5, 4), rng.normal(0, 0.005, 4)]
+    elif camera.dist.size == 8:
+        c = camera_values(camera) + np.r_[rng.normal(0, 5, 4), rng.normal(0, 0.01, 2),
+                                          rng.normal(0, 2e-4, 2), rng.normal(0, 0.005, 4)]
     else:
         c = camera_values(camera) + np.r_[rng.normal(0, 5, 4), rng.normal(0, 0.01, 2),
                                           rng.normal(0, 2e-4, 2), rng.normal(0, 0.005)]
@@ -42,17 +48,19 @@ def _true_camera(camera, rng):
 
 
 @pytest.mark.parametrize("camera,free", [(PINHOLE, False), (DISTORTED, False),
-                                         (DISTORTED, True), (FISHEYE, False), (FISHEYE, True)])
+                                         (DISTORTED, True), (FISHEYE, False), (FISHEYE, True),
+                                         (RATIONAL, False), (RATIONAL, True)])
 def test_jacobian_against_central_differences(nominal, wam, camera, free):
     rng = np.random.default_rng(1)
     q, _, corners = corner_views(rng, wam, nominal + _errors(rng), camera, BOARD, 6, 0.3)
     obs = Observations(q, forward_kinematics(nominal, q), corners=corners)
     kind = Pixels("free" if free else "fixed")
     params = kind.parameters(Parameters.from_dh(nominal + _errors(rng)), corners)
-    n_cam = 8 if camera.equidistant else 9
+    n_cam = len(camera_values(camera))
     if free:  # away from the camera's own values, so that the intrinsics columns matter
-        params = params + np.r_[np.zeros(N_PARAMS), 3.0, -2.0, 1.5, 1.0, 0.01, -0.01,
-                                (1e-4, -1e-4, 0.003) if n_cam == 9 else (0.004, -0.002)]
+        away = {9: (1e-4, -1e-4, 0.003), 8: (0.004, -0.002),
+                12: (1e-4, -1e-4, 0.003, 0.01, -0.005, 0.002)}[n_cam]
+        params = params + np.r_[np.zeros(N_PARAMS), 3.0, -2.0, 1.5, 1.0, 0.01, -0.01, away]
     e, J = kind.errors_and_jacobian(params, obs)
     assert J.shape == (2 * len(corners), N_PARAMS + (n_cam if free else 0))
     np.testing.assert_allclose(e, kind.errors(params, obs), atol=1e-12)
@@ -83,8 +91,8 @@ def test_structure_is_absolute(nominal, wam):
     assert rank == 34 + 9 and sorted(np.array(params.names)[~keep]) == ["n.d", "n.theta"]
 
 
-@pytest.mark.parametrize("camera", [DISTORTED, FISHEYE])
-@pytest.mark.parametrize("free", [False, True])
+@pytest.mark.parametrize("camera,free", [(DISTORTED, False), (DISTORTED, True),
+                                         (FISHEYE, False), (FISHEYE, True), (RATIONAL, False)])
 def test_noise_free_corners_recover_the_errors(nominal, wam, free, camera):
     rng = np.random.default_rng(3)
     keep, _ = structural_identifiability(nominal, wam.joint_limits_rad, "absolute")
@@ -105,6 +113,23 @@ def test_noise_free_corners_recover_the_errors(nominal, wam, free, camera):
         got = res.calibrated_parameters.block("intrinsics")
         assert np.all(np.abs(got - c_true) <= 1e-9 * np.maximum(1.0, np.abs(c_true)))
     assert res.sigma_hat < 1e-6 and res.outlier_views == ()
+
+
+def test_free_rational_intrinsics_at_30_degrees_are_refused_by_the_rank(nominal, wam):
+    """At r^2 < 0.1 the rational model's denominator trades off against its numerator (to first
+    order only k1 - k4 is seen): from 16 noise-free views the data reach rank 44 of the 46 that
+    generic poses give, and the fit is refused naming what it cannot identify, not run."""
+    from rmc.exceptions import RankDeficiencyError
+
+    rng = np.random.default_rng(3)
+    _, cam_true = _true_camera(RATIONAL, rng)
+    q, _, corners = corner_views(rng, wam, nominal, RATIONAL, BOARD, 16, true_camera=cam_true)
+    with pytest.raises(RankDeficiencyError) as exc:
+        identify(nominal, q, forward_kinematics(nominal, q),
+                 IdentifyOptions(mode="absolute", residual="pixels", intrinsics="free"),
+                 wam.joint_limits_rad, corners=corners)
+    assert exc.value.rank < exc.value.expected_rank == 34 + 12
+    assert set(exc.value.affected) <= {"k4", "k5", "k6"} and exc.value.affected
 
 
 @pytest.mark.parametrize("outlier_p,camera", [(0.0, DISTORTED), (1e-3, DISTORTED),
