@@ -33,8 +33,10 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
     board : BoardSpec or CharucoSpec
     image_size : (width, height)
         px.
-    n_dist : {0, 4, 5}
-        Distortion coefficients to estimate (``k1, k2, p1, p2[, k3]``; 0 = pinhole).
+    n_dist : {0, 4, 5, 8}
+        Distortion coefficients to estimate (``k1, k2, p1, p2[, k3[, k4, k5, k6]]``; 0 =
+        pinhole, 8 = OpenCV's rational model). A guess with 8 coefficients (a
+        ``rational_polynomial`` camera) is calibrated as one whatever ``n_dist``.
     fix_aspect_ratio : bool
         Keep ``fx / fy`` at the guess's (1 without a guess), as for a MuJoCo camera.
     max_rms_px : float
@@ -53,8 +55,10 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
     RmcError
         Too few views, or the fit's RMS exceeds ``max_rms_px``.
     """
-    if n_dist not in (0, 4, 5):
-        raise ValueError(f"n_dist must be 0, 4 or 5, got {n_dist}")
+    if n_dist not in (0, 4, 5, 8):
+        raise ValueError(f"n_dist must be 0, 4, 5 or 8, got {n_dist}")
+    if camera_guess is not None and camera_guess.dist.size == 8:
+        n_dist = 8       # the guess's model, not a smaller one in its place
     if len(corners_px) < 3:
         raise RmcError(f"intrinsics need at least 3 views, got {len(corners_px)}")
     W, H = (int(v) for v in image_size)
@@ -73,16 +77,17 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
         flags |= cv2.CALIB_FIX_K3
     if fix_aspect_ratio:
         flags |= cv2.CALIB_FIX_ASPECT_RATIO
+    if n_dist == 8:
+        flags |= cv2.CALIB_RATIONAL_MODEL
+    d0 = np.zeros(8 if n_dist == 8 else 5)
     if camera_guess is not None:
         K0 = np.array(camera_guess.K, dtype=np.float64)
-        d0 = np.zeros(5)
-        d0[: min(5, camera_guess.dist.size)] = camera_guess.dist[:5]
+        d0[: min(d0.size, camera_guess.dist.size)] = camera_guess.dist[:d0.size]
         flags |= cv2.CALIB_USE_INTRINSIC_GUESS
     else:
         # without USE_INTRINSIC_GUESS OpenCV initialises K itself, keeping only fx/fy (= 1)
         f0 = float(max(W, H))
         K0 = np.array([[f0, 0, (W - 1) / 2], [0, f0, (H - 1) / 2], [0, 0, 1.0]])
-        d0 = np.zeros(5)
 
     def fit(obj, img, K, d, again):
         return cv2.calibrateCamera(obj, img, (W, H), K, d,
@@ -90,7 +95,7 @@ def calibrate_intrinsics(corners_px: Sequence[np.ndarray], board: Target,
 
     K, dist = _fit_and_refit(fit, lambda X, r, t, K, d: cv2.projectPoints(X, r, t, K, d)[0],
                              obj, img, K0, d0, max_rms_px)
-    d = np.asarray(dist, dtype=float).reshape(-1)[:5]
+    d = np.asarray(dist, dtype=float).reshape(-1)[:8 if n_dist == 8 else 5]
     return CameraIntrinsics(W, H, K, d[:4] if n_dist == 4 else d)
 
 

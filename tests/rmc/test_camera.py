@@ -181,3 +181,27 @@ def test_a_skewed_plumb_bob_camera_is_fitted_with_its_skew():
         fd = (project(cam, transform(so3_exp(r + d[3:]), t + d[:3]), X)
               - project(cam, transform(so3_exp(r - d[3:]), t - d[:3]), X)) / (2 * h)
         np.testing.assert_allclose(J[:, k], fd.reshape(-1), rtol=1e-6, atol=1e-5)
+
+
+def test_rational_intrinsics_from_the_views_keep_their_model():
+    """A rational_polynomial guess (8 coefficients) is calibrated as one
+    (CALIB_RATIONAL_MODEL): 8 coefficients back (before, the last three were dropped for a
+    5-coefficient model), and the views explained to their 0.1 px noise."""
+    from rmc.measure.intrinsics import calibrate_intrinsics
+
+    rng = np.random.default_rng(6)
+    K = CameraIntrinsics.from_fovy(1280, 960, 50.0).K
+    true = CameraIntrinsics(1280, 960, K, [-0.1, 0.05, 5e-4, -3e-4, 0.01, 0.05, -0.02, 0.01])
+    X = BOARD.object_points()
+    views = []
+    for _ in range(15):
+        T = transform(so3_exp(rng.normal(0, 0.5, 3)),
+                      np.r_[rng.uniform(-0.15, 0.15, 2), rng.uniform(0.4, 0.7)])
+        views.append(project(true, T, X) + rng.normal(0, 0.1, (len(X), 2)))
+    guess = CameraIntrinsics(1280, 960, K * [[1.02, 1, 1], [1, 0.98, 1], [1, 1, 1]],
+                             np.zeros(8))
+    got = calibrate_intrinsics(views, BOARD, (1280, 960), camera_guess=guess)
+    assert got.dist.size == 8 and not got.equidistant
+    assert abs(got.K[0, 0] / K[0, 0] - 1) < 0.01
+    rms = [fit_pose(v, BOARD, got, robust=False).reproj_rms_px for v in views]
+    assert 0.12 < np.mean(rms) < 0.145
