@@ -142,7 +142,8 @@ def robot_spec(cfg: Mapping[str, Any]) -> RobotSpec:
 def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:
     """configs/camera: the MuJoCo camera's intrinsics (docs/method.md §9), with the lens's
     ``distortion_model`` (``plumb_bob``, the default, or ``equidistant``: a fisheye) and
-    ``dist`` (plumb_bob: OpenCV k1, k2, p1, p2, k3, zeros when absent; equidistant: k1..k4).
+    ``dist`` (plumb_bob: OpenCV k1, k2, p1, p2, k3, zeros when absent, or the rational model's
+    8; equidistant: k1..k4).
     A fisheye's ``fovy_deg`` sets its focal length as a pinhole's would."""
     c = Section(cfg, "camera")
     cam = CameraIntrinsics.from_fovy(c.int("width", min=1), c.int("height", min=1),
@@ -150,7 +151,9 @@ def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:
     model = c.str("distortion_model", "plumb_bob", choices=tuple(DISTORTION_MODELS))
     if model == "equidistant":
         return CameraIntrinsics(cam.width, cam.height, cam.K, c.array("dist", (4,)), model)
-    dist = c.array("dist", (5,), (0.0,) * 5)
+    d = c.mapping.get("dist")
+    rational = hasattr(d, "__len__") and not isinstance(d, str) and len(d) == 8
+    dist = c.array("dist", (8,)) if rational else c.array("dist", (5,), (0.0,) * 5)
     return cam if not np.any(dist) else CameraIntrinsics(cam.width, cam.height, cam.K, dist)
 
 

@@ -5,7 +5,8 @@ height: 960                 # px
 fovy_deg: 30.0              # vertical field of view of the (MuJoCo) camera
 distortion_model: plumb_bob  # the lens: plumb_bob (OpenCV's standard model) or equidistant
                              # (a fisheye, OpenCV's cv::fisheye; dist then k1..k4)
-dist: [0.0, 0.0, 0.0, 0.0, 0.0]  # lens distortion, OpenCV k1, k2, p1, p2, k3 (rendered exactly)
+dist: [0.0, 0.0, 0.0, 0.0, 0.0]  # lens distortion, OpenCV k1, k2, p1, p2, k3, or 8 of the
+                                 # rational model (rendered exactly)
 position_base_m: [-1.5, 0.5, 0.3]
 target_base_m: [0.2, -0.1, 0.7]
 up_base: [0.0, 0.0, 1.0]

@@ -49,6 +49,8 @@ def test_camera_dist_comes_from_the_config(camera_cfg, camera):
     from rmc.exceptions import ConfigError
     with pytest.raises(ConfigError, match="camera.dist"):
         _camera(camera_cfg, [0.1, 0.0])
+    rational = _camera(camera_cfg, [-0.1, 0.05, 5e-4, -3e-4, 0.01, 0.05, -0.02, 0.01])
+    assert rational.dist.size == 8 and not rational.equidistant
     fish = _camera(camera_cfg, FISH_D, "equidistant")
     assert fish.equidistant and fish.dist.tolist() == FISH_D and has_distortion(fish)
     with pytest.raises(ConfigError, match="camera.dist: expected a list of 4 numbers"):
@@ -60,6 +62,8 @@ def test_camera_dist_comes_from_the_config(camera_cfg, camera):
 
 @pytest.mark.parametrize("dist,model", [(DIST, "plumb_bob"),
                                         ([0.1, -0.05, 2e-3, -1e-3, 0.02], "plumb_bob"),
+                                        ([-0.1, 0.05, 5e-4, -3e-4, 0.01, 0.05, -0.02, 0.01],
+                                         "plumb_bob"),     # OpenCV's rational model
                                         (FISH_D, "equidistant")])
 def test_sampling_positions_distort_back_onto_the_output_pixels(camera_cfg, dist, model):
     # Reconstruct from the bilinear taps where each output pixel samples the ideal render,
