@@ -136,6 +136,18 @@ def test_a_pose_through_a_fisheye_is_as_certain_as_its_covariance_says():
     assert 5.3 < np.mean(m2) < 6.7 and np.median(s) == pytest.approx(0.1, rel=0.05)
 
 
+def _noisy_views(camera, rng, n, lateral_m, depth_m):
+    """``n`` views (k, 2) of the board's corners through ``camera`` with 0.1 px noise, tilted
+    by N(0, 0.5 rad), ``lateral_m`` and ``depth_m`` (lo, hi) from the camera."""
+    X = BOARD.object_points()
+    views = []
+    for _ in range(n):
+        T = transform(so3_exp(rng.normal(0, 0.5, 3)),
+                      np.r_[rng.uniform(-lateral_m, lateral_m, 2), rng.uniform(*depth_m)])
+        views.append(project(camera, T, X) + rng.normal(0, 0.1, (len(X), 2)))
+    return views
+
+
 def test_fisheye_intrinsics_from_the_views():
     """`calibrate_intrinsics` from an equidistant guess (focal lengths 3% off, the centre 8 px,
     k zero) calibrates the fisheye (cv2.fisheye.calibrate): it ends where it ends from the
@@ -143,13 +155,7 @@ def test_fisheye_intrinsics_from_the_views():
     RMS); f and k1 trade off, so f alone is up to 1.5 px off with 12 views."""
     from rmc.measure.intrinsics import calibrate_intrinsics
 
-    rng = np.random.default_rng(5)
-    X = BOARD.object_points()
-    views = []
-    for _ in range(12):
-        T = transform(so3_exp(rng.normal(0, 0.5, 3)),
-                      np.r_[rng.uniform(-0.2, 0.2, 2), rng.uniform(0.35, 0.6)])
-        views.append(project(FISHEYE, T, X) + rng.normal(0, 0.1, (len(X), 2)))
+    views = _noisy_views(FISHEYE, np.random.default_rng(5), 12, 0.2, (0.35, 0.6))
     K0 = FISHEYE.K * [[1.03, 1, 1], [1, 0.97, 1], [1, 1, 1]] + [[0, 0, 8], [0, 0, -6], [0, 0, 0]]
     guess = CameraIntrinsics(1280, 960, K0, np.zeros(4), "equidistant")
     got = calibrate_intrinsics(views, BOARD, (1280, 960), camera_guess=guess)
@@ -189,15 +195,9 @@ def test_rational_intrinsics_from_the_views_keep_their_model():
     5-coefficient model), and the views explained to their 0.1 px noise."""
     from rmc.measure.intrinsics import calibrate_intrinsics
 
-    rng = np.random.default_rng(6)
     K = CameraIntrinsics.from_fovy(1280, 960, 50.0).K
     true = CameraIntrinsics(1280, 960, K, [-0.1, 0.05, 5e-4, -3e-4, 0.01, 0.05, -0.02, 0.01])
-    X = BOARD.object_points()
-    views = []
-    for _ in range(15):
-        T = transform(so3_exp(rng.normal(0, 0.5, 3)),
-                      np.r_[rng.uniform(-0.15, 0.15, 2), rng.uniform(0.4, 0.7)])
-        views.append(project(true, T, X) + rng.normal(0, 0.1, (len(X), 2)))
+    views = _noisy_views(true, np.random.default_rng(6), 15, 0.15, (0.4, 0.7))
     guess = CameraIntrinsics(1280, 960, K * [[1.02, 1, 1], [1, 0.98, 1], [1, 1, 1]],
                              np.zeros(8))
     got = calibrate_intrinsics(views, BOARD, (1280, 960), camera_guess=guess)
