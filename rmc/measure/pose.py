@@ -131,7 +131,10 @@ def _refine(X: np.ndarray, uv: np.ndarray, camera: CameraIntrinsics, rvec: np.nd
     cost, lam = float(e @ e), 1e-3
     for _ in range(_LM_CRITERIA[1]):
         A, g = J.T @ J, J.T @ e
-        step = -np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
+        try:
+            step = -np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
+        except np.linalg.LinAlgError:   # corners that fix no pose: the caller's checks judge
+            break
         e_new, J_new = errors(p + step)
         cost_new = float(e_new @ e_new)
         if cost_new <= cost:
