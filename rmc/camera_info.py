@@ -38,8 +38,11 @@ import numpy as np
 
 from .camera import CameraIntrinsics
 
-#: distortion models (``distortion_model``) and their number of coefficients
-DISTORTION_MODELS = {"plumb_bob": (4, 5), "rational_polynomial": (8,), "equidistant": (4,)}
+#: ROS's distortion models (``distortion_model``): rmc's lens model for each
+#: (`rmc.camera.DISTORTION_MODELS`) and the numbers of coefficients ``D`` may have
+ROS_DISTORTION_MODELS = {"plumb_bob": ("plumb_bob", (4, 5)),
+                         "rational_polynomial": ("plumb_bob", (8,)),
+                         "equidistant": ("equidistant", (4,))}
 
 
 @dataclass(frozen=True)
@@ -127,12 +130,13 @@ def camera_from_info(msg, *, rectified: bool) -> ImageCamera:
     model = str(msg.distortion_model).strip().lower()
     if not model and not np.any(D):
         model = "plumb_bob"  # no model named and no distortion: a pinhole
-    if model not in DISTORTION_MODELS:
+    if model not in ROS_DISTORTION_MODELS:
         raise ValueError(f"distortion_model {msg.distortion_model!r} is not one rmc reads "
-                         f"(expected {', '.join(DISTORTION_MODELS)})")
-    if D.size and D.size not in DISTORTION_MODELS[model]:
+                         f"(expected {', '.join(ROS_DISTORTION_MODELS)})")
+    lens, counts = ROS_DISTORTION_MODELS[model]
+    if D.size and D.size not in counts:
         raise ValueError(f"distortion_model {model} with {D.size} coefficients in D (expected "
-                         f"{' or '.join(map(str, DISTORTION_MODELS[model]))})")
+                         f"{' or '.join(map(str, counts))})")
     bx, by = (max(int(getattr(msg, f"binning_{a}", 0) or 0), 1) for a in "xy")
     roi = getattr(msg, "roi", None)
     x0, y0, rw, rh = ((int(roi.x_offset), int(roi.y_offset), int(roi.width), int(roi.height))
@@ -159,10 +163,9 @@ def camera_from_info(msg, *, rectified: bool) -> ImageCamera:
                            {**info, "images": "rectified", "camera": "P"})
     if model == "equidistant" and D.size != 4:
         raise ValueError(f"distortion_model equidistant needs 4 coefficients in D, got {D.size}")
-    cam = CameraIntrinsics(size[0], size[1], K_img, D,
-                           "equidistant" if model == "equidistant" else "plumb_bob")
+    cam = CameraIntrinsics(size[0], size[1], K_img, D, lens)
     return ImageCamera(cam, size, f"raw images: camera_info's K and D ({model})"
                        f"{reduced}", {**info, "images": "raw", "camera": "K, D"})
 
-__all__ = ["DISTORTION_MODELS", "ImageCamera", "camera_from_info", "camera_info_fields",
+__all__ = ["ROS_DISTORTION_MODELS", "ImageCamera", "camera_from_info", "camera_info_fields",
            "rectified_topic", "reduction"]

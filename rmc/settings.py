@@ -151,9 +151,8 @@ def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:
     model = c.str("distortion_model", "plumb_bob", choices=tuple(DISTORTION_MODELS))
     if model == "equidistant":
         return CameraIntrinsics(cam.width, cam.height, cam.K, c.array("dist", (4,)), model)
-    d = c.mapping.get("dist")
-    rational = hasattr(d, "__len__") and not isinstance(d, str) and len(d) == 8
-    dist = c.array("dist", (8,)) if rational else c.array("dist", (5,), (0.0,) * 5)
+    n = 8 if np.size(c.mapping.get("dist", ())) == 8 else 5     # 8: the rational model
+    dist = c.array("dist", (n,), (0.0,) * 5)
     return cam if not np.any(dist) else CameraIntrinsics(cam.width, cam.height, cam.K, dist)
 
 

@@ -31,12 +31,6 @@ _PAD_PX = 4
 _ROUND_TRIP_PX = 1e-6
 
 
-def has_distortion(camera: CameraIntrinsics) -> bool:
-    """Whether the camera's image is not its ``K``'s pinhole view (any non-zero coefficient,
-    or a fisheye)."""
-    return camera.distorted
-
-
 @dataclass(frozen=True)
 class LensResampler:
     """How a distorted camera's image is made from an ideal, supersampled render.
@@ -187,5 +181,5 @@ def lens_resampler(camera: CameraIntrinsics, supersample: int = 2) -> LensResamp
     return LensResampler(camera, render, int(supersample), index, weight)
 
 
-__all__ = ["LensResampler", "has_distortion", "ideal_coordinates", "lens_resampler",
+__all__ = ["LensResampler", "ideal_coordinates", "lens_resampler",
            "render_camera"]

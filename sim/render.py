@@ -19,7 +19,7 @@ import numpy as np
 
 from . import _mujoco as mj
 from .glare import GlareSpot, glare_geom_ids, place_glare
-from .lens import has_distortion, lens_resampler
+from .lens import lens_resampler
 from .noise import NoiseSpec, corrupt_image, light_scales
 from .scene import Scene, set_joints
 
@@ -42,7 +42,7 @@ class BoardRenderer:
         self.data = mj.mujoco.MjData(scene.model)
         cam = scene.render_camera or scene.camera
         self._lens = lens_resampler(scene.camera, scene.render.supersample) \
-            if has_distortion(scene.camera) else None
+            if scene.camera.distorted else None
         if self._lens is not None and (self._lens.render_camera.width, self._lens.render_camera
                                        .height) != (cam.width, cam.height):
             raise ValueError("the scene's render camera is not its lens's (build_scene with "

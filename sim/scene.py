@@ -521,10 +521,9 @@ def render_camera(camera: CameraIntrinsics, render: RenderSpec = RenderSpec()
                   ) -> CameraIntrinsics:
     """The ideal camera MuJoCo renders for ``camera``: itself, or for a lens with
     distortion the wider, supersampled view `sim.lens` resamples."""
-    from .lens import has_distortion
     from .lens import render_camera as lens_camera
 
-    if not has_distortion(camera):
+    if not camera.distorted:
         return camera
     mujoco_fovy_deg(CameraIntrinsics(camera.width, camera.height, camera.K))  # K is MuJoCo's
     return lens_camera(camera, render.supersample)

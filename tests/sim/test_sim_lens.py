@@ -12,7 +12,7 @@ import yaml
 from rmc.camera import CameraIntrinsics, project
 from rmc.dh import forward_kinematics
 from sim import config
-from sim.lens import has_distortion, lens_resampler
+from sim.lens import lens_resampler
 from sim.poses import ViewLimits, sample_visible_configurations
 from sim.render import BoardRenderer
 from sim.scene import build_scene, render_camera
@@ -45,14 +45,14 @@ def test_camera_dist_comes_from_the_config(camera_cfg, camera):
     cam = _camera(camera_cfg, [-0.2, 0.05, 1e-3, -1e-3, 0.01])
     assert cam.dist.tolist() == [-0.2, 0.05, 1e-3, -1e-3, 0.01]
     assert np.array_equal(cam.K, camera.K)
-    assert not has_distortion(camera) and camera.dist.tolist() == [0.0] * 5
+    assert not camera.distorted and camera.dist.tolist() == [0.0] * 5
     from rmc.exceptions import ConfigError
     with pytest.raises(ConfigError, match="camera.dist"):
         _camera(camera_cfg, [0.1, 0.0])
     rational = _camera(camera_cfg, [-0.1, 0.05, 5e-4, -3e-4, 0.01, 0.05, -0.02, 0.01])
     assert rational.dist.size == 8 and not rational.equidistant
     fish = _camera(camera_cfg, FISH_D, "equidistant")
-    assert fish.equidistant and fish.dist.tolist() == FISH_D and has_distortion(fish)
+    assert fish.equidistant and fish.dist.tolist() == FISH_D and fish.distorted
     with pytest.raises(ConfigError, match="camera.dist: expected a list of 4 numbers"):
         _camera(camera_cfg, DIST, "equidistant")
     with pytest.raises(ConfigError, match="camera.distortion_model: expected one of "
