@@ -120,8 +120,12 @@ def sample_candidates(dh: DHTable, joint_limits_rad: np.ndarray, camera: CameraI
     count, drawn = 0, 0
     while count < n:
         if drawn >= max_draws:
+            # what moves the view: the fixed camera, or (eye-in-hand) the fixed board
+            move = ("the board (board.placement) or widen the camera's view (camera.fovy_deg)"
+                    if setup == "eye_in_hand" else "the camera (camera.position_base_m)")
             raise NoUsableViewsError(f"only {count} of {n} usable views in {drawn} random "
-                                     "configurations: relax the view limits or move the camera")
+                                     "configurations: relax the view limits (poses.margin_px, "
+                                     f"poses.max_angle_deg) or move {move}")
         q = rng.uniform(lo, hi, (batch, lo.size))
         drawn += batch
         T = camera_view(setup, forward_kinematics(dh, q))  # the camera's view (rmc.setup)

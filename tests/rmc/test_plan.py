@@ -133,11 +133,17 @@ def test_candidates_are_visible_inside_the_margin_and_not_occluded(nominal, wam,
     assert visible(forward_kinematics(nominal, seen), camera, board).all()
 
 
-def test_an_impossible_view_raises(nominal, wam, camera, board):
-    with pytest.raises(ConfigError, match="usable views"):
+@pytest.mark.parametrize("setup,remedy", [("eye_to_hand", r"move the camera \(camera\.position"),
+                                          ("eye_in_hand", r"move the board \(board\.placement")])
+def test_an_impossible_view_raises_and_names_what_to_change(nominal, wam, camera, board,
+                                                           setup, remedy):
+    # the fixed camera is moved, the wrist camera's fixed board is (and its keys are named)
+    with pytest.raises(ConfigError, match=r"only 0 of 10 usable views in 24576 random "
+                       r"configurations: relax the view limits \(poses\.margin_px, "
+                       r"poses\.max_angle_deg\) or " + remedy):
         sample_candidates(nominal, wam.joint_limits_rad, camera, board, 10,
                           np.random.default_rng(0), ViewLimits(max_angle_rad=1e-6),
-                          max_draws=20_000)
+                          max_draws=20_000, setup=setup)
 
 
 # ----------------------------------------------------------------------------- planning
