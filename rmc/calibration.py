@@ -7,8 +7,17 @@ from pathlib import Path
 
 from .dataset import write_yaml
 from .identify import PAPER_CONDITION_NUMBER, Identification
-from .metrics import ErrorFigures, Validation, error_figures, validate
+from .length_scale import LengthScale, arm_length_scale
+from .metrics import ErrorFigures, Validation, effective_truth, error_figures, validate
 from .robust import chance_label
+
+
+def length_scale(ident: Identification, injected=None) -> LengthScale | None:
+    """The calibrated arm lengths' common factor over the nominal ones (`rmc.length_scale`);
+    with a simulation's ``injected`` DH errors (36,) the true robot's too."""
+    true = None if injected is None else effective_truth(injected, ident.identified[:36])
+    return arm_length_scale(ident.nominal_parameters, ident.error, ident.covariance,
+                            ident.identified, true)
 
 
 def calibration_record(ident: Identification, validation: Validation | None = None,
@@ -43,6 +52,8 @@ def calibration_record(ident: Identification, validation: Validation | None = No
         "converged": bool(ident.converged),
         "stop_reason": ident.stop_reason,
         "unidentified": ident.unidentified,
+        # what board.square_m decides and no residual shows (rmc.length_scale)
+        "arm_length_scale": None if (ls := length_scale(ident)) is None else ls.as_dict(),
         "n_equations": int(ident.n_rows),
         "sigma_hat": float(ident.sigma_hat),
         "sigma_position_m": float(ident.sigma_position_m),
@@ -105,6 +116,7 @@ def summary(ident: Identification, validation: Validation | None = None) -> str:
             f"{o.orientation_deg:.4f} deg, chance among clean views {chance_label(o.chance)})"
             for o in ident.outlier_views) or "none"),
         *([_outlier_corners_line(ident)] if ident.residual == "pixels" else []),
+        *([ls.sentence()] if (ls := length_scale(ident)) is not None else []),
         f"stopped: {ident.stop_reason} after {ident.iterations} iterations",
         f"residual RMS ({ident.mode}): {ident.rms_before[0]:.4g} mm, {ident.rms_before[1]:.4g} deg"
         f" -> {ident.rms_after[0]:.4g} mm, {ident.rms_after[1]:.4g} deg",
@@ -123,13 +135,15 @@ def summary(ident: Identification, validation: Validation | None = None) -> str:
 
 def truth_lines(metrics: Mapping) -> list[str]:
     """The printout's lines of what a run's metrics.json adds where it has them: a simulation's
-    `sigma_check` and a pixel fit's ``held_out_reprojection_rms_px``."""
+    `sigma_check`, the arm's length scale and a pixel fit's ``held_out_reprojection_rms_px``."""
     lines = []
     sc = metrics.get("sigma_check")
     if sc is not None:
         lines.append(f"identified vs injected errors: normalised RMS {sc['normalised_rms']:.2f} "
                      f"over {sc['parameters']} parameters, {100 * sc['within_3sigma']:.1f}% "
                      "within 3 sigma")
+    if metrics.get("arm_length_scale") is not None:
+        lines.append(LengthScale.from_dict(metrics["arm_length_scale"]).sentence())
     r = metrics.get("held_out_reprojection_rms_px")
     if r is not None:
         floor = "" if r["true_model"] is None else f" (true model {r['true_model']:.4g} px)"

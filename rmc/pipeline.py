@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibration import write_calibration
+from .calibration import length_scale, write_calibration
 from .dataset import Dataset, atomic_write_bytes, atomic_write_text, camera_to_yaml, read_truth
 from .dh import PARAMETER_NAMES, DHTable, forward_kinematics
 from .exceptions import DatasetError, TooFewPosesError
@@ -409,6 +409,9 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         "measurement_accuracy": None if accuracy is None else accuracy.as_dict(),
         "held_out_reprojection_rms_px": None if reprojection is None else reprojection.as_dict(),
         "sigma_check": None if sigma is None else sigma.as_dict(),
+        "arm_length_scale": None if (ls := length_scale(
+            ident, None if inp.truth is None else inp.truth.injected_errors)) is None
+        else ls.as_dict(),
         "timings_s": timings,
         "warnings": warnings,
     }

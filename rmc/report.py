@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .calibration import length_scale
 from .dataset import atomic_write_text, lens_label
 from .dh import COLS, IS_ANGLE, PARAMETER_NAMES, ROWS, DHTable
 from .identify import PAPER_CONDITION_NUMBER, Identification, singular_threshold
@@ -423,6 +424,8 @@ def write_report(folder: Path | str, inp: ReportInputs, sv_floor: float = 1e-10)
            if np.isfinite(ident.variance_factor) else ""),
         "- not identifiable: "
         + (", ".join(n for n in ident.unidentified if n not in fixed) or "none"),
+        *([f"- {ls.sentence()} (docs/method.md §5.2)"]
+          if (ls := length_scale(ident, inp.injected)) is not None else []),
         *([f"- fixed at 0, not supported by the data at identify.joint_model_p "
            f"(|x|/σ below the test's quantile): {', '.join(fixed)}"] if fixed else []),
         f"- {ident.stop_reason} after {ident.iterations} iterations; residual RMS "

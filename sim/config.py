@@ -89,13 +89,13 @@ def rig(cfg: Mapping[str, Any]) -> tuple[str, Any, CameraPlacement | BoardPlacem
 
 
 def plate_spec(cfg: Mapping[str, Any]) -> PlateSpec:
-    """configs/board: the plate's margin, thickness and texture resolution."""
+    """configs/board: the plate's margin, thickness, texture resolution and print scale."""
     c = Section(cfg, "board")
     texels = c.int("texels_per_square", 64, min=8)
     if texels % 8:
         raise ConfigError(f"board.texels_per_square: expected a multiple of 8, got {texels}")
     return PlateSpec(c.float("margin_m", min=0.0), c.float("thickness_m", positive=True),
-                     texels)
+                     texels, c.float("print_scale", 1.0, min=0.5, max=2.0))
 
 
 def render_spec(cfg: Mapping[str, Any]) -> RenderSpec:

@@ -31,7 +31,7 @@ radii, joint limits), the camera intrinsics and the board; the few purely decora
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -94,17 +94,35 @@ class PlateSpec:
         Plate thickness, m; the plate lies on the +z side of the board plane.
     texels_per_square : int
         Texture resolution: texels along the side of one square (a multiple of 8).
+    print_scale : float
+        The printed pattern's size over the one the target states (``square_m``, and a
+        ChArUco board's ``marker_m``): a printer that scaled the page. The board frame stays
+        where the target puts it (its origin is a pattern point, which the scaling keeps); the
+        dataset keeps the stated size, so a measurement that trusts it is off by this factor.
     """
 
     margin_m: float
     thickness_m: float
     texels_per_square: int = 64
+    print_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if not (self.margin_m >= 0 and self.thickness_m > 0 and self.texels_per_square >= 8
                 and self.texels_per_square % 8 == 0):
             raise ValueError("plate margin_m >= 0, thickness_m > 0 and texels_per_square a "
                              "positive multiple of 8 are required")
+        if not 0.5 <= self.print_scale <= 2.0:
+            raise ValueError(f"plate print_scale must be in [0.5, 2], got {self.print_scale}")
+
+    def printed(self, board: Target) -> Target:
+        """The target as this plate carries it: its lengths times ``print_scale`` (the
+        target itself when 1)."""
+        if self.print_scale == 1.0:
+            return board
+        s = self.print_scale
+        if isinstance(board, CharucoSpec):
+            return replace(board, square_m=board.square_m * s, marker_m=board.marker_m * s)
+        return replace(board, square_m=board.square_m * s)
 
 
 @dataclass(frozen=True)
@@ -714,6 +732,8 @@ def build_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: 
     robot : RobotSpec
     camera : CameraIntrinsics
     board : Target
+        As stated; the scene carries it as ``plate`` prints it (`PlateSpec.printed`), and so
+        does ``scene.board``.
     plate : PlateSpec
     render : RenderSpec
 
@@ -721,6 +741,7 @@ def build_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrinsics, board: 
     -------
     scene : Scene
     """
+    board = plate.printed(board)
     files = asset_files(dh, robot, camera, board, plate, render)
     model = mj.model_from_files(files, "scene.xml")
     return Scene(
@@ -743,8 +764,10 @@ def build_eye_in_hand_scene(dh: DHTable, robot: RobotSpec, camera: CameraIntrins
     Returns
     -------
     scene : Scene
-        ``setup='eye_in_hand'``, ``T_world_cam`` None, ``T_world_board`` the board.
+        ``setup='eye_in_hand'``, ``T_world_cam`` None, ``T_world_board`` the board (as
+        ``plate`` prints it, like `build_scene`'s).
     """
+    board = plate.printed(board)
     files = asset_files(dh, robot, camera, board, plate, render, setup="eye_in_hand")
     model = mj.model_from_files(files, "scene.xml")
     return Scene(

@@ -277,7 +277,7 @@ def glare_spots(seed: int, n_views: int, render: RenderSpec, board: Target, plat
     ``render.glare_share`` is 0 (nothing drawn)."""
     if render.glare_share == 0:
         return [None] * n_views
-    tex = board_texture(board, plate)
+    tex = board_texture(plate.printed(board), plate)
     return [draw_glare(render.glare_share, render.glare_radius_m, tex.origin_m,
                        tex.origin_m + tex.size_m, view_rng(seed, key, GLARE))
             for key in view_keys(n_views, n_validation)]

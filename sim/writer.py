@@ -41,6 +41,8 @@ def _rendering_truth(sim: SimulatedDataset, ids: np.ndarray) -> dict:
     out: dict = {"occlusion": dataclasses.asdict(sim.occlusion),
                  "render": {k: (list(v) if isinstance(v, tuple) else v)
                             for k, v in dataclasses.asdict(sim.render).items()}}
+    # the printed pattern's size over the dataset's square_m (sim.scene.PlateSpec.print_scale)
+    out["board_print_scale"] = float(sim.plate.print_scale)
     if sim.board.kind == "chessboard":  # the colour the texture has (auto renders white)
         out["board_origin_square"] = "black" if sim.board.origin_square == "black" else "white"
     if sim.hidden_corners is not None:

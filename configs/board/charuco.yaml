@@ -11,3 +11,5 @@ legacy_pattern: false
 margin_m: 0.02              # white border around the squares
 thickness_m: 0.006          # plate thickness (the printed face is the board plane)
 texels_per_square: 64       # texture resolution (a multiple of 8)
+print_scale: 1.0            # sim: the printed pattern's size over square_m (a printer that
+                            # scaled the page); the dataset keeps square_m

@@ -149,6 +149,41 @@ def test_the_run_checks_its_sigma_against_the_injected_errors(smoke):
         (smoke / "report.md").read_text()
 
 
+def test_a_board_printed_one_percent_large_shows_only_in_the_arm_length_scale(smoke, tmp_path):
+    """docs/method.md §5.2 end to end: the smoke run again with its board printed 1 % large
+    (``board.print_scale=1.01``, the dataset keeping ``square_m``). Against its own
+    measurements it calibrates as well as with the right board; against the truth it is
+    millimetres off; of everything the run prints only the arm length figure moves, by
+    1/1.01 - 1 = -0.99 %."""
+    out = tmp_path / "printed"
+    p = run("rmc-calibrate", "experiment=smoke", "board.print_scale=1.01", f"hydra.run.dir={out}")
+    assert p.returncode == 0, p.stderr
+    right = json.loads((smoke / "metrics.json").read_text())
+    wrong = json.loads((out / "metrics.json").read_text())
+
+    def after(m):
+        return m["validation"]["validation_after"]["relative_position_mm"]
+
+    def truth(m):
+        return m["validation_against_truth"]["calibrated_vs_truth"]["relative_position_mm"]
+
+    assert after(wrong) <= 1.2 * after(right) and wrong["rank"] == right["rank"]
+    assert truth(wrong) > 3.0 and truth(wrong) > 10 * truth(right)
+    a, b = right["arm_length_scale"], wrong["arm_length_scale"]
+    assert a["true_ppm"] == pytest.approx(b["true_ppm"], abs=1e-9)
+    assert abs(a["ppm"] - a["true_ppm"]) < 4 * a["std_ppm"]
+    assert b["ppm"] - a["ppm"] == pytest.approx((1 / 1.01 - 1) * 1e6,
+                                                abs=5 * np.hypot(a["std_ppm"], b["std_ppm"]))
+    line = next(x for x in p.stdout.splitlines() if x.startswith("arm lengths against nominal"))
+    assert line.startswith(f"arm lengths against nominal: {b['ppm'] / 1e4:+.3f} %")
+    assert yaml.safe_load((out / "calibration.yaml").read_text())["arm_length_scale"] == \
+        {k: v for k, v in b.items() if k != "true_ppm"}
+    assert yaml.safe_load((out / "dataset/truth.yaml").read_text())["board_print_scale"] == 1.01
+    stated = [yaml.safe_load((d / "dataset/dataset.yaml").read_text())["board"]["square_m"]
+              for d in (smoke, out)]
+    assert stated[0] == stated[1]
+
+
 def test_pixels_reidentified_from_the_run_reports_its_reprojection(smoke, tmp_path):
     """rmc-identify on the smoke run's measured corners (corners.csv, no re-detection) with
     the pixels residual: calibration.yaml, the printout and the report carry the corners'

@@ -151,3 +151,49 @@ def test_views_drawn_over_the_once_rendered_sky_are_mujocos_own(true_scene, robo
             assert 0.3 < sky.mean() < 0.99  # most of the view is sky, not all
     finally:
         plain.close()
+
+
+@pytest.mark.parametrize("kind", ["chessboard", "charuco"])
+def test_a_board_printed_at_another_scale_is_measured_at_that_scale(robot, placement, camera,
+                                                                     board, plate, kind):
+    """A plate that prints the pattern 2 % large (`PlateSpec.print_scale`): the corners
+    appear where 1.02 X projects (not X), and PnP with the stated board puts each pose at
+    1/1.02 of its distance with its orientation right: the error that no residual shows
+    (docs/method.md §5.2)."""
+    from dataclasses import replace
+
+    from rmc.geometry import so3_log
+    from rmc.measure import detect_charuco, estimate_pose
+    from rmc.targets import CharucoSpec
+
+    s = 1.02
+    stated = board if kind == "chessboard" else CharucoSpec((12, 9), 0.03, 0.022)
+    printed_plate = replace(plate, print_scale=s)
+    errors = config.error_model(config.load_group("errors", "random"))
+    truth = true_robot(robot, placement, errors, np.random.default_rng(4))
+    scene = build_scene(truth.true, robot, camera, stated, printed_plate)
+    assert scene.board.square_m == pytest.approx(s * stated.square_m)
+    q = sample_visible_configurations(scene, robot.joint_limits_rad, robot.link_radius_m, 4,
+                                      np.random.default_rng(21),
+                                      ViewLimits(max_angle_rad=np.deg2rad(45.0)))
+    with BoardRenderer(scene) as renderer:
+        for qi in q:
+            T = forward_kinematics(truth.true, qi[None])[0]
+            gray = renderer.render(qi)
+            if kind == "chessboard":
+                from rmc.measure import detect_corners
+
+                det = detect_corners(gray, stated, camera=camera, T_cam_board_pred=T)
+                ids = np.arange(stated.n_corners)
+            else:
+                det = detect_charuco(gray, stated, camera=camera)
+                ids = np.flatnonzero(np.isfinite(det.corners_px[:, 0]))
+            uv = det.corners_px[ids]
+            X = stated.object_points()[ids]
+            at_printed = np.linalg.norm(uv - project(camera, T, s * X), axis=1)
+            at_stated = np.linalg.norm(uv - project(camera, T, X), axis=1)
+            assert np.median(at_printed) < 0.1 and np.median(at_stated) > 1.0
+            T_meas, _ = estimate_pose(det.corners_px, stated, camera)
+            ratio = np.linalg.norm(T_meas[:3, 3]) / np.linalg.norm(T[:3, 3])
+            assert ratio == pytest.approx(1 / s, abs=2e-4)
+            assert np.linalg.norm(so3_log(T_meas[:3, :3].T @ T[:3, :3])) < 2e-4
