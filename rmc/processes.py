@@ -12,6 +12,7 @@ imports that app's module too.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import sys
 
 
@@ -25,6 +26,11 @@ def pool_context(preload: str) -> multiprocessing.context.BaseContext:
     """
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
+    # The server starts as ``python -c`` and (Python 3.11) keeps the '' that puts the working
+    # folder first on sys.path: from the folder that holds a clone named rmc/, ``import rmc``
+    # found the clone as a namespace package (and rmc.setup its setup.py). Safe-path mode
+    # leaves it out; the children get the parent's sys.path from spawn's preparation data.
+    os.environ.setdefault("PYTHONSAFEPATH", "1")
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload([*_app_module(), preload])
     return ctx

@@ -440,3 +440,27 @@ def test_installed_wheel_runs_the_smoke_job_elsewhere(wheel, tmp_path):
     assert job.returncode == 0, job.stderr
     (metrics,) = elsewhere.glob("outputs/calibrate/*/*/metrics.json")
     assert json.loads(metrics.read_text())["rank"] == 31
+
+
+def test_pool_workers_import_rmc_not_a_folder_named_rmc_in_the_working_folder(tmp_path):
+    """Run from the folder that holds a clone named rmc/, the fork server (``python -c``)
+    found the clone first on sys.path as a namespace package: rmc.setup was the clone's
+    setup.py and every pool died. Here a folder named rmc/ whose modules exit stands in for
+    it; the pool's workers must import the installed rmc."""
+    work, driver = tmp_path / "work", tmp_path / "driver"
+    (work / "rmc").mkdir(parents=True)
+    (work / "rmc" / "geometry.py").write_text("raise SystemExit('the folder rmc/ was imported')\n")
+    driver.mkdir()
+    (driver / "pool.py").write_text(
+        "from concurrent.futures import ProcessPoolExecutor\n"
+        "import numpy as np\n"
+        "from rmc.processes import pool_context\n"
+        "if __name__ == '__main__':\n"
+        "    with ProcessPoolExecutor(1, mp_context=pool_context('rmc.geometry')) as ex:\n"
+        "        import rmc.geometry as g\n"
+        "        print(ex.submit(g.so3_exp, np.zeros(3)).result().trace())\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONSAFEPATH"}
+    p = subprocess.run([sys.executable, str(driver / "pool.py")], cwd=work, env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "3.0"
