@@ -391,11 +391,40 @@ def write_yaml(path: Path | str, data: Any) -> None:
 
 
 # ----------------------------------------------------------------------------- parsing helpers
+def read_user_text(path: Path, encoding: str = "utf-8") -> str:
+    """A file a user wrote, as text; not UTF-8: `DatasetError` naming the line and byte."""
+    data = Path(path).read_bytes()
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise DatasetError(f"{path}: line {line}: not UTF-8 text (byte 0x{data[exc.start]:02x}); "
+                           "save the file as UTF-8") from None
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader that refuses a key given twice in one mapping (the last would win
+    without a word)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key '{key}' appears twice", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
 def _load_yaml(path: Path) -> dict:
     if not path.is_file():
         raise DatasetError(f"{path}: file not found")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(read_user_text(path), Loader=_UniqueKeyLoader)
+    except yaml.constructor.ConstructorError as exc:
+        mark = exc.problem_mark
+        raise DatasetError(f"{path}: line {mark.line + 1}: {exc.problem}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}: " if mark is not None else ""
@@ -443,7 +472,7 @@ def _read_csv(path: Path, required: tuple[str, ...], optional: tuple[str, ...] =
     would be ignored without a word. Other extra columns are the user's and stay unread."""
     if not path.is_file():
         raise DatasetError(f"{path}: file not found")
-    text = path.read_text(encoding="utf-8-sig")
+    text = read_user_text(path, "utf-8-sig")
     reader = csv.reader(io.StringIO(text))
     try:
         header = [h.strip() for h in next(reader)]

@@ -333,8 +333,7 @@ def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | 
         hydra_main = hydra.main(version_base="1.3", config_path=CONFIG_PATH,
                                 config_name=config_name)(job)
 
-        @functools.wraps(task)
-        def main() -> None:
+        def run() -> None:
             argv = sys.argv[1:]
             if "--help" in argv or "-h" in argv:
                 print(usage(prog, config_name, sys.modules[task.__module__].__doc__))
@@ -347,6 +346,16 @@ def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | 
                         hydra_main()
                     return
             hydra_main()
+
+        @functools.wraps(task)
+        def main() -> None:
+            try:
+                run()
+                sys.stdout.flush()
+            except BrokenPipeError:
+                # the reader left (``--help | head``): no traceback, and none at exit either
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+                sys.exit(1)
 
         return main
 

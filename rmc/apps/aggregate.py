@@ -127,6 +127,9 @@ def read_job(folder: Path) -> Job:
         metrics = json.loads(mfile.read_text())
     except json.JSONDecodeError as exc:
         raise RmcError(f"{mfile}: line {exc.lineno}: not valid JSON") from None
+    if not isinstance(metrics, dict):
+        raise RmcError(f"{mfile}: expected a JSON object of a job's metrics, got a "
+                       f"{type(metrics).__name__}")
     if metrics.get("status") == "failed":
         return _failed(folder, overrides, str(metrics.get("reason") or "no reason given"))
     return Job(folder, overrides, _flatten(metrics), "ok", "",
@@ -385,6 +388,11 @@ def main(argv: list[str] | None = None) -> None:
             str(res.summary_csv))
     except RmcError as exc:
         print(f"rmc-aggregate: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except OSError as exc:   # the folder is read-only, the disk full: the file it could not write
+        if exc.filename is None:
+            raise
+        print(f"rmc-aggregate: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
         sys.exit(2)
     root = args.dir
     failed = [j for j in res.jobs if j.status == "failed"]

@@ -381,3 +381,52 @@ def test_nominal_into_a_file_is_one_line_error(tmp_path):
             cwd=tmp_path)
     assert one_line_error(p, "rmc-nominal") == \
         f"out={tmp_path / 'myrig'}: {tmp_path / 'myrig'} is a file, not a folder"
+
+
+def _failed_job(folder: Path, k: int) -> None:
+    (folder / ".hydra").mkdir(parents=True)
+    (folder / ".hydra/overrides.yaml").write_text(f"- seed={k}\n")
+    (folder / "metrics.json").write_text(json.dumps({
+        "status": "failed", "reason": "bad", "mode": "relative", "pairs": "consecutive",
+        "seed": k}))
+
+
+def test_aggregate_of_a_metrics_file_that_is_no_object_is_one_line(tmp_path, capsys):
+    from rmc.apps.aggregate import main
+
+    _failed_job(tmp_path / "0", 0)
+    (tmp_path / "1/.hydra").mkdir(parents=True)
+    (tmp_path / "1/metrics.json").write_text("[1, 2]\n")
+    with pytest.raises(SystemExit) as exc:
+        main([str(tmp_path)])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err == (f"rmc-aggregate: error: {tmp_path / '1/metrics.json'}: "
+                                       "expected a JSON object of a job's metrics, got a list\n")
+
+
+@pytest.mark.skipif(os.geteuid() == 0 and not shutil.which("chattr"),
+                    reason="root writes anywhere; needs chattr +i to make a folder unwritable")
+def test_aggregate_into_a_folder_it_cannot_write_is_one_line(tmp_path, capsys):
+    from rmc.apps.aggregate import main
+
+    _failed_job(tmp_path / "0", 0)
+    _failed_job(tmp_path / "1", 1)
+    lock = ["chattr", "+i", str(tmp_path)] if os.geteuid() == 0 else None
+    if lock:
+        if subprocess.run(lock, capture_output=True).returncode != 0:
+            pytest.skip("chattr +i is not permitted here")
+    else:
+        tmp_path.chmod(0o555)
+    try:
+        with pytest.raises(SystemExit) as exc:
+            main([str(tmp_path)])
+    finally:
+        if lock:
+            subprocess.run(["chattr", "-i", str(tmp_path)], check=True)
+        else:
+            tmp_path.chmod(0o755)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"rmc-aggregate: error: {tmp_path}/.summary.csv.") and \
+        err.endswith(": Operation not permitted\n" if lock else ": Permission denied\n")
+    assert err.count("\n") == 1

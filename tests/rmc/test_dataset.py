@@ -212,3 +212,23 @@ def test_columns_of_the_users_own_are_left_alone(written):
     path.write_text("\n".join([lines[0] + ",note"] + [r + ",moved by hand" for r in lines[1:]])
                     + "\n")
     assert len(read_dataset(root).poses) == 6
+
+
+@pytest.mark.parametrize("file, edit, message", [
+    ("dataset.yaml", lambda b: b + "# r\xe9glage cam\xe9ra\n".encode("latin-1"),
+     "line {last}: not UTF-8 text (byte 0xe9); save the file as UTF-8"),
+    ("poses.csv", lambda b: b.replace(b"q1", "q1\xe9".encode("latin-1"), 1),
+     "line 1: not UTF-8 text (byte 0xe9); save the file as UTF-8"),
+    ("dataset.yaml", lambda b: b + b"setup: eye_to_hand\nsetup: eye_in_hand\n",
+     "line {last}: key 'setup' appears twice"),
+])
+def test_latin1_bytes_and_repeated_yaml_keys_name_the_line(written, file, edit, message):
+    """A file saved in another encoding was one word ("utf-8"); a key given twice in
+    dataset.yaml was taken silently, the last one winning."""
+    root = written[0]
+    path = root / file
+    path.write_bytes(edit(path.read_bytes()))
+    last = path.read_bytes().count(b"\n")
+    with pytest.raises(DatasetError) as e:
+        read_dataset(root)
+    assert str(e.value) == f"{path}: " + message.format(last=last)
