@@ -15,7 +15,8 @@ camera:
   width: null              # px
   height: null             # px
   K: null                  # 3x3, px
-  dist: []                 # OpenCV k1, k2, p1, p2[, k3]
+  dist: []                 # OpenCV k1, k2, p1, p2[, k3[, k4..k6]]; a fisheye's k1..k4
+  distortion_model: plumb_bob  # plumb_bob (OpenCV's standard model) | equidistant (a fisheye)
 board:
   mount: null              # eye_to_hand: row n [theta deg, d m, a m, alpha deg]; null:
                            # robot.mount_row_deg_m

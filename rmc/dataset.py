@@ -75,9 +75,11 @@ FILES = ("dataset.yaml", "poses.csv", "measurements.csv", "corners.csv", "truth.
 MAX_SQUARE_M = 1.0
 MAX_BOARD_DISTANCE_M = 50.0
 MAX_ROTATION_VECTOR_RAD = 2 * np.pi
-#: Joint limits beyond two turns, DH angles beyond a turn: degrees, not rad.
+#: Joint limits beyond two turns, DH angles beyond a turn: degrees, not rad; a DH length
+#: beyond the farthest board (the base row holds the camera's distance): millimetres.
 MAX_JOINT_LIMIT_RAD = 4 * np.pi
 MAX_DH_ANGLE_RAD = 2 * np.pi + 1e-9
+MAX_DH_LENGTH_M = MAX_BOARD_DISTANCE_M
 #: dataset.yaml's keys that rmc reads (others are informative, kept in ``Dataset.meta``), and
 #: those of its ``camera``.
 DATASET_KEYS = ("nominal_dh", "joint_limits", "camera", "board", "setup", "validation_pose_ids")
@@ -627,8 +629,14 @@ def camera_matrix_problem(K: np.ndarray) -> str | None:
 
 
 def _check_angle_units(path: Path, nominal: np.ndarray, limits: np.ndarray) -> None:
-    """Refuse DH angles (columns theta, alpha) beyond a turn and joint limits beyond two turns:
-    numbers only degrees explain."""
+    """Refuse DH angles (columns theta, alpha) beyond a turn and joint limits beyond two turns
+    (numbers only degrees explain), and DH lengths (d, a) beyond `MAX_DH_LENGTH_M`
+    (millimetres)."""
+    lengths = nominal[:, [1, 2]]
+    if np.any(np.abs(lengths) > MAX_DH_LENGTH_M):
+        r, c = (int(k) for k in np.argwhere(np.abs(lengths) > MAX_DH_LENGTH_M)[0])
+        raise DatasetError(f"{path}: field 'nominal_dh' [{r}][{1 + c}]: {('d', 'a')[c]} = "
+                           f"{lengths[r, c]:g} m (millimetres? the lengths are in m)")
     angles = nominal[:, [0, 3]]
     if np.any(np.abs(angles) > MAX_DH_ANGLE_RAD):
         r, c = (int(k) for k in np.argwhere(np.abs(angles) > MAX_DH_ANGLE_RAD)[0])

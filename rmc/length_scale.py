@@ -21,9 +21,9 @@ are known no better than a tape measure):
     lam - 1 = sum_i L_i x_i / sum_i L_i^2,    var = w^T C w,  w_i = L_i / sum_i L_i^2
 
 with ``L_i`` the nominal lengths, ``x_i`` their identified errors and ``C`` their covariance.
-The robot's own length errors enter it too (the paper's Table II errors give about -3 %), so it
-is reported, not tested against a limit: a figure near ``1/s - 1`` for a plausible printer
-scale (0.2-3 %, in steps a print dialogue offers) says to measure the printed squares.
+The robot's own length errors enter it too (the paper's Table II errors give -3.6 %), so it
+is reported, and only beyond 5 % warned of (`rmc.pipeline.verdicts`): a figure near
+``1/s - 1`` for a plausible print scale says to measure the printed squares.
 """
 
 from __future__ import annotations

@@ -186,15 +186,32 @@ class PipelineResult:
     warnings: list[str] = field(default_factory=list)
 
 
+#: A common scale of the calibrated arm lengths beyond this (relative) is warned of: the
+#: paper's Table II errors give -3.6 %, random errors of 2 mm a few tenths of a percent, a
+#: board of 30 mm squares stated as 35 mm -14 %.
+ARM_LENGTH_SCALE_WARN = 0.05
+
+
 def verdicts(ident: Identification, validation: Validation) -> list[str]:
     """What makes a finished fit doubtful, one sentence each (empty when nothing does).
 
     * the fit stopped without converging (``max_iterations``, ``diverging``);
     * the held-out relative error is larger after calibration than before;
     * fewer than twice as many equations as identified parameters: the residual then says
-      little about the noise, so σ and the validation are weak.
+      little about the noise, so σ and the validation are weak;
+    * the calibrated arm lengths differ from the nominal ones by more than
+      `ARM_LENGTH_SCALE_WARN` as a whole (`rmc.length_scale`): the board's stated size is the
+      likelier culprit than the robot (no residual can show it).
     """
     out = []
+    ls = length_scale(ident)
+    if ls is not None and abs(ls.ppm) > ARM_LENGTH_SCALE_WARN * 1e6 and \
+            abs(ls.ppm) > 5 * ls.std_ppm:
+        out.append(f"the calibrated arm is {abs(ls.ppm) / 1e4:.1f} % "
+                   f"{'longer' if ls.ppm > 0 else 'shorter'} than nominal as a whole "
+                   f"({', '.join(ls.names)}): is board.square_m the printed squares' size? "
+                   "Every identified length scales with it and no residual shows it; measure "
+                   "the print with a rule (docs/method.md §5.2)")
     if ident.stop_reason != "converged":
         out.append(f"the fit stopped on {ident.stop_reason} after {ident.iterations} "
                    "iterations: the result is not a least-squares minimum")

@@ -149,9 +149,19 @@ def camera_intrinsics(cfg: Mapping[str, Any]) -> CameraIntrinsics:
     cam = CameraIntrinsics.from_fovy(c.int("width", min=1), c.int("height", min=1),
                                      c.float("fovy_deg", min=1e-3, max=179.0))
     model = c.str("distortion_model", "plumb_bob", choices=tuple(DISTORTION_MODELS))
+    given = c.mapping.get("dist")
+    n_given = np.size(given) if isinstance(given, (list, tuple)) else None
     if model == "equidistant":
+        if n_given is not None and n_given != 4:
+            raise ConfigError(f"camera.dist: expected the fisheye's 4 numbers k1..k4 "
+                              f"(camera.distortion_model=equidistant), got {n_given}: {given!r}")
         return CameraIntrinsics(cam.width, cam.height, cam.K, c.array("dist", (4,)), model)
-    n = 8 if np.size(c.mapping.get("dist", ())) == 8 else 5     # 8: the rational model
+    if n_given is not None and n_given not in (5, 8):
+        raise ConfigError(f"camera.dist: expected 5 numbers (OpenCV's k1, k2, p1, p2, k3) or 8 "
+                          f"(the rational model, k1, k2, p1, p2, k3, k4, k5, k6), got {n_given}: "
+                          f"{given!r}" + ("; a fisheye's 4 need camera.distortion_model="
+                                          "equidistant" if n_given == 4 else ""))
+    n = 8 if n_given == 8 else 5     # 8: the rational model
     dist = c.array("dist", (n,), (0.0,) * 5)
     return cam if not np.any(dist) else CameraIntrinsics(cam.width, cam.height, cam.K, dist)
 
@@ -172,7 +182,7 @@ def camera_pose(cfg: Mapping[str, Any]) -> np.ndarray:
     T_cam_base : array, shape (4, 4)
     """
     c = Section(cfg, "camera")
-    return RigPlacement(c.array("position_base_m", (3,)), c.array("target_base_m", (3,)),
+    return RigPlacement(placement_m(c, "position_base_m"), placement_m(c, "target_base_m"),
                         c.array("up_base", (3,), (0.0, 0.0, 1.0))).T_cam_base()
 
 
@@ -204,11 +214,38 @@ def pose_sigma_limit_m(section: Section, key: str = "max_pose_sigma_mm") -> floa
 
 
 # ----------------------------------------------------------------------------- a real rig
+#: A placement farther than this from the base (m) is in millimetres, not metres.
+MAX_PLACEMENT_M = 20.0
+#: A mount row's d or a beyond this (m) is in millimetres.
+MAX_MOUNT_LENGTH_M = 2.0
+
+
+def placement_m(c: Section, key: str) -> np.ndarray:
+    """A base-frame point of a placement (m, shape (3,)), refused beyond `MAX_PLACEMENT_M`:
+    millimetres, or a board below a pixel."""
+    p = c.array(key, (3,))
+    if np.linalg.norm(p) > MAX_PLACEMENT_M:
+        raise ConfigError(f"{c.key(key)}: {p.tolist()} is {np.linalg.norm(p):.4g} m from the "
+                          "base (millimetres? the placement is in m)")
+    return p
+
+
+def _mount_row(c: Section, key: str) -> np.ndarray:
+    """``[theta deg, d m, a m, alpha deg]`` -> radians and metres, shape (4,)."""
+    row = c.array(key, (4,))
+    if np.any(np.abs(row[1:3]) > MAX_MOUNT_LENGTH_M):
+        k = 1 + int(np.argmax(np.abs(row[1:3]) > MAX_MOUNT_LENGTH_M))
+        raise ConfigError(f"{c.key(key)}: {('d', 'a')[k - 1]} = {row[k]:g} m (millimetres? "
+                          "expected [theta deg, d m, a m, alpha deg])")
+    row[[0, 3]] = np.deg2rad(row[[0, 3]])
+    return row
+
+
 def rig_placement(cfg: Mapping[str, Any]) -> RigPlacement:
     """``camera.position``, ``camera.look_at`` [, ``camera.up``] (base frame, m) of rmc-nominal
     and rmc-import."""
     c = Section(cfg, "camera")
-    eye, target = c.array("position", (3,)), c.array("look_at", (3,))
+    eye, target = placement_m(c, "position"), placement_m(c, "look_at")
     up = c.array("up", (3,), (0.0, 0.0, 1.0))
     view = target - eye
     if np.linalg.norm(view) < 1e-6:
@@ -225,9 +262,7 @@ def board_mount_row(cfg: Mapping[str, Any]) -> np.ndarray | None:
     c = Section(cfg, "board")
     if c.mapping.get("mount") is None:
         return None
-    row = c.array("mount", (4,))
-    row[[0, 3]] = np.deg2rad(row[[0, 3]])
-    return row
+    return _mount_row(c, "mount")
 
 
 def setup_name(cfg: Mapping[str, Any]) -> str:
@@ -239,9 +274,7 @@ def camera_mount_row(cfg: Mapping[str, Any]) -> np.ndarray:
     """``camera.mount``: row ``n`` of an eye-in-hand rig (flange -> camera, OpenCV axes) as
     ``[theta deg, d m, a m, alpha deg]`` (the units of ``robot.mount_row_deg_m``) -> radians
     and metres, shape (4,)."""
-    row = Section(cfg, "camera").array("mount", (4,))
-    row[[0, 3]] = np.deg2rad(row[[0, 3]])
-    return row
+    return _mount_row(Section(cfg, "camera"), "mount")
 
 
 #: The keys of an eye-in-hand board placement under ``board.placement`` (every app).
@@ -258,7 +291,7 @@ def board_placement(cfg: Mapping[str, Any], keys: tuple[str, str, str] = SIM_BOA
     c = Section(cfg, where)
     pos, facing, x = keys
     hint = None if c.mapping.get(x) is None else c.array(x, (3,))
-    p, f = c.array(pos, (3,)), c.array(facing, (3,))
+    p, f = placement_m(c, pos), c.array(facing, (3,))
     if np.linalg.norm(f) < 1e-9:
         raise ConfigError(f"{c.key(facing)}: expected a non-zero direction")
     if np.linalg.norm(f[:2]) < 1e-6 * np.linalg.norm(f):
@@ -324,6 +357,13 @@ def rig_nominal(cfg: Mapping[str, Any], robot: RobotSpec) -> RigNominal:
         if cam.mapping.get(key) is None:
             raise ConfigError(_missing_value(f"camera.{key}"))
     placement = rig_placement(cam.mapping)
+    # the camera looks at where the board goes: within the arm's reach (its DH lengths)
+    reach = float(np.sum(np.abs(robot.joint_rows[:, 1:3])) + np.sum(np.abs(robot.mount_row[1:3])))
+    far = float(np.linalg.norm(np.asarray(placement.look_at_base_m, float)))
+    if far > reach + 1.0:
+        raise ConfigError(f"camera.look_at: {np.asarray(placement.look_at_base_m).tolist()} is "
+                          f"{far:.3g} m from the base, beyond the arm's reach ({reach:.3g} m): "
+                          "give a point where the board goes, in the middle of the view")
     return RigNominal(setup, nominal_model(robot, placement, board_mount_row(board.mapping)),
                       {"camera_placement": placement.to_mapping()})
 

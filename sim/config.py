@@ -51,8 +51,8 @@ def camera_placement(cfg: Mapping[str, Any]) -> CameraPlacement:
     """configs/camera: planned pose and placement error."""
     c = Section(cfg, "camera")
     err = c.section("placement_error")
-    return CameraPlacement(tuple(c.array("position_base_m", (3,))),
-                           tuple(c.array("target_base_m", (3,))),
+    return CameraPlacement(tuple(settings.placement_m(c, "position_base_m")),
+                           tuple(settings.placement_m(c, "target_base_m")),
                            tuple(c.array("up_base", (3,), (0.0, 0.0, 1.0))),
                            err.float("position_sigma_m", 0.0, min=0.0),
                            err.float("angle_sigma_rad", 0.0, min=0.0))

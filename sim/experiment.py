@@ -231,6 +231,7 @@ def acquire(s: ExperimentSettings, dataset_dir: Path, timings: dict[str, float],
                                intrinsics=s.intrinsics, min_corners=s.min_corners,
                                max_position_sigma_m=s.max_position_sigma_m,
                                detections=list(streamed.detections))
+    measured.require_some()   # else the next step would read an empty measurements.csv
     measurements = measured.dataset.measurements
     write_measurements(dataset_dir / "measurements.csv", measurements)
     estimated = None

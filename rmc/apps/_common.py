@@ -61,11 +61,22 @@ register_resolvers()
 
 @contextlib.contextmanager
 def user_errors(prog: str) -> Iterator[None]:
-    """Turn a user's mistake into one line on stderr and exit status 2, without a traceback."""
+    """Turn a user's mistake into one line on stderr and exit status 2, without a traceback.
+
+    A linear-algebra failure (numpy's LinAlgError, a ValueError) is no known mistake: one line
+    that says so, the traceback in the run's log, exit status 1."""
+    from numpy.linalg import LinAlgError
+
     try:
         yield
     except RmcError as exc:
         _fail(prog, str(exc))
+    except LinAlgError as exc:
+        logging.getLogger(RUN_LOG).error("linear algebra failed", exc_info=True)
+        print(f"{prog}: error: a linear-algebra step failed ({exc}): the data is degenerate in "
+              "a way rmc's input checks do not catch; the traceback is in the run folder's log "
+              "(please report it)", file=sys.stderr)
+        sys.exit(1)
     except (ValueError, KeyError) as exc:
         # Config values the core rejects (out of range, unknown names).
         msg = exc.args[0] if exc.args else repr(exc)

@@ -108,6 +108,7 @@ def main(cfg: DictConfig) -> None:
         cache = ViewCache(original_path(str(cfg.cache.dir))) if bool(cfg.cache.enabled) \
             else None
         top = Section(OmegaConf.to_container(cfg, resolve=True))
+        allow_warnings = top.bool("allow_warnings")   # read before the run, like every key
         res = run_experiment(settings_from_config(cfg), out, cache)
         m = res.metrics
         v, t = m["validation"], m["validation_against_truth"]
@@ -143,7 +144,7 @@ def main(cfg: DictConfig) -> None:
         else:
             print(f"wrote {res.out_dir / 'report.md'} in {m['timings_s']['total']:.1f} s"
                   + (" (views from the cache)" if res.cache_hit else ""))
-        finish("rmc-calibrate", gates, out, m, top.bool("allow_warnings"))
+        finish("rmc-calibrate", gates, out, m, allow_warnings)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from ..dataset import (
     read_dataset,
     write_measurements,
 )
-from ..exceptions import ConfigError, TooFewPosesError
+from ..exceptions import ConfigError
 from ..identify import IdentifyOptions
 from ..measure import INTRINSICS, measure_dataset
 from ..measure.detect import MIN_CORNERS
@@ -44,19 +44,25 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
     estimated_camera : CameraIntrinsics or None
     """
     ds = read_dataset(folder)
+    if holdout_every > len(ds.poses):
+        raise ConfigError(f"holdout_every={holdout_every}: {ds.root} has {len(ds.poses)} poses, "
+                          f"so none would be held out; expected 0 (none) or 2..{len(ds.poses)}")
     rejections: list[tuple[int, str]] = []
     estimated = None
     record: dict = {}
+    if ds.measurements is not None and intrinsics == "estimate":
+        # the intrinsics are estimated from the corners while measuring, which a folder with
+        # its measurements does not do: say so rather than run on the dataset's camera
+        raise ConfigError(f"intrinsics=estimate: {ds.root / 'measurements.csv'} holds the "
+                          "board poses already, so no view is measured and nothing would be "
+                          "estimated; identify a copy of the folder without measurements.csv")
     if ds.measurements is None:
         measured = measure_dataset(ds, workers=measure_workers, progress=progress,
                                    intrinsics=intrinsics, min_corners=min_corners,
                                    max_position_sigma_m=max_position_sigma_m)
+        measured.require_some()
         ds, rejections, estimated = measured.dataset, measured.rejections, \
             measured.estimated_camera
-        if not len(ds.measurements) and rejections:
-            pid, reason = rejections[0]
-            raise TooFewPosesError(f"{ds.root}: none of the {len(ds.poses)} views could be "
-                                   f"measured (the first, pose {pid}: {reason})")
         write_measurements(out_dir / "measurements.csv", ds.measurements)
         if estimated is not None:
             record["estimated_camera"] = camera_to_yaml(estimated)
@@ -79,6 +85,7 @@ def main(cfg: DictConfig) -> None:
         c = OmegaConf.to_container(cfg, resolve=True)
         top = Section(c)
         options = identify_options(c)
+        allow_warnings = top.bool("allow_warnings")   # read before the run, like every key
         intrinsics = top.str("intrinsics", choices=INTRINSICS)
         holdout = top.int("holdout_every", min=0)
         if holdout == 1:
@@ -105,7 +112,7 @@ def main(cfg: DictConfig) -> None:
         if res.unmeasured and not rejections:
             print(f"poses without a measurement (not used): {res.unmeasured}")
         print(f"wrote {out / 'calibration.yaml'} and {out / 'report.md'}")
-        finish("rmc-identify", gates, out, res.metrics, top.bool("allow_warnings"))
+        finish("rmc-identify", gates, out, res.metrics, allow_warnings)
 
 
 if __name__ == "__main__":

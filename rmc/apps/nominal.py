@@ -1,6 +1,6 @@
 """``rmc-nominal robot=wam camera.position=[x,y,z] camera.look_at=[x,y,z] out=DIR``, or for a
-camera on the flange ``rmc-nominal setup=eye_in_hand board.position=[x,y,z]
-board.facing=[x,y,z] camera.mount=[...] out=DIR``.
+camera on the flange ``rmc-nominal setup=eye_in_hand board.placement.position_base_m=[x,y,z]
+board.placement.facing_base=[x,y,z] camera.mount=[...] out=DIR``.
 
 Writes the dataset.yaml of a real rig (nominal_dh in the camera frame, or in the board frame
 for eye-in-hand; joint_limits, board, camera when its intrinsics are given) from a rough

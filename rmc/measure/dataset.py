@@ -3,6 +3,8 @@ simulated and real folders."""
 
 from __future__ import annotations
 
+import re
+from collections import Counter
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -10,7 +12,7 @@ import numpy as np
 from ..camera import CameraIntrinsics
 from ..dataset import LEFT_OUT_REASONS, Corners, Dataset, Measurements
 from ..dh import forward_kinematics
-from ..exceptions import DatasetError
+from ..exceptions import DatasetError, TooFewPosesError
 from ..setup import camera_view
 from .batch import (
     PhaseUndecided,
@@ -50,6 +52,19 @@ class MeasuredDataset:
     rejections: list[tuple[int, str]]
     estimated_camera: CameraIntrinsics | None = None
     phase: PhaseVote | None = None
+
+    def require_some(self) -> None:
+        """Raise `TooFewPosesError` when no view could be measured: one line with the count
+        per reason and the first view's reason (what to change is usually one setting)."""
+        if len(self.dataset.measurements) or not self.rejections:
+            return
+        # a reason is "what (details)" or "what: details"; count the whats
+        kinds = Counter(re.split(r" \(|: ", reason, maxsplit=1)[0] for _, reason in self.rejections)
+        pid, reason = self.rejections[0]
+        raise TooFewPosesError(
+            f"{self.dataset.root}: none of the {len(self.dataset.poses)} views could be measured "
+            f"({', '.join(f'{k} {n}' for k, n in kinds.most_common())}; the first, pose {pid}: "
+            f"{reason})")
 
 
 def predicted_board_poses(ds: Dataset) -> np.ndarray:

@@ -347,8 +347,8 @@ def test_identify_of_a_dataset_whose_views_all_fail_says_why(ds, tmp_path):
     p = run("rmc-identify", f"dataset={ds}", f"hydra.run.dir={tmp_path / 'run'}",
             "progress=false", cwd=tmp_path)
     assert one_line_error(p, "rmc-identify") == (
-        f"{ds}: none of the 30 views could be measured (the first, pose 0: file missing: "
-        f"{ds / 'images/0000.png'})")
+        f"{ds}: none of the 30 views could be measured (file missing 30; the first, pose 0: "
+        f"file missing: {ds / 'images/0000.png'})")
     assert not (tmp_path / "run/calibration.yaml").exists()
 
 
@@ -430,3 +430,19 @@ def test_aggregate_into_a_folder_it_cannot_write_is_one_line(tmp_path, capsys):
     assert err.startswith(f"rmc-aggregate: error: {tmp_path}/.summary.csv.") and \
         err.endswith(": Operation not permitted\n" if lock else ": Permission denied\n")
     assert err.count("\n") == 1
+
+
+def test_a_linear_algebra_failure_is_not_passed_off_as_a_user_mistake(capsys):
+    """numpy's LinAlgError is a ValueError, so it read as "error: Matrix is not positive
+    definite", exit 2, as if the user had named a wrong field."""
+    from numpy.linalg import LinAlgError
+
+    from rmc.apps._common import user_errors
+
+    with pytest.raises(SystemExit) as exc, user_errors("rmc-x"):
+        raise LinAlgError("Matrix is not positive definite")
+    assert exc.value.code == 1
+    assert capsys.readouterr().err == (
+        "rmc-x: error: a linear-algebra step failed (Matrix is not positive definite): the data "
+        "is degenerate in a way rmc's input checks do not catch; the traceback is in the run "
+        "folder's log (please report it)\n")

@@ -114,3 +114,21 @@ def test_degenerate_dataset_is_reported_not_returned(dataset, tmp_path):
     p = run(f"dataset={dataset}", f"hydra.run.dir={tmp_path / 'run'}")
     assert p.returncode == 2 and "rank deficient pose set" in p.stderr
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("override, message", [
+    ("intrinsics=estimate", "intrinsics=estimate: {ds}/measurements.csv holds the board poses "
+     "already, so no view is measured and nothing would be estimated; identify a copy of the "
+     "folder without measurements.csv"),
+    ("allow_warnings=maybe", "allow_warnings: expected true or false, got 'maybe'"),
+    ("holdout_every=1000", "holdout_every=1000: {ds} has 30 poses, so none would be held out; "
+     "expected 0 (none) or 2..30"),
+])
+def test_settings_that_would_be_ignored_or_late_stop_before_the_run(dataset, tmp_path,
+                                                                    override, message):
+    """intrinsics=estimate on a folder with measurements.csv ran on the dataset's camera and the
+    report said 'estimate'; a bad allow_warnings was read after every output was written."""
+    p = run(f"dataset={dataset}", f"hydra.run.dir={tmp_path / 'run'}", override)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert p.stderr.strip() == f"rmc-identify: error: {message.format(ds=dataset)}"
+    assert not (tmp_path / "run/calibration.yaml").exists()

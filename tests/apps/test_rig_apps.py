@@ -85,11 +85,40 @@ def read_dataset_yaml_only(folder: Path) -> dict:
      "camera.look_at: expected a point other than camera.position"),
     (("camera.position=[2,0,1]", "camera.look_at=[2,0,0]"),
      "camera.up: parallel to the view direction"),
+    # numbers only another unit explains, and a camera that looks away from the arm
+    (("camera.position=[-1500,500,300]", "camera.look_at=[200,-100,700]"),
+     "camera.position: [-1500.0, 500.0, 300.0] is 1609 m from the base (millimetres? the "
+     "placement is in m)"),
+    (("camera.position=[-1.5,0.5,0.3]", "camera.look_at=[-3,1,0.3]"),
+     "camera.look_at: [-3.0, 1.0, 0.3] is 3.18 m from the base, beyond the arm's reach "
+     "(1.52 m): give a point where the board goes"),
+    (("camera.position=[2,0,1]", "camera.look_at=[0,0,1]", "board.mount=[1.57,35,-140,3.14]"),
+     "board.mount: d = 35 m (millimetres? expected [theta deg, d m, a m, alpha deg])"),
+    (("setup=eye_in_hand", "board.placement.position_base_m=[900,0,200]",
+      "board.placement.facing_base=[-1,0,1]", "camera.mount=[90,0.05,0.07,0]"),
+     "board.placement.position_base_m: [900.0, 0.0, 200.0] is 922 m from the base "
+     "(millimetres?"),
+    (("setup=eye_in_hand", "board.placement.position_base_m=[0.9,0,0.2]",
+      "board.placement.facing_base=[-1,0,1]", "camera.mount=[90,50,70,0]"),
+     "camera.mount: d = 50 m (millimetres?"),
 ])
 def test_nominal_mistakes_are_one_line(tmp_path, args, message):
     p = run("rmc-nominal", *args, f"out={tmp_path / 'rig'}", f"hydra.run.dir={tmp_path / 'r'}")
     assert p.returncode != 0 and message in p.stderr
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
+
+
+def test_nominal_writes_a_fisheye_camera(tmp_path):
+    """The README's camera.distortion_model=equidistant (the key was missing from the app's
+    config, so the command was refused)."""
+    p = run("rmc-nominal", "camera.position=[-1.5,0.5,0.3]", "camera.look_at=[0.2,-0.1,0.7]",
+            "camera.K=[[900,0,640],[0,900,480],[0,0,1]]", "camera.width=1280",
+            "camera.height=960", "camera.dist=[0.1,0.01,0,0]",
+            "camera.distortion_model=equidistant", f"out={tmp_path / 'rig'}",
+            f"hydra.run.dir={tmp_path / 'r'}")
+    assert p.returncode == 0, p.stderr
+    cam = yaml.safe_load((tmp_path / "rig/dataset.yaml").read_text())["camera"]
+    assert cam["distortion_model"] == "equidistant" and cam["dist"] == [0.1, 0.01, 0.0, 0.0]
 
 
 def _bag(tmp_path: Path, **kw) -> Path:

@@ -232,3 +232,16 @@ def test_latin1_bytes_and_repeated_yaml_keys_name_the_line(written, file, edit, 
     with pytest.raises(DatasetError) as e:
         read_dataset(root)
     assert str(e.value) == f"{path}: " + message.format(last=last)
+
+
+def test_a_dh_length_in_millimetres_is_refused(written, nominal):
+    """A board mount written in mm ([.., 35, -140, ..]) went through and ended in the
+    identifier as "Matrix is not positive definite"."""
+    root = written[0]
+    meta = yaml.safe_load((root / "dataset.yaml").read_text())
+    meta["nominal_dh"][8][2] = -140.0
+    (root / "dataset.yaml").write_text(yaml.safe_dump(meta))
+    with pytest.raises(DatasetError) as e:
+        read_dataset(root)
+    assert str(e.value) == (f"{root / 'dataset.yaml'}: field 'nominal_dh' [8][2]: a = -140 m "
+                            "(millimetres? the lengths are in m)")

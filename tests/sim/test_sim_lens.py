@@ -47,13 +47,19 @@ def test_camera_dist_comes_from_the_config(camera_cfg, camera):
     assert np.array_equal(cam.K, camera.K)
     assert not camera.distorted and camera.dist.tolist() == [0.0] * 5
     from rmc.exceptions import ConfigError
-    with pytest.raises(ConfigError, match="camera.dist"):
+    with pytest.raises(ConfigError, match=r"camera.dist: expected 5 numbers \(OpenCV's k1, k2, "
+                       r"p1, p2, k3\) or 8 \(the rational model.*\), got 2: \[0.1, 0.0\]$"):
         _camera(camera_cfg, [0.1, 0.0])
+    with pytest.raises(ConfigError, match="got 4: .*; a fisheye's 4 need "
+                                          "camera.distortion_model=equidistant"):
+        _camera(camera_cfg, FISH_D)
     rational = _camera(camera_cfg, [-0.1, 0.05, 5e-4, -3e-4, 0.01, 0.05, -0.02, 0.01])
     assert rational.dist.size == 8 and not rational.equidistant
     fish = _camera(camera_cfg, FISH_D, "equidistant")
     assert fish.equidistant and fish.dist.tolist() == FISH_D and fish.distorted
-    with pytest.raises(ConfigError, match="camera.dist: expected a list of 4 numbers"):
+    with pytest.raises(ConfigError, match=r"camera.dist: expected the fisheye's 4 numbers "
+                                          r"k1..k4 \(camera.distortion_model=equidistant\), "
+                                          r"got 5"):
         _camera(camera_cfg, DIST, "equidistant")
     with pytest.raises(ConfigError, match="camera.distortion_model: expected one of "
                                           "plumb_bob, equidistant, got 'fisheye'"):
