@@ -678,7 +678,16 @@ def _check_validation_ids(path: Path, listed: Any, pose_id: np.ndarray) -> None:
 
 def _check_pose_units(path: Path, lines: list[int], x: np.ndarray) -> None:
     """Refuse board poses (rows ``tx,ty,tz,rx,ry,rz``, m and rad) that only other units
-    explain: a board farther than `MAX_BOARD_DISTANCE_M`, a rotation beyond a full turn."""
+    explain: a board farther than `MAX_BOARD_DISTANCE_M`, a rotation beyond a full turn; and
+    a board at or behind the camera's plane (``tz <= 0``: no camera sees it there; the camera
+    in the board frame, the inverse, puts it there)."""
+    behind = x[:, 2] <= 0
+    if np.any(behind):
+        k = int(np.argmax(behind))
+        raise DatasetError(f"{path}: line {lines[k]}: field 'tz': {x[k, 2]:.6g} m puts the board "
+                           f"at or behind the camera ({int(behind.sum())} of {len(x)} rows); "
+                           "measurements.csv holds the board in the camera frame (the camera "
+                           "in the board frame instead?)")
     dist = np.linalg.norm(x[:, :3], axis=1)
     if np.any(dist > MAX_BOARD_DISTANCE_M):
         k = int(np.argmax(dist > MAX_BOARD_DISTANCE_M))

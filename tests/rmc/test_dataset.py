@@ -245,3 +245,24 @@ def test_a_dh_length_in_millimetres_is_refused(written, nominal):
         read_dataset(root)
     assert str(e.value) == (f"{root / 'dataset.yaml'}: field 'nominal_dh' [8][2]: a = -140 m "
                             "(millimetres? the lengths are in m)")
+
+
+def test_a_board_behind_the_camera_is_refused(written):
+    """The camera's pose in the board frame written in place of the board's in the camera
+    frame put every board behind the camera and ended in "the fit stopped on diverging"."""
+    root = written[0]
+    path = root / "measurements.csv"
+    lines = path.read_text().splitlines()
+    head = lines[0].split(",")
+    k = head.index("tz")
+    for i in (2, 4):
+        f = lines[i].split(",")
+        f[k] = str(-abs(float(f[k])))
+        lines[i] = ",".join(f)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DatasetError) as e:
+        read_dataset(root)
+    assert str(e.value).startswith(f"{path}: line 3: field 'tz': -")
+    assert str(e.value).endswith(" m puts the board at or behind the camera (2 of 5 rows); "
+                                 "measurements.csv holds the board in the camera frame (the "
+                                 "camera in the board frame instead?)")

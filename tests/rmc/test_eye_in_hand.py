@@ -65,6 +65,17 @@ def test_chain_pose_inverts_only_for_eye_in_hand():
         chain_pose("eye_on_board", T)
 
 
+def _visible_q(wam, nominal, n, rng):
+    """``n`` configurations whose wrist camera sees the board (a measurement of a board behind
+    the camera is refused on reading)."""
+    from rmc.camera import CameraIntrinsics
+    from rmc.plan.candidates import sample_candidates
+    from rmc.targets import BoardSpec
+
+    return sample_candidates(nominal, wam.joint_limits_rad, CameraIntrinsics.from_fovy(
+        1280, 960, 45.0), BoardSpec(9, 6, 0.035), n, rng, setup="eye_in_hand")
+
+
 def _write(folder, nominal, q, T_cam_board, setup, **kw):
     n = len(q)
     write_dataset(folder, nominal_dh=nominal, joint_limits_rad=np.array(
@@ -75,7 +86,7 @@ def _write(folder, nominal, q, T_cam_board, setup, **kw):
 
 
 def test_dataset_setup_is_written_read_and_checked(tmp_path, wam, eih_nominal):
-    q = random_q(wam, 4, np.random.default_rng(4)) * 0.5
+    q = _visible_q(wam, eih_nominal, 4, np.random.default_rng(4))
     T_cam_board = camera_view("eye_in_hand", forward_kinematics(eih_nominal, q))
     ds = _write(tmp_path / "eih", eih_nominal, q, T_cam_board, "eye_in_hand")
     assert ds.setup == "eye_in_hand"
@@ -159,7 +170,7 @@ def test_identification_from_camera_frame_measurements(tmp_path, wam, eih_nomina
     rng = np.random.default_rng(6)
     true = DHTable.from_flat(eih_nominal.flat + rng.normal(0, 1, 36) * np.where(
         np.isin(np.arange(36) % 4, (0, 3)), 2e-3, 1e-3))
-    q = random_q(wam, 36, rng)
+    q = _visible_q(wam, eih_nominal, 36, rng)
     T_cam_board = camera_view("eye_in_hand", forward_kinematics(true, q))
     ds = _write(tmp_path / "ds", eih_nominal, q, T_cam_board, "eye_in_hand",
                 extra={"validation_pose_ids": list(range(30, 36))})
@@ -213,7 +224,7 @@ def test_per_view_weighting_sees_the_inverted_covariances(tmp_path, wam, eih_nom
     measured covariances at about their own scale, no joint noise); weighted by the camera-view
     ones as they are (wrong frame) the fit needs a far larger scale and invents joint noise."""
     rng = np.random.default_rng(9)
-    q = random_q(wam, 40, rng)
+    q = _visible_q(wam, eih_nominal, 40, rng)
     T_true = camera_view("eye_in_hand", forward_kinematics(eih_nominal, q))
     # anisotropic noise: 0.2 mm across the view, 1 mm along the optical axis, 1 mrad
     C = np.diag([0.2e-3, 0.2e-3, 1e-3, 1e-3, 1e-3, 1e-3]) ** 2
@@ -228,11 +239,11 @@ def test_per_view_weighting_sees_the_inverted_covariances(tmp_path, wam, eih_nom
                        tmp_path / "out")
     ident = res.identification
     assert ident.weighting == "per_view"
-    assert 0.7 < ident.measurement_scale < 1.4 and ident.joint_sigma_rad < 1e-4  # 1.17, 0
+    assert 0.7 < ident.measurement_scale < 1.4 and ident.joint_sigma_rad < 1e-4  # 0.96, 0
     wrong = identify(eih_nominal, q, chain_pose("eye_in_hand", meas.T_cam_board),
                      IdentifyOptions(weighting="per_view", outlier_p=0.0), wam.joint_limits_rad,
                      covariance=cov)
-    assert wrong.measurement_scale > 3.0 and wrong.joint_sigma_rad > 5e-4  # 5.1, 1.2 mrad
+    assert wrong.measurement_scale > 3.0 and wrong.joint_sigma_rad > 5e-4  # 4.95, 0.78 mrad
 
 
 @pytest.mark.parametrize("mode", ["relative", "absolute"])
