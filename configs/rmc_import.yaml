@@ -13,8 +13,8 @@ topics:
   image: /camera/image_raw # sensor_msgs/Image (mono8, bgr8, rgb8, ...) or CompressedImage
   camera_info: /camera/camera_info
 # The camera of the images, from camera_info (its roi and binning applied): raw images take
-# K and D (plumb_bob, rational_polynomial; an equidistant fisheye's images are rectified to
-# the pinhole P here), rectified ones (image_proc's image_rect*) take P without distortion.
+# K and D (plumb_bob, rational_polynomial, and an equidistant fisheye's, measured through the
+# lens itself), rectified ones (image_proc's image_rect*) take P without distortion.
 image_rectified: auto      # auto (rectified when topics.image is named image_rect*) | true | false
 # 16-bit images (mono16, 16UC1, rgb16, bayer_*16, 16-bit PNG) are written as 8 bits scaled by
 # the bits their samples hold, which the message does not say:

@@ -1,4 +1,4 @@
-# rmc-simulate [poses.count=N] [seed=S]: writes dataset/ into the run folder.
+# rmc-simulate [experiment=NAME] [poses.count=N] [seed=S]: writes dataset/ into the run folder.
 defaults:
   - robot: wam
   - camera: default
@@ -9,6 +9,7 @@ defaults:
   - setup: eye_to_hand     # eye_to_hand | eye_in_hand (a camera on the flange; after
                             # camera and board, whose keys it sets)
   - _self_
+  - experiment: null       # as rmc-calibrate's: experiment=smoke, hard_lens, ...
 
 seed: 0
 progress: true

@@ -23,6 +23,8 @@ has it when the camera looks at the print).
 
 from __future__ import annotations
 
+import difflib
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -140,9 +142,12 @@ class CharucoSpec:
             raise ValueError(f"board squares must be two counts >= 2, got {self.squares!r}")
         if not float(self.square_m) > 0 or not 0 < float(self.marker_m) < float(self.square_m):
             raise ValueError("board square_m must be positive and 0 < marker_m < square_m")
-        if not str(self.dictionary).startswith("DICT_"):
-            raise ValueError(f"board dictionary must be an OpenCV predefined name (DICT_...), "
-                             f"got {self.dictionary!r}")
+        known = _aruco_dictionaries()
+        if str(self.dictionary) not in known:
+            near = difflib.get_close_matches(str(self.dictionary).upper(), known, 1, 0.8)
+            raise ValueError(f"board.dictionary: {self.dictionary!r} is not an OpenCV predefined "
+                             "dictionary" + (f"; did you mean {near[0]!r}?" if near else
+                                             f" (one of {', '.join(known[:4])}, ...)"))
         object.__setattr__(self, "squares", sq)
         object.__setattr__(self, "square_m", float(self.square_m))
         object.__setattr__(self, "marker_m", float(self.marker_m))
@@ -206,6 +211,15 @@ class CharucoSpec:
 
 
 Target = BoardSpec | CharucoSpec
+
+
+@functools.cache
+def _aruco_dictionaries() -> tuple[str, ...]:
+    """OpenCV's predefined ArUco dictionary names (``DICT_4X4_50``, ...)."""
+    import cv2
+
+    return tuple(sorted((n for n in dir(cv2.aruco) if n.startswith("DICT_")),
+                        key=lambda n: getattr(cv2.aruco, n)))
 
 
 def target_from_mapping(m: Mapping[str, Any], where: str = "board") -> Target:

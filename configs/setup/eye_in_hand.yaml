@@ -5,7 +5,7 @@
 # docs/method.md §5.1). rmc-calibrate setup=eye_in_hand
 setup: eye_in_hand
 camera:
-  fovy_deg: 45.0            # a wrist camera's wider view (the board is 0.6 to 1.3 m away)
+  fovy_deg: 45.0            # a wrist camera's wider view (the board is 0.5 to 1.4 m away)
   # Row n, flange -> camera (OpenCV axes: z along the view), [theta deg, d m, a m, alpha deg]
   # as robot.mount_row_deg_m: looking along the flange axis, 5 cm out and 7 cm off it; the
   # quarter turn keeps 7.a and n.a on different lines.

@@ -423,6 +423,7 @@ def usage(prog: str, config_name: str, doc: str | None) -> str:
         desc = desc or (pars[1].strip() if len(pars) > 1 else "")
     if use.startswith(prog + ":"):
         use = prog + " [key=value ...]"
+    desc = textwrap.fill(" ".join(desc.split()), 79)  # the docstring's own line breaks out
     lines = (Path(CONFIG_PATH) / f"{config_name}.yaml").read_text().splitlines()
     end = next((k for k, t in enumerate(lines) if t.startswith("hydra:")), len(lines))
     while end > 0 and (not lines[end - 1].strip() or lines[end - 1].startswith("#")):

@@ -223,8 +223,10 @@ def _plot_against_poses(jobs: list[Job], column: str, ylabel: str, path: Path,
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
         ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("mean over seeds (band: min to max)", fontsize=9)
+    if groups:  # a sweep without the figure (no truth: a real rig's) draws no curve
+        ax.legend(fontsize=8)
+    ax.set_title("mean over seeds (band: min to max)" if groups else
+                 f"no job has {column}", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -1,8 +1,8 @@
 """``rmc-calibrate``: the main job (simulate -> measure -> identify -> validate -> report).
 
     rmc-calibrate [experiment=paper|smoke] [poses.count=N] [seed=S] [mode=relative|absolute]
-                  [noise.pixel_sigma=...] [noise.joint_sigma_rad=...] [poses.file=poses.csv]
-                  [setup=eye_to_hand|eye_in_hand]
+                  [pairs=consecutive|star] [noise.pixel_sigma=...] [noise.joint_sigma_rad=...]
+                  [poses.file=poses.csv] [setup=eye_to_hand|eye_in_hand]
 """
 
 from __future__ import annotations
@@ -11,11 +11,13 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from ..dataset import intrinsics_line
+from ..exceptions import ConfigError
 from ..measure import INTRINSICS
 from ..settings import Section, identify_options, pose_sigma_limit_m
 from ._common import (
     hydra_app,
     original_path,
+    output_folder_problem,
     pose_count,
     poses_file,
     resume_check,
@@ -105,8 +107,14 @@ def main(cfg: DictConfig) -> None:
         out = run_dir()
         if resume_check(cfg, out, bool(cfg.resume)):
             return
-        cache = ViewCache(original_path(str(cfg.cache.dir))) if bool(cfg.cache.enabled) \
-            else None
+        cache = None
+        if bool(cfg.cache.enabled):
+            root = original_path(str(cfg.cache.dir))
+            problem = output_folder_problem(root)
+            if problem:  # found now, not after every view is rendered
+                raise ConfigError(f"cache.dir={root} (or $RMC_CACHE_DIR): {problem}; "
+                                  "cache.enabled=false runs without the cache")
+            cache = ViewCache(root)
         top = Section(OmegaConf.to_container(cfg, resolve=True))
         allow_warnings = top.bool("allow_warnings")   # read before the run, like every key
         res = run_experiment(settings_from_config(cfg), out, cache)

@@ -1,4 +1,4 @@
-"""``rmc-identify dataset=DIR [mode=relative|absolute] [pairs=consecutive|star]``.
+"""``rmc-identify dataset=DIR [mode=relative|absolute] [pairs=consecutive|star] [holdout_every=K]``.
 
 Reads poses.csv and measurements.csv (measuring the images first when measurements.csv is
 absent), identifies the DH errors and writes calibration.yaml into the Hydra run folder.

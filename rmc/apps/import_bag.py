@@ -1,7 +1,8 @@
-"""``rmc-import bag=PATH out=DIR camera.position=[x,y,z] camera.look_at=[x,y,z]``.
-
-A dataset folder from a ROS bag: one pose per still period (mean joint angles, the image
+"""A dataset folder from a ROS bag: one pose per still period (mean joint angles, the image
 nearest the middle), the camera from camera_info, the nominal model from the placement.
+
+    rmc-import bag=PATH out=DIR camera.position=[x,y,z] camera.look_at=[x,y,z]
+               [topics.joints=/joint_states] [topics.image=...] [topics.camera_info=...]
 """
 
 from __future__ import annotations

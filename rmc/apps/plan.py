@@ -1,10 +1,11 @@
-"""``rmc-plan poses.count=N plan.candidates=M plan.index=O1|O2|O3|O4|O5``.
-
-Draws a pool of configurations the camera sees (and, with MuJoCo, that the arm does not hide),
+"""Draws a pool of configurations the camera sees (and, with MuJoCo, that the arm does not hide),
 plans the pose sequence that maximises the chosen observability index (`rmc.plan.run_plan`) and
 writes into the Hydra run folder: ``poses.csv`` (the plan, dataset format), ``candidates.csv``
 (the pool), ``plan.yaml`` (settings, the indices of the plan and of random sets of the same
 size, the kappa-vs-poses curve) and ``kappa_vs_poses.png``.
+
+    rmc-plan poses.count=N plan.candidates=M plan.index=O1|O2|O3|O4|O5
+             [mode=relative|absolute] [pairs=consecutive|star]
 """
 
 from __future__ import annotations

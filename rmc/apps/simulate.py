@@ -1,5 +1,5 @@
-"""``rmc-simulate [poses.count=N] [seed=S] [setup=eye_in_hand]``: a simulated dataset in the
-run folder."""
+"""``rmc-simulate [experiment=NAME] [poses.count=N] [seed=S] [errors=random|table|nongeometric]
+[noise=default|none] [setup=eye_in_hand]``: a simulated dataset in the run folder."""
 
 from __future__ import annotations
 

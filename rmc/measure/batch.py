@@ -226,7 +226,10 @@ def decide_phase(candidates: Sequence[GridCandidate], origin_square: str) -> Pha
             "square diagonally outside corner 0, the first inner corner of the board frame)")
     if white + black == 0:
         raise PhaseUndecided(f"board.origin_square is auto, but none of the {len(candidates)} "
-                             f"views with a whole board has a clear nominal prediction: {hint}")
+                             f"views with a whole board has a clear nominal prediction: {hint}; "
+                             "when every view's board is found and none matches its prediction, "
+                             "board.cols and board.rows may be swapped (cols: the inner corners "
+                             "along the board's x-axis) or the nominal placement far off")
     if max(white, black) < _VOTE_MARGIN * min(white, black):
         raise PhaseUndecided(f"board.origin_square is auto, but the views' nominal predictions "
                              f"split {white} white / {black} black: {hint}")

@@ -464,3 +464,15 @@ def test_pool_workers_import_rmc_not_a_folder_named_rmc_in_the_working_folder(tm
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == "3.0"
+
+
+def test_a_cache_that_cannot_be_written_is_one_line_before_any_rendering(tmp_path):
+    """It was found after every view had been rendered and measured ("Operation not
+    permitted", without saying it was the cache), once in three runs ending in an abort."""
+    (tmp_path / "file").write_text("not a folder\n")
+    p = run("rmc-calibrate", *SMOKE, f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path,
+            cache=tmp_path / "file" / "sub")
+    assert one_line_error(p, "rmc-calibrate") == (
+        f"cache.dir={tmp_path / 'file/sub'} (or $RMC_CACHE_DIR): {tmp_path / 'file'} is a file, "
+        "not a folder; cache.enabled=false runs without the cache")
+    assert not (tmp_path / "run/dataset").exists()

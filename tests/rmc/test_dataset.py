@@ -266,3 +266,21 @@ def test_a_board_behind_the_camera_is_refused(written):
     assert str(e.value).endswith(" m puts the board at or behind the camera (2 of 5 rows); "
                                  "measurements.csv holds the board in the camera frame (the "
                                  "camera in the board frame instead?)")
+
+
+@pytest.mark.parametrize("name, message", [
+    ("DICT_4x4_50", "'DICT_4x4_50' is not an OpenCV predefined dictionary; did you mean "
+     "'DICT_4X4_50'?"),
+    ("APRILTAG", "'APRILTAG' is not an OpenCV predefined dictionary (one of DICT_4X4_50, "
+     "DICT_4X4_100, DICT_4X4_250, DICT_4X4_1000, ...)"),
+])
+def test_a_misspelt_charuco_dictionary_names_the_field_when_read(written, name, message):
+    """It was found only when the first view was measured, without the file or the field."""
+    root = written[0]
+    meta = yaml.safe_load((root / "dataset.yaml").read_text())
+    meta["board"] = {"type": "charuco", "squares": [12, 9], "square_m": 0.03, "marker_m": 0.022,
+                     "dictionary": name}
+    (root / "dataset.yaml").write_text(yaml.safe_dump(meta))
+    with pytest.raises(DatasetError) as e:
+        read_dataset(root)
+    assert str(e.value) == f"{root / 'dataset.yaml'}: field 'board.dictionary': {message}"
