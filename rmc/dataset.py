@@ -485,6 +485,8 @@ def _read_csv(path: Path, required: tuple[str, ...], optional: tuple[str, ...] =
         sep = next((s for s in (";", "\t", " ") if len(header) == 1 and s in header[0].strip()),
                    None)  # a spreadsheet's export in another locale
         hint = f"; the header is separated by {sep!r}, rmc reads commas" if sep else ""
+        if header and header[0].startswith("#"):
+            hint = "; the first line is a comment, which rmc does not read: start with the header"
         raise DatasetError(f"{path}: line 1: missing column '{missing[0]}' "
                            f"(expected {','.join(required)}{',' if optional else ''}"
                            f"{'['+','.join(optional)+']' if optional else ''}{hint})")
@@ -865,6 +867,9 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
         With the file and the line or field of the first problem.
     """
     root = Path(folder)
+    if root.is_file():
+        raise DatasetError(f"{root}: a file, not a dataset folder (give the folder that holds "
+                           "dataset.yaml)")
     if not root.is_dir():
         raise DatasetError(f"{root}: dataset folder not found")
     ypath = root / "dataset.yaml"

@@ -299,10 +299,12 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
     cal, val = ~held, held
     # either setup: the weights add the joint noise to the (inverted) PnP covariances
     cov, corners = _paired_covariance(ds, pose_id), None
+    # the measurement's hint when most views failed for a reason a setting explains
+    hint = f"; {inp.record['measurement_hint']}" if inp.record.get("measurement_hint") else ""
     if not cal.any():  # nothing to identify from: say why before the solver sees 0 rows
         raise TooFewPosesError(
             f"{ds.root}: no calibration pose remains ({n_unmeasured} of {len(ds.poses)} views "
-            f"without a measurement, {int(held.sum())} held out)")
+            f"without a measurement, {int(held.sum())} held out){hint}")
     if options.residual == "pixels":
         corners = _corner_observations(ds, pose_id[cal])
     try:
@@ -313,7 +315,7 @@ def run_pipeline(inp: PipelineInputs, out_dir: Path | str) -> PipelineResult:
         raise TooFewPosesError(
             f"{ds.root}: {int(cal.sum())} valid calibration poses remain ({n_unmeasured} of "
             f"{len(ds.poses)} views without a measurement, {int(held.sum())} held out): "
-            f"{exc}") from None
+            f"{exc}{hint}") from None
     pairing = Pairing(options.pairs)  # relative figures use the run's pairing in any mode
     tau_cal, tau_val = (None, None) if tau is None else (tau[cal], tau[val])
     calibrated = ident.calibrated_parameters  # with its joint model, if any

@@ -247,6 +247,9 @@ def rig_placement(cfg: Mapping[str, Any]) -> RigPlacement:
     c = Section(cfg, "camera")
     eye, target = placement_m(c, "position"), placement_m(c, "look_at")
     up = c.array("up", (3,), (0.0, 0.0, 1.0))
+    if not np.linalg.norm(up) > 0:
+        raise ConfigError("camera.up: expected the direction that is up in the image, got a "
+                          "zero vector")
     view = target - eye
     if np.linalg.norm(view) < 1e-6:
         raise ConfigError("camera.look_at: expected a point other than camera.position")

@@ -63,6 +63,8 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
         measured.require_some()
         ds, rejections, estimated = measured.dataset, measured.rejections, \
             measured.estimated_camera
+        if measured.hint():  # most views rejected for a reason a setting explains
+            record["measurement_hint"] = measured.hint()
         write_measurements(out_dir / "measurements.csv", ds.measurements)
         if estimated is not None:
             record["estimated_camera"] = camera_to_yaml(estimated)
@@ -107,6 +109,8 @@ def main(cfg: DictConfig) -> None:
             print(intrinsics_line(camera_to_yaml(estimated)))
         for pid, reason in rejections:
             print(f"rejected view {pid}: {reason}")
+        if res.metrics.get("measurement_hint"):
+            print(f"hint: {res.metrics['measurement_hint']}")
         if res.metrics.get("corners_left_out") is not None:
             print(corners_line(res.metrics))
         if res.unmeasured and not rejections:

@@ -29,6 +29,15 @@ from .rejections import ViewRejected
 
 INTRINSICS = ("dataset", "estimate")
 
+#: What a reason most views share usually means on a real rig (`MeasuredDataset.hint`).
+_COMMON_CAUSES = {
+    "reprojection error too large": "the camera model may not fit these images; check camera.K "
+                                    "and camera.dist (intrinsics=estimate measures them from "
+                                    "the views)",
+    "pose too uncertain": "the camera model may not fit these images; check camera.K and "
+                          "camera.dist (intrinsics=estimate measures them from the views)",
+}
+
 
 @dataclass(frozen=True)
 class MeasuredDataset:
@@ -53,6 +62,18 @@ class MeasuredDataset:
     estimated_camera: CameraIntrinsics | None = None
     phase: PhaseVote | None = None
 
+    def hint(self) -> str | None:
+        """When at least half of the views were rejected for a reason that a wrong setting
+        usually explains: one line naming the reason and the setting; else None."""
+        if not self.rejections:
+            return None
+        kinds = Counter(re.split(r" \(|: ", r, maxsplit=1)[0] for _, r in self.rejections)
+        kind, n = kinds.most_common(1)[0]
+        cause = _COMMON_CAUSES.get(kind)
+        if cause is None or n < 0.5 * len(self.dataset.poses):
+            return None
+        return f"{n} of {len(self.dataset.poses)} views were rejected as '{kind}': {cause}"
+
     def require_some(self) -> None:
         """Raise `TooFewPosesError` when no view could be measured: one line with the count
         per reason and the first view's reason (what to change is usually one setting)."""
@@ -61,10 +82,11 @@ class MeasuredDataset:
         # a reason is "what (details)" or "what: details"; count the whats
         kinds = Counter(re.split(r" \(|: ", reason, maxsplit=1)[0] for _, reason in self.rejections)
         pid, reason = self.rejections[0]
+        cause = _COMMON_CAUSES.get(kinds.most_common(1)[0][0])
         raise TooFewPosesError(
             f"{self.dataset.root}: none of the {len(self.dataset.poses)} views could be measured "
             f"({', '.join(f'{k} {n}' for k, n in kinds.most_common())}; the first, pose {pid}: "
-            f"{reason})")
+            f"{reason})" + (f"; {cause}" if cause else ""))
 
 
 def predicted_board_poses(ds: Dataset) -> np.ndarray:

@@ -57,7 +57,8 @@ class PlanOptions:
 
     def __post_init__(self) -> None:
         if self.index not in INDICES:
-            raise ValueError(f"plan index must be one of {', '.join(INDICES)}, got {self.index!r}")
+            raise ValueError(f"plan.index: expected one of {', '.join(INDICES)}, got "
+                             f"{self.index!r}")
         if self.screen < 2 or self.max_passes < 0 or not self.rel_tol >= 0:
             raise ValueError("plan screen >= 2, max_passes >= 0 and rel_tol >= 0 required")
 
@@ -540,7 +541,8 @@ def _check_size(pool: CandidatePool, n_poses: int) -> None:
         raise ConfigError(f"{n_poses} poses cannot identify the {pool.n_params} identifiable "
                           f"parameters of {pool.mode} mode: at least {need} are needed")
     if n_poses > len(pool):
-        raise ConfigError(f"{n_poses} poses requested from a pool of {len(pool)} candidates")
+        raise ConfigError(f"poses.count={n_poses}: more than the {len(pool)} candidates of the "
+                          "pool (plan.candidates)")
 
 
 def _start(s: _Search, pool: CandidatePool, greedy: list[int]) -> tuple[list[int], str]:

@@ -268,6 +268,25 @@ def test_too_few_valid_poses_is_one_line(smoke, tmp_path):
            "out)" in lines[0] and "need at least 7 poses" in lines[0]
 
 
+def test_a_wrong_focal_length_is_named_as_the_likely_cause(smoke, tmp_path):
+    """With fx = fy two thirds of the camera's most views come out "pose too uncertain";
+    the run said only that too few poses remain."""
+    ds = tmp_path / "ds"
+    shutil.copytree(smoke / "dataset", ds)
+    for f in ("measurements.csv", "corners.csv"):
+        (ds / f).unlink(missing_ok=True)
+    meta = yaml.safe_load((ds / "dataset.yaml").read_text())
+    K = np.array(meta["camera"]["K"])
+    K[0, 0] = K[1, 1] = 600.0                      # the camera's is 896 px
+    meta["camera"]["K"] = K.tolist()
+    (ds / "dataset.yaml").write_text(yaml.safe_dump(meta))
+    p = run("rmc-identify", f"dataset={ds}", f"hydra.run.dir={tmp_path / 'id'}")
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    assert p.stderr.rstrip().endswith(
+        "views were rejected as 'pose too uncertain': the camera model may not fit these images;"
+        " check camera.K and camera.dist (intrinsics=estimate measures them from the views)")
+
+
 def assert_default_targets(m: dict) -> None:
     """The default run's targets on its metrics.json: 40 + 20 views, none rejected; against the
     truth <= 0.3 mm and <= 0.03 deg held-out relative error; measured poses within a median

@@ -91,6 +91,10 @@ BAD = {
     "orphan measurement": (lambda d: _edit(d / "measurements.csv",
                                            lambda L: _set_field(L, 9, 0, "999")),
                            "measurements.csv: line 10: pose_id 999 has no pose in poses.csv"),
+    "comment line": (lambda d: _edit(d / "poses.csv", lambda L: ["# my poses"] + L),
+                     "poses.csv: line 1: missing column 'pose_id' (expected pose_id,q1,q2,q3,q4,"
+                     "q5,q6,q7,[image,tau1,tau2,tau3,tau4,tau5,tau6,tau7]; the first line is a "
+                     "comment, which rmc does not read: start with the header)"),
 }
 
 
@@ -132,3 +136,12 @@ def test_settings_that_would_be_ignored_or_late_stop_before_the_run(dataset, tmp
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert p.stderr.strip() == f"rmc-identify: error: {message.format(ds=dataset)}"
     assert not (tmp_path / "run/calibration.yaml").exists()
+
+
+def test_a_file_given_as_the_dataset_folder_says_so(tmp_path):
+    f = tmp_path / "poses.csv"
+    f.write_text("pose_id\n")
+    p = run(f"dataset={f}", f"hydra.run.dir={tmp_path / 'run'}")
+    assert p.returncode == 2 and p.stderr.strip() == (
+        f"rmc-identify: error: {f}: a file, not a dataset folder (give the folder that holds "
+        "dataset.yaml)")

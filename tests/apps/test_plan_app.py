@@ -67,11 +67,12 @@ def test_absolute_mode_star_pairs_and_another_index(tmp_path):
 
 
 @pytest.mark.parametrize("override,message", [
-    ("plan.index=O9", "plan index must be one of O1, O2, O3, O4, O5"),
+    ("plan.index=O9", "plan.index: expected one of O1, O2, O3, O4, O5, got 'O9'"),
     ("poses.count=5", "at least 7 are needed"),
     ("plan.occlusion=maybe", "plan.occlusion must be one of"),
     ("mode=sideways", "mode must be one of"),
-    ("poses.count=400", "400 poses requested from a pool of 300 candidates"),
+    ("poses.count=400", "poses.count=400: more than the 300 candidates of the pool "
+     "(plan.candidates)"),
     ("plan.random_draws=0", "plan.random_draws must be >= 1"),
 ])
 def test_user_errors_are_one_line(tmp_path, override, message):

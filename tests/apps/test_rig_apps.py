@@ -85,6 +85,8 @@ def read_dataset_yaml_only(folder: Path) -> dict:
      "camera.look_at: expected a point other than camera.position"),
     (("camera.position=[2,0,1]", "camera.look_at=[2,0,0]"),
      "camera.up: parallel to the view direction"),
+    (("camera.position=[2,0,1]", "camera.look_at=[0,0,1]", "camera.up=[0,0,0]"),
+     "camera.up: expected the direction that is up in the image, got a zero vector"),
     # numbers only another unit explains, and a camera that looks away from the arm
     (("camera.position=[-1500,500,300]", "camera.look_at=[200,-100,700]"),
      "camera.position: [-1500.0, 500.0, 300.0] is 1609 m from the base (millimetres? the "
