@@ -20,14 +20,19 @@ def run(prog: str, *args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
                           timeout=120)
 
 
-def test_nominal_writes_dataset_yaml_from_a_placement(tmp_path, wam):
-    p = run("rmc-nominal", "robot=wam", "camera.position=[2.0,0.5,1.2]",
-            "camera.look_at=[0.0,0.5,1.2]", "board.mount=[90,0.05,-0.12,180]",
-            "camera.width=640", "camera.height=480",
-            "camera.K=[[500,0,319.5],[0,500,239.5],[0,0,1]]", f"out={tmp_path / 'rig'}",
-            f"hydra.run.dir={tmp_path / 'run'}")
+def _nominal_with_camera(tmp_path: Path, K: str, width: int, height: int, *args: str
+                         ) -> dict:
+    """rmc-nominal with intrinsics into ``tmp_path/rig``: the dataset.yaml it wrote."""
+    p = run("rmc-nominal", *args, f"camera.width={width}", f"camera.height={height}",
+            f"camera.K={K}", f"out={tmp_path / 'rig'}", f"hydra.run.dir={tmp_path / 'run'}")
     assert p.returncode == 0, p.stderr
-    meta = yaml.safe_load((tmp_path / "rig/dataset.yaml").read_text())
+    return yaml.safe_load((tmp_path / "rig/dataset.yaml").read_text())
+
+
+def test_nominal_writes_dataset_yaml_from_a_placement(tmp_path, wam):
+    meta = _nominal_with_camera(tmp_path, "[[500,0,319.5],[0,500,239.5],[0,0,1]]", 640, 480,
+                                "robot=wam", "camera.position=[2.0,0.5,1.2]",
+                                "camera.look_at=[0.0,0.5,1.2]", "board.mount=[90,0.05,-0.12,180]")
     mount = np.array([np.pi / 2, 0.05, -0.12, np.pi])
     expect = nominal_model(wam, RigPlacement((2.0, 0.5, 1.2), (0.0, 0.5, 1.2)), mount)
     np.testing.assert_allclose(meta["nominal_dh"], expect.values, rtol=0, atol=1e-15)
@@ -113,13 +118,10 @@ def test_nominal_mistakes_are_one_line(tmp_path, args, message):
 def test_nominal_writes_a_fisheye_camera(tmp_path):
     """The README's camera.distortion_model=equidistant (the key was missing from the app's
     config, so the command was refused)."""
-    p = run("rmc-nominal", "camera.position=[-1.5,0.5,0.3]", "camera.look_at=[0.2,-0.1,0.7]",
-            "camera.K=[[900,0,640],[0,900,480],[0,0,1]]", "camera.width=1280",
-            "camera.height=960", "camera.dist=[0.1,0.01,0,0]",
-            "camera.distortion_model=equidistant", f"out={tmp_path / 'rig'}",
-            f"hydra.run.dir={tmp_path / 'r'}")
-    assert p.returncode == 0, p.stderr
-    cam = yaml.safe_load((tmp_path / "rig/dataset.yaml").read_text())["camera"]
+    cam = _nominal_with_camera(tmp_path, "[[900,0,640],[0,900,480],[0,0,1]]", 1280, 960,
+                               "camera.position=[-1.5,0.5,0.3]", "camera.look_at=[0.2,-0.1,0.7]",
+                               "camera.dist=[0.1,0.01,0,0]",
+                               "camera.distortion_model=equidistant")["camera"]
     assert cam["distortion_model"] == "equidistant" and cam["dist"] == [0.1, 0.01, 0.0, 0.0]
 
 
