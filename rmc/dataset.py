@@ -40,7 +40,7 @@ import numpy as np
 import yaml
 
 from .camera import DISTORTION_MODELS, CameraIntrinsics
-from .dh import N_JOINTS, N_ROWS, PARAMETER_NAMES, DHTable
+from .dh import N_JOINTS, N_ROWS, PARAMETER_NAMES, DHTable, dh_link
 from .exceptions import DatasetError
 from .geometry import pose_from_vector, pose_vector
 from .setup import DEFAULT_SETUP, SETUPS, chain_pose
@@ -411,8 +411,14 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     def construct_mapping(self, node, deep=False):
         seen = set()
         for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # ``<<: *base``: merged, not a key
+                continue
             key = self.construct_object(key_node, deep=deep)
-            if key in seen:
+            try:
+                repeated = key in seen
+            except TypeError:  # a list or mapping as a key: the base loader says so
+                break
+            if repeated:
                 raise yaml.constructor.ConstructorError(
                     None, None, f"key '{key}' appears twice", key_node.start_mark)
             seen.add(key)
@@ -425,8 +431,9 @@ def _load_yaml(path: Path) -> dict:
     try:
         data = yaml.load(read_user_text(path), Loader=_UniqueKeyLoader)
     except yaml.constructor.ConstructorError as exc:
-        mark = exc.problem_mark
-        raise DatasetError(f"{path}: line {mark.line + 1}: {exc.problem}") from None
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        raise DatasetError(f"{path}: {where}{exc.problem}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}: " if mark is not None else ""
@@ -632,13 +639,26 @@ def camera_matrix_problem(K: np.ndarray) -> str | None:
 
 def _check_angle_units(path: Path, nominal: np.ndarray, limits: np.ndarray) -> None:
     """Refuse DH angles (columns theta, alpha) beyond a turn and joint limits beyond two turns
-    (numbers only degrees explain), and DH lengths (d, a) beyond `MAX_DH_LENGTH_M`
-    (millimetres)."""
-    lengths = nominal[:, [1, 2]]
+    (numbers only degrees explain), and lengths only millimetres explain: a ``d`` or ``a`` of
+    rows 2..n beyond `MAX_DH_LENGTH_M`, or rows b and 1 putting the base farther than that.
+
+    Rows b and 1 are not bounded one by one: their ``d`` come from the common normal of the
+    camera's axis and joint 1 and grow without bound as the two turn parallel (a ceiling
+    camera looking straight down: b.d of 100 m and more, 1.d nearly the opposite), while the
+    base they put stays where it is."""
+    lengths = nominal[2:, [1, 2]]
     if np.any(np.abs(lengths) > MAX_DH_LENGTH_M):
         r, c = (int(k) for k in np.argwhere(np.abs(lengths) > MAX_DH_LENGTH_M)[0])
-        raise DatasetError(f"{path}: field 'nominal_dh' [{r}][{1 + c}]: {('d', 'a')[c]} = "
+        raise DatasetError(f"{path}: field 'nominal_dh' [{r + 2}][{1 + c}]: {('d', 'a')[c]} = "
                            f"{lengths[r, c]:g} m (millimetres? the lengths are in m)")
+    # the origin of frame 1 at q1 = 0: where rows b and 1 put the arm's base
+    v = nominal
+    base = (dh_link(v[0, 0], v[0, 1], v[0, 2], v[0, 3])
+            @ dh_link(v[1, 0], v[1, 1], v[1, 2], v[1, 3]))[:3, 3]
+    if np.linalg.norm(base) > MAX_DH_LENGTH_M:
+        raise DatasetError(f"{path}: field 'nominal_dh' rows 0-1 put the arm "
+                           f"{np.linalg.norm(base):.6g} m from the reference frame "
+                           "(millimetres? the lengths are in m)")
     angles = nominal[:, [0, 3]]
     if np.any(np.abs(angles) > MAX_DH_ANGLE_RAD):
         r, c = (int(k) for k in np.argwhere(np.abs(angles) > MAX_DH_ANGLE_RAD)[0])

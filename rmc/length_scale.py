@@ -6,13 +6,13 @@ pose with its orientation right and its position ``1/s`` of the true one, since
 ``R (s X) + t = s (R X + t / s)`` projects as ``R X + t / s`` does. A DH chain with every
 length (the ``d`` and ``a`` of every row) multiplied by ``lam`` has the same rotations and
 every position multiplied by ``lam``, so the model with the true lengths over ``s`` explains
-such measurements exactly as the true model explains correct ones: the same residuals, the
-same held-out agreement with the measurements, the same σ. No figure of the fit can show it
+such measurements as the true model explains correct ones: the same rotation residuals,
+position residuals (and their σ) ``1/s`` as large. No figure of the fit can show it
 (docs/method.md §5.2); the identified lengths are simply ``1/s`` of the true ones (a 0.5 %
 print error: 2.7 mm on the WAM's 0.55 m upper arm).
 
-What can show it is the nominal model, which a manufacturer's lengths fix to well below a
-printer's scaling. `arm_length_scale` gives the common factor ``lam`` of the calibrated arm
+What can show it is the nominal model, where the arm's own length errors are smaller than
+the print error. `arm_length_scale` gives the common factor ``lam`` of the calibrated arm
 lengths over the nominal ones, by least squares over the rows between the first and the last
 joint (``2.d, 2.a .. 7.d, 7.a`` whose nominal length is at least `MIN_LENGTH_M`; rows b, 1
 and n hold the rough placement of the camera, the base and the mount, whose nominal lengths

@@ -188,7 +188,7 @@ class PipelineResult:
 
 #: A common scale of the calibrated arm lengths beyond this (relative) is warned of: the
 #: paper's Table II errors give -3.6 %, random errors of 2 mm a few tenths of a percent, a
-#: board of 30 mm squares stated as 35 mm -14 %.
+#: board of 35 mm squares stated as 30 mm -14 %.
 ARM_LENGTH_SCALE_WARN = 0.05
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+import tempfile
 
 
 def pool_context(preload: str) -> multiprocessing.context.BaseContext:
@@ -26,14 +27,38 @@ def pool_context(preload: str) -> multiprocessing.context.BaseContext:
     """
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
-    # The server starts as ``python -c`` and (Python 3.11) keeps the '' that puts the working
-    # folder first on sys.path: from the folder that holds a clone named rmc/, ``import rmc``
-    # found the clone as a namespace package (and rmc.setup its setup.py). Safe-path mode
-    # leaves it out; the children get the parent's sys.path from spawn's preparation data.
-    os.environ.setdefault("PYTHONSAFEPATH", "1")
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload([*_app_module(), preload])
+    if not in_worker():
+        _start_forkserver()
     return ctx
+
+
+def _start_forkserver() -> None:
+    """Start the fork server now (no-op when it runs) with nothing of the working folder on
+    its sys.path.
+
+    The server starts as ``python -c`` and keeps the '' that puts the working folder first on
+    sys.path (its own ``sys_path`` argument is not applied before the preloads): from the
+    folder that holds a clone named rmc/, ``import rmc`` found the clone as a namespace package
+    (and rmc.setup its setup.py), and every pool died. Safe-path mode (Python >= 3.11) leaves
+    the '' out; before 3.11 the server starts from the temporary folder instead. Both only for
+    the server's start: this process's environment and folder are as they were after it, and
+    the children get the parent's sys.path and folder from spawn's preparation data."""
+    from multiprocessing import forkserver
+
+    saved, cwd = os.environ.get("PYTHONSAFEPATH"), os.getcwd()
+    os.environ["PYTHONSAFEPATH"] = "1"
+    try:
+        if sys.version_info < (3, 11):
+            os.chdir(tempfile.gettempdir())
+        forkserver.ensure_running()
+    finally:
+        os.chdir(cwd)
+        if saved is None:
+            del os.environ["PYTHONSAFEPATH"]
+        else:
+            os.environ["PYTHONSAFEPATH"] = saved
 
 
 def _app_module() -> list[str]:
@@ -48,11 +73,7 @@ def start_server(preload: str) -> None:
     """Start now the fork server that pools of `pool_context` ``(preload)`` use: it imports
     ``preload`` while this process goes on (no-op without fork server, inside a worker, or
     when it runs already). Its children are forked only when a pool starts."""
-    ctx = pool_context(preload)
-    if ctx.get_start_method() == "forkserver" and not in_worker():
-        from multiprocessing import forkserver
-
-        forkserver.ensure_running()
+    pool_context(preload)     # starts the server where there is one (not inside a worker)
 
 
 def in_worker() -> bool:

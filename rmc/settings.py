@@ -221,8 +221,9 @@ MAX_MOUNT_LENGTH_M = 2.0
 
 
 def placement_m(c: Section, key: str) -> np.ndarray:
-    """A base-frame point of a placement (m, shape (3,)), refused beyond `MAX_PLACEMENT_M`:
-    millimetres, or a board below a pixel."""
+    """A base-frame point of a placement (m, shape (3,)), refused beyond `MAX_PLACEMENT_M`
+    from the base: only millimetres explain it (a 35 mm square spans 3 px at 20 m through
+    the default camera)."""
     p = c.array(key, (3,))
     if np.linalg.norm(p) > MAX_PLACEMENT_M:
         raise ConfigError(f"{c.key(key)}: {p.tolist()} is {np.linalg.norm(p):.4g} m from the "
@@ -333,6 +334,35 @@ class RigNominal:
     info: dict
 
 
+#: How far beyond the arm's reach (m) the camera's axis may pass the shoulder: the board
+#: rides on the flange, so a view that passes farther never shows it.
+VIEW_REACH_MARGIN_M = 0.5
+
+
+def _check_view_reaches_the_arm(placement: RigPlacement, robot: RobotSpec,
+                                mount_row: np.ndarray) -> None:
+    """Refuse a fixed camera whose axis (from ``position`` through ``look_at``, in front of the
+    camera) passes the shoulder farther than the arm reaches, or only behind the camera: it
+    looks away. A camera within the arm's reach of the shoulder may look anywhere."""
+    rows = np.asarray(robot.joint_rows, float)
+    shoulder = np.array([0.0, 0.0, rows[0, 1]])  # on joint 1, at the first joint's d
+    reach = float(np.sum(np.abs(rows[1:, 1:3])) + abs(rows[0, 2])
+                  + np.sum(np.abs(np.asarray(mount_row, float)[1:3])))
+    eye = np.asarray(placement.position_base_m, float)
+    axis = np.asarray(placement.look_at_base_m, float) - eye
+    axis /= np.linalg.norm(axis)
+    if np.linalg.norm(shoulder - eye) <= reach:
+        return
+    along = float((shoulder - eye) @ axis)      # > 0: the closest approach is in front
+    miss = float(np.linalg.norm(shoulder - eye - max(along, 0.0) * axis))
+    if along <= 0 or miss > reach + VIEW_REACH_MARGIN_M:
+        where = ("the arm's shoulder lies behind the camera's image plane" if along <= 0 else
+                 f"its axis passes {miss:.3g} m from the arm's shoulder")
+        raise ConfigError(f"camera.look_at: the camera looks away from the arm ({where}; the "
+                          f"arm reaches {reach:.3g} m), so it would not see the board; give a "
+                          "point where the board goes, in the middle of the view")
+
+
 def rig_nominal(cfg: Mapping[str, Any], robot: RobotSpec) -> RigNominal:
     """``setup`` and the placement keys of rmc-nominal and rmc-import -> the nominal model.
 
@@ -360,14 +390,9 @@ def rig_nominal(cfg: Mapping[str, Any], robot: RobotSpec) -> RigNominal:
         if cam.mapping.get(key) is None:
             raise ConfigError(_missing_value(f"camera.{key}"))
     placement = rig_placement(cam.mapping)
-    # the camera looks at where the board goes: within the arm's reach (its DH lengths)
-    reach = float(np.sum(np.abs(robot.joint_rows[:, 1:3])) + np.sum(np.abs(robot.mount_row[1:3])))
-    far = float(np.linalg.norm(np.asarray(placement.look_at_base_m, float)))
-    if far > reach + 1.0:
-        raise ConfigError(f"camera.look_at: {np.asarray(placement.look_at_base_m).tolist()} is "
-                          f"{far:.3g} m from the base, beyond the arm's reach ({reach:.3g} m): "
-                          "give a point where the board goes, in the middle of the view")
-    return RigNominal(setup, nominal_model(robot, placement, board_mount_row(board.mapping)),
+    mount = board_mount_row(board.mapping)
+    _check_view_reaches_the_arm(placement, robot, robot.mount_row if mount is None else mount)
+    return RigNominal(setup, nominal_model(robot, placement, mount),
                       {"camera_placement": placement.to_mapping()})
 
 

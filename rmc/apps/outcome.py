@@ -118,8 +118,14 @@ def sweep_job(prog: str) -> Iterator[None]:
     except BaseException as exc:  # noqa: B036 - a job's sys.exit must not end the sweep
         if isinstance(exc, SystemExit) and exc.code in (None, 0):
             return
+        from numpy.linalg import LinAlgError
+
         if isinstance(exc, SystemExit):
             reason = f"exited with status {exc.code}"
+        elif isinstance(exc, LinAlgError):  # a ValueError, but no known mistake (user_errors)
+            reason = _one_line(f"a linear-algebra step failed ({exc}): the data is degenerate in "
+                               "a way rmc's input checks do not catch")
+            traceback.print_exception(exc)
         elif isinstance(exc, (RmcError, ValueError, KeyError)):  # as user_errors reports them
             reason = _one_line(exc.args[0] if exc.args else repr(exc))
         else:

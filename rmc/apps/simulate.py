@@ -1,5 +1,8 @@
-"""``rmc-simulate [experiment=NAME] [poses.count=N] [seed=S] [errors=random|table|nongeometric]
-[noise=default|none] [setup=eye_in_hand]``: a simulated dataset in the run folder."""
+"""``rmc-simulate``: a simulated dataset in the run folder.
+
+    rmc-simulate [experiment=NAME] [poses.count=N] [seed=S]
+                 [errors=random|table|nongeometric] [noise=default|none] [setup=eye_in_hand]
+"""
 
 from __future__ import annotations
 

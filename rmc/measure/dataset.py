@@ -29,14 +29,17 @@ from .rejections import ViewRejected
 
 INTRINSICS = ("dataset", "estimate")
 
+_CAMERA_MODEL = ("the camera model may not fit these images; check camera.K and camera.dist "
+                 "(intrinsics=estimate measures them from the views)")
 #: What a reason most views share usually means on a real rig (`MeasuredDataset.hint`).
-_COMMON_CAUSES = {
-    "reprojection error too large": "the camera model may not fit these images; check camera.K "
-                                    "and camera.dist (intrinsics=estimate measures them from "
-                                    "the views)",
-    "pose too uncertain": "the camera model may not fit these images; check camera.K and "
-                          "camera.dist (intrinsics=estimate measures them from the views)",
-}
+_COMMON_CAUSES = {"reprojection error too large": _CAMERA_MODEL,
+                  "pose too uncertain": _CAMERA_MODEL}
+
+
+def _reason_counts(rejections: list[tuple[int, str]]) -> Counter:
+    """How many views each reason rejected; a reason is "what (details)" or "what: details",
+    and the whats are counted."""
+    return Counter(re.split(r" \(|: ", reason, maxsplit=1)[0] for _, reason in rejections)
 
 
 @dataclass(frozen=True)
@@ -67,8 +70,7 @@ class MeasuredDataset:
         usually explains: one line naming the reason and the setting; else None."""
         if not self.rejections:
             return None
-        kinds = Counter(re.split(r" \(|: ", r, maxsplit=1)[0] for _, r in self.rejections)
-        kind, n = kinds.most_common(1)[0]
+        kind, n = _reason_counts(self.rejections).most_common(1)[0]
         cause = _COMMON_CAUSES.get(kind)
         if cause is None or n < 0.5 * len(self.dataset.poses):
             return None
@@ -79,8 +81,7 @@ class MeasuredDataset:
         per reason and the first view's reason (what to change is usually one setting)."""
         if len(self.dataset.measurements) or not self.rejections:
             return
-        # a reason is "what (details)" or "what: details"; count the whats
-        kinds = Counter(re.split(r" \(|: ", reason, maxsplit=1)[0] for _, reason in self.rejections)
+        kinds = _reason_counts(self.rejections)
         pid, reason = self.rejections[0]
         cause = _COMMON_CAUSES.get(kinds.most_common(1)[0][0])
         raise TooFewPosesError(

@@ -97,8 +97,11 @@ def read_dataset_yaml_only(folder: Path) -> dict:
      "camera.position: [-1500.0, 500.0, 300.0] is 1609 m from the base (millimetres? the "
      "placement is in m)"),
     (("camera.position=[-1.5,0.5,0.3]", "camera.look_at=[-3,1,0.3]"),
-     "camera.look_at: [-3.0, 1.0, 0.3] is 3.18 m from the base, beyond the arm's reach "
-     "(1.52 m): give a point where the board goes"),
+     "camera.look_at: the camera looks away from the arm (the arm's shoulder lies behind the "
+     "camera's image plane; the arm reaches 1.18 m), so it would not see the board"),
+    (("camera.position=[3,0,1.5]", "camera.look_at=[2.8,2,1.5]"),
+     "camera.look_at: the camera looks away from the arm (its axis passes 3.2 m from the "
+     "arm's shoulder; the arm reaches 1.18 m)"),
     (("camera.position=[2,0,1]", "camera.look_at=[0,0,1]", "board.mount=[1.57,35,-140,3.14]"),
      "board.mount: d = 35 m (millimetres? expected [theta deg, d m, a m, alpha deg])"),
     (("setup=eye_in_hand", "board.placement.position_base_m=[900,0,200]",
@@ -113,6 +116,14 @@ def test_nominal_mistakes_are_one_line(tmp_path, args, message):
     p = run("rmc-nominal", *args, f"out={tmp_path / 'rig'}", f"hydra.run.dir={tmp_path / 'r'}")
     assert p.returncode != 0 and message in p.stderr
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
+
+
+def test_nominal_takes_a_point_beyond_the_arm_on_the_camera_axis(tmp_path):
+    """look_at fixes a direction only: a point on the far wall, through the robot, is right
+    (the first version of the reach check refused it for lying 3 m from the base)."""
+    meta = _nominal_with_camera(tmp_path, "[[900,0,640],[0,900,480],[0,0,1]]", 1280, 960,
+                                "camera.position=[3,0,1.5]", "camera.look_at=[-3,0,0]")
+    assert meta["camera_placement"]["look_at_base_m"] == [-3.0, 0.0, 0.0]
 
 
 def test_nominal_writes_a_fisheye_camera(tmp_path):

@@ -458,12 +458,15 @@ def test_pool_workers_import_rmc_not_a_folder_named_rmc_in_the_working_folder(tm
         "if __name__ == '__main__':\n"
         "    with ProcessPoolExecutor(1, mp_context=pool_context('rmc.geometry')) as ex:\n"
         "        import rmc.geometry as g\n"
-        "        print(ex.submit(g.so3_exp, np.zeros(3)).result().trace())\n")
+        "        print(ex.submit(g.so3_exp, np.zeros(3)).result().trace())\n"
+        "    import os\n"
+        "    print(os.environ.get('PYTHONSAFEPATH'), os.getcwd())\n")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONSAFEPATH"}
     p = subprocess.run([sys.executable, str(driver / "pool.py")], cwd=work, env=env,
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.strip() == "3.0"
+    # and the process's own environment and folder are as they were
+    assert p.stdout.split("\n")[:2] == ["3.0", f"None {work}"]
 
 
 def test_a_cache_that_cannot_be_written_is_one_line_before_any_rendering(tmp_path):

@@ -284,3 +284,30 @@ def test_a_misspelt_charuco_dictionary_names_the_field_when_read(written, name, 
     with pytest.raises(DatasetError) as e:
         read_dataset(root)
     assert str(e.value) == f"{root / 'dataset.yaml'}: field 'board.dictionary': {message}"
+
+
+def test_a_ceiling_camera_looking_nearly_straight_down_is_read(tmp_path, wam):
+    """Its base row's d runs to 120 m (the common normal of two nearly parallel axes) and row
+    1's takes it back: the arm's base stays 2 m from the camera, which the length check
+    bounds instead of each d (a review found the first version refusing this rig)."""
+    from rmc.nominal import RigPlacement, nominal_model
+
+    nominal = nominal_model(wam, RigPlacement((0.6, 0.3, 2.5), (0.59, 0.3, 0.5)))
+    assert nominal.values[0, 1] > 100 and abs(nominal.values[1, 1]) > 100
+    write_dataset(tmp_path, nominal_dh=nominal, joint_limits_rad=wam.joint_limits_rad,
+                  poses=Poses(np.arange(2), np.zeros((2, 7))))
+    np.testing.assert_array_equal(read_dataset(tmp_path).nominal_dh.values, nominal.values)
+
+
+def test_yaml_merge_keys_still_read_and_a_list_as_a_key_is_one_line(tmp_path):
+    """The loader that refuses repeated keys kept YAML's merge key (``<<: *base``) and a
+    list used as a key to one line (a review found both broken in its first version)."""
+    from rmc.dataset import _load_yaml
+
+    f = tmp_path / "a.yaml"
+    f.write_text("base: &b {x: 1}\nother:\n  <<: *b\n  y: 2\n")
+    assert _load_yaml(f) == {"base": {"x": 1}, "other": {"x": 1, "y": 2}}
+    f.write_text("? [1, 2]\n: 3\n")
+    with pytest.raises(DatasetError) as e:
+        _load_yaml(f)
+    assert str(e.value) == f"{f}: line 1: found unhashable key"

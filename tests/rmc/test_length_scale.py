@@ -99,7 +99,7 @@ def test_the_length_scale_sigma_is_honest(nominal, wam):
 @pytest.mark.parametrize("s, warned", [(1.0, False), (1.03, False), (35 / 30, True)])
 def test_a_gross_board_size_error_is_warned_of_a_printers_is_only_reported(nominal, wam, s,
                                                                           warned):
-    """Beyond 5 % (squares of 30 mm stated as 35 mm: -14 %) the run warns (exit 4); a 3 %
+    """Beyond 5 % (squares of 35 mm stated as 30 mm: -14 %) the run warns (exit 4); a 3 %
     print scale stays within what real arms' length errors reach (the paper's Table II:
     -3.6 %) and is reported, not warned of."""
     from types import SimpleNamespace

@@ -194,6 +194,7 @@ def test_a_board_printed_at_another_scale_is_measured_at_that_scale(robot, place
             at_stated = np.linalg.norm(uv - project(camera, T, X), axis=1)
             assert np.median(at_printed) < 0.1 and np.median(at_stated) > 1.0
             T_meas, _ = estimate_pose(det.corners_px, stated, camera)
-            ratio = np.linalg.norm(T_meas[:3, 3]) / np.linalg.norm(T[:3, 3])
-            assert ratio == pytest.approx(1 / s, abs=2e-4)
+            # the whole vector, not only its length: t / s to 2e-4 of the distance
+            dist = np.linalg.norm(T[:3, 3])
+            assert np.linalg.norm(T_meas[:3, 3] - T[:3, 3] / s) < 2e-4 * dist
             assert np.linalg.norm(so3_log(T_meas[:3, :3].T @ T[:3, :3])) < 2e-4
