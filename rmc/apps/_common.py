@@ -197,14 +197,16 @@ def lock_run_dir(out: Path) -> None:
     _LOCKS[path.resolve()] = fd
 
 
-def save_hydra_configs(cfg, out: Path) -> Callable[[], None]:
+def save_hydra_configs(cfg, out: Path, now: bool = True) -> Callable[[bool], None]:
     """``.hydra/config.yaml``, ``hydra.yaml`` and ``overrides.yaml`` as Hydra writes them, but
     only once the run holds its folder (configs/rmc_*.yaml set ``hydra.output_subdir: null``,
     so that a refused run cannot overwrite a live run's record).
 
-    The texts are made here, the files written by a thread (each write waits for its fsync,
-    4 ms to 0.1 s on a busy disk, which the run need not wait for); call the returned
-    function before the job ends: it waits for them and raises what the writes raised.
+    The texts are made here; with ``now`` the files are written by a thread (each write waits
+    for its fsync, 4 ms to 0.1 s on a busy disk, which the run need not wait for). Call the
+    returned function with whether the run was taken before the job ends: it waits for the
+    writes and raises what they raised; without ``now`` it writes them then if the run was
+    taken (a folder of a finished run keeps its record until a run of it is not refused).
     """
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import OmegaConf
@@ -225,9 +227,14 @@ def save_hydra_configs(cfg, out: Path) -> Callable[[], None]:
             errors.append(exc)
 
     writer = threading.Thread(target=write, name="rmc-hydra-record")
-    writer.start()
+    if now:
+        writer.start()
 
-    def wait() -> None:
+    def wait(taken: bool = True) -> None:
+        if not now:
+            if not taken:
+                return
+            writer.start()
         writer.join()
         if errors:
             raise errors[0]
@@ -259,6 +266,15 @@ def _digest(obj: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
+#: What a run refused by `resume_check` leaves in a folder of a finished run instead of
+#: touching it (the sweep's end counts it as failed; a later run of the folder removes it).
+REFUSED_FILE = "refused.json"
+
+
+class RunRefused(ConfigError):
+    """The run folder holds a finished run of other settings or code (`resume_check`)."""
+
+
 def _finished(metrics: Path) -> bool:
     """Whether metrics.json says the job finished (``status: ok``; a failed or interrupted
     job is redone)."""
@@ -286,9 +302,10 @@ def resume_check(cfg, out: Path, resume: bool) -> bool:
         try:
             old = json.loads(fp_path.read_text())
         except (OSError, ValueError):
-            raise ConfigError(f"{out}: holds a finished run without a fingerprint.json (of an "
-                              "older rmc): resume=false redoes it") from None
+            raise RunRefused(f"{out}: holds a finished run without a fingerprint.json (of an "
+                             "older rmc): resume=false redoes it") from None
         if old.get("settings") == mine["settings"] and old.get("code") == mine["code"]:
+            (out / REFUSED_FILE).unlink(missing_ok=True)
             print(f"{out}: finished before with the same settings and code "
                   f"(fingerprint {mine['settings'][:12]}/{mine['code'][:12]}), skipped")
             return True
@@ -303,8 +320,11 @@ def resume_check(cfg, out: Path, resume: bool) -> bool:
         else:
             what = f"other code (rmc sources {old.get('code', '?')[:12]} -> " \
                    f"{mine['code'][:12]})"
-        raise ConfigError(f"{out}: holds a finished run of {what}; resume=false redoes it, "
-                          "or give another hydra.run.dir")
+        from .outcome import in_multirun
+
+        raise RunRefused(f"{out}: holds a finished run of {what}; resume=false redoes it, or "
+                         f"give another {'hydra.sweep.dir' if in_multirun() else 'hydra.run.dir'}")
+    (out / REFUSED_FILE).unlink(missing_ok=True)
     if (out / "metrics.json").is_file():  # redone: old results must not pass for this run's
         (out / "metrics.json").unlink()
     atomic_write_text(fp_path, json.dumps(mine, indent=2, default=repr) + "\n")
@@ -330,16 +350,21 @@ def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | 
             except OSError as exc:  # a read-only run folder
                 _fail(prog, f"hydra.run.dir: cannot write into {run_dir()} ({exc.strerror})",
                       log=False)
-            recorded = save_hydra_configs(cfg, run_dir())
+            # a folder of a finished run keeps its record until this run is taken
+            fresh = not _finished(run_dir() / "metrics.json")
+            recorded = save_hydra_configs(cfg, run_dir(), now=fresh)
             log.info(f"{prog} {' '.join(_task_overrides())}")
             real = sys.stdout
             sys.stdout = _Tee(real, log)
+            taken = fresh
             try:
-                return task(cfg)
+                result = task(cfg)
+                taken = fresh or not (run_dir() / REFUSED_FILE).is_file()
+                return result
             finally:
                 sys.stdout.flush()
                 sys.stdout = real
-                recorded()
+                recorded(taken)
 
         hydra_main = hydra.main(version_base="1.3", config_path=CONFIG_PATH,
                                 config_name=config_name)(job)

@@ -37,7 +37,14 @@ from ..gates import (
     record_gates,
     write_junit,
 )
-from ._common import _finished, exit_for_warnings, original_path, run_dir
+from ._common import (
+    REFUSED_FILE,
+    RunRefused,
+    _finished,
+    exit_for_warnings,
+    original_path,
+    run_dir,
+)
 
 #: A gate failed (2 stays "your input is wrong").
 EXIT_GATE_FAILED = 3
@@ -120,6 +127,15 @@ def sweep_job(prog: str) -> Iterator[None]:
             return
         from numpy.linalg import LinAlgError
 
+        if isinstance(exc, RunRefused):  # the finished run stays as it is; the refusal beside it
+            reason = _one_line(str(exc))
+            from hydra.core.hydra_config import HydraConfig
+
+            atomic_write_text(run_dir() / REFUSED_FILE, json.dumps(
+                {"status": "refused", "reason": reason,      # the job's own, for the sweep's end
+                 "overrides": list(HydraConfig.get().overrides.task)}, indent=2) + "\n")
+            print(f"{prog}: error: {reason} (the sweep goes on)", file=sys.stderr)
+            return
         if isinstance(exc, SystemExit):
             reason = f"exited with status {exc.code}"
         elif isinstance(exc, LinAlgError):  # a ValueError, but no known mistake (user_errors)
@@ -152,8 +168,13 @@ def _expected_jobs(config: DictConfig) -> list[frozenset[str]] | None:
 
 
 def _job_overrides(folder: Path) -> frozenset[str]:
+    """The overrides of the job that last ran in ``folder``: a refused one's (its refusal
+    keeps the finished run's record), else the record's."""
     import yaml
 
+    refused = folder / REFUSED_FILE
+    if refused.is_file():
+        return frozenset(str(x) for x in json.loads(refused.read_text()).get("overrides", []))
     f = folder / ".hydra" / "overrides.yaml"
     return frozenset(str(x) for x in (yaml.safe_load(f.read_text()) or [])) if f.is_file() \
         else frozenset()
@@ -182,10 +203,14 @@ class SweepOutcome(Callback):
             missing = [o for o in expected if o not in mine]
         else:
             missing = []
+        refused = {f: json.loads((f / REFUSED_FILE).read_text())["reason"] for f in folders
+                   if (f / REFUSED_FILE).is_file()}
         jobs = [read_job(f) for f in folders]
         n = len(jobs) + len(missing)
         failed = [j for j in jobs if j.status == "failed"]
-        gated = [j for j in jobs if j.status == "ok" and j.failed_gates]
+        gated = [j for j in jobs if j.status == "ok" and j.failed_gates and j.folder not in refused]
+        for f, reason in refused.items():
+            print(f"sweep: job {f.relative_to(root)} refused, its finished run kept: {reason}")
         for j in failed:
             print(f"sweep: job {j.folder.relative_to(root)} "
                   f"({' '.join(f'{k}={v}' for k, v in j.overrides.items())}) failed: {j.reason}")
@@ -195,7 +220,7 @@ class SweepOutcome(Callback):
             print(f"sweep: job {j.folder.relative_to(root)} "
                   f"({' '.join(f'{k}={v}' for k, v in j.overrides.items())}) failed "
                   + "; ".join(_gate_line(g) for g in j.failed_gates))
-        n_failed = len(failed) + len(missing)
+        n_failed = len(failed) + len(missing) + len(refused)
         sys.stdout.flush()
         if n_failed:
             print(f"sweep: {n_failed} of {n} jobs failed ({root})", file=sys.stderr)

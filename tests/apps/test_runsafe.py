@@ -111,11 +111,13 @@ def test_resume_skips_only_the_same_settings_and_code(two_runs, tmp_path):
     assert "finished before with the same settings and code" in same.stdout
     # other settings into the same folder: one line naming what differs, nothing rewritten
     before = (out / "metrics.json").read_text()
+    record = (out / ".hydra/overrides.yaml").read_text()
     other = run("rmc-calibrate", *SMOKE, "seed=6", "mode=absolute", f"hydra.run.dir={out}",
                 cwd=cwd, cache=cache)
     line = one_line_error(other, "rmc-calibrate")
     assert f"seed: {seed} -> 6" in line and "mode: relative -> absolute" in line
     assert "resume=false" in line and (out / "metrics.json").read_text() == before
+    assert (out / ".hydra/overrides.yaml").read_text() == record   # the run's record kept
     # other code: the fingerprint's code hash differs
     fp = json.loads((out / "fingerprint.json").read_text())
     assert fp["code"] == code_fingerprint()

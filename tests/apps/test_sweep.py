@@ -53,6 +53,21 @@ def test_joblib_sweep_aggregate_cache_and_resume(tmp_path):
     p = run("rmc-calibrate", *SWEEP, f"hydra.sweep.dir={first}", cache=cache)
     assert p.returncode == 0
     assert p.stdout.count("finished before with the same settings and code") == 8
+    # other settings into it: every job refused, its finished run left as it was (the first
+    # version replaced each metrics.json by the refusal and rewrote the job's overrides, so
+    # the finished runs no longer aggregated)
+    kept = {f: f.read_bytes() for f in sorted(first.glob("*/metrics.json"))
+            + sorted(first.glob("*/.hydra/overrides.yaml"))}
+    p = run("rmc-calibrate", *SWEEP, "mode=absolute", f"hydra.sweep.dir={first}", cache=cache)
+    assert p.returncode == 8 and p.stdout.count("refused, its finished run kept") == 8
+    assert "mode: relative -> absolute" in p.stdout and "hydra.sweep.dir" in p.stdout
+    assert {f: f.read_bytes() for f in kept} == kept
+    assert run("rmc-aggregate", str(first), cache=cache).returncode == 0
+    assert [r["val_rel_position_after_mm"] for r in csv.DictReader(
+        (first / "summary.csv").open())] == [r["val_rel_position_after_mm"] for r in rows]
+    # the first settings again: skipped, and the refusals gone
+    p = run("rmc-calibrate", *SWEEP, f"hydra.sweep.dir={first}", cache=cache)
+    assert p.returncode == 0 and not list(first.glob("*/refused.json"))
 
 
 def test_submitit_local_sweep_takes_the_cluster_code_path(tmp_path):
