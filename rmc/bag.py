@@ -37,7 +37,7 @@ from .ros_images import (
     encode_png,
     jpeg_quality,
 )
-from .still import JointTrack, StillOptions, StillPeriod, still_periods
+from .still import JointTrack, StillOptions, StillPeriod, find_still_periods
 from .sync import (
     OffsetEstimate,
     estimate_offset,
@@ -187,12 +187,14 @@ def read_joint_track(bag: _Bag, joint_names: Sequence[str]) -> JointTrack:
         raise ValueError(f"joints: expected {N_JOINTS} distinct joint names, got "
                          f"{list(joint_names)}")
     t, q, qd, seen = [], [], [], set()
+    groups: set[tuple[str, ...]] = set()
     order_of: dict[tuple[str, ...], np.ndarray | None] = {}
     all_velocity = True
     for t_ns, msg in bag.messages("joints"):
         names = tuple(msg.name)
         if names not in order_of:
             seen.update(names)
+            groups.add(names)
             idx = {n: k for k, n in enumerate(names)}
             order_of[names] = (np.array([idx[n] for n in joint_names])
                                if all(n in idx for n in joint_names) else None)
@@ -202,13 +204,20 @@ def read_joint_track(bag: _Bag, joint_names: Sequence[str]) -> JointTrack:
         t.append(_stamp_s(msg, t_ns))
         q.append(np.asarray(msg.position, dtype=float)[order])
         v = np.asarray(msg.velocity, dtype=float)
-        if v.size == len(names):
+        if v.size == len(names) and np.all(np.isfinite(v[order])):
             qd.append(v[order])
-        else:
+        else:  # none, too few, or NaN (a driver that does not measure them)
             all_velocity = False
     if not t:
-        raise BagError(f"{bag.path}: no message on {bag.conn['joints'][0].topic} names every "
-                       f"joint of 'joints' ({', '.join(joint_names)}); the bag names "
+        topic = bag.conn['joints'][0].topic
+        if set(joint_names) <= seen:   # every joint is there, but in separate messages
+            parts = [sorted(set(g) & set(joint_names)) for g in groups if set(g) & set(joint_names)]
+            raise BagError(f"{bag.path}: the joints of 'joints' come in separate messages on "
+                           f"{topic} ({'; '.join(', '.join(p) for p in parts)}); rmc reads "
+                           "messages that name all seven: merge them (e.g. a joint_state "
+                           "aggregator) before recording")
+        raise BagError(f"{bag.path}: no message on {topic} names every joint of 'joints' "
+                       f"({', '.join(joint_names)}); the bag names "
                        f"{', '.join(sorted(seen)) or 'none'}")
     order = np.argsort(np.array(t), kind="stable")
     q_arr = np.array(q)[order]
@@ -387,9 +396,10 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         camera = cam.camera
         t_img, change = image_stream(bag, image_bits)
         try:
-            periods, method = still_periods(track, still)
-        except ValueError as exc:  # still.method=velocity without velocities
-            raise BagError(f"{bag_path}: {exc}") from None
+            found = find_still_periods(track, still)
+        except ValueError as exc:  # no velocities for still.method=velocity, or they lie
+            raise BagError(f"{bag_path}: topic {topics.joints}: {exc}") from None
+        periods, method = found.periods, found.method
         if not periods:
             tol = (f"every joint velocity below {still.velocity_tol_rad_s:g} rad/s"
                    if method == "velocity" else
@@ -406,6 +416,8 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
         middle_s = np.array([p.middle_s for p in periods])
         nearest = np.argmin(np.abs(t_img[None, :] - middle_s[:, None]), axis=1)
         used, chosen, skipped = [], [], []
+        skipped += [(p, f"still for {p.end_s - p.start_s:.2f} s only, shorter than settle_s="
+                        f"{still.settle_s:g}") for p in found.short]
         for p, k in zip(periods, nearest):
             if p.start_s <= t_img[k] <= p.end_s:
                 used.append(p)
@@ -413,6 +425,7 @@ def import_bag(bag_path: Path | str, out: Path | str, *, joint_names: Sequence[s
             else:
                 skipped.append((p, f"no image during the still period (nearest at "
                                    f"{t_img[k]:.3f} s)"))
+        skipped.sort(key=lambda pr: pr[0].start_s)
         if not used:
             raise BagError(f"{bag_path}: none of the {len(periods)} still periods has an image "
                            f"on {topics.image} inside it")

@@ -15,6 +15,14 @@ A sample is still when
 
 A period's joint angles are the mean over its samples (the mean of n samples of encoder noise
 sigma has sigma/sqrt(n)).
+
+Two checks keep a recording from being read wrong. A velocity period over which a joint's
+position moves by more than `VELOCITY_CONTRADICTION` times ``position_tol_rad`` is refused:
+the velocities are not the joints' (a driver that publishes zeros) or two sources publish the
+same joints (their positions alternate). And a run of still samples shorter than
+``settle_s`` (but `MIN_SHORT_S` or longer) is returned as too short, so that the import lists
+it instead of dropping a stop without a word (velocity method; the position method's windows
+are ``settle_s`` long by construction).
 """
 
 from __future__ import annotations
@@ -24,6 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 
 STILL_METHODS = ("auto", "velocity", "position")
+#: A velocity period whose positions spread more than this many ``position_tol_rad`` is no
+#: still period (the velocities contradict the positions).
+VELOCITY_CONTRADICTION = 10.0
+#: Runs of still samples at least this long (s), but shorter than ``settle_s``, are listed.
+MIN_SHORT_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -156,24 +169,68 @@ def still_mask(track: JointTrack, options: StillOptions) -> tuple[np.ndarray, st
     return np.cumsum(cover[:-1]) > 0, method
 
 
-def still_periods(track: JointTrack, options: StillOptions) -> tuple[list[StillPeriod], str]:
-    """The still periods of a joint track (the module docstring's criteria).
+@dataclass(frozen=True)
+class StillSearch:
+    """What `find_still_periods` found.
 
-    Returns
-    -------
+    Attributes
+    ----------
     periods : list of StillPeriod
         In time order, each at least ``settle_s`` long.
+    short : list of StillPeriod
+        Runs of still samples of `MIN_SHORT_S` or longer but shorter than ``settle_s``.
     method : str
         ``velocity`` or ``position``.
+    """
+
+    periods: list[StillPeriod]
+    short: list[StillPeriod]
+    method: str
+
+
+def find_still_periods(track: JointTrack, options: StillOptions) -> StillSearch:
+    """The still periods of a joint track and the runs too short to be one (the module
+    docstring's criteria and checks).
+
+    Raises
+    ------
+    ValueError
+        ``method=velocity`` without velocities, or a velocity period whose positions move.
     """
     mask, method = still_mask(track, options)
     first, last = _runs(mask)
     t = track.t_s
-    keep = t[last] - t[first] >= options.settle_s - 1e-9
-    periods = [StillPeriod(float(t[a]), float(t[b]), track.q_rad[a:b + 1].mean(axis=0),
-                           int(b - a + 1)) for a, b in zip(first[keep], last[keep])]
-    return periods, method
+    length = t[last] - t[first]
+    keep = length >= options.settle_s - 1e-9
+
+    def period(a: int, b: int) -> StillPeriod:
+        return StillPeriod(float(t[a]), float(t[b]), track.q_rad[a:b + 1].mean(axis=0),
+                           int(b - a + 1))
+
+    periods = [period(a, b) for a, b in zip(first[keep], last[keep])]
+    if method == "velocity" and periods:
+        spread = _window_range(track.q_rad, first[keep], last[keep])   # (periods, 7)
+        bad = spread > VELOCITY_CONTRADICTION * options.position_tol_rad
+        if bad.any():
+            i, j = (int(k) for k in np.argwhere(bad)[0])
+            p = periods[i]
+            raise ValueError(
+                f"joint {j + 1} moves by {spread[i, j]:.4g} rad from {p.start_s:.3f} to "
+                f"{p.end_s:.3f} s while every velocity is below "
+                f"{options.velocity_tol_rad_s:g} rad/s ({int(bad.any(axis=1).sum())} of "
+                f"{len(periods)} such periods): the velocities are not the joints' (all "
+                "zero?), or two sources publish these joints; still.method=position uses the "
+                "positions alone")
+    short = [period(a, b) for a, b, n in zip(first, last, length)
+             if MIN_SHORT_S <= n < options.settle_s - 1e-9] if method == "velocity" else []
+    return StillSearch(periods, short, method)
 
 
-__all__ = ["STILL_METHODS", "StillOptions", "JointTrack", "StillPeriod", "still_mask",
-           "still_periods"]
+def still_periods(track: JointTrack, options: StillOptions) -> tuple[list[StillPeriod], str]:
+    """``(periods, method)`` of `find_still_periods`."""
+    found = find_still_periods(track, options)
+    return found.periods, found.method
+
+
+__all__ = ["MIN_SHORT_S", "STILL_METHODS", "VELOCITY_CONTRADICTION", "StillOptions", "JointTrack",
+           "StillPeriod", "StillSearch", "find_still_periods", "still_mask", "still_periods"]

@@ -8,7 +8,7 @@ topic at 10 Hz whose frame during stop k is ``still_image(k)`` and during motion
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,11 +41,13 @@ class Recording:
     q_stops: np.ndarray
 
 
-def stop_and_go(q_stops: np.ndarray, *, still_s: float = 1.0, move_s: float = 0.8,
-                rate_hz: float = 100.0, noise_rad: float = 0.0,
+def stop_and_go(q_stops: np.ndarray, *, still_s: float | Sequence[float] = 1.0,
+                move_s: float = 0.8, rate_hz: float = 100.0, noise_rad: float = 0.0,
                 rng: np.random.Generator | None = None) -> Recording:
-    """Joint states: a move into the first stop, then still / move / still ..., a move out."""
+    """Joint states: a move into the first stop, then still / move / still ..., a move out
+    (``still_s``: every stop's length, or one per stop)."""
     q_stops = np.asarray(q_stops, dtype=float)
+    still = np.broadcast_to(np.asarray(still_s, dtype=float), (len(q_stops),))
     waypoints = np.vstack([q_stops[0] - 0.3, q_stops, q_stops[-1] + 0.3])
     t_list, q_list, qd_list, stops = [], [], [], []
     t0 = 0.0
@@ -60,7 +62,7 @@ def stop_and_go(q_stops: np.ndarray, *, still_s: float = 1.0, move_s: float = 0.
         qd_list.append(np.outer(sd, b - a))
         t0 += tau.size * dt
         if k < len(q_stops):
-            n = int(round(still_s * rate_hz))
+            n = int(round(still[k] * rate_hz))
             t_list.append(t0 + dt * np.arange(n))
             q_list.append(np.repeat(b[None], n, axis=0))
             qd_list.append(np.zeros((n, 7)))
@@ -124,7 +126,7 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
               topics: dict | None = None, omit: tuple[str, ...] = (),
               image_rate_hz: float = 10.0, camera_info: dict | None = None,
               image_clock_offset_s: float = 0.0,
-              image_frames: tuple[str, ...] = ("camera",)) -> Path:
+              image_frames: tuple[str, ...] = ("camera",), split_joints: bool = False) -> Path:
     """Write a bag of ``kind`` db3 | mcap | ros1 at ``path`` (a folder, or a .bag file).
 
     Joint states name the joints in a shuffled order and interleave messages of another joint
@@ -134,7 +136,8 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
     (t_s, K): another K from that time on. ``moving_image`` may be a function of the time (a
     view that changes while the arm moves). ``image_clock_offset_s`` is added to the images'
     stamps: a camera clock that far ahead of the joints'. ``image_frames``: the images'
-    ``header.frame_id``, in turn (two: two cameras publishing on one topic).
+    ``header.frame_id``, in turn (two: two cameras publishing on one topic). ``split_joints``:
+    the arm's joints in two messages a sample (the first four, the other three).
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -159,13 +162,15 @@ def write_bag(path: Path, kind: str, rec: Recording, *, still_image: Callable[[i
     h0, w0 = moving(0.0).shape[:2]
     width, height = camera_size or (w0, h0)
     shuffle = np.array([2, 0, 6, 1, 5, 3, 4])
-    names = [joint_names[i] for i in shuffle]
     events = []  # (t, key, message)
     if "joints" not in omit:
+        parts = (shuffle[:4], shuffle[4:]) if split_joints else (shuffle,)
         for t, q, qd in zip(rec.t_s, rec.q_rad, rec.qd_rad_s):
-            events.append((t, "joints", T["sensor_msgs/msg/JointState"](
-                header=_stamp(T, t, ros1), name=names, position=q[shuffle],
-                velocity=qd[shuffle] if velocities else np.zeros(0), effort=np.zeros(0))))
+            for part in parts:
+                events.append((t, "joints", T["sensor_msgs/msg/JointState"](
+                    header=_stamp(T, t, ros1), name=[joint_names[i] for i in part],
+                    position=q[part], velocity=qd[part] if velocities else np.zeros(0),
+                    effort=np.zeros(0))))
         for t in rec.t_s[::10]:
             events.append((t + 1e-4, "joints", T["sensor_msgs/msg/JointState"](
                 header=_stamp(T, t, ros1), name=["bhand_spread", "bhand_f1"],

@@ -324,6 +324,44 @@ def test_custom_topics_and_a_stop_without_an_image_is_reported(tmp_path, q_stops
     assert len(meta["skipped_still_periods"]) == len(res.skipped)
 
 
+def test_velocities_that_contradict_the_positions_are_refused_nan_ones_are_not_used(
+        tmp_path, q_stops):
+    """A driver that publishes zero velocities made the whole recording one still period
+    (its pose the mean over all the motion), exit 0; NaN velocities ended in "no still
+    period"."""
+    from bagfiles import Recording
+
+    rec = stop_and_go(q_stops)
+    for name, qd in (("zero", np.zeros_like(rec.qd_rad_s)),
+                     ("nan", np.full_like(rec.qd_rad_s, np.nan))):
+        write_bag(tmp_path / name, "db3", Recording(rec.t_s, rec.q_rad, qd, rec.stops,
+                                                    rec.q_stops),
+                  still_image=still_image, moving_image=MOVING, K=K, encoding="bgr8")
+    with pytest.raises(BagError) as exc:
+        _import(tmp_path / "zero", tmp_path / "ds_zero")
+    assert str(exc.value).startswith(f"{tmp_path / 'zero'}: topic /joint_states: joint ")
+    assert "rad/s (1 of 1 such periods): the velocities are not the joints' (all zero?), or two " \
+           "sources publish these joints; still.method=position uses the positions alone" \
+           in str(exc.value)
+    res = _import(tmp_path / "nan", tmp_path / "ds_nan")
+    assert res.method == "position" and len(res.poses) == 4
+    np.testing.assert_allclose(res.poses.q_rad, q_stops, atol=1e-4)
+
+
+def test_a_stop_shorter_than_settle_s_is_listed_not_dropped(tmp_path, q_stops):
+    rec = stop_and_go(q_stops, still_s=[1.0, 1.0, 0.3, 1.0])
+    write_bag(tmp_path / "b", "db3", rec, still_image=still_image, moving_image=MOVING, K=K,
+              encoding="bgr8")
+    res = _import(tmp_path / "b", tmp_path / "ds")
+    assert len(res.poses) == 3
+    np.testing.assert_allclose(res.poses.q_rad, q_stops[[0, 1, 3]], atol=1e-9)
+    (p, reason), = res.skipped
+    assert abs(p.start_s - rec.stops[2, 0]) < 0.02 and 0.28 < p.end_s - p.start_s < 0.32
+    assert reason == f"still for {p.end_s - p.start_s:.2f} s only, shorter than settle_s=0.5"
+    meta = yaml.safe_load((tmp_path / "ds/dataset.yaml").read_text())
+    assert meta["skipped_still_periods"][0]["reason"] == reason
+
+
 def _bag(tmp_path, q_stops, **kw):
     rec = stop_and_go(q_stops, **{k: kw.pop(k) for k in ("still_s",) if k in kw})
     return write_bag(tmp_path / "b", "db3", rec, still_image=still_image, moving_image=MOVING,
@@ -349,6 +387,9 @@ BAD = {
                              "distortion_model equidistant with 5 coefficients in D"),
     "joint names": ({"joint_names": tuple(f"j{k}" for k in range(1, 8))},
                     "names every joint of 'joints' (wam_j1"),
+    "split joint messages": ({"split_joints": True},
+                             "the joints of 'joints' come in separate messages on /joint_states "
+                             "("),
 }
 
 
