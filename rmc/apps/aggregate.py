@@ -155,6 +155,8 @@ def job_folders(root: Path) -> list[Path]:
 
 def read_jobs(root: Path) -> list[Job]:
     """Every job folder under ``root``, finished or failed, in a stable order."""
+    if root.is_file():
+        raise RmcError(f"{root}: a file, not a multirun folder")
     if not root.is_dir():
         raise RmcError(f"{root}: folder not found")
     jobs = [read_job(folder) for folder in job_folders(root)]
@@ -332,6 +334,25 @@ class Aggregated:
     jobs: list[Job]
 
 
+def never_started(root: Path, jobs: list[Job]) -> list[str]:
+    """The jobs of the sweep's ``multirun.yaml`` that have no folder (a sweep killed before
+    them), each as its overrides; [] without a multirun.yaml or for a sweeper whose jobs
+    cannot be listed."""
+    from omegaconf import OmegaConf
+
+    from .outcome import _expected_jobs, _job_overrides
+
+    f = root / "multirun.yaml"
+    if not f.is_file():
+        return []
+    try:
+        expected = _expected_jobs(OmegaConf.load(f))
+    except Exception:  # noqa: BLE001 - a multirun.yaml of another Hydra: nothing to say
+        return []
+    have = {_job_overrides(j.folder) for j in jobs}
+    return [" ".join(sorted(o)) for o in expected or [] if o not in have]
+
+
 def aggregate(root: Path) -> Aggregated:
     """Write summary.csv, summary.md and the plots into ``root`` (the figures of the jobs
     that finished; the failed ones listed)."""
@@ -401,9 +422,14 @@ def main(argv: list[str] | None = None) -> None:
     for j in failed:
         print(f"failed job {j.folder.relative_to(root)} "
               f"({' '.join(f'{k}={v}' for k, v in j.overrides.items())}): {j.reason}")
+    missing = never_started(root, res.jobs)
+    for o in missing:
+        print(f"job ({o}) never started: no folder (the sweep was stopped before it?)")
     print(f"wrote {res.summary_csv} ({len(res.jobs)} jobs"
           + (f", {len(failed)} failed, aggregated the other {len(res.jobs) - len(failed)}"
-             if failed else "") + ")"
+             if failed else "")
+          + (f"; {len(missing)} of the sweep's {len(res.jobs) + len(missing)} never started"
+             if missing else "") + ")"
           + (f" and {', '.join(p.name for p in res.plots)}" if res.plots else ""))
     if comparison is not None:
         _compare_and_exit(comparison, baseline, tolerance)
@@ -416,8 +442,15 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _compare_and_exit(comparison: Comparison, baseline: Path, tolerance: float) -> None:
-    """Print the comparison with the baseline; exit with status 3 when a metric got worse."""
+    """Print the comparison with the baseline; exit with status 3 when a metric got worse,
+    and 2 when no job had a partner (a gate that compared nothing must not pass)."""
     _print_comparison(comparison, baseline)
+    if comparison.n_matched == 0:
+        sys.stdout.flush()
+        print(f"rmc-aggregate: error: no job has a partner in {baseline}, so nothing was "
+              "compared (a baseline of other settings, or of another sweep's layout?)",
+              file=sys.stderr)
+        sys.exit(2)
     if not comparison.passed:
         by_job: dict[str, list[str]] = defaultdict(list)
         for r in comparison.regressions:

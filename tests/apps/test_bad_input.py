@@ -446,3 +446,14 @@ def test_a_linear_algebra_failure_is_not_passed_off_as_a_user_mistake(capsys):
         "rmc-x: error: a linear-algebra step failed (Matrix is not positive definite): the data "
         "is degenerate in a way rmc's input checks do not catch; the traceback is in the run "
         "folder's log (please report it)\n")
+
+
+def test_aggregate_of_a_file_says_it_is_a_file(tmp_path, capsys):
+    from rmc.apps.aggregate import main
+
+    f = tmp_path / "summary.csv"
+    f.write_text("job\n")
+    with pytest.raises(SystemExit) as exc:
+        main([str(f)])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err == f"rmc-aggregate: error: {f}: a file, not a multirun folder\n"

@@ -3,6 +3,7 @@ resumption and rmc-aggregate."""
 
 import csv
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -68,6 +69,26 @@ def test_joblib_sweep_aggregate_cache_and_resume(tmp_path):
     # the first settings again: skipped, and the refusals gone
     p = run("rmc-calibrate", *SWEEP, f"hydra.sweep.dir={first}", cache=cache)
     assert p.returncode == 0 and not list(first.glob("*/refused.json"))
+    # a sweep stopped before its last two jobs: rmc-aggregate names them from multirun.yaml
+    stopped = tmp_path / "stopped"
+    shutil.copytree(first, stopped)
+    for k in ("6", "7"):
+        shutil.rmtree(stopped / k)
+    p = run("rmc-aggregate", str(stopped), cache=cache)
+    assert p.returncode == 0 and p.stdout.count(") never started: no folder") == 2
+    assert "(6 jobs; 2 of the sweep's 8 never started)" in p.stdout
+    # a baseline no job matches compares nothing: an error, not a pass
+    with (first / "summary.csv").open() as f:
+        table = list(csv.DictReader(f))
+    other = tmp_path / "other.csv"
+    with other.open("w", newline="") as f:   # the same sweep at other seeds
+        w = csv.DictWriter(f, fieldnames=list(table[0]))
+        w.writeheader()
+        w.writerows({**r, "seed": str(int(r["seed"]) + 100)} for r in table)
+    p = run("rmc-aggregate", str(first), f"baseline={other}", cache=cache)
+    assert p.returncode == 2 and p.stderr.strip() == (
+        f"rmc-aggregate: error: no job has a partner in {other}, so nothing was compared (a "
+        "baseline of other settings, or of another sweep's layout?)")
 
 
 def test_submitit_local_sweep_takes_the_cluster_code_path(tmp_path):
