@@ -205,7 +205,8 @@ def test_no_single_swap_improves_an_exhaustive_exchange(nominal, wam, q_pool, mo
 def test_too_few_poses_raise(pools):
     with pytest.raises(ConfigError, match="at least 7"):
         plan_poses(pools[("relative", "consecutive")], 6)
-    with pytest.raises(ValueError, match="index must be one of"):
+    with pytest.raises(ValueError, match="plan.index: expected one of O1, O2, O3, O4, O5, got "
+                                         "'O6'"):
         PlanOptions(index="O6")
 
 
