@@ -116,7 +116,6 @@ def summary(ident: Identification, validation: Validation | None = None) -> str:
             f"{o.orientation_deg:.4f} deg, chance among clean views {chance_label(o.chance)})"
             for o in ident.outlier_views) or "none"),
         *([_outlier_corners_line(ident)] if ident.residual == "pixels" else []),
-        *([ls.sentence()] if (ls := length_scale(ident)) is not None else []),
         f"stopped: {ident.stop_reason} after {ident.iterations} iterations",
         f"residual RMS ({ident.mode}): {ident.rms_before[0]:.4g} mm, {ident.rms_before[1]:.4g} deg"
         f" -> {ident.rms_after[0]:.4g} mm, {ident.rms_after[1]:.4g} deg",

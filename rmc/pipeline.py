@@ -190,6 +190,10 @@ class PipelineResult:
 #: paper's Table II errors give -3.6 %, random errors of 2 mm a few tenths of a percent, a
 #: board of 35 mm squares stated as 30 mm -14 %.
 ARM_LENGTH_SCALE_WARN = 0.05
+#: Beyond this no printed board explains the arm's length scale (a fit gone wrong).
+ARM_LENGTH_SCALE_NO_PRINT = 0.5
+#: Residual RMS after calibration (position mm, orientation deg) beyond any camera's noise.
+RESIDUAL_WARN_MM, RESIDUAL_WARN_DEG = 10.0, 1.0
 
 
 def verdicts(ident: Identification, validation: Validation) -> list[str]:
@@ -201,20 +205,33 @@ def verdicts(ident: Identification, validation: Validation) -> list[str]:
       little about the noise, so σ and the validation are weak;
     * the calibrated arm lengths differ from the nominal ones by more than
       `ARM_LENGTH_SCALE_WARN` as a whole (`rmc.length_scale`): the board's stated size is the
-      likelier culprit than the robot (no residual can show it).
+      likelier culprit than the robot (no residual can show it); beyond
+      `ARM_LENGTH_SCALE_NO_PRINT`, no board's;
+    * the residual after calibration beyond `RESIDUAL_WARN_MM` or `RESIDUAL_WARN_DEG` RMS: the
+      measurements do not fit the model at all.
     """
     out = []
+    if ident.rms_after[0] > RESIDUAL_WARN_MM or ident.rms_after[1] > RESIDUAL_WARN_DEG:
+        out.append(f"after calibration the measurements still disagree with the model by "
+                   f"{ident.rms_after[0]:.4g} mm, {ident.rms_after[1]:.4g} deg RMS, far beyond "
+                   "a camera's noise: measurements that do not belong to their poses (a "
+                   "shifted or swapped measurements.csv), the other setup, or another unit")
     ls = length_scale(ident)
     if ls is not None and abs(ls.ppm) > ARM_LENGTH_SCALE_WARN * 1e6 and \
             abs(ls.ppm) > 5 * ls.std_ppm:
-        out.append(f"the calibrated arm is {abs(ls.ppm) / 1e4:.1f} % "
-                   f"{'longer' if ls.ppm > 0 else 'shorter'} than nominal as a whole "
-                   f"({', '.join(ls.names)}): is board.square_m the printed squares' size? "
-                   "Every identified length scales with it and no residual shows it; measure "
-                   "the print with a rule (docs/method.md §5.2)")
+        size = (f"the calibrated arm is {abs(ls.ppm) / 1e4:.1f} % "
+                f"{'longer' if ls.ppm > 0 else 'shorter'} than nominal as a whole "
+                f"({', '.join(ls.names)})")
+        out.append(size + (": is board.square_m the printed squares' size? Every identified "
+                           "length scales with it and no residual shows it; measure the print "
+                           "with a rule (docs/method.md §5.2)"
+                           if abs(ls.ppm) <= ARM_LENGTH_SCALE_NO_PRINT * 1e6 else
+                           ": no print of the board explains that, the fit itself is wrong"))
     if ident.stop_reason != "converged":
         out.append(f"the fit stopped on {ident.stop_reason} after {ident.iterations} "
-                   "iterations: the result is not a least-squares minimum")
+                   "iterations: the result is not a least-squares minimum (on real data this "
+                   "usually means measurements that do not belong to their poses: a shifted or "
+                   "swapped measurements.csv, the other setup, or a nominal model far off)")
     vb, va = validation.validation_before, validation.validation_after
     if vb is not None and va.relative_position_mm > vb.relative_position_mm:
         out.append(f"the held-out relative error rose from {vb.relative_position_mm:.3f} mm to "

@@ -96,7 +96,8 @@ def test_the_length_scale_sigma_is_honest(nominal, wam):
     assert 0.75 < np.sqrt(np.mean(z ** 2)) < 1.3 and abs(np.mean(z)) < 0.5
 
 
-@pytest.mark.parametrize("s, warned", [(1.0, False), (1.03, False), (35 / 30, True)])
+@pytest.mark.parametrize("s, warned", [(1.0, False), (1.03, False), (35 / 30, True),
+                                      (3.0, "no print")])
 def test_a_gross_board_size_error_is_warned_of_a_printers_is_only_reported(nominal, wam, s,
                                                                           warned):
     """Beyond 5 % (squares of 35 mm stated as 30 mm: -14 %) the run warns (exit 4); a 3 %
@@ -113,8 +114,12 @@ def test_a_gross_board_size_error_is_warned_of_a_printers_is_only_reported(nomin
     out = verdicts(res, SimpleNamespace(validation_before=None, validation_after=None))
     # within 1 %: 7.d also takes the share of n.d, which stays at nominal (above)
     assert length_scale(res).ppm == pytest.approx((1 / s - 1) * 1e6, rel=0.01, abs=1e-3)
-    assert [w for w in out if "board.square_m" in w] == (
-        [f"the calibrated arm is {-length_scale(res).ppm / 1e4:.1f} % shorter than nominal as a "
-         "whole (3.d, 3.a, 4.a, 5.d, 7.d): is board.square_m the printed squares' size? Every "
-         "identified length scales with it and no residual shows it; measure the print with a "
-         "rule (docs/method.md §5.2)"] if warned else [])
+    size = (f"the calibrated arm is {-length_scale(res).ppm / 1e4:.1f} % shorter than nominal "
+            "as a whole (3.d, 3.a, 4.a, 5.d, 7.d)")
+    assert [w for w in out if w.startswith("the calibrated arm")] == (
+        [] if not warned else
+        [size + ": no print of the board explains that, the fit itself is wrong"]
+        if warned == "no print" else
+        [size + ": is board.square_m the printed squares' size? Every identified length scales "
+         "with it and no residual shows it; measure the print with a rule (docs/method.md "
+         "§5.2)"])

@@ -76,3 +76,10 @@ def test_verdicts_name_each_doubtful_result(nominal, wam):
         val.validation_before.relative_position_mm * 2, 1.0, 1.0, 1.0))
     (w,) = verdicts(ident, worse)
     assert "held-out relative error rose" in w
+    # a fit far off its measurements (rows shifted against their poses: 828 mm on
+    # tests/data/wam_small, where it converged and nothing else said so)
+    off = replace(ident, rms_after=(828.3, 101.6))
+    (w,) = verdicts(off, val)
+    assert w.startswith("after calibration the measurements still disagree with the model by "
+                        "828.3 mm, 101.6 deg RMS, far beyond a camera's noise")
+    assert verdicts(replace(ident, rms_after=(9.9, 0.99)), val) == []
