@@ -37,6 +37,7 @@ from rmc.dh import DHTable, forward_kinematics
 from rmc.exceptions import TooFewPosesError
 from rmc.identify import IdentifyOptions, min_poses, structural_identifiability
 from rmc.measure import measure_dataset
+from rmc.measure.dataset import measurement_hint
 from rmc.measure.pose import MAX_POSITION_SIGMA_M
 from rmc.pipeline import PipelineInputs, TruthInputs, run_pipeline
 from rmc.robot import RobotSpec
@@ -331,7 +332,9 @@ def run_experiment(s: ExperimentSettings, out_dir: Path | str,
         ds, s.identify, 0, acq.rejections, truth_inputs(acq, s.placement), title=s.title,
         source="rmc-calibrate", dataset_label="dataset", timings_s=timings,
         record={k: v for k, v in (("estimated_camera", acq.estimated_camera),
-                                  ("board_phase", acq.board_phase)) if v is not None},
+                                  ("board_phase", acq.board_phase),
+                                  ("measurement_hint", measurement_hint(ds, acq.rejections)))
+                if v is not None},
         settings=s.report_settings,
         exporter=lambda dh: asset_files(dh, s.robot, s.camera, s.board, s.plate, s.render,
                                         setup_of(s.placement)),

@@ -142,6 +142,8 @@ def main(cfg: DictConfig) -> None:
         acc = m["measurement_accuracy"]
         print(f"measured board poses vs truth: median {acc['median_position_mm']:.3f} mm, "
               f"{acc['median_orientation_deg']:.4f} deg")
+        if m.get("measurement_hint"):   # most views lost for a reason a setting explains
+            print(f"hint: {m['measurement_hint']}")
         if m.get("corners_left_out") is not None:
             from ..dataset import corners_line
 

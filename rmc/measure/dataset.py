@@ -14,6 +14,7 @@ from ..dataset import LEFT_OUT_REASONS, Corners, Dataset, Measurements
 from ..dh import forward_kinematics
 from ..exceptions import DatasetError, TooFewPosesError
 from ..setup import camera_view
+from ..targets import CharucoSpec
 from .batch import (
     PhaseUndecided,
     PhaseVote,
@@ -34,6 +35,56 @@ _CAMERA_MODEL = ("the camera model may not fit these images; check camera.K and 
 #: What a reason most views share usually means on a real rig (`MeasuredDataset.hint`).
 _COMMON_CAUSES = {"reprojection error too large": _CAMERA_MODEL,
                   "pose too uncertain": _CAMERA_MODEL}
+
+
+#: Reasons a pattern too small in the image gives (`_too_small`).
+_NOT_FOUND = ("board not found", "too few corners", "incomplete corner set")
+#: Below these sizes in the image (px) a pattern's features are not found reliably: a
+#: ChArUco marker's bit (OpenCV decodes markers of a few pixels a bit), a chessboard square.
+MIN_MARKER_BIT_PX, MIN_SQUARE_PX = 4.0, 8.0
+
+
+def _too_small(ds: Dataset, pose_ids: list[int]) -> str | None:
+    """What to change when the nominal model puts the pattern's features of these views
+    below `MIN_MARKER_BIT_PX` (ChArUco) or `MIN_SQUARE_PX` (chessboard) in the image."""
+    if ds.camera is None or ds.board is None or not pose_ids:
+        return None
+    rows = np.isin(ds.poses.pose_id, pose_ids)
+    depth_m = predicted_board_poses(ds)[rows, 2, 3]
+    depth_m = depth_m[depth_m > 0]
+    if not depth_m.size:
+        return None
+    f_px = float(np.sqrt(ds.camera.K[0, 0] * ds.camera.K[1, 1]))
+    if isinstance(ds.board, CharucoSpec):
+        bits = ds.board.cv_board().getDictionary().markerSize + 2   # with the black border
+        what, size_m, least = "a marker bit", ds.board.marker_m / bits, MIN_MARKER_BIT_PX
+    else:
+        what, size_m, least = "a square", ds.board.square_m, MIN_SQUARE_PX
+    px = float(np.median(f_px * size_m / depth_m))
+    if px >= least:
+        return None
+    return (f"the nominal model puts the board {np.median(depth_m):.3g} m from the camera in "
+            f"them, {px:.2g} px {what} (at least {least:g} are needed): a board with larger "
+            "squares or markers, or the camera nearer or with more pixels")
+
+
+def measurement_hint(ds: Dataset, rejections: list[tuple[int, str]]) -> str | None:
+    """When at least half of the views were rejected for a reason that a wrong setting
+    usually explains, or because the pattern is too small in the image to be found: one line
+    naming the reason and what to change; else None."""
+    if not rejections:
+        return None
+    n_views = len(ds.poses)
+    counts = _reason_counts(rejections)
+    kind, n = counts.most_common(1)[0]
+    if n >= 0.5 * n_views and kind in _COMMON_CAUSES:
+        return f"{n} of {n_views} views were rejected as '{kind}': {_COMMON_CAUSES[kind]}"
+    lost = [p for p, r in rejections if r.startswith(_NOT_FOUND)]
+    cause = _too_small(ds, lost) if len(lost) >= 0.5 * n_views else None
+    if cause is None:
+        return None
+    kinds = ", ".join(f"{k} {counts[k]}" for k in _NOT_FOUND if counts[k])
+    return f"{len(lost)} of {n_views} views were rejected ({kinds}): {cause}"
 
 
 def _reason_counts(rejections: list[tuple[int, str]]) -> Counter:
@@ -66,15 +117,8 @@ class MeasuredDataset:
     phase: PhaseVote | None = None
 
     def hint(self) -> str | None:
-        """When at least half of the views were rejected for a reason that a wrong setting
-        usually explains: one line naming the reason and the setting; else None."""
-        if not self.rejections:
-            return None
-        kind, n = _reason_counts(self.rejections).most_common(1)[0]
-        cause = _COMMON_CAUSES.get(kind)
-        if cause is None or n < 0.5 * len(self.dataset.poses):
-            return None
-        return f"{n} of {len(self.dataset.poses)} views were rejected as '{kind}': {cause}"
+        """`measurement_hint` of this measurement."""
+        return measurement_hint(self.dataset, self.rejections)
 
     def require_some(self) -> None:
         """Raise `TooFewPosesError` when no view could be measured: one line with the count

@@ -287,6 +287,20 @@ def test_a_wrong_focal_length_is_named_as_the_likely_cause(smoke, tmp_path):
         " check camera.K and camera.dist (intrinsics=estimate measures them from the views)")
 
 
+def test_markers_too_small_to_decode_are_named_as_the_cause(tmp_path):
+    """The smoke camera (640x480) sees the ChArUco board's markers at under 2 px a bit: most
+    views are lost, and the one line says why and what to change (it said only that too few
+    poses remain)."""
+    p = run("rmc-calibrate", "experiment=smoke", "board=charuco",
+            f"hydra.run.dir={tmp_path / 'run'}")
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    line = p.stderr.strip()
+    assert "valid calibration poses remain" in line and "views were rejected (board not found " \
+        in line
+    assert " px a marker bit (at least 4 are needed): a board with larger squares or markers, " \
+        "or the camera nearer or with more pixels" in line
+
+
 def assert_default_targets(m: dict) -> None:
     """The default run's targets on its metrics.json: 40 + 20 views, none rejected; against the
     truth <= 0.3 mm and <= 0.03 deg held-out relative error; measured poses within a median
