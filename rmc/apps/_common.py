@@ -356,15 +356,15 @@ def hydra_app(prog: str, config_name: str, early: Callable[[list[str]], None] | 
             log.info(f"{prog} {' '.join(_task_overrides())}")
             real = sys.stdout
             sys.stdout = _Tee(real, log)
-            taken = fresh
             try:
-                result = task(cfg)
-                taken = fresh or not (run_dir() / REFUSED_FILE).is_file()
-                return result
+                return task(cfg)
             finally:
                 sys.stdout.flush()
                 sys.stdout = real
-                recorded(taken)
+                # the record follows the run that holds the folder: a fresh one, or one that
+                # redoes the finished run (whose metrics.json it removed); a refused or
+                # skipped one leaves the finished run's record
+                recorded(fresh or not _finished(run_dir() / "metrics.json"))
 
         hydra_main = hydra.main(version_base="1.3", config_path=CONFIG_PATH,
                                 config_name=config_name)(job)
