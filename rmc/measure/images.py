@@ -20,6 +20,8 @@ def load_image(path: str | os.PathLike) -> np.ndarray:
         ``FILE_MISSING`` or ``CORRUPT_IMAGE``.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ViewRejected(RejectReason.FILE_MISSING, f"{path} is a folder, not an image file")
     if not path.is_file():
         raise ViewRejected(RejectReason.FILE_MISSING, str(path))
     data = np.fromfile(path, dtype=np.uint8)

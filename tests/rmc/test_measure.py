@@ -254,6 +254,10 @@ def test_measure_views_rejects_with_reasons(views, tmp_path):
                        13: RejectReason.FILE_MISSING, 14: RejectReason.OUTSIDE_FRAME,
                        15: RejectReason.BOARD_NOT_FOUND, 16: RejectReason.IMAGE_SIZE}
     assert reasons[11] == "blank image"  # the reason reads as text too
+    (folder := tmp_path / "a_folder.png").mkdir()    # an image path that is a folder
+    (r,) = measure_views([folder], BOARD, CAMERA, workers=1, progress=False).rejections
+    assert r.reason is RejectReason.FILE_MISSING and r.detail == \
+        f"{folder} is a folder, not an image file"
     assert list(res.pose_id) == [10, 17]
     assert res.T_cam_board.shape == (2, 4, 4) and res.corners_px.shape == (2, 54, 2)
     assert np.linalg.norm(res.T_cam_board[0, :3, 3] - T_good[:3, 3]) < 1.5e-3
