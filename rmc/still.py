@@ -20,14 +20,14 @@ Two checks keep a recording from being read wrong. A velocity period over which 
 position moves by more than `VELOCITY_CONTRADICTION` times ``position_tol_rad`` is refused:
 the velocities are not the joints' (a driver that publishes zeros) or two sources publish the
 same joints (their positions alternate). And a run of still samples shorter than
-``settle_s`` (but `MIN_SHORT_S` or longer) is returned as too short, so that the import lists
-it instead of dropping a stop without a word (velocity method; the position method's windows
-are ``settle_s`` long by construction).
+``settle_s`` (but `MIN_SHORT_S` or longer; for the position method, a run of steady windows of
+`MIN_SHORT_S` that no period overlaps) is returned as too short, so that the import lists it
+instead of dropping a stop without a word.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -221,8 +221,17 @@ def find_still_periods(track: JointTrack, options: StillOptions) -> StillSearch:
                 f"{len(periods)} such periods): the velocities are not the joints' (all "
                 "zero?), or two sources publish these joints; still.method=position uses the "
                 "positions alone")
-    short = [period(a, b) for a, b, n in zip(first, last, length)
-             if MIN_SHORT_S <= n < options.settle_s - 1e-9] if method == "velocity" else []
+    if method == "velocity":
+        short = [period(a, b) for a, b, n in zip(first, last, length)
+                 if MIN_SHORT_S <= n < options.settle_s - 1e-9]
+    else:  # windows of MIN_SHORT_S: runs of them that no period overlaps
+        brief, _ = still_mask(track, replace(options, settle_s=MIN_SHORT_S, method="position"))
+        taken = np.zeros(t.size, dtype=bool)
+        for a, b in zip(first[keep], last[keep]):
+            taken[a:b + 1] = True
+        f2, l2 = _runs(brief)
+        short = [period(a, b) for a, b in zip(f2, l2)
+                 if not taken[a:b + 1].any() and MIN_SHORT_S <= t[b] - t[a] < options.settle_s]
     return StillSearch(periods, short, method)
 
 

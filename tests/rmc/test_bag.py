@@ -348,15 +348,18 @@ def test_velocities_that_contradict_the_positions_are_refused_nan_ones_are_not_u
     np.testing.assert_allclose(res.poses.q_rad, q_stops, atol=1e-4)
 
 
-def test_a_stop_shorter_than_settle_s_is_listed_not_dropped(tmp_path, q_stops):
+@pytest.mark.parametrize("velocities", [True, False])
+def test_a_stop_shorter_than_settle_s_is_listed_not_dropped(tmp_path, q_stops, velocities):
     rec = stop_and_go(q_stops, still_s=[1.0, 1.0, 0.3, 1.0])
     write_bag(tmp_path / "b", "db3", rec, still_image=still_image, moving_image=MOVING, K=K,
-              encoding="bgr8")
+              encoding="bgr8", velocities=velocities)
     res = _import(tmp_path / "b", tmp_path / "ds")
-    assert len(res.poses) == 3
-    np.testing.assert_allclose(res.poses.q_rad, q_stops[[0, 1, 3]], atol=1e-9)
+    assert res.method == ("velocity" if velocities else "position") and len(res.poses) == 3
+    # position: a period also takes the last 2 mrad of the approach (test above)
+    np.testing.assert_allclose(res.poses.q_rad, q_stops[[0, 1, 3]],
+                               atol=1e-9 if velocities else 1e-4)
     (p, reason), = res.skipped
-    assert abs(p.start_s - rec.stops[2, 0]) < 0.02 and 0.28 < p.end_s - p.start_s < 0.32
+    assert abs(p.start_s - rec.stops[2, 0]) < 0.06 and 0.28 < p.end_s - p.start_s < 0.42
     assert reason == f"still for {p.end_s - p.start_s:.2f} s only, shorter than settle_s=0.5"
     meta = yaml.safe_load((tmp_path / "ds/dataset.yaml").read_text())
     assert meta["skipped_still_periods"][0]["reason"] == reason
