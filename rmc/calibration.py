@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from .dataset import write_yaml
+from .dh import N_PARAMS
 from .identify import PAPER_CONDITION_NUMBER, Identification
 from .length_scale import LengthScale, arm_length_scale
 from .metrics import ErrorFigures, Validation, effective_truth, error_figures, validate
@@ -15,7 +16,7 @@ from .robust import chance_label
 def length_scale(ident: Identification, injected=None) -> LengthScale | None:
     """The calibrated arm lengths' common factor over the nominal ones (`rmc.length_scale`);
     with a simulation's ``injected`` DH errors (36,) the true robot's too."""
-    true = None if injected is None else effective_truth(injected, ident.identified[:36])
+    true = None if injected is None else effective_truth(injected, ident.identified[:N_PARAMS])
     return arm_length_scale(ident.nominal_parameters, ident.error, ident.covariance,
                             ident.identified, true)
 

@@ -637,7 +637,7 @@ def camera_matrix_problem(K: np.ndarray) -> str | None:
     return None
 
 
-def _check_angle_units(path: Path, nominal: np.ndarray, limits: np.ndarray) -> None:
+def _check_units(path: Path, nominal: np.ndarray, limits: np.ndarray) -> None:
     """Refuse DH angles (columns theta, alpha) beyond a turn and joint limits beyond two turns
     (numbers only degrees explain), and lengths only millimetres explain: a ``d`` or ``a`` of
     rows 2..n beyond `MAX_DH_LENGTH_M`, or rows b and 1 putting the base farther than that.
@@ -901,7 +901,7 @@ def read_dataset(folder: Path | str, *, require_measurements: bool = False) -> D
     if np.any(limits[:, 0] >= limits[:, 1]):
         j = int(np.argmax(limits[:, 0] >= limits[:, 1]))
         raise DatasetError(f"{ypath}: field 'joint_limits' [{j}]: lower must be below upper")
-    _check_angle_units(ypath, nominal, limits)
+    _check_units(ypath, nominal, limits)
     _check_key_names(ypath, meta)
     camera = board = None
     if meta.get("camera") is not None:

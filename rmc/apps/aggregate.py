@@ -340,17 +340,16 @@ def never_started(root: Path, jobs: list[Job]) -> list[str]:
     cannot be listed."""
     from omegaconf import OmegaConf
 
-    from .outcome import _expected_jobs, _job_overrides
+    from .outcome import sweep_folders
 
     f = root / "multirun.yaml"
     if not f.is_file():
         return []
     try:
-        expected = _expected_jobs(OmegaConf.load(f))
+        _, missing = sweep_folders(OmegaConf.load(f), [j.folder for j in jobs])
     except Exception:  # noqa: BLE001 - a multirun.yaml of another Hydra: nothing to say
         return []
-    have = {_job_overrides(j.folder) for j in jobs}
-    return [" ".join(sorted(o)) for o in expected or [] if o not in have]
+    return [" ".join(sorted(o)) for o in missing]
 
 
 def aggregate(root: Path) -> Aggregated:

@@ -63,8 +63,8 @@ def identify_folder(folder, options: IdentifyOptions, out_dir, holdout_every: in
         measured.require_some()
         ds, rejections, estimated = measured.dataset, measured.rejections, \
             measured.estimated_camera
-        if measured.hint():  # most views rejected for a reason a setting explains
-            record["measurement_hint"] = measured.hint()
+        if hint := measured.hint():  # most views rejected for a reason a setting explains
+            record["measurement_hint"] = hint
         write_measurements(out_dir / "measurements.csv", ds.measurements)
         if estimated is not None:
             record["estimated_camera"] = camera_to_yaml(estimated)

@@ -167,6 +167,18 @@ def _expected_jobs(config: DictConfig) -> list[frozenset[str]] | None:
     return [frozenset(job) for batch in batches for job in batch]
 
 
+def sweep_folders(config: DictConfig, folders: list[Path]
+                  ) -> tuple[list[Path], list[frozenset[str]]]:
+    """The job folders of the sweep ``config`` describes, in its order, and the overrides of
+    its jobs that have none (never started). A sweeper whose jobs cannot be listed: every
+    folder, none missing."""
+    expected = _expected_jobs(config)
+    if expected is None:
+        return folders, []
+    mine = {_job_overrides(f): f for f in folders}
+    return [mine[o] for o in expected if o in mine], [o for o in expected if o not in mine]
+
+
 def _job_overrides(folder: Path) -> frozenset[str]:
     """The overrides of the job that last ran in ``folder``: a refused one's (its refusal
     keeps the finished run's record), else the record's."""
@@ -195,14 +207,7 @@ class SweepOutcome(Callback):
         from .aggregate import job_folders, read_job
 
         root = Path(str(config.hydra.sweep.dir))
-        expected = _expected_jobs(config)
-        folders = job_folders(root) if root.is_dir() else []
-        if expected is not None:
-            mine = {_job_overrides(f): f for f in folders}
-            folders = [mine[o] for o in expected if o in mine]
-            missing = [o for o in expected if o not in mine]
-        else:
-            missing = []
+        folders, missing = sweep_folders(config, job_folders(root) if root.is_dir() else [])
         refused = {f: json.loads((f / REFUSED_FILE).read_text())["reason"] for f in folders
                    if (f / REFUSED_FILE).is_file()}
         jobs = [read_job(f) for f in folders]
